@@ -1,0 +1,203 @@
+"""Loaders for the real recordings that bcicore is evaluated on.
+
+The recordings are not shipped with the package. They are looked up, in this order, in
+the folder named by the environment variable ``BCICORE_DATA``, in ``../shared/data``
+next to the current directory, and in ``../shared/data`` next to the source checkout.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import DataFormatError, DataNotFoundError, ValidationError
+
+__all__ = [
+    "data_root",
+    "dataset_path",
+    "SSVEPSession",
+    "EXO_EVENT_FREQS",
+    "EXO_SUBJECTS",
+    "load_ssvep_exo",
+]
+
+_SOURCES = {
+    "ssvep-exo": "Kalunga et al. 2016, public repository sylvchev/dataset-ssvep-exoskeleton "
+    "(also MOABB's Kalunga2016 dataset)",
+    "p300-unicorn": "the g.tec Unicorn BR41N.IO hackathon P300 speller recordings "
+    "(e.g. repository tomarp/P300-Speller, folder data/)",
+    "p300-bci2000": "the BCI2000 distribution's data/samplefiles/eeg3_1.dat and eeg3_2.dat",
+    "robots": "the NAO v5 URDF (nao_v50.urdf) from the ROS nao_robot description",
+}
+
+
+def _candidate_roots() -> list[Path]:
+    roots = []
+    env = os.environ.get("BCICORE_DATA")
+    if env:
+        roots.append(Path(env))
+    roots.append(Path.cwd().parent / "shared" / "data")
+    # src/bcicore/datasets.py -> checkout root is parents[2]
+    roots.append(Path(__file__).resolve().parents[2].parent / "shared" / "data")
+    return roots
+
+
+def data_root() -> Path | None:
+    """The first existing data folder, or None when there is none."""
+    for root in _candidate_roots():
+        if root.is_dir():
+            return root
+    return None
+
+
+def dataset_path(name: str, path: str | os.PathLike | None = None) -> Path:
+    """Folder of dataset ``name``; raises :class:`DataNotFoundError` saying where to get it.
+
+    Parameters
+    ----------
+    name : str
+        One of ``"ssvep-exo"``, ``"p300-unicorn"``, ``"p300-bci2000"``, ``"robots"``.
+    path : path-like, optional
+        Explicit dataset folder (overrides the search).
+    """
+    if name not in _SOURCES:
+        raise ValidationError("name", f"one of {sorted(_SOURCES)}", name)
+    if path is not None:
+        folder = Path(path)
+    else:
+        root = data_root()
+        folder = (root / name) if root is not None else Path("../shared/data") / name
+    if not folder.is_dir():
+        raise DataNotFoundError(
+            f"dataset folder {str(folder)!r} for {name!r} does not exist: set BCICORE_DATA "
+            f"to the folder that holds {name}/ (get the recordings from {_SOURCES[name]})"
+        )
+    return folder
+
+
+# ---------------------------------------------------------------------------------------
+# ssvep-exo
+
+#: Event code -> stimulation frequency in Hz (0.0 = rest). Code 3 is 21 Hz, 4 is 17 Hz.
+EXO_EVENT_FREQS: dict[int, float] = {1: 0.0, 2: 13.0, 3: 21.0, 4: 17.0}
+EXO_SUBJECTS: tuple[int, ...] = tuple(range(1, 9))
+EXO_FREQS: tuple[float, ...] = (13.0, 17.0, 21.0)
+# The dataset's authors excluded this session for protocol issues (README of the data).
+_EXO_EXCLUDED = {(8, 1)}
+
+
+@dataclass
+class SSVEPSession:
+    """One recording session of the ssvep-exo dataset.
+
+    Attributes
+    ----------
+    subject, session : int
+        Subject number (1-8) and session number as in the file name.
+    raw : mne.io.Raw
+        The continuous recording, 8 channels at 256 Hz, volts, unfiltered.
+    onsets : ndarray of int, shape (n_trials,)
+        Cue onsets in samples from the start of ``raw``.
+    freqs : ndarray of float, shape (n_trials,)
+        Target frequency of each trial in Hz, 0.0 for rest.
+    """
+
+    subject: int
+    session: int
+    raw: object
+    onsets: np.ndarray
+    freqs: np.ndarray
+
+    @property
+    def sfreq(self) -> float:
+        return float(self.raw.info["sfreq"])
+
+    @property
+    def data(self) -> np.ndarray:
+        """Continuous data ``(n_channels, n_samples)`` in volts."""
+        return self.raw.get_data()
+
+    def epochs(self, tmin: float = 0.0, tmax: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
+        """Cut trials ``[cue + tmin, cue + tmax)``; returns ``X (n, n_ch, n_t)``, ``y`` Hz."""
+        start = int(round(tmin * self.sfreq))
+        stop = int(round(tmax * self.sfreq))
+        if stop <= start:
+            raise ValidationError("tmax", f"greater than tmin={tmin}", tmax)
+        data = self.data
+        first, last = self.onsets.min() + start, self.onsets.max() + stop
+        if first < 0 or last > data.shape[1]:
+            raise ValidationError(
+                "tmin/tmax", f"a window inside the recording (0..{data.shape[1]} samples)",
+                (int(first), int(last)),
+            )
+        X = np.stack([data[:, o + start : o + stop] for o in self.onsets])
+        return X, self.freqs.copy()
+
+
+def _read_exo_session(folder: Path, subject: int, session: int) -> SSVEPSession:
+    import mne
+
+    raw_file = folder / f"session{session}_raw.fif"
+    eve_file = folder / f"session{session}-eve.fif"
+    if not raw_file.is_file() or not eve_file.is_file():
+        raise DataNotFoundError(f"session {session} of subject {subject}: {raw_file} missing")
+    raw = mne.io.read_raw_fif(raw_file, preload=True, verbose="error")
+    events = mne.read_events(eve_file, verbose="error")
+    codes = events[:, 2]
+    unknown = sorted(set(codes.tolist()) - set(EXO_EVENT_FREQS))
+    if unknown:
+        raise DataFormatError(f"{eve_file}: event codes {unknown} are not in {EXO_EVENT_FREQS}")
+    onsets = events[:, 0] - raw.first_samp
+    freqs = np.array([EXO_EVENT_FREQS[int(c)] for c in codes])
+    return SSVEPSession(subject, session, raw, onsets.astype(np.int64), freqs)
+
+
+def exo_sessions(subject: int, path: str | os.PathLike | None = None) -> list[int]:
+    """Session numbers on disk for ``subject`` (all of them, excluded ones too)."""
+    folder = dataset_path("ssvep-exo", path) / f"subject{subject:02d}"
+    if not folder.is_dir():
+        raise DataNotFoundError(f"subject: no folder {folder} for subject {subject}")
+    return sorted(int(p.name[7:-8]) for p in folder.glob("session*_raw.fif"))
+
+
+def load_ssvep_exo(
+    subject: int,
+    session: int | None = None,
+    path: str | os.PathLike | None = None,
+    include_excluded: bool = False,
+) -> SSVEPSession | list[SSVEPSession]:
+    """Load ssvep-exo recordings (Kalunga et al., Neurocomputing 2016).
+
+    Parameters
+    ----------
+    subject : int
+        Subject number, 1-8.
+    session : int, optional
+        One session number; by default all sessions of the subject, as a list.
+    path : path-like, optional
+        The ``ssvep-exo`` folder (default: found as described in the module docstring).
+    include_excluded : bool
+        With ``session=None``, also return subject 8 session 1, which the dataset's
+        authors excluded for protocol issues.
+
+    Returns
+    -------
+    SSVEPSession or list of SSVEPSession
+    """
+    if isinstance(subject, bool) or not isinstance(subject, int | np.integer):
+        raise ValidationError("subject", "an integer in 1..8", subject)
+    if int(subject) not in EXO_SUBJECTS:
+        raise ValidationError("subject", "an integer in 1..8", subject)
+    folder = dataset_path("ssvep-exo", path) / f"subject{subject:02d}"
+    available = exo_sessions(int(subject), path)
+    if session is not None:
+        if session not in available:
+            raise ValidationError("session", f"one of {available}", session)
+        return _read_exo_session(folder, int(subject), int(session))
+    chosen = [
+        s for s in available if include_excluded or (int(subject), s) not in _EXO_EXCLUDED
+    ]
+    return [_read_exo_session(folder, int(subject), s) for s in chosen]

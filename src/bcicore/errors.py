@@ -1,0 +1,87 @@
+"""Exception types raised by bcicore.
+
+Every check on user input raises one of these with a message that names the argument,
+what was expected and what was received, so a user can fix the call without reading code.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sklearn.exceptions import NotFittedError as _SklearnNotFittedError
+
+__all__ = [
+    "BcicoreError",
+    "ValidationError",
+    "NotFittedError",
+    "DataFormatError",
+    "DataNotFoundError",
+    "PluginError",
+    "SkillStoreError",
+    "MenuError",
+    "PlantError",
+    "invalid",
+]
+
+
+class BcicoreError(Exception):
+    """Base class of every exception bcicore raises on purpose."""
+
+
+class ValidationError(BcicoreError, ValueError):
+    """An argument has the wrong shape, dtype, range or content.
+
+    Parameters
+    ----------
+    argument : str
+        Name of the offending argument as the user wrote it.
+    expected : str
+        What the argument should have been.
+    actual : object
+        What it was (a value, a shape or a short description).
+    """
+
+    def __init__(self, argument: str, expected: str, actual: Any):
+        self.argument = argument
+        self.expected = expected
+        self.actual = actual
+        super().__init__(f"{argument}: expected {expected}, got {actual!r}")
+
+    def __reduce__(self):  # keep exceptions picklable for multiprocessing workers
+        return (type(self), (self.argument, self.expected, self.actual))
+
+
+class NotFittedError(BcicoreError, _SklearnNotFittedError):
+    """A method that needs a fitted model was called before ``fit``.
+
+    Subclasses scikit-learn's ``NotFittedError`` so scikit-learn tools recognise it.
+    """
+
+
+class DataFormatError(BcicoreError, ValueError):
+    """A file's content does not follow its format (field or byte offset named)."""
+
+
+class DataNotFoundError(BcicoreError, FileNotFoundError):
+    """A data folder or recording is missing; the message says where to get it."""
+
+
+class PluginError(BcicoreError, LookupError):
+    """An unknown plugin kind or name, or a broken third-party entry point."""
+
+
+class SkillStoreError(BcicoreError):
+    """The skill store file is corrupt, foreign, or of an unsupported schema version."""
+
+
+class MenuError(BcicoreError, ValueError):
+    """A selection or interrupt that the menu's current state does not allow."""
+
+
+class PlantError(BcicoreError, ValueError):
+    """A command or configuration that a plant (robot) cannot carry out."""
+
+
+def invalid(argument: str, expected: str, actual: Any) -> ValidationError:
+    """Build a :class:`ValidationError` (to be raised by the caller)."""
+    return ValidationError(argument, expected, actual)
