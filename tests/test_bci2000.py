@@ -163,11 +163,11 @@ def test_malformed_state_and_parameter_lines(tmp_path, small_file):
     bad = _corrupt_copy(tmp_path, path, lambda b: b.replace(b"Wide 12 0 0 6", b"Wide 12 0 9 6"))
     with pytest.raises(DataFormatError, match="state Wide.*StatevectorLen"):
         read_bci2000(bad)
-    bad = _corrupt_copy(tmp_path, path, lambda b: b.replace(b"Grid= 2 { a b }", b"Grid= 2 { a b "))
+    bad = _corrupt_copy(tmp_path, path, lambda b: b.replace(b"Grid= 2 { a b }", b"Grid= 2 { a b ."))
     with pytest.raises(DataFormatError, match=r"header byte \d+.*Grid"):
         read_bci2000(bad)
     bad = _corrupt_copy(tmp_path, path, lambda b: b.replace(b"SamplingRate= 256Hz",
-                                                            b"SamplingRate= fast"))
+                                                            b"SamplingRate= fast!"))
     with pytest.raises(DataFormatError, match="SamplingRate"):
         read_bci2000(bad)
 
