@@ -1,0 +1,76 @@
+"""Input checks shared by the learners: every failure names argument, expectation, value."""
+
+from __future__ import annotations
+
+import numbers
+from typing import Any
+
+import numpy as np
+
+from ..errors import NotFittedError, ValidationError
+
+__all__ = ["as_2d", "check_positive", "check_int", "check_fitted", "check_xy"]
+
+
+def as_2d(X: Any, argument: str, min_rows: int = 1, n_cols: int | None = None) -> np.ndarray:
+    """``X`` as a finite float64 C-contiguous 2-D array (1-D is read as one column)."""
+    try:
+        arr = np.asarray(X, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValidationError(argument, "a numeric array", type(X).__name__) from None
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2:
+        raise ValidationError(argument, "a 2-D array (n_samples, n_features)", arr.shape)
+    if arr.shape[0] < min_rows:
+        raise ValidationError(argument, f"at least {min_rows} samples (rows)", arr.shape)
+    if arr.shape[1] < 1:
+        raise ValidationError(argument, "at least 1 column", arr.shape)
+    if n_cols is not None and arr.shape[1] != n_cols:
+        raise ValidationError(argument, f"{n_cols} columns (as in fit)", arr.shape)
+    if not np.isfinite(arr).all():
+        n_bad = int(arr.size - np.isfinite(arr).sum())
+        raise ValidationError(argument, "finite values (no NaN/inf)", f"{n_bad} non-finite")
+    return np.ascontiguousarray(arr)
+
+
+def check_xy(X: Any, Y: Any, min_rows: int = 2) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Validate a training pair; returns X, Y as 2-D and whether Y was 1-D."""
+    Xa = as_2d(X, "X", min_rows=min_rows)
+    y_was_1d = np.ndim(Y) == 1
+    Ya = as_2d(Y, "Y", min_rows=min_rows)
+    if Ya.shape[0] != Xa.shape[0]:
+        raise ValidationError("Y", f"{Xa.shape[0]} rows (as X)", Ya.shape)
+    return Xa, Ya, y_was_1d
+
+
+def check_positive(value: Any, argument: str) -> float:
+    """A finite strictly positive float."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValidationError(argument, "a positive number", value)
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise ValidationError(argument, "a finite number > 0", value)
+    return v
+
+
+def check_int(value: Any, argument: str, minimum: int = 1) -> int:
+    """An integer >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ValidationError(argument, f"an integer >= {minimum}", value)
+    if int(value) < minimum:
+        raise ValidationError(argument, f"an integer >= {minimum}", value)
+    return int(value)
+
+
+def check_fitted(est: Any, attribute: str) -> None:
+    """Raise :class:`NotFittedError` if ``est`` lacks the learned ``attribute``."""
+    if not hasattr(est, attribute):
+        raise NotFittedError(
+            f"{type(est).__name__} is not fitted yet: call fit(...) before this method"
+        )
+
+
+def array_to_list(a: np.ndarray) -> list:
+    """JSON-ready nested lists (floats keep full precision through ``repr``)."""
+    return np.asarray(a, dtype=np.float64).tolist()

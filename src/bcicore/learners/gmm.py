@@ -1,0 +1,456 @@
+"""Gaussian mixture model with full covariances, fitted by EM (numba E and M steps).
+
+Dempster, Laird & Rubin (1977); Bishop, *Pattern Recognition and Machine Learning*
+(2006), section 9.2.2, eqs. 9.23-9.28. The P300 seed learns gestures with a GMM whose EM
+starts from k-means (Calinon et al. 2007 use equal time bins, also offered here).
+
+E-step (responsibilities, in the log domain for stability):
+
+    log r_nk = log pi_k + log N(x_n | mu_k, Sigma_k) - logsumexp_j(...)
+
+M-step: N_k = sum_n r_nk, pi_k = N_k / N, mu_k = sum_n r_nk x_n / N_k,
+Sigma_k = sum_n r_nk (x_n - mu_k)(x_n - mu_k)^T / N_k + reg_covar I.
+
+EM stops when the mean log-likelihood per sample changes by less than ``tol`` (the same
+rule as scikit-learn's ``GaussianMixture``).
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from typing import Any
+
+import numpy as np
+from numba import njit
+from sklearn.base import BaseEstimator
+
+from ..errors import ValidationError
+from ._validation import array_to_list, as_2d, check_fitted, check_int, check_positive
+
+__all__ = ["GaussianMixture", "kmeans", "estep_numpy", "mstep_numpy"]
+
+_FORMAT = "bcicore.learners.GaussianMixture"
+_INITS = ("kmeans", "kmeans++", "time-bins")
+_LOG2PI = float(np.log(2 * np.pi))
+
+
+@njit(cache=True)
+def _cholesky(A, L):
+    """Lower Cholesky factor of a small SPD matrix into ``L``; False if not SPD."""
+    d = A.shape[0]
+    for i in range(d):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if not s > 0.0:
+                    return False
+                L[i, i] = np.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+        for j in range(i + 1, d):
+            L[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
+def _chol_all(covs, chols):
+    """Cholesky factors of every component; index of the first failure or -1."""
+    for k in range(covs.shape[0]):
+        if not _cholesky(covs[k], chols[k]):
+            return k
+    return -1
+
+
+@njit(cache=True)
+def _estep(X, log_w, means, chols, log_resp):
+    """Fill ``log_resp`` (n, K) with log responsibilities; return the mean log-likelihood."""
+    n, d = X.shape
+    K = means.shape[0]
+    z = np.empty(d)
+    logdet = np.empty(K)
+    for k in range(K):
+        s = 0.0
+        for j in range(d):
+            s += np.log(chols[k, j, j])
+        logdet[k] = 2.0 * s
+    total = 0.0
+    for i in range(n):
+        mx = -np.inf
+        for k in range(K):
+            L = chols[k]
+            maha = 0.0
+            for j in range(d):  # forward substitution L z = x - mu
+                s = X[i, j] - means[k, j]
+                for m in range(j):
+                    s -= L[j, m] * z[m]
+                z[j] = s / L[j, j]
+                maha += z[j] * z[j]
+            v = log_w[k] - 0.5 * (d * 1.8378770664093453 + logdet[k] + maha)
+            log_resp[i, k] = v
+            if v > mx:
+                mx = v
+        s = 0.0
+        for k in range(K):
+            s += np.exp(log_resp[i, k] - mx)
+        lse = mx + np.log(s)
+        for k in range(K):
+            log_resp[i, k] -= lse
+        total += lse
+    return total / n
+
+
+@njit(cache=True)
+def _mstep(X, log_resp, reg_covar, weights, means, covs):
+    """Weights, means and regularised covariances from log responsibilities."""
+    n, d = X.shape
+    K = log_resp.shape[1]
+    eps = 10.0 * np.finfo(np.float64).eps  # keeps empty components finite (as sklearn)
+    for k in range(K):
+        nk = eps
+        for j in range(d):
+            means[k, j] = 0.0
+        for i in range(n):
+            r = np.exp(log_resp[i, k])
+            nk += r
+            for j in range(d):
+                means[k, j] += r * X[i, j]
+        for j in range(d):
+            means[k, j] /= nk
+        C = covs[k]
+        for a in range(d):
+            for b in range(d):
+                C[a, b] = 0.0
+        for i in range(n):
+            r = np.exp(log_resp[i, k])
+            for a in range(d):
+                da = r * (X[i, a] - means[k, a])
+                for b in range(a + 1):
+                    C[a, b] += da * (X[i, b] - means[k, b])
+        for a in range(d):
+            for b in range(a + 1):
+                C[a, b] /= nk
+                C[b, a] = C[a, b]
+            C[a, a] += reg_covar
+        weights[k] = nk
+    s = 0.0
+    for k in range(K):
+        s += weights[k]
+    for k in range(K):
+        weights[k] /= s
+
+
+def estep_numpy(X, weights, means, covs):
+    """Plain-numpy reference E-step: (log_resp, mean log-likelihood)."""
+    d = X.shape[1]
+    logp = np.empty((X.shape[0], means.shape[0]))
+    for k in range(means.shape[0]):
+        L = np.linalg.cholesky(covs[k])
+        z = np.linalg.solve(L, (X - means[k]).T)
+        logp[:, k] = (np.log(weights[k]) - 0.5 * (d * _LOG2PI + 2 * np.log(np.diag(L)).sum()
+                                                  + (z * z).sum(0)))
+    mx = logp.max(axis=1, keepdims=True)
+    lse = mx[:, 0] + np.log(np.exp(logp - mx).sum(axis=1))
+    return logp - lse[:, None], float(lse.mean())
+
+
+def mstep_numpy(X, log_resp, reg_covar):
+    """Plain-numpy reference M-step: (weights, means, covariances)."""
+    r = np.exp(log_resp)
+    nk = r.sum(0) + 10 * np.finfo(np.float64).eps
+    means = (r.T @ X) / nk[:, None]
+    covs = np.empty((r.shape[1], X.shape[1], X.shape[1]))
+    for k in range(r.shape[1]):
+        D = X - means[k]
+        covs[k] = (r[:, k, None] * D).T @ D / nk[k] + reg_covar * np.eye(X.shape[1])
+    return nk / nk.sum(), means, covs
+
+
+@njit(cache=True)
+def _lloyd(X, centers, max_iter, labels):
+    """Lloyd iterations in place; returns the number of iterations run."""
+    n, d = X.shape
+    K = centers.shape[0]
+    counts = np.zeros(K)
+    for it in range(max_iter):
+        changed = 0
+        for i in range(n):
+            best, bk = np.inf, 0
+            for k in range(K):
+                s = 0.0
+                for j in range(d):
+                    t = X[i, j] - centers[k, j]
+                    s += t * t
+                if s < best:
+                    best, bk = s, k
+            if labels[i] != bk:
+                changed += 1
+                labels[i] = bk
+        new = np.zeros((K, d))
+        counts[:] = 0.0
+        for i in range(n):
+            counts[labels[i]] += 1.0
+            for j in range(d):
+                new[labels[i], j] += X[i, j]
+        for k in range(K):
+            if counts[k] > 0:  # an empty cluster keeps its centre
+                for j in range(d):
+                    centers[k, j] = new[k, j] / counts[k]
+        if changed == 0:
+            return it + 1
+    return max_iter
+
+
+def _kmeanspp(X: np.ndarray, K: int, rng: np.random.Generator) -> np.ndarray:
+    """k-means++ seeding (Arthur & Vassilvitskii 2007)."""
+    centers = [X[rng.integers(X.shape[0])]]
+    d2 = ((X - centers[0]) ** 2).sum(1)
+    for _ in range(1, K):
+        total = d2.sum()
+        if total <= 0:
+            i = rng.integers(X.shape[0])
+        else:
+            i = int(np.searchsorted(np.cumsum(d2), rng.random() * total))
+            i = min(i, X.shape[0] - 1)
+        centers.append(X[i])
+        d2 = np.minimum(d2, ((X - X[i]) ** 2).sum(1))
+    return np.array(centers)
+
+
+def kmeans(X: np.ndarray, K: int, random_state=None, max_iter: int = 100):
+    """k-means (Lloyd) from k-means++ seeds: (centres (K, d), labels (n,))."""
+    rng = np.random.default_rng(random_state)
+    centers = np.ascontiguousarray(_kmeanspp(X, K, rng))
+    labels = np.full(X.shape[0], -1, dtype=np.int64)
+    _lloyd(X, centers, max_iter, labels)
+    return centers, labels
+
+
+class GaussianMixture(BaseEstimator):
+    """Full-covariance Gaussian mixture fitted by EM.
+
+    Parameters
+    ----------
+    n_components : int
+        Number of Gaussians ``K`` (<= number of samples).
+    init : {"kmeans", "kmeans++", "time-bins"}
+        Initial hard assignment: k-means (Lloyd from k-means++ seeds), the k-means++ seeds
+        alone (nearest seed), or ``K`` equal bins of the first column (time).
+    max_iter : int
+        Maximum EM iterations.
+    tol : float
+        Stop when the mean log-likelihood per sample changes by less than this.
+    reg_covar : float
+        Added to every covariance diagonal (units of X squared), >= 0.
+    random_state : None, int or numpy.random.Generator
+        Seeds the k-means initialisation.
+    means_init, weights_init, covariances_init : array or None
+        Start EM from these parameters instead of ``init`` (all three together).
+
+    Attributes
+    ----------
+    weights_ (K,), means_ (K, d), covariances_ (K, d, d) : ndarray
+    converged_ : bool
+    n_iter_ : int
+    lower_bound_ : float
+        Mean log-likelihood per sample at the last E-step.
+    """
+
+    def __init__(self, n_components: int = 1, init: str = "kmeans", max_iter: int = 100,
+                 tol: float = 1e-4, reg_covar: float = 1e-6, random_state=None,
+                 means_init=None, weights_init=None, covariances_init=None):
+        self.n_components = n_components
+        self.init = init
+        self.max_iter = max_iter
+        self.tol = tol
+        self.reg_covar = reg_covar
+        self.random_state = random_state
+        self.means_init = means_init
+        self.weights_init = weights_init
+        self.covariances_init = covariances_init
+
+    def _check_params(self, n: int) -> None:
+        K = check_int(self.n_components, "n_components", 1)
+        if K > n:
+            raise ValidationError("n_components", f"at most n_samples = {n}", K)
+        if self.init not in _INITS:
+            raise ValidationError("init", f"one of {_INITS}", self.init)
+        check_int(self.max_iter, "max_iter", 1)
+        check_positive(self.tol, "tol")
+        if not (np.isscalar(self.reg_covar) and np.isfinite(self.reg_covar)
+                and self.reg_covar >= 0):
+            raise ValidationError("reg_covar", "a finite number >= 0", self.reg_covar)
+
+    def _initial_resp(self, X: np.ndarray) -> np.ndarray:
+        K, n = self.n_components, X.shape[0]
+        if self.init == "time-bins":
+            order = np.argsort(X[:, 0], kind="stable")
+            labels = np.empty(n, dtype=np.int64)
+            labels[order] = np.minimum((np.arange(n) * K) // n, K - 1)
+        else:
+            rng = np.random.default_rng(self.random_state)
+            centers = np.ascontiguousarray(_kmeanspp(X, K, rng))
+            labels = np.full(n, -1, dtype=np.int64)
+            _lloyd(X, centers, 100 if self.init == "kmeans" else 1, labels)
+        resp = np.full((n, K), -np.inf)
+        resp[np.arange(n), labels] = 0.0
+        return resp
+
+    def initial_parameters(self, X) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The (weights, means, covariances) that EM starts from on ``X``.
+
+        Lets other implementations (scikit-learn) start from exactly the same point.
+        """
+        X = as_2d(X, "X", min_rows=2)
+        self._check_params(X.shape[0])
+        K, d = self.n_components, X.shape[1]
+        if self.means_init is not None:
+            return (np.asarray(self.weights_init, float), np.asarray(self.means_init, float),
+                    np.asarray(self.covariances_init, float))
+        w, m, c = np.empty(K), np.empty((K, d)), np.empty((K, d, d))
+        _mstep(X, self._initial_resp(X), float(self.reg_covar), w, m, c)
+        return w, m, c
+
+    def fit(self, X, y=None):
+        """Run EM on ``X`` (n_samples, n_features); ``y`` is ignored."""
+        X = as_2d(X, "X", min_rows=2)
+        w, m, c = self.initial_parameters(X)
+        K, d = self.n_components, X.shape[1]
+        if m.shape != (K, d) or c.shape != (K, d, d) or w.shape != (K,):
+            raise ValidationError("means_init/weights_init/covariances_init",
+                                  f"shapes ({K}, {d}), ({K},), ({K}, {d}, {d})",
+                                  (m.shape, w.shape, c.shape))
+        w, m, c = w.copy(), np.ascontiguousarray(m.copy()), np.ascontiguousarray(c.copy())
+        chols = np.zeros_like(c)
+        log_resp = np.empty((X.shape[0], K))
+        reg = float(self.reg_covar)
+        self._regularise(c, chols, X)
+        lb = -np.inf
+        self.converged_ = False
+        for it in range(1, self.max_iter + 1):
+            prev = lb
+            lb = _estep(X, np.log(w), m, chols, log_resp)
+            _mstep(X, log_resp, reg, w, m, c)
+            self._regularise(c, chols, X)
+            if abs(lb - prev) < self.tol:
+                self.converged_ = True
+                break
+        self.n_iter_ = it
+        self.lower_bound_ = float(lb)
+        if not self.converged_:
+            warnings.warn(f"GaussianMixture: EM did not converge in {self.max_iter} "
+                          f"iterations (tol={self.tol})", RuntimeWarning, stacklevel=2)
+        self.weights_, self.means_, self.covariances_ = w, m, c
+        self._chols = chols
+        self.n_features_in_ = d
+        return self
+
+    def _regularise(self, covs: np.ndarray, chols: np.ndarray, X: np.ndarray) -> None:
+        """Cholesky of every covariance; singular ones get a growing ridge and a warning."""
+        bad = _chol_all(covs, chols)
+        scale = max(float(np.mean(np.var(X, axis=0))), 1e-300)
+        while bad >= 0:
+            ridge = max(float(self.reg_covar), 1e-10 * scale)
+            for _ in range(40):
+                covs[bad] += ridge * np.eye(covs.shape[1])
+                if _chol_all(covs[bad:bad + 1], chols[bad:bad + 1]) < 0:
+                    break
+                ridge *= 10.0
+            else:
+                raise ValidationError("X", "data with finite spread", "degenerate")
+            warnings.warn(f"GaussianMixture: covariance of component {bad} was singular; "
+                          f"added {ridge:.3g} to its diagonal", RuntimeWarning, stacklevel=3)
+            bad = _chol_all(covs, chols)
+
+    def _log_resp(self, X) -> tuple[np.ndarray, float]:
+        check_fitted(self, "means_")
+        X = as_2d(X, "X", n_cols=self.n_features_in_)
+        log_resp = np.empty((X.shape[0], self.n_components))
+        ll = _estep(X, np.log(self.weights_), self.means_, self._chols, log_resp)
+        return log_resp, ll
+
+    def score(self, X, y=None) -> float:
+        """Mean log-likelihood per sample of ``X``."""
+        return self._log_resp(X)[1]
+
+    def score_samples(self, X) -> np.ndarray:
+        """Log-likelihood of each sample."""
+        check_fitted(self, "means_")
+        Xa = as_2d(X, "X", n_cols=self.n_features_in_)
+        out = np.empty(Xa.shape[0])
+        lr = np.empty((1, self.n_components))
+        for i in range(Xa.shape[0]):
+            out[i] = _estep(Xa[i:i + 1], np.log(self.weights_), self.means_, self._chols, lr)
+        return out
+
+    def predict_proba(self, X) -> np.ndarray:
+        """Responsibilities ``(n, K)``."""
+        return np.exp(self._log_resp(X)[0])
+
+    def predict(self, X) -> np.ndarray:
+        """Most responsible component per sample."""
+        return np.argmax(self._log_resp(X)[0], axis=1)
+
+    def _n_parameters(self) -> int:
+        K, d = self.n_components, self.n_features_in_
+        return K - 1 + K * d + K * d * (d + 1) // 2
+
+    def bic(self, X) -> float:
+        """Bayesian information criterion ``-2 log L + p log n`` (lower is better)."""
+        n = as_2d(X, "X").shape[0]
+        return -2.0 * self.score(X) * n + self._n_parameters() * np.log(n)
+
+    def aic(self, X) -> float:
+        """Akaike information criterion ``-2 log L + 2 p``."""
+        n = as_2d(X, "X").shape[0]
+        return -2.0 * self.score(X) * n + 2 * self._n_parameters()
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict of parameters and the fitted mixture."""
+        check_fitted(self, "means_")
+        params = {k: v for k, v in self.get_params().items()
+                  if k not in ("means_init", "weights_init", "covariances_init")}
+        if not (params["random_state"] is None or isinstance(params["random_state"], int)):
+            params["random_state"] = None
+        return {"format": _FORMAT, "version": 1, "params": params,
+                "weights": array_to_list(self.weights_), "means": array_to_list(self.means_),
+                "covariances": array_to_list(self.covariances_),
+                "converged": bool(self.converged_), "n_iter": int(self.n_iter_),
+                "lower_bound": float(self.lower_bound_)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> GaussianMixture:
+        """Rebuild from :meth:`to_dict`."""
+        if not isinstance(data, dict) or data.get("format") != _FORMAT:
+            raise ValidationError("data", f"a dict with format {_FORMAT!r}",
+                                  data.get("format") if isinstance(data, dict) else data)
+        return cls.from_parameters(data["weights"], data["means"], data["covariances"],
+                                   **data["params"], _meta=data)
+
+    @classmethod
+    def from_parameters(cls, weights, means, covariances, _meta=None, **params):
+        """A fitted mixture with the given parameters (e.g. from scikit-learn)."""
+        est = cls(**params) if params else cls(n_components=len(weights))
+        est.weights_ = np.asarray(weights, dtype=np.float64)
+        est.means_ = np.ascontiguousarray(np.asarray(means, dtype=np.float64))
+        est.covariances_ = np.ascontiguousarray(np.asarray(covariances, dtype=np.float64))
+        K, d = est.means_.shape
+        if est.weights_.shape != (K,) or est.covariances_.shape != (K, d, d):
+            raise ValidationError("weights/covariances", f"shapes ({K},), ({K}, {d}, {d})",
+                                  (est.weights_.shape, est.covariances_.shape))
+        est.n_components = K
+        est.n_features_in_ = d
+        est._chols = np.zeros_like(est.covariances_)
+        if _chol_all(est.covariances_, est._chols) >= 0:
+            raise ValidationError("covariances", "positive definite matrices", "singular")
+        meta = _meta or {}
+        est.converged_ = bool(meta.get("converged", True))
+        est.n_iter_ = int(meta.get("n_iter", 0))
+        est.lower_bound_ = float(meta.get("lower_bound", np.nan))
+        return est
+
+    def to_json(self) -> str:
+        """:meth:`to_dict` as a JSON string."""
+        return json.dumps(self.to_dict())

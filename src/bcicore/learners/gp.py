@@ -1,0 +1,450 @@
+"""Gaussian-process regression with an isotropic squared-exponential kernel.
+
+The model of the hierarchical SSVEP seed (robot position -> heading, noise sd 0.1) after
+Rasmussen & Williams, *Gaussian Processes for Machine Learning* (2006), Algorithm 2.1:
+
+    k(x, x') = s^2 exp(-|x - x'|^2 / (2 l^2)),   K_y = K + sigma_n^2 I,
+    mean(x*) = k*^T K_y^{-1} Y,                   var(x*) = s^2 - k*^T K_y^{-1} k*.
+
+The posterior is stored as a block factorisation that ``partial_fit`` can extend without an
+O(n^3) refit: a base precision ``P0 = K_00^{-1}`` (from the Cholesky factor of the first
+fit) and, for the points appended later, ``W = P0 K_0a`` and the Cholesky factor ``C`` of
+the Schur complement ``S = K_aa - K_a0 P0 K_0a``. Then (block inversion)
+
+    k*^T K_y^{-1} k* = k0^T P0 k0 + |C^{-1} (W^T k0 - ka)|^2,
+
+so a single query only touches the base points whose kernel value exceeds a tolerance plus
+the appended points. That is what keeps the robot's once-per-control-step query cheap.
+When the appended part outgrows half the base, the factorisation is folded into a new base.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from typing import Any
+
+import numpy as np
+from numba import njit
+from scipy.linalg import cho_solve, cholesky, solve_triangular
+from scipy.optimize import minimize
+from sklearn.base import BaseEstimator, RegressorMixin
+
+from ..errors import ValidationError
+from ._validation import array_to_list, as_2d, check_fitted, check_positive, check_xy
+
+__all__ = ["GaussianProcess", "se_kernel"]
+
+_FORMAT = "bcicore.learners.GaussianProcess"
+
+
+def se_kernel(A: np.ndarray, B: np.ndarray, length_scale: float, signal_std: float):
+    """Squared-exponential kernel matrix ``s^2 exp(-|a - b|^2 / (2 l^2))`` (R&W eq. 2.31)."""
+    d2 = (
+        np.sum(A * A, axis=1)[:, None] + np.sum(B * B, axis=1)[None, :] - 2.0 * (A @ B.T)
+    )
+    np.maximum(d2, 0.0, out=d2)
+    return signal_std**2 * np.exp(-0.5 * d2 / length_scale**2)
+
+
+def _sq_dists(A: np.ndarray) -> np.ndarray:
+    diff = A[:, None, :] - A[None, :, :]
+    return np.einsum("ijk,ijk->ij", diff, diff)
+
+
+def spatial_order(X: np.ndarray, cell: float) -> np.ndarray:
+    """Permutation sorting points by grid cell of the first coordinate, then the rest.
+
+    Points near a query then sit in a few contiguous index runs, so the single-query
+    kernel reads the precision matrix in cache-friendly blocks.
+    """
+    keys = [X[:, j] for j in range(X.shape[1] - 1, 0, -1)]
+    keys.append(np.floor(X[:, 0] / cell))
+    return np.lexsort(keys)
+
+
+@njit(cache=True, fastmath=True)
+def _quad_form(P0, idx, kv, m):
+    """``k^T P0 k`` for ``k`` supported on ``idx[:m]`` (sorted), lower triangle only.
+
+    fastmath only lets the compiler reorder the sums (SIMD); inputs here are finite.
+    """
+    n0 = P0.shape[0]
+    q = 0.0
+    if 3 * m > n0:
+        # dense case: contiguous row reads vectorise better than gathers
+        kf = np.zeros(n0)
+        for a in range(m):
+            kf[idx[a]] = kv[a]
+        for a in range(m):
+            i = idx[a]
+            row = 0.0
+            for j in range(i):
+                row += P0[i, j] * kf[j]
+            q += kf[i] * (P0[i, i] * kf[i] + 2.0 * row)
+    else:
+        for a in range(m):
+            i = idx[a]
+            row = 0.0
+            for b in range(a):
+                row += P0[i, idx[b]] * kv[b]
+            q += kv[a] * (P0[i, i] * kv[a] + 2.0 * row)
+    return q
+
+
+@njit(cache=True)
+def _single_query(x, X0, Xa, P0, W, C, alpha, y_mean, hyper, out):
+    """Mean and latent std of one query ``x``, written to ``out[:d_out]``, ``out[d_out]``.
+
+    ``hyper`` = (s^2, 1/(2 l^2), cutoff_r2, thr). Base points with squared distance above
+    ``cutoff_r2`` or kernel value below ``thr`` are skipped; appended points are always
+    used (there are few of them). Returns False if ``x`` holds NaN/inf.
+    """
+    s2, inv2l2, cutoff_r2, thr = hyper[0], hyper[1], hyper[2], hyper[3]
+    n0, d = X0.shape
+    for j in range(d):
+        if not np.isfinite(x[j]):
+            return False
+    na = Xa.shape[0]
+    d_out = alpha.shape[1]
+    idx = np.empty(n0, dtype=np.int64)
+    kv = np.empty(n0)
+    m = 0
+    for i in range(n0):
+        r2 = 0.0
+        for j in range(d):
+            t = x[j] - X0[i, j]
+            r2 += t * t
+        if r2 <= cutoff_r2:
+            k = s2 * np.exp(-r2 * inv2l2)
+            if k >= thr:
+                idx[m] = i
+                kv[m] = k
+                m += 1
+    mean_out = out
+    for o in range(d_out):
+        mean_out[o] = y_mean[o]
+    for a in range(m):
+        i = idx[a]
+        for o in range(d_out):
+            mean_out[o] += kv[a] * alpha[i, o]
+    # k0^T P0 k0 over the active set, reading only the lower triangle (idx is sorted)
+    q = _quad_form(P0, idx, kv, m)
+    if na > 0:
+        r = np.empty(na)
+        for c in range(na):
+            r2 = 0.0
+            for j in range(d):
+                t = x[j] - Xa[c, j]
+                r2 += t * t
+            ka = s2 * np.exp(-r2 * inv2l2)
+            for o in range(d_out):
+                mean_out[o] += ka * alpha[n0 + c, o]
+            acc = -ka
+            for a in range(m):
+                acc += W[idx[a], c] * kv[a]
+            r[c] = acc
+        # forward substitution C y = r, accumulate |y|^2
+        for c in range(na):
+            acc = r[c]
+            for e in range(c):
+                acc -= C[c, e] * r[e]
+            r[c] = acc / C[c, c]
+            q += r[c] * r[c]
+    var = s2 - q
+    out[d_out] = np.sqrt(var) if var > 0.0 else 0.0
+    return True
+
+
+class GaussianProcess(RegressorMixin, BaseEstimator):
+    """Gaussian-process regressor, isotropic SE kernel, Gaussian likelihood.
+
+    Parameters
+    ----------
+    length_scale : float
+        Kernel length scale ``l`` (units of X), > 0.
+    signal_std : float
+        Prior standard deviation ``s`` of the latent function, > 0.
+    noise_std : float
+        Observation noise standard deviation ``sigma_n`` (the seed uses 0.1), > 0.
+    optimize : bool
+        Fit ``length_scale`` and ``signal_std`` by maximising the log marginal likelihood
+        (R&W eq. 5.8) from the given values; the noise stays fixed unless
+        ``optimize_noise``.
+    optimize_noise : bool
+        Also fit ``noise_std`` when ``optimize`` is True.
+    normalize_mean : bool
+        Use the mean of the training outputs (of the first ``fit``) as prior mean instead
+        of zero. ``partial_fit`` keeps that mean fixed.
+    kernel_tol : float
+        In single-query prediction, base points whose kernel value is below
+        ``kernel_tol * signal_std**2`` are skipped (0 = use all). The default 1e-12 keeps
+        mean and std within 1e-8 of the exact posterior for outputs of order 1.
+
+    Attributes
+    ----------
+    X_train_ : ndarray (n, d_in)
+    length_scale_, signal_std_, noise_std_ : float
+        Hyper-parameters in use (fitted when ``optimize``).
+    alpha_ : ndarray (n, d_out)
+        ``K_y^{-1} (Y - mean)``.
+    y_mean_ : ndarray (d_out,)
+    log_marginal_likelihood_ : float
+        At the first ``fit`` (summed over outputs).
+    """
+
+    def __init__(
+        self,
+        length_scale: float = 1.0,
+        signal_std: float = 1.0,
+        noise_std: float = 0.1,
+        optimize: bool = False,
+        optimize_noise: bool = False,
+        normalize_mean: bool = False,
+        kernel_tol: float = 1e-12,
+    ):
+        self.length_scale = length_scale
+        self.signal_std = signal_std
+        self.noise_std = noise_std
+        self.optimize = optimize
+        self.optimize_noise = optimize_noise
+        self.normalize_mean = normalize_mean
+        self.kernel_tol = kernel_tol
+
+    # ------------------------------------------------------------------ fitting
+    def _check_params(self) -> tuple[float, float, float]:
+        l_ = check_positive(self.length_scale, "length_scale")
+        s = check_positive(self.signal_std, "signal_std")
+        sn = check_positive(self.noise_std, "noise_std")
+        tol = self.kernel_tol
+        if isinstance(tol, bool) or not np.isscalar(tol) or not 0 <= float(tol) < 1:
+            raise ValidationError("kernel_tol", "a number in [0, 1)", tol)
+        return l_, s, sn
+
+    def fit(self, X, y):
+        """Fit on inputs ``X`` (n, d_in) and outputs ``y`` (n,) or (n, d_out)."""
+        l_, s, sn = self._check_params()
+        X, Y, self._y_1d = check_xy(X, y, min_rows=2)
+        self.n_features_in_ = X.shape[1]
+        order = spatial_order(X, 2.0 * l_)
+        X, Y = X[order], Y[order]
+        self.y_mean_ = Y.mean(axis=0) if self.normalize_mean else np.zeros(Y.shape[1])
+        Yc = Y - self.y_mean_
+        if self.optimize:
+            l_, s, sn = self._optimize(X, Yc, l_, s, sn)
+        self.length_scale_, self.signal_std_, self.noise_std_ = l_, s, sn
+        self._set_base(X, Yc)
+        return self
+
+    def _lml_and_grad(self, theta: np.ndarray, D2: np.ndarray, Yc: np.ndarray, sn0: float):
+        l_, s = np.exp(theta[0]), np.exp(theta[1])
+        sn = np.exp(theta[2]) if theta.size == 3 else sn0
+        n, d_out = Yc.shape
+        Kf = s * s * np.exp(-0.5 * D2 / (l_ * l_))
+        Ky = Kf + sn * sn * np.eye(n)
+        try:
+            L = cholesky(Ky, lower=True, check_finite=False)
+        except np.linalg.LinAlgError:
+            return np.inf, np.zeros_like(theta)
+        alpha = cho_solve((L, True), Yc, check_finite=False)
+        lml = (-0.5 * np.sum(Yc * alpha) - d_out * np.sum(np.log(np.diag(L)))
+               - 0.5 * n * d_out * np.log(2 * np.pi))
+        # R&W eq. 5.9: d lml / d theta = 1/2 tr((a a^T - d_out K^-1) dK/dtheta)
+        inner = alpha @ alpha.T - d_out * cho_solve((L, True), np.eye(n), check_finite=False)
+        grads = [0.5 * np.sum(inner * (Kf * D2 / (l_ * l_))), np.sum(inner * Kf)]
+        if theta.size == 3:
+            grads.append(sn * sn * np.trace(inner))
+        return -lml, -np.asarray(grads)
+
+    def _optimize(self, X, Yc, l_, s, sn):
+        D2 = _sq_dists(X)
+        theta0 = np.log([l_, s, sn] if self.optimize_noise else [l_, s])
+        bounds = [(np.log(1e-3), np.log(1e3))] * theta0.size
+        res = minimize(self._lml_and_grad, theta0, args=(D2, Yc, sn), jac=True,
+                       method="L-BFGS-B", bounds=bounds)
+        if not np.isfinite(res.fun):
+            warnings.warn("GP hyper-parameter optimisation failed; keeping the initial "
+                          "values", RuntimeWarning, stacklevel=3)
+            return l_, s, sn
+        th = np.exp(res.x)
+        return float(th[0]), float(th[1]), float(th[2]) if th.size == 3 else sn
+
+    def _kernel(self, A, B):
+        return se_kernel(A, B, self.length_scale_, self.signal_std_)
+
+    def _set_base(self, X: np.ndarray, Yc: np.ndarray) -> None:
+        n = X.shape[0]
+        Ky = self._kernel(X, X)
+        Ky[np.diag_indices(n)] += self.noise_std_**2
+        L = cholesky(Ky, lower=True, check_finite=False)
+        alpha = cho_solve((L, True), Yc, check_finite=False)
+        self.log_marginal_likelihood_ = float(
+            -0.5 * np.sum(Yc * alpha) - Yc.shape[1] * np.sum(np.log(np.diag(L)))
+            - 0.5 * n * Yc.shape[1] * np.log(2 * np.pi))
+        self.X_train_ = X
+        self._Yc = Yc
+        self._n0 = n
+        self._P0 = np.ascontiguousarray(cho_solve((L, True), np.eye(n), check_finite=False))
+        self._P0 = 0.5 * (self._P0 + self._P0.T)
+        self._W = np.zeros((n, 0))
+        self._C = np.zeros((0, 0))
+        self.alpha_ = np.ascontiguousarray(alpha)
+        self._prepare_fast()
+
+    def _prepare_fast(self) -> None:
+        s2 = self.signal_std_**2
+        tol = float(self.kernel_tol)
+        cutoff_r2 = -2.0 * self.length_scale_**2 * np.log(tol) if tol > 0 else np.inf
+        self._hyper = np.array([s2, 0.5 / self.length_scale_**2, cutoff_r2, tol * s2])
+        self._X0 = np.ascontiguousarray(self.X_train_[: self._n0])
+        self._Xa = np.ascontiguousarray(self.X_train_[self._n0:])
+        self._d_out = self.alpha_.shape[1]
+
+    def partial_fit(self, X, y):
+        """Add observations by extending the factorisation (no O(n^3) refit).
+
+        Costs O(n0^2 k) for ``k`` new points on ``n0`` base points (one matrix product
+        with the base precision) plus O(k m^2) for the ``m`` points appended so far.
+        Calls ``fit`` if the model is not fitted yet.
+        """
+        if not hasattr(self, "alpha_"):
+            return self.fit(X, y)
+        Xn, Yn, _ = check_xy(X, y, min_rows=1)
+        if Xn.shape[1] != self.n_features_in_:
+            raise ValidationError("X", f"{self.n_features_in_} columns (as in fit)", Xn.shape)
+        if Yn.shape[1] != self._Yc.shape[1]:
+            raise ValidationError("y", f"{self._Yc.shape[1]} outputs (as in fit)", Yn.shape)
+        n0 = self._n0
+        X0, Xa = self.X_train_[:n0], self.X_train_[n0:]
+        K0n = self._kernel(X0, Xn)
+        Wn = self._P0 @ K0n
+        Knn = self._kernel(Xn, Xn)
+        Knn[np.diag_indices(Xn.shape[0])] += self.noise_std_**2
+        # Schur complement blocks: S_an = K_an - W_a^T K_0n, S_nn = K_nn - K_n0 W_n
+        Snn = Knn - K0n.T @ Wn
+        C = self._C
+        if C.shape[0]:
+            San = self._kernel(Xa, Xn) - self._W.T @ K0n
+            B = solve_triangular(C, San, lower=True, check_finite=False)
+            Snn -= B.T @ B
+        else:
+            B = np.zeros((0, Xn.shape[0]))
+        Snn = 0.5 * (Snn + Snn.T)
+        try:
+            Cn = cholesky(Snn, lower=True, check_finite=False)
+        except np.linalg.LinAlgError:
+            raise ValidationError(
+                "X", "new points whose posterior covariance is positive definite "
+                "(numerically duplicate inputs? increase noise_std)", Xn.shape) from None
+        m, k = C.shape[0], Xn.shape[0]
+        Cbig = np.zeros((m + k, m + k))
+        Cbig[:m, :m] = C
+        Cbig[m:, :m] = B.T
+        Cbig[m:, m:] = Cn
+        self._C = Cbig
+        self._W = np.ascontiguousarray(np.hstack([self._W, Wn]))
+        self.X_train_ = np.vstack([self.X_train_, Xn])
+        self._Yc = np.vstack([self._Yc, Yn - self.y_mean_])
+        self._update_alpha()
+        if m + k > max(n0 // 2, 64):
+            self._fold()
+        self._prepare_fast()
+        return self
+
+    def _update_alpha(self) -> None:
+        n0 = self._n0
+        Y0, Ya = self._Yc[:n0], self._Yc[n0:]
+        a0 = self._P0 @ Y0
+        u = cho_solve((self._C, True), Ya - self._W.T @ Y0, check_finite=False)
+        self.alpha_ = np.ascontiguousarray(np.vstack([a0 - self._W @ u, u]))
+
+    def _fold(self) -> None:
+        """Make every point part of the base precision (block inverse, O(n^2 m))."""
+        G = solve_triangular(self._C, self._W.T, lower=True, check_finite=False).T
+        Cinv = solve_triangular(self._C, np.eye(self._C.shape[0]), lower=True,
+                                check_finite=False)
+        top = self._P0 + G @ G.T
+        off = -G @ Cinv
+        P = np.block([[top, off], [off.T, Cinv.T @ Cinv]])
+        self._P0 = np.ascontiguousarray(0.5 * (P + P.T))
+        self._n0 = self.X_train_.shape[0]
+        self._W = np.zeros((self._n0, 0))
+        self._C = np.zeros((0, 0))
+
+    # --------------------------------------------------------------- prediction
+    def predict(self, X, return_std: bool = False):
+        """Posterior mean ``(n, d_out)`` (``(n,)`` if fitted on 1-D y) and latent std ``(n,)``.
+
+        A single query (1-D array of length d_in, or one row) takes a compiled path that
+        skips kernel terms below ``kernel_tol``.
+        """
+        if type(X) is np.ndarray and X.dtype == np.float64 and X.ndim <= 2 \
+                and X.size == getattr(self, "n_features_in_", -1) \
+                and (X.ndim == 1 or X.shape[0] == 1):
+            # control-loop fast path: no copies, validation inside the compiled kernel
+            d_out = self._d_out
+            out = np.empty(d_out + 1)
+            if not _single_query(X.reshape(-1), self._X0, self._Xa, self._P0, self._W,
+                                 self._C, self.alpha_, self.y_mean_, self._hyper, out):
+                raise ValidationError("X", "finite values (no NaN/inf)", X.tolist())
+            mean = out[:d_out].reshape(1, d_out)
+            std = out[d_out:]
+        else:
+            check_fitted(self, "alpha_")
+            if np.ndim(X) == 1 and self.n_features_in_ > 1:
+                X = np.reshape(X, (1, -1))  # one query given as a vector
+            Xq = as_2d(X, "X", n_cols=self.n_features_in_)
+            mean, std = self._predict_batch(Xq, return_std)
+        if self._y_1d:
+            mean = mean[:, 0]
+        return (mean, std) if return_std else mean
+
+    def _predict_batch(self, Xq: np.ndarray, return_std: bool):
+        n0 = self._n0
+        K0 = self._kernel(Xq, self.X_train_[:n0])
+        Ka = self._kernel(Xq, self.X_train_[n0:])
+        mean = K0 @ self.alpha_[:n0] + Ka @ self.alpha_[n0:] + self.y_mean_
+        if not return_std:
+            return mean, None
+        q = np.einsum("ij,ij->i", K0 @ self._P0, K0)
+        if self._C.shape[0]:
+            R = solve_triangular(self._C, (K0 @ self._W - Ka).T, lower=True,
+                                 check_finite=False)
+            q += np.einsum("ij,ij->j", R, R)
+        var = self.signal_std_**2 - q
+        return mean, np.sqrt(np.maximum(var, 0.0))
+
+    # ------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict: parameters, fitted hyper-parameters and the training data."""
+        check_fitted(self, "alpha_")
+        return {
+            "format": _FORMAT, "version": 1, "params": self.get_params(),
+            "length_scale_": self.length_scale_, "signal_std_": self.signal_std_,
+            "noise_std_": self.noise_std_, "y_mean_": array_to_list(self.y_mean_),
+            "y_1d": bool(self._y_1d), "X": array_to_list(self.X_train_),
+            "Y": array_to_list(self._Yc + self.y_mean_),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> GaussianProcess:
+        """Rebuild a fitted model from :meth:`to_dict` (refactorises, O(n^3))."""
+        if not isinstance(data, dict) or data.get("format") != _FORMAT:
+            raise ValidationError("data", f"a dict with format {_FORMAT!r}",
+                                  data.get("format") if isinstance(data, dict) else data)
+        est = cls(**data["params"])
+        est._check_params()
+        X = as_2d(data["X"], "data['X']", min_rows=2)
+        Y = as_2d(data["Y"], "data['Y']", min_rows=2)
+        est.length_scale_ = float(data["length_scale_"])
+        est.signal_std_ = float(data["signal_std_"])
+        est.noise_std_ = float(data["noise_std_"])
+        est.y_mean_ = np.asarray(data["y_mean_"], dtype=np.float64)
+        est._y_1d = bool(data["y_1d"])
+        est.n_features_in_ = X.shape[1]
+        est._set_base(X, Y - est.y_mean_)
+        return est
+
+    def to_json(self) -> str:
+        """:meth:`to_dict` as a JSON string."""
+        return json.dumps(self.to_dict())
