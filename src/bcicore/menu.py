@@ -190,6 +190,9 @@ _CONFIRM = "confirm"
 _CONFIRM_STATE = State(_CONFIRM, "Are you sure?", (Option("Yes", "?"), Option("No", "?")))
 
 
+_Item = tuple[str, Option, "str | None"]  # (label, option, task) of one item on screen
+
+
 def _confirm_node(key: str) -> str:
     return "confirm_" + key.replace(".", "_").replace("<", "").replace(">", "")
 
@@ -306,13 +309,13 @@ class HierarchicalMenu:
             return f"{_CONFIRM_STATE.title} ({option.label if task is None else task})"
         return STATES[self.state].title
 
-    def _items(self) -> list[tuple[str, Option, str | None]]:
+    def _items(self) -> list[_Item]:
         """(label, option, task) of every item on the current page."""
         if self.state == _CONFIRM:
             yes, no = _CONFIRM_STATE.options
             return [("Yes", yes, None), ("No", no, None)]
         st = STATES[self.state]
-        fixed = [(self._label(o), o, None) for o in st.options]
+        fixed: list[_Item] = [(self._label(o), o, None) for o in st.options]
         if st.tasks is None:
             return fixed
         room = self.n_options - len(fixed)
@@ -323,7 +326,7 @@ class HierarchicalMenu:
             n_pages = -(-len(self._tasks) // per_page)
             page = self.page % n_pages
             shown, more = self._tasks[page * per_page : (page + 1) * per_page], True
-        items = [(t, st.tasks, t) for t in shown]
+        items: list[_Item] = [(t, st.tasks, t) for t in shown]
         if more:
             items.append(("More", Option("More", st.name), None))
         return items + fixed
