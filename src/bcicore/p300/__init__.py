@@ -1,0 +1,50 @@
+"""P300 event-related potentials: epoching, the seed's pipeline, stronger classifiers and
+the row/column command-grid speller.
+
+Importing this package registers the plugins ``classifier:p300-seed``,
+``classifier:xdawn-ts`` and ``classifier:xdawn-lda``.
+"""
+
+from .. import plugins
+from .classifier import (
+    P300Classifier,
+    XdawnLDAClassifier,
+    XdawnTangentSpaceClassifier,
+    make_seed_pipeline,
+)
+from .epochs import character_groups, epochs_from_events, flash_onsets
+from .preprocessing import (
+    ArtifactEditor,
+    ChannelMeanRemoval,
+    FourierBandpass,
+    SpatialWhitening,
+    Vectorizer,
+    causal_bandpass,
+)
+from .sgd import SGDLogisticRegression, SGDLogisticRegressionCV
+from .xdawn import TangentSpace, Xdawn, XdawnCovariances
+
+plugins.register("classifier", "p300-seed", P300Classifier)
+plugins.register("classifier", "xdawn-ts", XdawnTangentSpaceClassifier)
+plugins.register("classifier", "xdawn-lda", XdawnLDAClassifier)
+
+__all__ = [
+    "ArtifactEditor",
+    "ChannelMeanRemoval",
+    "FourierBandpass",
+    "P300Classifier",
+    "SGDLogisticRegression",
+    "SGDLogisticRegressionCV",
+    "SpatialWhitening",
+    "TangentSpace",
+    "Vectorizer",
+    "Xdawn",
+    "XdawnCovariances",
+    "XdawnLDAClassifier",
+    "XdawnTangentSpaceClassifier",
+    "causal_bandpass",
+    "character_groups",
+    "epochs_from_events",
+    "flash_onsets",
+    "make_seed_pipeline",
+]

@@ -1,0 +1,323 @@
+"""The seed's P300 preprocessing as scikit-learn transformers on 3-D epochs.
+
+Steps (seed 001, "Pipeline"): subtract each channel's mean within every epoch, edit out
+artifact trials/channels (> 3 SD above the median), whiten the channels spatially, then
+band-pass 0.5-12 Hz by weighting the Fourier spectrum and transforming back. A causal
+Butterworth filter for continuous data (what an online system can run) is here too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal as sps
+from sklearn.base import BaseEstimator, TransformerMixin
+
+from ..errors import ValidationError
+from ._validation import check_channels, check_epochs, check_fitted
+
+__all__ = [
+    "ChannelMeanRemoval",
+    "ArtifactEditor",
+    "SpatialWhitening",
+    "FourierBandpass",
+    "Vectorizer",
+    "fourier_weights",
+    "fourier_bandpass_reference",
+    "causal_bandpass",
+]
+
+
+class _EpochTransformer(TransformerMixin, BaseEstimator):
+    """Common fit bookkeeping: shapes seen at fit, checks at transform."""
+
+    def _fit_shapes(self, X_raw, X):
+        self.n_features_in_ = int(np.shape(X_raw)[1]) if np.ndim(X_raw) >= 2 else 1
+        self.n_channels_, self.n_times_ = int(X.shape[1]), int(X.shape[2])
+
+    def _check_transform(self, X_raw, attr="n_channels_"):
+        check_fitted(self, attr)
+        X = check_epochs(X_raw)
+        check_channels(self, X)
+        return X
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.three_d_array = True
+        return tags
+
+
+class ChannelMeanRemoval(_EpochTransformer):
+    """Subtract each channel's mean over the epoch: :math:`x_c(t) - \\bar x_c`.
+
+    Stateless; ``fit`` only records the input shape.
+    """
+
+    def fit(self, X, y=None):
+        """Record the epoch shape; returns self."""
+        self._fit_shapes(X, check_epochs(X))
+        return self
+
+    def transform(self, X):
+        """Epochs with zero mean per channel, shape unchanged (2-D input gives 3-D)."""
+        X = self._check_transform(X)
+        return X - X.mean(axis=2, keepdims=True)
+
+
+class ArtifactEditor(_EpochTransformer):
+    """Find artifact trials and channels at fit: values > ``n_sd`` SD over the median.
+
+    For every channel, its amplitude :math:`a_c = \\max_{n,t} |x_{n,c}(t)|` over all
+    training epochs; channel ``c`` is rejected when
+    :math:`a_c > \\mathrm{median}(a) + n_{sd}\\,\\mathrm{SD}(a)`. Then, on the kept
+    channels, each trial's amplitude :math:`b_n = \\max_{c,t}|x_{n,c}(t)|` is compared with
+    :math:`\\mathrm{median}(b) + n_{sd}\\,\\mathrm{SD}(b)`.
+
+    ``transform`` drops the rejected channels (the same ones at predict time). Trials
+    cannot be dropped inside a scikit-learn ``Pipeline`` (``y`` would no longer line up),
+    so the trial decision is exposed as ``trial_mask_``: :class:`P300Classifier` fits
+    its later steps on the kept trials only.
+
+    Parameters
+    ----------
+    n_sd : float
+        Threshold in standard deviations above the median (seed: 3).
+    min_channels : int
+        Never keep fewer channels than this (the least artifactual ones are kept).
+
+    Attributes
+    ----------
+    channel_mask_ : ndarray of bool, shape (n_channels,)
+    trial_mask_ : ndarray of bool, shape (n_epochs_fit,)
+    n_rejected_channels_, n_rejected_trials_ : int
+    """
+
+    def __init__(self, n_sd: float = 3.0, min_channels: int = 1):
+        self.n_sd = n_sd
+        self.min_channels = min_channels
+
+    def fit(self, X, y=None):
+        """Decide which channels and trials are artifacts; returns self."""
+        if not (np.isscalar(self.n_sd) and float(self.n_sd) > 0):
+            raise ValidationError("n_sd", "a positive number of standard deviations", self.n_sd)
+        Xc = check_epochs(X)
+        self._fit_shapes(X, Xc)
+        amp_ch = np.abs(Xc).max(axis=(0, 2))
+        keep_ch = amp_ch <= np.median(amp_ch) + self.n_sd * amp_ch.std()
+        n_min = int(min(max(1, self.min_channels), Xc.shape[1]))
+        if keep_ch.sum() < n_min:
+            keep_ch = np.zeros_like(keep_ch)
+            keep_ch[np.argsort(amp_ch, kind="stable")[:n_min]] = True
+        amp_tr = np.abs(Xc[:, keep_ch]).max(axis=(1, 2))
+        keep_tr = amp_tr <= np.median(amp_tr) + self.n_sd * amp_tr.std()
+        self.channel_mask_ = keep_ch
+        self.trial_mask_ = keep_tr
+        self.n_rejected_channels_ = int((~keep_ch).sum())
+        self.n_rejected_trials_ = int((~keep_tr).sum())
+        return self
+
+    def transform(self, X):
+        """Epochs restricted to the channels kept at fit."""
+        X = self._check_transform(X, "channel_mask_")
+        return X[:, self.channel_mask_]
+
+
+class SpatialWhitening(_EpochTransformer):
+    """Spatial whitening :math:`\\tilde x(t) = W x(t)`, :math:`W = \\bar C^{-1/2}`.
+
+    :math:`\\bar C = \\frac{1}{N T}\\sum_n X_n X_n^\\top` is the average channel
+    covariance of the training epochs; the symmetric (ZCA) inverse square root keeps each
+    output channel tied to its input channel. ``reg`` adds ``reg * trace(C)/n_channels``
+    to the diagonal so rank-deficient data (e.g. average reference) stays invertible.
+
+    Attributes
+    ----------
+    filters_ : ndarray, shape (n_channels, n_channels)
+        :math:`W`.
+    """
+
+    def __init__(self, reg: float = 1e-6):
+        self.reg = reg
+
+    def fit(self, X, y=None):
+        """Estimate :math:`W` from the training epochs; returns self."""
+        if not (np.isscalar(self.reg) and float(self.reg) >= 0):
+            raise ValidationError("reg", "a non-negative number", self.reg)
+        Xc = check_epochs(X)
+        self._fit_shapes(X, Xc)
+        C = np.einsum("nct,ndt->cd", Xc, Xc) / (Xc.shape[0] * Xc.shape[2])
+        scale = np.trace(C) / C.shape[0]
+        C = C + (self.reg * scale + (1e-300 if scale == 0 else 0.0)) * np.eye(C.shape[0])
+        evals, evecs = np.linalg.eigh(C)
+        evals = np.maximum(evals, evals.max() * 1e-12 if evals.max() > 0 else 1.0)
+        self.filters_ = (evecs / np.sqrt(evals)) @ evecs.T
+        return self
+
+    def transform(self, X):
+        """Whitened epochs, same shape."""
+        X = self._check_transform(X, "filters_")
+        return np.einsum("dc,nct->ndt", self.filters_, X)
+
+
+def fourier_weights(n_fft: int, sfreq: float, l_freq: float, h_freq: float,
+                    weight: str = "hard", transition: float = 1.0) -> np.ndarray:
+    """Spectral weights :math:`H(f_k)` on the ``rfft`` grid :math:`f_k = k\\,f_s/n_{fft}`.
+
+    ``"hard"``: :math:`H = 1` for :math:`l \\le f \\le h`, else 0. ``"smooth"``: raised
+    cosine edges of width ``transition`` Hz centred on ``l_freq`` and ``h_freq``
+    (:math:`H = \\tfrac12(1 - \\cos(\\pi u))` with :math:`u` the position in the edge),
+    which shortens the ringing of the hard weights in time.
+    """
+    f = np.fft.rfftfreq(n_fft, 1.0 / sfreq)
+    if weight == "hard":
+        return ((f >= l_freq) & (f <= h_freq)).astype(np.float64)
+    if weight == "smooth":
+        half = transition / 2.0
+
+        def ramp(u):
+            return 0.5 * (1.0 - np.cos(np.pi * np.clip(u, 0.0, 1.0)))
+
+        lo = ramp((f - (l_freq - half)) / transition) if l_freq > 0 else np.ones_like(f)
+        hi = ramp(((h_freq + half) - f) / transition)
+        return lo * hi
+    raise ValidationError("weight", "'hard' or 'smooth'", weight)
+
+
+def fourier_bandpass_reference(X, sfreq, l_freq, h_freq, weight="hard", transition=1.0,
+                               n_fft=None, decim=1):
+    """Plain FFT band-pass (the definition :class:`FourierBandpass` must reproduce).
+
+    :math:`y = \\mathcal F^{-1}[H \\cdot \\mathcal F[x]]` over ``n_fft`` points (zero
+    padded), then the first ``n_times`` samples, keeping every ``decim``-th. Decimation is
+    done in the spectrum (inverse transform over ``n_fft/decim`` points), which is exact
+    for the band-limited output.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    n_times = X.shape[-1]
+    n_fft = n_fft or n_times
+    spec = np.fft.rfft(X, n_fft, axis=-1) * fourier_weights(n_fft, sfreq, l_freq, h_freq,
+                                                            weight, transition)
+    m = n_fft // decim
+    spec = spec[..., : m // 2 + 1]
+    if m % 2 == 0:  # the new Nyquist bin holds only the real part of a real signal
+        spec[..., -1] = spec[..., -1].real
+    y = np.fft.irfft(spec, m, axis=-1) / decim
+    return y[..., : -(-n_times // decim)]
+
+
+class FourierBandpass(_EpochTransformer):
+    """Band-pass each epoch by weighting its Fourier spectrum and inverting it.
+
+    :math:`y_c = \\mathcal F^{-1}[H(f)\\,\\mathcal F[x_c]](t)` (seed 001, "band-pass
+    filtered 0.5-12 Hz"), with :math:`H` from :func:`fourier_weights`. The whole chain
+    (zero padding to ``n_fft``, weighting, inverse FFT, cropping, decimation) is linear,
+    so ``fit`` precomputes it once as a real matrix :math:`K` (``n_times x n_out``) and
+    ``transform`` is one matrix product per epoch (BLAS beats an FFT per epoch at these
+    lengths; a numba kernel would not pay here). :func:`fourier_bandpass_reference` is
+    the FFT definition it matches to 1e-10.
+
+    Parameters
+    ----------
+    l_freq, h_freq : float
+        Pass band edges in Hz; ``0 <= l_freq < h_freq < sfreq / (2 decim)``.
+    sfreq : float
+        Sampling rate of the epochs in Hz.
+    weight : {"hard", "smooth"}
+        Rectangular or raised-cosine spectral weights.
+    transition : float
+        Width in Hz of the smooth edges.
+    pad : float
+        Zero padding as a fraction of the epoch length (``n_fft = (1 + pad) n_times``,
+        rounded up to a multiple of ``decim``); padding keeps the end of the epoch from
+        wrapping round onto its start.
+    decim : int
+        Keep every ``decim``-th sample of the band-limited output.
+    """
+
+    def __init__(self, l_freq: float = 0.5, h_freq: float = 12.0, sfreq: float = 250.0,
+                 weight: str = "hard", transition: float = 1.0, pad: float = 1.0,
+                 decim: int = 1):
+        self.l_freq = l_freq
+        self.h_freq = h_freq
+        self.sfreq = sfreq
+        self.weight = weight
+        self.transition = transition
+        self.pad = pad
+        self.decim = decim
+
+    def _validate(self):
+        sfreq = self.sfreq
+        if not (np.isscalar(sfreq) and np.isfinite(sfreq) and sfreq > 0):
+            raise ValidationError("sfreq", "a positive sampling rate in Hz", sfreq)
+        if isinstance(self.decim, bool) or int(self.decim) != self.decim or self.decim < 1:
+            raise ValidationError("decim", "an integer >= 1", self.decim)
+        nyq = sfreq / 2.0
+        if not (np.isscalar(self.h_freq) and self.h_freq < nyq):
+            raise ValidationError("h_freq", f"below the Nyquist frequency {nyq} Hz "
+                                  f"(sfreq={sfreq})", self.h_freq)
+        if self.h_freq >= nyq / self.decim:
+            raise ValidationError("h_freq", f"below the decimated Nyquist {nyq / self.decim} "
+                                  f"Hz (decim={self.decim})", self.h_freq)
+        if not (np.isscalar(self.l_freq) and 0 <= self.l_freq < self.h_freq):
+            raise ValidationError("l_freq", f"in [0, h_freq={self.h_freq})", self.l_freq)
+        if self.weight not in ("hard", "smooth"):
+            raise ValidationError("weight", "'hard' or 'smooth'", self.weight)
+        if not (np.isscalar(self.pad) and self.pad >= 0):
+            raise ValidationError("pad", "a non-negative fraction", self.pad)
+
+    def n_fft_for(self, n_times: int) -> int:
+        decim = int(self.decim)
+        n = int(np.ceil(n_times * (1.0 + float(self.pad))))
+        return int(-(-n // decim) * decim)
+
+    def fit(self, X, y=None):
+        """Precompute the filter matrix for this epoch length; returns self."""
+        self._validate()
+        Xc = check_epochs(X)
+        self._fit_shapes(X, Xc)
+        n = Xc.shape[2]
+        self.n_fft_ = self.n_fft_for(n)
+        eye = np.eye(n)
+        self.kernel_ = np.ascontiguousarray(fourier_bandpass_reference(
+            eye, self.sfreq, self.l_freq, self.h_freq, self.weight, self.transition,
+            self.n_fft_, int(self.decim)))
+        self.sfreq_out_ = float(self.sfreq) / int(self.decim)
+        return self
+
+    def transform(self, X):
+        """Band-passed (and decimated) epochs ``(n_epochs, n_channels, n_out)``."""
+        X = self._check_transform(X, "kernel_")
+        return X @ self.kernel_
+
+
+class Vectorizer(_EpochTransformer):
+    """Flatten epochs to feature vectors ``(n_epochs, n_channels * n_times)``."""
+
+    def fit(self, X, y=None):
+        """Record the epoch shape; returns self."""
+        self._fit_shapes(X, check_epochs(X))
+        return self
+
+    def transform(self, X):
+        """Row-major flattened epochs (channel after channel)."""
+        X = self._check_transform(X)
+        return X.reshape(X.shape[0], -1)
+
+
+def causal_bandpass(data, sfreq: float, l_freq: float = 0.5, h_freq: float = 12.0,
+                    order: int = 4) -> np.ndarray:
+    """Forward-only Butterworth band-pass of continuous data, as an online system runs it.
+
+    ``scipy.signal.butter(order, [l_freq, h_freq], "bandpass", output="sos")`` applied
+    with ``sosfilt`` along the last axis (no look-ahead, unlike ``sosfiltfilt``).
+    """
+    arr = np.asarray(data, dtype=np.float64)
+    if not (np.isscalar(sfreq) and sfreq > 0):
+        raise ValidationError("sfreq", "a positive sampling rate in Hz", sfreq)
+    if not h_freq < sfreq / 2:
+        raise ValidationError("h_freq", f"below the Nyquist frequency {sfreq / 2} Hz", h_freq)
+    if not 0 < l_freq < h_freq:
+        raise ValidationError("l_freq", f"in (0, h_freq={h_freq})", l_freq)
+    if not np.isfinite(arr).all():
+        raise ValidationError("data", "finite values (no NaN or inf)", "NaN/inf")
+    sos = sps.butter(order, [l_freq, h_freq], "bandpass", fs=sfreq, output="sos")
+    return sps.sosfilt(sos, arr, axis=-1)
