@@ -105,7 +105,7 @@ class DemonstrationModel(BaseEstimator):
         blocks = self._quat_blocks(demos[0].shape[1])
         if not blocks:
             return demos
-        out = []
+        out: list[np.ndarray] = []
         for d in demos:
             d = d.copy()
             for q in blocks:

@@ -168,7 +168,7 @@ def _check_demos(demos) -> list[np.ndarray]:
     if not isinstance(demos, Sequence) or isinstance(demos, str) or len(demos) == 0:
         raise ValidationError("demos", "a non-empty list of (T_i, D) arrays",
                               type(demos).__name__)
-    out = []
+    out: list[np.ndarray] = []
     for i, d in enumerate(demos):
         arr = as_2d(d, f"demos[{i}]", min_rows=2)
         if out and arr.shape[1] != out[0].shape[1]:

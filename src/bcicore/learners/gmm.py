@@ -210,7 +210,7 @@ def _kmeanspp(X: np.ndarray, K: int, rng: np.random.Generator) -> np.ndarray:
     for _ in range(1, K):
         total = d2.sum()
         if total <= 0:
-            i = rng.integers(X.shape[0])
+            i = int(rng.integers(X.shape[0]))
         else:
             i = int(np.searchsorted(np.cumsum(d2), rng.random() * total))
             i = min(i, X.shape[0] - 1)
@@ -279,8 +279,9 @@ class GaussianMixture(BaseEstimator):
             raise ValidationError("init", f"one of {_INITS}", self.init)
         check_int(self.max_iter, "max_iter", 1)
         check_positive(self.tol, "tol")
-        if not (np.isscalar(self.reg_covar) and np.isfinite(self.reg_covar)
-                and self.reg_covar >= 0):
+        reg = self.reg_covar
+        if isinstance(reg, bool) or not isinstance(reg, (int, float)) \
+                or not np.isfinite(reg) or reg < 0:
             raise ValidationError("reg_covar", "a finite number >= 0", self.reg_covar)
 
     def _initial_resp(self, X: np.ndarray) -> np.ndarray:
@@ -329,7 +330,9 @@ class GaussianMixture(BaseEstimator):
         self._regularise(c, chols, X)
         lb = -np.inf
         self.converged_ = False
-        for it in range(1, self.max_iter + 1):
+        n_iter = 0
+        while n_iter < self.max_iter:
+            n_iter += 1
             prev = lb
             lb = _estep(X, np.log(w), m, chols, log_resp)
             _mstep(X, log_resp, reg, w, m, c)
@@ -337,7 +340,7 @@ class GaussianMixture(BaseEstimator):
             if abs(lb - prev) < self.tol:
                 self.converged_ = True
                 break
-        self.n_iter_ = it
+        self.n_iter_ = n_iter
         self.lower_bound_ = float(lb)
         if not self.converged_:
             warnings.warn(f"GaussianMixture: EM did not converge in {self.max_iter} "

@@ -190,7 +190,7 @@ class GMR(RegressorMixin, BaseEstimator):
         do = len(self.output_dims_)
         mean = np.empty((Xq.shape[0], do))
         cov = np.empty((Xq.shape[0] if return_cov else 0, do, do))
-        _gmr_predict(Xq, *self._cond, return_cov, mean, cov)
+        _gmr_predict(Xq, *self._cond, return_cov, mean, cov)  # type: ignore[call-arg]
         return (mean, cov) if return_cov else mean
 
     def to_dict(self) -> dict[str, Any]:

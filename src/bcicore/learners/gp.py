@@ -217,7 +217,7 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
         s = check_positive(self.signal_std, "signal_std")
         sn = check_positive(self.noise_std, "noise_std")
         tol = self.kernel_tol
-        if isinstance(tol, bool) or not np.isscalar(tol) or not 0 <= float(tol) < 1:
+        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0 <= tol < 1:
             raise ValidationError("kernel_tol", "a number in [0, 1)", tol)
         return l_, s, sn
 

@@ -1,0 +1,139 @@
+"""GaussianMixture and GMR: numba vs numpy, scikit-learn parity, PSD covariances, errors."""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sklearn.mixture import GaussianMixture as SkGMM
+
+from bcicore.errors import NotFittedError, ValidationError
+from bcicore.learners import GMR, GaussianMixture
+from bcicore.learners.gmm import _estep, _mstep, estep_numpy, mstep_numpy
+from bcicore.learners.gmr import gmr_predict_numpy
+
+
+def _blobs(n=600, seed=0):
+    rng = np.random.default_rng(seed)
+    centres = np.array([[0, 0, 0], [4, 1, -2], [-3, 3, 1.0]])
+    X = np.vstack([c + rng.normal(size=(n // 3, 3)) @ rng.normal(size=(3, 3)) * 0.5
+                   for c in centres])
+    return X, rng
+
+
+def _curve(n=400, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 1, n)
+    return np.column_stack([t, np.sin(2 * np.pi * t), np.cos(3 * t)]) \
+        + rng.normal(0, 0.02, (n, 3)) * [0, 1, 1]
+
+
+def test_e_and_m_steps_match_numpy():
+    X, rng = _blobs()
+    gmm = GaussianMixture(3, random_state=0).fit(X)
+    lr = np.empty((X.shape[0], 3))
+    ll = _estep(X, np.log(gmm.weights_), gmm.means_, gmm._chols, lr)
+    lr_ref, ll_ref = estep_numpy(X, gmm.weights_, gmm.means_, gmm.covariances_)
+    np.testing.assert_allclose(lr, lr_ref, atol=1e-10)
+    assert abs(ll - ll_ref) < 1e-10
+    w, m, c = np.empty(3), np.empty((3, 3)), np.empty((3, 3, 3))
+    _mstep(X, lr, 1e-6, w, m, c)
+    for a, b in zip((w, m, c), mstep_numpy(X, lr, 1e-6), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-10)
+
+
+@pytest.mark.parametrize("init", ["kmeans", "kmeans++", "time-bins"])
+def test_same_optimum_as_sklearn_from_same_init(init):
+    X, _ = _blobs()
+    ours = GaussianMixture(3, init=init, tol=1e-6, random_state=0)
+    w0, m0, c0 = ours.initial_parameters(X)
+    ours.fit(X)
+    sk = SkGMM(3, tol=1e-6, reg_covar=1e-6, weights_init=w0, means_init=m0,
+               precisions_init=np.linalg.inv(c0), max_iter=100).fit(X)
+    assert ours.converged_
+    assert ours.score(X) >= sk.score(X) - 1e-6
+    np.testing.assert_allclose(ours.means_, sk.means_, atol=1e-3)
+
+
+def test_bic_prefers_true_number_of_components():
+    X, _ = _blobs()
+    bics = [GaussianMixture(k, random_state=0).fit(X).bic(X) for k in (1, 3, 6)]
+    assert bics[1] < bics[0] and bics[1] < bics[2]
+    sk = SkGMM(3, random_state=0, tol=1e-6).fit(X)
+    ours = GaussianMixture(3, random_state=0, tol=1e-6).fit(X)
+    assert abs(ours.bic(X) - sk.bic(X)) / abs(sk.bic(X)) < 1e-3
+
+
+def test_singular_covariance_is_regularised_with_warning():
+    X = np.repeat(np.array([[0.0, 0.0], [5.0, 5.0]]), 20, axis=0)
+    with pytest.warns(RuntimeWarning, match="singular"):
+        gmm = GaussianMixture(2, reg_covar=0.0, random_state=0).fit(X)
+    assert np.isfinite(gmm.covariances_).all() and np.isfinite(gmm.score(X))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        pred = GMR(2, reg_covar=0.0, random_state=0).fit(X).predict([[0.0], [2.5]],
+                                                                     return_cov=True)
+    assert all(np.isfinite(p).all() for p in pred)
+
+
+def test_gmm_bad_input():
+    X, _ = _blobs(30)
+    with pytest.raises(ValidationError, match="n_components"):
+        GaussianMixture(31).fit(X)
+    with pytest.raises(ValidationError, match="X"):
+        GaussianMixture(1).fit(X[:1])
+    with pytest.raises(ValidationError, match="finite"):
+        GaussianMixture(2).fit(np.vstack([X, [np.nan, 0, 0]]))
+    with pytest.raises(ValidationError, match="init"):
+        GaussianMixture(2, init="random").fit(X)
+    with pytest.raises(NotFittedError):
+        GaussianMixture(2).score(X)
+
+
+def test_gmr_matches_numpy_and_gmr_package():
+    from gmr import GMM as PkgGMM
+
+    Z = _curve()
+    model = GMR(6, random_state=0).fit(Z)
+    Q = np.linspace(-0.1, 1.1, 37)[:, None]
+    mean, cov = model.predict(Q, return_cov=True)
+    g = model.gmm_
+    mr, cr = gmr_predict_numpy(Q, g.weights_, g.means_, g.covariances_, [0], [1, 2])
+    np.testing.assert_allclose(mean, mr, atol=1e-10)
+    np.testing.assert_allclose(cov, cr, atol=1e-10)
+    pkg = PkgGMM(6, priors=g.weights_, means=g.means_, covariances=g.covariances_)
+    np.testing.assert_allclose(mean, pkg.predict(np.array([0]), Q), atol=1e-8)
+    for i in (0, 18, 36):
+        mvn = pkg.condition(np.array([0]), Q[i]).to_mvn()
+        np.testing.assert_allclose(cov[i], mvn.covariance, atol=1e-8)
+
+
+def test_gmr_any_split_and_joint_xy():
+    Z = _curve()
+    a = GMR(5, input_dims=(1, 2), random_state=0).fit(Z)
+    m, c = a.predict(Z[:10, 1:], return_cov=True)
+    assert m.shape == (10, 1) and c.shape == (10, 1, 1)
+    b = GMR(5, input_dims=(0,), random_state=0).fit(Z[:, :1], Z[:, 1:])
+    assert b.output_dims_ == (1, 2)
+    assert np.sqrt(np.mean((b.predict(Z[:, :1])[:, 0] - Z[:, 1]) ** 2)) < 0.1
+    back = GMR.from_dict(json.loads(b.to_json()))
+    np.testing.assert_allclose(back.predict(Z[:5, :1], return_cov=True)[1],
+                               b.predict(Z[:5, :1], return_cov=True)[1], atol=1e-12)
+    with pytest.raises(ValidationError, match="input_dims"):
+        GMR(3, input_dims=(0, 1, 2)).fit(Z)
+    with pytest.raises(NotFittedError):
+        GMR(3).predict(Z[:, :1])
+
+
+_MODEL = GMR(6, random_state=0).fit(_curve())
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-1e3, 1e3, allow_nan=False))
+def test_gmr_covariance_symmetric_psd(t):
+    _, cov = _MODEL.predict(np.array([[t]]), return_cov=True)
+    assert np.isfinite(cov).all()
+    np.testing.assert_array_equal(cov[0], cov[0].T)
+    assert np.linalg.eigvalsh(cov[0]).min() >= -1e-12
