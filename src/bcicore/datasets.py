@@ -22,6 +22,10 @@ __all__ = [
     "EXO_EVENT_FREQS",
     "EXO_SUBJECTS",
     "load_ssvep_exo",
+    "P300Session",
+    "UNICORN_CHANNELS",
+    "load_p300_unicorn",
+    "load_bci2000",
 ]
 
 _SOURCES = {
@@ -201,3 +205,166 @@ def load_ssvep_exo(
         s for s in available if include_excluded or (int(subject), s) not in _EXO_EXCLUDED
     ]
     return [_read_exo_session(folder, int(subject), s) for s in chosen]
+
+
+# ---------------------------------------------------------------------------------------
+# P300: p300-unicorn (MATLAB files) and BCI2000 .dat runs
+
+#: Channel layout of the g.tec Unicorn Hybrid Black (not stored in the files).
+UNICORN_CHANNELS: tuple[str, ...] = ("Fz", "C3", "Cz", "C4", "Pz", "PO7", "Oz", "PO8")
+
+
+@dataclass
+class P300Session:
+    """A P300 speller recording: continuous EEG plus one entry per flash.
+
+    Attributes
+    ----------
+    data : ndarray, shape (n_channels, n_samples)
+        Continuous EEG in microvolts.
+    sfreq : float
+        Sampling rate in Hz.
+    ch_names : list of str
+    onsets : ndarray of int, shape (n_flashes,)
+        Flash onsets in samples.
+    is_target : ndarray of bool, shape (n_flashes,)
+        True when the flashed item(s) held the attended target.
+    groups : ndarray of int, shape (n_flashes,)
+        Character (selection) index of each flash.
+    codes : ndarray of int, shape (n_flashes,) or None
+        Stimulus code (BCI2000: 1-6 rows, 7-12 columns); None when not recorded.
+    target_text : str or None
+        The copy-spelled text, when the file says.
+    grid : list of str or None
+        Row-major labels of the speller matrix, when the file says.
+    n_rows, n_cols : int or None
+        Speller matrix size, when the file says.
+    recording : BCI2000Recording or None
+        The full reader output for BCI2000 runs.
+    """
+
+    data: np.ndarray
+    sfreq: float
+    ch_names: list
+    onsets: np.ndarray
+    is_target: np.ndarray
+    groups: np.ndarray
+    codes: np.ndarray | None = None
+    target_text: str | None = None
+    grid: list | None = None
+    n_rows: int | None = None
+    n_cols: int | None = None
+    recording: object | None = None
+
+    def epochs(self, tmin: float = 0.0, tmax: float = 0.6, data=None):
+        """Flash-locked epochs ``(n_flashes, n_channels, n_times)`` and 0/1 labels.
+
+        ``data`` replaces the continuous signal (e.g. a causally filtered copy).
+        """
+        from .p300.epochs import epochs_from_events
+
+        X = epochs_from_events(self.data if data is None else data, self.sfreq, self.onsets,
+                               tmin, tmax)
+        return X, self.is_target.astype(np.int64)
+
+
+def _character_index(onsets: np.ndarray, sfreq: float, gap: float = 1.0) -> np.ndarray:
+    return np.concatenate([[0], np.cumsum(np.diff(onsets) / sfreq > gap)]).astype(np.int64)
+
+
+def load_p300_unicorn(subject: int, path: str | os.PathLike | None = None) -> P300Session:
+    """Load one subject of the p300-unicorn recordings (g.tec Unicorn, BR41N.IO).
+
+    Parameters
+    ----------
+    subject : int
+        Subject number (1-3 here; the files are ``S{subject}.mat``).
+    path : path-like, optional
+        The ``p300-unicorn`` folder.
+
+    Returns
+    -------
+    P300Session
+        8 channels at 250 Hz in microvolts; ``groups`` splits the flashes into
+        characters at pauses longer than 1 s.
+    """
+    import scipy.io
+
+    if isinstance(subject, bool) or not isinstance(subject, int | np.integer) or subject < 1:
+        raise ValidationError("subject", "a positive integer (file S{subject}.mat)", subject)
+    folder = dataset_path("p300-unicorn", path)
+    file = folder / f"S{int(subject)}.mat"
+    if not file.is_file():
+        have = sorted(p.stem for p in folder.glob("S*.mat"))
+        raise DataNotFoundError(f"subject: {file} does not exist (have {have})")
+    try:
+        mat = scipy.io.loadmat(file)
+    except Exception as exc:  # scipy raises several types for corrupt files
+        raise DataFormatError(f"{file}: not a readable MATLAB file ({exc})") from None
+    for key in ("fs", "y", "trig"):
+        if key not in mat:
+            raise DataFormatError(f"{file}: field {key!r} missing (have {sorted(mat)})")
+    sfreq = float(np.ravel(mat["fs"])[0])
+    y = np.asarray(mat["y"], dtype=np.float64)
+    trig = np.asarray(mat["trig"]).ravel()
+    if y.ndim != 2 or y.shape[0] != trig.size:
+        raise DataFormatError(f"{file}: field 'y' shape {y.shape} does not match 'trig' "
+                              f"length {trig.size}")
+    onsets = np.flatnonzero(trig != 0)
+    if onsets.size == 0:
+        raise DataFormatError(f"{file}: field 'trig' holds no flash onsets")
+    names = list(UNICORN_CHANNELS) if y.shape[1] == 8 else [f"ch{i + 1}" for i in
+                                                             range(y.shape[1])]
+    return P300Session(
+        data=np.ascontiguousarray(y.T), sfreq=sfreq, ch_names=names, onsets=onsets,
+        is_target=trig[onsets] > 0, groups=_character_index(onsets, sfreq),
+    )
+
+
+def load_bci2000(path: str | os.PathLike) -> P300Session:
+    """Load a BCI2000 P3Speller run (``.dat``) as a :class:`P300Session`.
+
+    Parameters
+    ----------
+    path : path-like
+        A ``.dat`` file, or a run name (``"eeg3_1"``) inside the ``p300-bci2000`` folder.
+
+    Returns
+    -------
+    P300Session
+        Signal in microvolts; one flash per rise of ``StimulusCode``; ``codes`` the
+        stimulus codes (1..n_rows rows, then columns), ``is_target`` from
+        ``StimulusType``, ``target_text`` from ``TextToSpell``, ``grid`` from
+        ``TargetDefinitions``. The full reader output is in ``session.recording``.
+    """
+    from .bci2000 import read_bci2000
+
+    file = Path(path)
+    if not file.is_file() and file.suffix == "" and len(file.parts) == 1:
+        file = dataset_path("p300-bci2000") / f"{file.name}.dat"
+    rec = read_bci2000(file)
+    for state in ("StimulusCode", "StimulusType"):
+        if state not in rec.states:
+            raise DataFormatError(f"{file.name}: state {state} missing (not a P3Speller run)")
+    code = rec.states["StimulusCode"]
+    prev = np.concatenate([[0], code[:-1]])
+    onsets = np.flatnonzero((code != 0) & (prev == 0))
+    if onsets.size == 0:
+        raise DataFormatError(f"{file.name}: state StimulusCode never becomes non-zero")
+    # StimulusType is set while the stimulus is on; read it at the onset sample
+    is_target = rec.states["StimulusType"][onsets] > 0
+    text = rec.parameters["TextToSpell"].value if "TextToSpell" in rec.parameters else None
+    grid = n_rows = n_cols = None
+    if "TargetDefinitions" in rec.parameters:
+        grid = [row[0] for row in rec.parameters["TargetDefinitions"].value]
+    if "NumMatrixRows" in rec.parameters and "NumMatrixColumns" in rec.parameters:
+        n_rows = int(rec.parameters["NumMatrixRows"].as_float()[0])
+        n_cols = int(rec.parameters["NumMatrixColumns"].as_float()[0])
+    # a new character starts after a pause (PreSequenceDuration, seconds) between flashes
+    session = P300Session(
+        data=rec.signal, sfreq=rec.sfreq, ch_names=rec.ch_names, onsets=onsets,
+        is_target=is_target, groups=_character_index(onsets, rec.sfreq),
+        codes=code[onsets].astype(np.int64), target_text=text or None, grid=grid,
+        n_rows=n_rows, n_cols=n_cols, recording=rec,
+    )
+    return session
