@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
+from sklearn.exceptions import DataConversionWarning
+from sklearn.utils import check_array
+from sklearn.utils.multiclass import type_of_target
 
 from ..errors import NotFittedError, ValidationError
 
@@ -15,10 +20,23 @@ def check_epochs(X, name: str = "X", allow_2d: bool = True) -> np.ndarray:
     """
     if hasattr(X, "get_data") and hasattr(X, "events"):  # mne.Epochs
         X = X.get_data()
-    try:
-        arr = np.asarray(X, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(name, "a numeric array of epochs", type(X).__name__) from exc
+    if X is None:
+        raise ValidationError(name, "an array of epochs", None)
+    try:  # scikit-learn's own checks: sparse, complex, object, empty (their wording kept)
+        arr = check_array(X, dtype=np.float64, allow_nd=True, ensure_all_finite=False,
+                          ensure_2d=False, input_name=name)
+    except TypeError:
+        raise  # a non-numeric element: Python's TypeError names it
+    except ValueError as exc:
+        raise ValidationError(name, "a dense real numeric array of epochs", str(exc)) from None
+    if arr.ndim == 1:
+        raise ValidationError(name, "a 3-D (n_epochs, n_channels, n_times) array",
+                              f"a 1-D array of shape {arr.shape}: Reshape your data, e.g. "
+                              "X[None] for a single epoch")
+    if arr.ndim == 2 and arr.shape[1] == 0:
+        raise ValidationError(name, "at least one sample per epoch",
+                              f"0 feature(s) (shape={arr.shape}) while a minimum of 1 is "
+                              "required.")
     if arr.ndim == 2 and allow_2d:
         arr = arr[:, None, :]
     if arr.ndim != 3:
@@ -32,12 +50,20 @@ def check_epochs(X, name: str = "X", allow_2d: bool = True) -> np.ndarray:
     return arr
 
 
-def check_labels(y, n: int, name: str = "y") -> tuple[np.ndarray, np.ndarray]:
-    """Binary labels of length ``n``; returns (classes, y as 0/1 with 1 = classes[1])."""
+def check_labels(y, n: int, name: str = "y", multiclass: bool = False):
+    """Binary labels of length ``n``; returns (classes, y as 0/1 with 1 = classes[1]).
+
+    With ``multiclass``, any number >= 2 of classes is allowed and the second value is the
+    class index of each label.
+    """
     if y is None:
-        raise ValidationError(name, "labels (0 = non-target, 1 = target)", None)
+        raise ValidationError(name, "labels (0 = non-target, 1 = target)",
+                              "None: this estimator requires y to be passed, but the "
+                              "target y is None")
     arr = np.asarray(y)
     if arr.ndim == 2 and arr.shape[1] == 1:
+        warnings.warn("A column-vector y was passed when a 1d array was expected; it is "
+                      "ravelled.", DataConversionWarning, stacklevel=3)
         arr = arr.ravel()
     if arr.ndim != 1:
         raise ValidationError(name, "a 1-D array of labels", arr.shape)
@@ -45,13 +71,18 @@ def check_labels(y, n: int, name: str = "y") -> tuple[np.ndarray, np.ndarray]:
         raise ValidationError(name, f"{n} labels, one per epoch of X", arr.shape[0])
     if arr.dtype.kind == "f" and not np.isfinite(arr).all():
         raise ValidationError(name, "finite labels (no NaN or inf)", "NaN/inf")
-    classes = np.unique(arr)
+    if arr.dtype.kind in "fc" and type_of_target(arr) == "continuous":
+        raise ValidationError(name, "class labels", "Unknown label type: continuous")
+    classes, index = np.unique(arr, return_inverse=True)
     if classes.size < 2:
         raise ValidationError(name, "two classes (target and non-target)",
-                              f"only class {classes.tolist()}")
+                              f"one class only: {classes.tolist()}")
+    if multiclass:
+        return classes, index
     if classes.size > 2:
         raise ValidationError(name, "two classes (target and non-target)",
-                              f"{classes.size} classes {classes[:5].tolist()}")
+                              f"{classes.size} classes {classes[:5].tolist()}: Only binary "
+                              "classification is supported")
     return classes, (arr == classes[1]).astype(np.float64)
 
 
@@ -63,10 +94,17 @@ def check_fitted(est, attr: str) -> None:
         )
 
 
-def check_channels(est, X: np.ndarray) -> None:
+def n_features_in(X_raw) -> int:
+    """Size of axis 1 as scikit-learn counts features (channels, or samples for 2-D)."""
+    shape = np.asarray(X_raw).shape
+    return int(shape[1]) if len(shape) >= 2 else 1
+
+
+def check_channels(est, X: np.ndarray, X_raw=None) -> None:
     """The number of channels/samples seen at fit must match at transform time."""
     if X.shape[1] != est.n_channels_ or X.shape[2] != est.n_times_:
+        n_in = n_features_in(X_raw) if X_raw is not None else X.shape[1]
         raise ValidationError(
-            "X", f"epochs of {est.n_channels_} channels x {est.n_times_} samples as at fit "
-            f"(X has {X.shape[1]} features, but {type(est).__name__} is expecting "
-            f"{est.n_features_in_} features as input)", X.shape)
+            "X", f"epochs of {est.n_channels_} channels x {est.n_times_} samples as at fit",
+            f"shape {X.shape} (X has {n_in} features, but {type(est).__name__} is "
+            f"expecting {est.n_features_in_} features as input)")

@@ -15,7 +15,7 @@ from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 
 from ..errors import ValidationError
-from ._validation import check_epochs, check_fitted, check_labels
+from ._validation import check_channels, check_epochs, check_fitted, check_labels, n_features_in
 from .preprocessing import (
     ArtifactEditor,
     ChannelMeanRemoval,
@@ -77,28 +77,32 @@ class _EpochClassifier(ClassifierMixin, BaseEstimator):
                                           "all trials of one class rejected")
         steps[-1][1].fit(Z, yy.astype(int))
         self.steps_ = steps
-        self.n_features_in_ = int(np.shape(X)[1])
+        self.n_features_in_ = n_features_in(X)
         self.n_channels_, self.n_times_ = Xc.shape[1], Xc.shape[2]
         return self
 
     def _features(self, X):
         check_fitted(self, "steps_")
         Z = check_epochs(X)
+        check_channels(self, Z, X)
         for _, step in self.steps_[:-1]:
             Z = step.transform(Z)
         return Z
 
     def decision_function(self, X):
         """Target score per epoch (larger = more likely the attended row/column)."""
-        return self.steps_[-1][1].decision_function(self._features(X))
+        Z = self._features(X)
+        return self.steps_[-1][1].decision_function(Z)
 
     def predict_proba(self, X):
         """Probabilities ``(n_epochs, 2)``, columns ordered as ``classes_``."""
-        return self.steps_[-1][1].predict_proba(self._features(X))
+        Z = self._features(X)
+        return self.steps_[-1][1].predict_proba(Z)
 
     def predict(self, X):
         """Predicted label per epoch (in the label values given to ``fit``)."""
-        return self.classes_[(self.decision_function(X) > 0).astype(int)]
+        z = self.decision_function(X)
+        return self.classes_[(z > 0).astype(int)]
 
     @property
     def named_steps(self):
@@ -108,6 +112,7 @@ class _EpochClassifier(ClassifierMixin, BaseEstimator):
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
         tags.input_tags.three_d_array = True
+        tags.classifier_tags.multi_class = False  # target vs non-target
         return tags
 
 

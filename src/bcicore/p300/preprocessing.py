@@ -13,7 +13,7 @@ from scipy import signal as sps
 from sklearn.base import BaseEstimator, TransformerMixin
 
 from ..errors import ValidationError
-from ._validation import check_channels, check_epochs, check_fitted
+from ._validation import check_channels, check_epochs, check_fitted, n_features_in
 
 __all__ = [
     "ChannelMeanRemoval",
@@ -31,13 +31,13 @@ class _EpochTransformer(TransformerMixin, BaseEstimator):
     """Common fit bookkeeping: shapes seen at fit, checks at transform."""
 
     def _fit_shapes(self, X_raw, X):
-        self.n_features_in_ = int(np.shape(X_raw)[1]) if np.ndim(X_raw) >= 2 else 1
+        self.n_features_in_ = n_features_in(X_raw)
         self.n_channels_, self.n_times_ = int(X.shape[1]), int(X.shape[2])
 
     def _check_transform(self, X_raw, attr="n_channels_"):
         check_fitted(self, attr)
         X = check_epochs(X_raw)
-        check_channels(self, X)
+        check_channels(self, X, X_raw)
         return X
 
     def __sklearn_tags__(self):

@@ -116,18 +116,20 @@ def roc_auc(y, score) -> float:
     return float((ranks[y].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
-def _check_X(X, n_features=None):
+def _check_X(X, n_features=None, owner="the model"):
     try:
         X = check_array(X, dtype=np.float64, ensure_all_finite=True)
+    except TypeError:
+        raise  # a non-numeric element: Python's TypeError names it
     except ValueError as exc:
         msg = str(exc)
-        if "NaN" in msg or "inf" in msg:
-            raise ValidationError("X", "finite values (no NaN or inf)", "NaN/inf") from None
+        if "NaN" in msg or "infinity" in msg:
+            raise ValidationError("X", "finite values (no NaN or inf)", msg) from None
         raise ValidationError("X", "a 2-D (n_samples, n_features) numeric array", msg) from None
     if n_features is not None and X.shape[1] != n_features:
-        raise ValidationError("X", f"{n_features} features as at fit (X has {X.shape[1]} "
-                              f"features, but the model is expecting {n_features} features "
-                              "as input)", X.shape)
+        raise ValidationError("X", f"{n_features} features as at fit",
+                              f"X has {X.shape[1]} features, but {owner} is expecting "
+                              f"{n_features} features as input")
     return X
 
 
@@ -142,10 +144,15 @@ def _auto_eta0(X):
 
 
 class _LinearBinary(ClassifierMixin, BaseEstimator):
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.classifier_tags.multi_class = False
+        return tags
+
     def decision_function(self, X):
         """Signed distance :math:`w^\\top x + b` (positive = ``classes_[1]``, the target)."""
         check_fitted(self, "coef_")
-        X = _check_X(X, self.n_features_in_)
+        X = _check_X(X, self.n_features_in_, type(self).__name__)
         return X @ self.coef_[0] + self.intercept_[0]
 
     def predict_proba(self, X):
@@ -156,7 +163,8 @@ class _LinearBinary(ClassifierMixin, BaseEstimator):
 
     def predict(self, X):
         """The more probable class."""
-        return self.classes_[(self.decision_function(X) > 0).astype(int)]
+        z = self.decision_function(X)
+        return self.classes_[(z > 0).astype(int)]
 
     def _fit_one(self, X, s, alpha, eta0, n_epochs, rng):
         order = _orders(rng, X.shape[0], n_epochs)

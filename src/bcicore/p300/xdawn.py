@@ -43,7 +43,14 @@ def _check_n_filters(n_filters):
     return int(n_filters)
 
 
-class Xdawn(_EpochTransformer):
+class _SupervisedEpochTransformer(_EpochTransformer):
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.required = True
+        return tags
+
+
+class Xdawn(_SupervisedEpochTransformer):
     """Project epochs on the target class's xDAWN filters: :math:`V^\\top X`.
 
     Parameters
@@ -60,12 +67,12 @@ class Xdawn(_EpochTransformer):
         self.n_filters = n_filters
 
     def fit(self, X, y):
-        """Filters for the target class (``classes_[1]``); returns self."""
+        """Filters for the target class (the last of ``classes_``); returns self."""
         Xc = check_epochs(X)
         nf = _check_n_filters(self.n_filters)
-        self.classes_, y01 = check_labels(y, Xc.shape[0])
+        self.classes_, idx = check_labels(y, Xc.shape[0], multiclass=True)
         self._fit_shapes(X, Xc)
-        self.filters_, _ = _xdawn(Xc, y01 == 1, min(nf, Xc.shape[1]))
+        self.filters_, _ = _xdawn(Xc, idx == self.classes_.size - 1, min(nf, Xc.shape[1]))
         return self
 
     def transform(self, X):
@@ -89,11 +96,12 @@ def oas_covariances(Z):
     num = a + mu**2
     den = (n + 1) * (a - mu**2 / p)
     rho = np.where(den > 0, np.minimum(num / np.where(den > 0, den, 1.0), 1.0), 1.0)
-    eye = np.eye(p)
-    return (1 - rho)[:, None, None] * S + (rho * mu)[:, None, None] * eye
+    # a relative ridge of 1e-12 keeps flat (all-constant) super-trials positive definite
+    ridge = rho * mu + 1e-12 * np.maximum(mu, 1e-12)
+    return (1 - rho)[:, None, None] * S + ridge[:, None, None] * np.eye(p)
 
 
-class XdawnCovariances(_EpochTransformer):
+class XdawnCovariances(_SupervisedEpochTransformer):
     """Covariances of xDAWN super-trials (both classes' filters and prototypes).
 
     Parameters
@@ -103,8 +111,8 @@ class XdawnCovariances(_EpochTransformer):
 
     Attributes
     ----------
-    filters_ : ndarray, shape (n_channels, 2 * n_filters)
-    prototypes_ : ndarray, shape (2 * n_filters, n_times)
+    filters_ : ndarray, shape (n_channels, n_classes * n_filters)
+    prototypes_ : ndarray, shape (n_classes * n_filters, n_times)
     """
 
     def __init__(self, n_filters: int = 4):
@@ -114,11 +122,11 @@ class XdawnCovariances(_EpochTransformer):
         """xDAWN filters and filtered class averages; returns self."""
         Xc = check_epochs(X)
         nf = min(_check_n_filters(self.n_filters), Xc.shape[1])
-        self.classes_, y01 = check_labels(y, Xc.shape[0])
+        self.classes_, idx = check_labels(y, Xc.shape[0], multiclass=True)
         self._fit_shapes(X, Xc)
         filters, protos = [], []
-        for c in (0, 1):
-            V, P = _xdawn(Xc, y01 == c, nf)
+        for c in range(self.classes_.size):
+            V, P = _xdawn(Xc, idx == c, nf)
             filters.append(V)
             protos.append(V.T @ P)
         self.filters_ = np.concatenate(filters, axis=1)
@@ -184,7 +192,7 @@ class TangentSpace(_EpochTransformer):
         """Tangent vectors (upper triangle, off-diagonal scaled by sqrt(2))."""
         check_fitted(self, "reference_")
         C = self._check_spd(X)
-        check_channels(self, C)
+        check_channels(self, C, X)
         L = _eig_fun(self._isqrt @ C @ self._isqrt, np.log)
         iu = np.triu_indices(C.shape[1])
         coef = np.where(iu[0] == iu[1], 1.0, np.sqrt(2.0))
