@@ -1,0 +1,630 @@
+"""Persistent skill store: demonstrations and fitted models in one SQLite file.
+
+The seed's users teach the robot a task over several days: every demonstration is kept,
+the model is refitted when new ones arrive, and the running session reads the current
+model while a retraining process writes the next one. :class:`SkillStore` keeps all of it
+in one SQLite database (stdlib :mod:`sqlite3`) in WAL mode, so that
+
+- every write (a demonstration, a model, a deletion) is one transaction: a crash or a
+  ``kill -9`` in the middle leaves the previously committed content intact and readable;
+- one writer and any number of readers, in threads or processes, may use the file at once
+  (readers see the last committed state, never a half-written row);
+- nothing is pickled: arrays are stored as raw little-endian bytes with dtype, shape and a
+  checksum; models as the JSON of the learner's ``to_dict()``, rebuilt by the plugin
+  registry (:mod:`bcicore.plugins`) or by the class's ``from_dict``.
+
+The file is tagged with an SQLite ``application_id`` and a schema version
+(``user_version``): a foreign or corrupt file raises :class:`SkillStoreError` naming it,
+an older schema is migrated in one transaction, a newer one is refused.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import hashlib
+import importlib
+import json
+import math
+import os
+import sqlite3
+import threading
+import time as _time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import SkillStoreError, ValidationError
+
+__all__ = ["SkillStore", "Demonstration", "ModelRecord", "SCHEMA_VERSION", "APPLICATION_ID"]
+
+#: SQLite ``application_id`` of a bcicore skill store: the ASCII bytes "BCIS".
+APPLICATION_ID = 0x42434953
+#: Schema version written by this release (SQLite ``user_version``).
+SCHEMA_VERSION = 2
+
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+
+# Schema 1: one model per skill, no model history. Kept here because migration from it is
+# part of the store's contract (and tested).
+SCHEMA_V1 = """
+CREATE TABLE store_info (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE skills (name TEXT PRIMARY KEY, created REAL NOT NULL,
+                     meta TEXT NOT NULL DEFAULT '{}');
+CREATE TABLE demonstrations (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    skill TEXT NOT NULL REFERENCES skills(name) ON DELETE CASCADE,
+    created REAL NOT NULL, meta TEXT NOT NULL,
+    x_dtype TEXT NOT NULL, x_shape TEXT NOT NULL, x BLOB NOT NULL,
+    y_dtype TEXT NOT NULL, y_shape TEXT NOT NULL, y BLOB NOT NULL,
+    checksum TEXT NOT NULL);
+CREATE INDEX demonstrations_by_skill ON demonstrations(skill, id);
+CREATE TABLE models (
+    skill TEXT PRIMARY KEY REFERENCES skills(name) ON DELETE CASCADE,
+    created REAL NOT NULL, class_path TEXT NOT NULL, plugin TEXT,
+    state TEXT NOT NULL, meta TEXT NOT NULL);
+"""
+
+_MODELS_V2 = """
+CREATE TABLE models (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    skill TEXT NOT NULL REFERENCES skills(name) ON DELETE CASCADE,
+    version INTEGER NOT NULL, created REAL NOT NULL,
+    class_path TEXT NOT NULL, plugin TEXT, state TEXT NOT NULL,
+    demo_ids TEXT NOT NULL, meta TEXT NOT NULL,
+    UNIQUE (skill, version));
+"""
+
+#: The current schema (version 2): every saved model is kept, numbered per skill.
+SCHEMA = SCHEMA_V1[: SCHEMA_V1.index("CREATE TABLE models")] + _MODELS_V2.lstrip()
+
+_TABLES = {
+    "store_info": {"key", "value"},
+    "skills": {"name", "created", "meta"},
+    "demonstrations": {"id", "skill", "created", "meta", "x_dtype", "x_shape", "x",
+                       "y_dtype", "y_shape", "y", "checksum"},
+    "models": {"id", "skill", "version", "created", "class_path", "plugin", "state",
+               "demo_ids", "meta"},
+}
+
+
+def _migrate_1_to_2(conn: sqlite3.Connection) -> None:
+    conn.execute("ALTER TABLE models RENAME TO models_v1")
+    conn.execute(_MODELS_V2)
+    conn.execute(
+        "INSERT INTO models (skill, version, created, class_path, plugin, state, demo_ids, "
+        "meta) SELECT skill, 1, created, class_path, plugin, state, '[]', meta FROM models_v1"
+    )
+    conn.execute("DROP TABLE models_v1")
+
+
+#: from-version -> function bringing a connection (inside a transaction) to from + 1.
+_MIGRATIONS = {1: _migrate_1_to_2}
+
+
+# --------------------------------------------------------------------------- JSON + arrays
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        arr = np.ascontiguousarray(obj)
+        if arr.dtype.kind not in "biuf":
+            raise TypeError(f"array of dtype {arr.dtype} is not storable")
+        arr = arr.astype(arr.dtype.newbyteorder("<"), copy=False)
+        return {"__ndarray__": base64.b64encode(arr.tobytes()).decode("ascii"),
+                "dtype": arr.dtype.str, "shape": list(arr.shape)}
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, tuple | set | frozenset):
+        return list(obj)
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+def _json_hook(obj: dict) -> Any:
+    if "__ndarray__" in obj and set(obj) == {"__ndarray__", "dtype", "shape"}:
+        raw = base64.b64decode(obj["__ndarray__"])
+        return np.frombuffer(raw, dtype=np.dtype(obj["dtype"])).reshape(obj["shape"]).copy()
+    return obj
+
+
+def _dumps(obj: Any, argument: str) -> str:
+    try:
+        return json.dumps(obj, default=_json_default, sort_keys=True)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(argument, "JSON-serialisable values (numbers, str, lists, "
+                              "dicts, numeric arrays)", str(exc)) from None
+
+
+def _loads(text: str) -> Any:
+    return json.loads(text, object_hook=_json_hook)
+
+
+def _as_array(value: Any, argument: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:  # ragged lists and the like
+        raise ValidationError(argument, "a numeric array", str(exc)) from None
+    if arr.dtype.kind not in "biuf":
+        raise ValidationError(argument, "a numeric array (bool, int or float)", arr.dtype)
+    if arr.ndim == 0 or arr.shape[0] == 0:
+        raise ValidationError(argument, "an array with at least one row", arr.shape)
+    if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+        n_nan, n_inf = int(np.isnan(arr).sum()), int(np.isinf(arr).sum())
+        raise ValidationError(argument, "finite values (no NaN or inf)",
+                              f"{n_nan} NaN and {n_inf} inf in shape {arr.shape}")
+    return np.ascontiguousarray(arr.astype(arr.dtype.newbyteorder("<"), copy=False))
+
+
+def _checksum(x: bytes, y: bytes) -> str:
+    return hashlib.blake2b(x + b"|" + y, digest_size=16).hexdigest()
+
+
+def _check_skill(skill: Any) -> str:
+    if not isinstance(skill, str) or not skill.strip() or len(skill) > 200:
+        raise ValidationError("skill", "a non-empty name of at most 200 characters", skill)
+    return skill
+
+
+@dataclass(frozen=True, eq=False)
+class Demonstration:
+    """One stored demonstration of a skill.
+
+    Attributes
+    ----------
+    id : int
+        Store-wide id, increasing in the order demonstrations were added.
+    skill : str
+    X, Y : ndarray
+        Inputs and targets exactly as given (same dtype and shape), e.g. positions and
+        headings, or times and trajectory samples.
+    meta : dict
+        ``time`` (Unix seconds), ``day`` (local ISO date), ``source`` and any other
+        keyword given to :meth:`SkillStore.add_demonstration`.
+    created : float
+        Unix time of the commit.
+    """
+
+    id: int
+    skill: str
+    X: np.ndarray = field(repr=False)
+    Y: np.ndarray = field(repr=False)
+    meta: dict[str, Any]
+    created: float
+
+
+@dataclass(frozen=True)
+class ModelRecord:
+    """What is known about a saved model without rebuilding it."""
+
+    skill: str
+    version: int
+    created: float
+    class_path: str
+    plugin: str | None
+    demo_ids: tuple[int, ...]
+    meta: dict[str, Any]
+
+
+def _plugin_of(model: Any) -> str | None:
+    """``"kind:name"`` under which the model's class is registered, if any."""
+    from . import plugins
+
+    for kind in ("regressor", "trajectory"):
+        try:
+            names = plugins.available(kind)
+        except Exception:  # a broken plugin package must not block saving
+            continue
+        for name in names:
+            try:
+                if plugins.get_factory(kind, name) is type(model):
+                    return f"{kind}:{name}"
+            except Exception:
+                continue
+    return None
+
+
+def _class_of(class_path: str) -> Any:
+    module, _, qualname = class_path.partition(":")
+    obj: Any = importlib.import_module(module)
+    for part in qualname.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+class SkillStore:
+    """Skills, their demonstrations and fitted models in one SQLite file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The store file; created if absent (its directory must exist). ``":memory:"``
+        gives a private in-memory store (tests).
+    timeout : float
+        Seconds to wait for another process's write transaction before giving up.
+
+    Raises
+    ------
+    ValidationError
+        If the directory of ``path`` does not exist or ``path`` is a directory.
+    SkillStoreError
+        If the file is not an SQLite database, is an SQLite database of another
+        application, is corrupt, or has a schema version this release cannot read.
+
+    Examples
+    --------
+    >>> store = SkillStore(":memory:")
+    >>> demo_id = store.add_demonstration("door", [[0.0, 0.0], [1.0, 0.5]], [0.1, 0.2],
+    ...                                   source="simulated", day="2026-12-14")
+    >>> [d.id for d in store.demonstrations("door")], store.skills()
+    ([1], ['door'])
+    """
+
+    def __init__(self, path: str | os.PathLike, timeout: float = 30.0):
+        self.path = str(path)
+        self._memory = self.path == ":memory:"
+        if not self._memory:
+            p = Path(path)
+            if not p.parent.is_dir():
+                raise ValidationError("path", "a file in an existing directory", self.path)
+            if p.is_dir():
+                raise ValidationError("path", "a file, not a directory", self.path)
+            if p.exists() and p.stat().st_size > 0:
+                with open(p, "rb") as fh:
+                    head = fh.read(16)
+                if head != _SQLITE_MAGIC:
+                    raise SkillStoreError(
+                        f"{self.path}: not a bcicore skill store (not an SQLite database; "
+                        f"starts with {head[:8]!r})"
+                    )
+        self._lock = threading.RLock()
+        try:
+            self._conn = sqlite3.connect(self.path, timeout=timeout, isolation_level=None,
+                                         check_same_thread=False)
+        except sqlite3.Error as exc:
+            raise SkillStoreError(f"{self.path}: cannot open ({exc})") from exc
+        try:
+            self._open()
+        except BaseException:
+            self._conn.close()
+            raise
+
+    # ------------------------------------------------------------------ opening
+    def _fail(self, what: str, exc: Exception | None = None) -> SkillStoreError:
+        return SkillStoreError(f"{self.path}: {what}" + (f" ({exc})" if exc else ""))
+
+    def _open(self) -> None:
+        conn = self._conn
+        try:
+            if not self._memory:
+                mode = conn.execute("PRAGMA journal_mode=WAL").fetchone()[0]
+                if str(mode).lower() != "wal":
+                    raise self._fail(f"cannot switch to WAL journal mode (got {mode!r})")
+            conn.execute("PRAGMA synchronous=FULL")  # a committed demo survives power loss
+            conn.execute("PRAGMA foreign_keys=ON")
+            with self._write():
+                app_id, version, tables = self._header()
+                if app_id == 0 and not tables:
+                    self._create()
+                    app_id, version, tables = self._header()
+                if app_id != APPLICATION_ID:
+                    raise self._fail(
+                        f"not a bcicore skill store: an SQLite database of another "
+                        f"application (application_id {app_id:#x}, tables {sorted(tables)})"
+                    )
+                if version > SCHEMA_VERSION:
+                    raise self._fail(
+                        f"written by a newer bcicore (schema version {version}; this "
+                        f"release reads up to {SCHEMA_VERSION}): upgrade bcicore to open it"
+                    )
+                if version < SCHEMA_VERSION:
+                    self._migrate(version)
+            check = conn.execute("PRAGMA quick_check").fetchall()
+            if check != [("ok",)]:
+                raise self._fail(f"corrupt database: {'; '.join(r[0] for r in check[:3])}")
+            self._check_layout()
+        except sqlite3.DatabaseError as exc:
+            raise self._fail("not a readable bcicore skill store", exc) from exc
+
+    def _header(self) -> tuple[int, int, set[str]]:
+        app_id = int(self._conn.execute("PRAGMA application_id").fetchone()[0])
+        version = int(self._conn.execute("PRAGMA user_version").fetchone()[0])
+        tables = {r[0] for r in self._conn.execute(
+            "SELECT name FROM sqlite_master WHERE type='table' AND name NOT LIKE 'sqlite_%'")}
+        return app_id, version, tables
+
+    def _create(self) -> None:
+        for statement in SCHEMA.split(";"):
+            if statement.strip():
+                self._conn.execute(statement)
+        self._conn.executemany(
+            "INSERT INTO store_info (key, value) VALUES (?, ?)",
+            [("created", repr(_time.time())), ("created_by", "bcicore")],
+        )
+        self._conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+        self._conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+
+    def _migrate(self, version: int) -> None:
+        if version not in _MIGRATIONS:
+            raise self._fail(
+                f"schema version {version} cannot be migrated (this release migrates "
+                f"versions {sorted(_MIGRATIONS)} to {SCHEMA_VERSION})"
+            )
+        while version < SCHEMA_VERSION:
+            _MIGRATIONS[version](self._conn)
+            version += 1
+        self._conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+        self._conn.execute("INSERT OR REPLACE INTO store_info (key, value) VALUES (?, ?)",
+                           ("migrated", repr(_time.time())))
+
+    def _check_layout(self) -> None:
+        for table, columns in _TABLES.items():
+            found = {r[1] for r in self._conn.execute(f"PRAGMA table_info({table})")}
+            if not columns <= found:
+                raise self._fail(
+                    f"corrupt skill store: table {table!r} has columns {sorted(found)}, "
+                    f"expected {sorted(columns)}"
+                )
+
+    @contextmanager
+    def _write(self) -> Iterator[sqlite3.Connection]:
+        """One write transaction; rolled back on any exception."""
+        with self._lock:
+            self._check_open()
+            self._conn.execute("BEGIN IMMEDIATE")
+            try:
+                yield self._conn
+            except BaseException:
+                self._conn.execute("ROLLBACK")
+                raise
+            else:
+                self._conn.execute("COMMIT")
+
+    def _query(self, sql: str, params: Sequence[Any] = ()) -> list[tuple]:
+        with self._lock:
+            self._check_open()
+            try:
+                return self._conn.execute(sql, params).fetchall()
+            except sqlite3.DatabaseError as exc:
+                raise self._fail("read failed", exc) from exc
+
+    def _check_open(self) -> None:
+        if self._conn is None:
+            raise ValidationError("store", "an open SkillStore", f"closed store {self.path}")
+
+    def _known(self, skill: Any) -> str:
+        skill = _check_skill(skill)
+        if not self._query("SELECT 1 FROM skills WHERE name = ?", (skill,)):
+            known = self.skills()
+            shown = known if len(known) <= 20 else known[:20] + ["..."]
+            raise ValidationError("skill", f"a stored skill, one of {shown}", skill)
+        return skill
+
+    # ------------------------------------------------------------------ skills
+    def skills(self) -> list[str]:
+        """Names of the stored skills, in the order they were created."""
+        return [r[0] for r in self._query("SELECT name FROM skills ORDER BY created, name")]
+
+    def delete(self, skill: str) -> None:
+        """Delete a skill with all its demonstrations and models (one transaction)."""
+        skill = self._known(skill)
+        with self._write() as conn:
+            conn.execute("DELETE FROM skills WHERE name = ?", (skill,))
+
+    def __contains__(self, skill: object) -> bool:
+        return isinstance(skill, str) and bool(
+            self._query("SELECT 1 FROM skills WHERE name = ?", (skill,)))
+
+    # ------------------------------------------------------------------ demonstrations
+    def add_demonstration(self, skill: str, X: Any, Y: Any, **meta: Any) -> int:
+        """Store one demonstration; returns its id.
+
+        Parameters
+        ----------
+        skill : str
+            Skill name; created on its first demonstration.
+        X, Y : array-like
+            Inputs and targets with the same number of rows (e.g. positions ``(n, 2)``
+            and headings ``(n,)``). Numeric, finite.
+        **meta
+            JSON-serialisable metadata. ``time`` (Unix seconds, default now), ``day``
+            (ISO date, default the local date of ``time``) and ``source`` (default None)
+            are always present.
+
+        Raises
+        ------
+        ValidationError
+            Bad name, non-numeric or non-finite arrays, mismatched rows, meta that is not
+            JSON; nothing is written.
+        """
+        skill = _check_skill(skill)
+        x, y = _as_array(X, "X"), _as_array(Y, "Y")
+        if x.shape[0] != y.shape[0]:
+            raise ValidationError("Y", f"{x.shape[0]} rows like X", y.shape)
+        t = meta.get("time", _time.time())
+        if not isinstance(t, int | float) or not math.isfinite(t):
+            raise ValidationError("time", "Unix time in seconds", t)
+        full = {"time": float(t), "day": _dt.datetime.fromtimestamp(t).date().isoformat(),
+                "source": None}
+        full.update(meta)
+        meta_json = _dumps(full, "meta")
+        xb, yb = x.tobytes(), y.tobytes()
+        with self._write() as conn:
+            now = _time.time()
+            conn.execute("INSERT OR IGNORE INTO skills (name, created) VALUES (?, ?)",
+                         (skill, now))
+            cur = conn.execute(
+                "INSERT INTO demonstrations (skill, created, meta, x_dtype, x_shape, x, "
+                "y_dtype, y_shape, y, checksum) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (skill, now, meta_json, x.dtype.str, json.dumps(list(x.shape)), xb,
+                 y.dtype.str, json.dumps(list(y.shape)), yb, _checksum(xb, yb)),
+            )
+            return int(cur.lastrowid or 0)
+
+    def demonstrations(self, skill: str) -> list[Demonstration]:
+        """All demonstrations of ``skill``, oldest first."""
+        skill = self._known(skill)
+        rows = self._query(
+            "SELECT id, created, meta, x_dtype, x_shape, x, y_dtype, y_shape, y, checksum "
+            "FROM demonstrations WHERE skill = ? ORDER BY id", (skill,))
+        return [self._demo(skill, row) for row in rows]
+
+    def _demo(self, skill: str, row: tuple) -> Demonstration:
+        demo_id, created, meta, xd, xs, xb, yd, ys, yb, checksum = row
+        if _checksum(bytes(xb), bytes(yb)) != checksum:
+            raise self._fail(f"demonstration {demo_id} of skill {skill!r} is corrupt "
+                             f"(checksum mismatch)")
+        try:
+            X = np.frombuffer(xb, dtype=np.dtype(xd)).reshape(json.loads(xs)).copy()
+            Y = np.frombuffer(yb, dtype=np.dtype(yd)).reshape(json.loads(ys)).copy()
+        except (ValueError, TypeError) as exc:
+            raise self._fail(f"demonstration {demo_id} of skill {skill!r} is corrupt",
+                             exc) from exc
+        return Demonstration(int(demo_id), skill, X, Y, _loads(meta), float(created))
+
+    def delete_demonstration(self, demo_id: int) -> None:
+        """Delete one demonstration (e.g. a demonstration saved by mistake)."""
+        if isinstance(demo_id, bool) or not isinstance(demo_id, int | np.integer):
+            raise ValidationError("demo_id", "an integer id", demo_id)
+        with self._write() as conn:
+            cur = conn.execute("DELETE FROM demonstrations WHERE id = ?", (int(demo_id),))
+            if cur.rowcount != 1:
+                raise ValidationError("demo_id", "the id of a stored demonstration", demo_id)
+
+    def n_demonstrations(self, skill: str) -> int:
+        """Number of stored demonstrations of ``skill``."""
+        skill = self._known(skill)
+        return int(self._query("SELECT COUNT(*) FROM demonstrations WHERE skill = ?",
+                               (skill,))[0][0])
+
+    # ------------------------------------------------------------------ models
+    def save_model(self, skill: str, model: Any, demo_ids: Sequence[int] | None = None,
+                   **meta: Any) -> int:
+        """Store a fitted model of ``skill`` as its newest version; returns the version.
+
+        Parameters
+        ----------
+        skill : str
+            Skill name (created if absent).
+        model : object
+            A fitted learner with ``to_dict()`` (JSON-serialisable; numpy arrays are
+            allowed and stored exactly) whose class has a ``from_dict`` classmethod or is
+            registered in :mod:`bcicore.plugins` with one.
+        demo_ids : sequence of int, optional
+            The demonstrations it was fitted on (default: all stored ones of the skill).
+        **meta
+            JSON-serialisable notes (score, hyper-parameters...).
+        """
+        skill = _check_skill(skill)
+        to_dict = getattr(model, "to_dict", None)
+        if not callable(to_dict):
+            raise ValidationError("model", "a fitted learner with to_dict()",
+                                  type(model).__name__)
+        cls = type(model)
+        class_path = f"{cls.__module__}:{cls.__qualname__}"
+        plugin = _plugin_of(model)
+        if not callable(getattr(cls, "from_dict", None)):
+            raise ValidationError("model", "a class with a from_dict() classmethod",
+                                  class_path)
+        state = _dumps(to_dict(), "model.to_dict()")
+        meta_json = _dumps(meta, "meta")
+        with self._write() as conn:
+            now = _time.time()
+            conn.execute("INSERT OR IGNORE INTO skills (name, created) VALUES (?, ?)",
+                         (skill, now))
+            if demo_ids is None:
+                ids = [r[0] for r in conn.execute(
+                    "SELECT id FROM demonstrations WHERE skill = ? ORDER BY id", (skill,))]
+            else:
+                ids = [int(i) for i in demo_ids]
+                found = {r[0] for r in conn.execute(
+                    "SELECT id FROM demonstrations WHERE skill = ?", (skill,))}
+                missing = sorted(set(ids) - found)
+                if missing:
+                    raise ValidationError("demo_ids", f"ids of demonstrations of {skill!r}",
+                                          missing)
+            version = int(conn.execute(
+                "SELECT COALESCE(MAX(version), 0) + 1 FROM models WHERE skill = ?",
+                (skill,)).fetchone()[0])
+            conn.execute(
+                "INSERT INTO models (skill, version, created, class_path, plugin, state, "
+                "demo_ids, meta) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (skill, version, now, class_path, plugin, state, json.dumps(ids), meta_json),
+            )
+        return version
+
+    def models(self, skill: str) -> list[ModelRecord]:
+        """Every saved model version of ``skill``, oldest first (without rebuilding)."""
+        skill = self._known(skill)
+        rows = self._query(
+            "SELECT version, created, class_path, plugin, demo_ids, meta FROM models "
+            "WHERE skill = ? ORDER BY version", (skill,))
+        return [ModelRecord(skill, int(v), float(c), cp, pl, tuple(json.loads(d)), _loads(m))
+                for v, c, cp, pl, d, m in rows]
+
+    def load_model(self, skill: str, version: int | None = None) -> Any:
+        """Rebuild the newest (or the given ``version`` of the) model of ``skill``.
+
+        The plugin registry is tried first (stable names survive refactoring), then the
+        stored class path; both call the class's ``from_dict``.
+
+        Raises
+        ------
+        SkillStoreError
+            No model saved, or the model cannot be rebuilt (the message says why).
+        """
+        skill = self._known(skill)
+        if version is None:
+            rows = self._query("SELECT version, class_path, plugin, state FROM models "
+                               "WHERE skill = ? ORDER BY version DESC LIMIT 1", (skill,))
+        else:
+            rows = self._query("SELECT version, class_path, plugin, state FROM models "
+                               "WHERE skill = ? AND version = ?", (skill, int(version)))
+        if not rows:
+            versions = [m.version for m in self.models(skill)]
+            raise SkillStoreError(
+                f"{self.path}: skill {skill!r} has no saved model"
+                + (f" version {version} (versions {versions})" if version is not None else "")
+            )
+        v, class_path, plugin, state = rows[0]
+        data = _loads(state)
+        errors = []
+        if plugin:
+            from . import plugins
+
+            kind, _, name = plugin.partition(":")
+            try:
+                from_dict = getattr(plugins.get_factory(kind, name), "from_dict", None)
+                if from_dict is None:
+                    raise AttributeError("the registered factory has no from_dict")
+                return from_dict(data)
+            except Exception as exc:
+                errors.append(f"plugin {plugin}: {type(exc).__name__}: {exc}")
+        try:
+            return _class_of(class_path).from_dict(data)
+        except Exception as exc:
+            errors.append(f"class {class_path}: {type(exc).__name__}: {exc}")
+        raise SkillStoreError(
+            f"{self.path}: model version {v} of skill {skill!r} cannot be rebuilt: "
+            + "; ".join(errors)
+        )
+
+    # ------------------------------------------------------------------ lifetime
+    def close(self) -> None:
+        """Close the connection (idempotent)."""
+        with self._lock:
+            if self._conn is not None:
+                self._conn.close()
+                self._conn = None  # type: ignore[assignment]
+
+    def __enter__(self) -> SkillStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        if self._conn is None:
+            return f"SkillStore({self.path!r}, closed)"
+        return f"SkillStore({self.path!r}, skills={self.skills()})"
