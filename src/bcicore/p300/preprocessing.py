@@ -63,12 +63,28 @@ class ChannelMeanRemoval(_EpochTransformer):
         return X - X.mean(axis=2, keepdims=True)
 
 
+def _limit(a: np.ndarray, n_sd: float, scale: str) -> float:
+    """``median + n_sd * SD``; SD the sample SD (``"sd"``) or 1.4826 MAD (``"mad"``).
+
+    The sample SD includes the outliers it should find: among 8 channels one bad channel
+    lies at most 3.02 SD above the median, so the seed's 3-SD rule almost never rejects
+    a channel; the MAD estimate does, at the price of rejecting more trials.
+    """
+    med = float(np.median(a))
+    sd = float(a.std())
+    if scale == "mad":
+        mad = 1.4826 * float(np.median(np.abs(a - med)))
+        sd = mad if mad > 0 else sd
+    return med + n_sd * sd
+
+
 class ArtifactEditor(_EpochTransformer):
     """Find artifact trials and channels at fit: values > ``n_sd`` SD over the median.
 
-    For every channel, its amplitude :math:`a_c = \\max_{n,t} |x_{n,c}(t)|` over all
-    training epochs; channel ``c`` is rejected when
-    :math:`a_c > \\mathrm{median}(a) + n_{sd}\\,\\mathrm{SD}(a)`. Then, on the kept
+    For every channel, its typical amplitude
+    :math:`a_c = \\mathrm{median}_n \\max_t |x_{n,c}(t)|` over the training epochs; channel ``c`` is rejected when
+    :math:`a_c > \\mathrm{median}(a) + n_{sd}\\,\\mathrm{SD}(a)` (SD: the sample SD, as
+    the seed, or :math:`1.4826\\,\\mathrm{MAD}(a)` with ``scale="mad"``). Then, on the kept
     channels, each trial's amplitude :math:`b_n = \\max_{c,t}|x_{n,c}(t)|` is compared with
     :math:`\\mathrm{median}(b) + n_{sd}\\,\\mathrm{SD}(b)`.
 
@@ -83,6 +99,8 @@ class ArtifactEditor(_EpochTransformer):
         Threshold in standard deviations above the median (seed: 3).
     min_channels : int
         Never keep fewer channels than this (the least artifactual ones are kept).
+    scale : {"sd", "mad"}
+        How the SD is estimated (see :func:`_limit`).
 
     Attributes
     ----------
@@ -91,24 +109,28 @@ class ArtifactEditor(_EpochTransformer):
     n_rejected_channels_, n_rejected_trials_ : int
     """
 
-    def __init__(self, n_sd: float = 3.0, min_channels: int = 1):
+    def __init__(self, n_sd: float = 3.0, min_channels: int = 1, scale: str = "sd"):
         self.n_sd = n_sd
         self.min_channels = min_channels
+        self.scale = scale
 
     def fit(self, X, y=None):
         """Decide which channels and trials are artifacts; returns self."""
         if not (np.isscalar(self.n_sd) and float(self.n_sd) > 0):
             raise ValidationError("n_sd", "a positive number of standard deviations", self.n_sd)
+        if self.scale not in ("sd", "mad"):
+            raise ValidationError("scale", "'sd' or 'mad'", self.scale)
         Xc = check_epochs(X)
         self._fit_shapes(X, Xc)
-        amp_ch = np.abs(Xc).max(axis=(0, 2))
-        keep_ch = amp_ch <= np.median(amp_ch) + self.n_sd * amp_ch.std()
+        # a channel's typical (median over trials) peak: a few blinks do not condemn it
+        amp_ch = np.median(np.abs(Xc).max(axis=2), axis=0)
+        keep_ch = amp_ch <= _limit(amp_ch, self.n_sd, self.scale)
         n_min = int(min(max(1, self.min_channels), Xc.shape[1]))
         if keep_ch.sum() < n_min:
             keep_ch = np.zeros_like(keep_ch)
             keep_ch[np.argsort(amp_ch, kind="stable")[:n_min]] = True
         amp_tr = np.abs(Xc[:, keep_ch]).max(axis=(1, 2))
-        keep_tr = amp_tr <= np.median(amp_tr) + self.n_sd * amp_tr.std()
+        keep_tr = amp_tr <= _limit(amp_tr, self.n_sd, self.scale)
         self.channel_mask_ = keep_ch
         self.trial_mask_ = keep_tr
         self.n_rejected_channels_ = int((~keep_ch).sum())
