@@ -198,7 +198,7 @@ def test_diagrams_hold_every_state_and_edge():
         assert f"{name} -->" in mermaid and f"{name} ->" in dot
     for s, label, t in menu.transitions():
         assert f"{s} -> {t} [label=\"{label}\"" in dot
-    assert "auto --> uncertain: interrupt: uncertain" in mermaid
+    assert "auto --> uncertain: interrupt(uncertain)" in mermaid
     assert dot.count("{") == dot.count("}")
 
 

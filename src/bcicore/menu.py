@@ -480,7 +480,7 @@ class HierarchicalMenu:
 
         Task items appear once with label :data:`TASK`; list screens have a ``More``
         self-loop (shown when a list does not fit); confirmations appear as their own
-        ``confirm_*`` nodes; interrupts have labels ``"interrupt: reason"``.
+        ``confirm_*`` nodes; interrupts have labels ``"interrupt(reason)"``.
         """
         edges: list[tuple[str, str, str]] = []
         for st in STATES.values():
@@ -496,7 +496,7 @@ class HierarchicalMenu:
             if st.tasks:
                 edges.append((st.name, "More", st.name))
         for (source, reason), (target, _) in INTERRUPTS.items():
-            edges.append((source, f"interrupt: {reason}", target))
+            edges.append((source, f"interrupt({reason})", target))
         return edges
 
     def escape_distances(self) -> dict[str, int]:
