@@ -34,7 +34,7 @@ def test_e_and_m_steps_match_numpy():
     X, rng = _blobs()
     gmm = GaussianMixture(3, random_state=0).fit(X)
     lr = np.empty((X.shape[0], 3))
-    ll = _estep(X, np.log(gmm.weights_), gmm.means_, gmm._chols, lr)
+    ll = _estep(X, np.log(gmm.weights_), gmm.means_, gmm._chols, lr)  # responsibilities
     lr_ref, ll_ref = estep_numpy(X, gmm.weights_, gmm.means_, gmm.covariances_)
     np.testing.assert_allclose(lr, lr_ref, atol=1e-10)
     assert abs(ll - ll_ref) < 1e-10

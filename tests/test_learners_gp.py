@@ -176,3 +176,15 @@ def test_predict_errors():
         gp.predict(np.zeros((4, 3)))
     with pytest.raises(ValidationError, match="X"):
         gp.partial_fit(np.zeros((2, 3)), np.ones(2))
+
+
+def test_sparse_rows_product_matches_numpy():
+    from bcicore.learners.gp import _sparse_rows_product
+
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(40, 40))
+    P = A @ A.T
+    K = np.where(rng.uniform(size=(40, 7)) < 0.3, rng.uniform(size=(40, 7)), 0.0)
+    WT = np.empty((7, 40))
+    _sparse_rows_product(P, K, WT)
+    np.testing.assert_allclose(WT, (P @ K).T, atol=1e-10)

@@ -65,11 +65,12 @@ def _chol_all(covs, chols):
 
 
 @njit(cache=True)
-def _estep(X, log_w, means, chols, log_resp):
-    """Fill ``log_resp`` (n, K) with log responsibilities; return the mean log-likelihood."""
+def _estep(X, log_w, means, chols, resp):
+    """Fill ``resp`` (n, K) with responsibilities; return the mean log-likelihood."""
     n, d = X.shape
     K = means.shape[0]
     z = np.empty(d)
+    logp = np.empty(K)
     logdet = np.empty(K)
     for k in range(K):
         s = 0.0
@@ -89,31 +90,34 @@ def _estep(X, log_w, means, chols, log_resp):
                 z[j] = s / L[j, j]
                 maha += z[j] * z[j]
             v = log_w[k] - 0.5 * (d * 1.8378770664093453 + logdet[k] + maha)
-            log_resp[i, k] = v
+            logp[k] = v
             if v > mx:
                 mx = v
         s = 0.0
         for k in range(K):
-            s += np.exp(log_resp[i, k] - mx)
-        lse = mx + np.log(s)
+            e = logp[k] - mx
+            # exp() of very negative numbers is slow (denormals) and rounds to 0 anyway
+            r = np.exp(e) if e > -700.0 else 0.0
+            resp[i, k] = r
+            s += r
         for k in range(K):
-            log_resp[i, k] -= lse
-        total += lse
+            resp[i, k] /= s
+        total += mx + np.log(s)
     return total / n
 
 
 @njit(cache=True)
-def _mstep(X, log_resp, reg_covar, weights, means, covs):
-    """Weights, means and regularised covariances from log responsibilities."""
+def _mstep(X, resp, reg_covar, weights, means, covs):
+    """Weights, means and regularised covariances from responsibilities ``(n, K)``."""
     n, d = X.shape
-    K = log_resp.shape[1]
+    K = resp.shape[1]
     eps = 10.0 * np.finfo(np.float64).eps  # keeps empty components finite (as sklearn)
     for k in range(K):
         nk = eps
         for j in range(d):
             means[k, j] = 0.0
         for i in range(n):
-            r = np.exp(log_resp[i, k])
+            r = resp[i, k]
             nk += r
             for j in range(d):
                 means[k, j] += r * X[i, j]
@@ -124,7 +128,9 @@ def _mstep(X, log_resp, reg_covar, weights, means, covs):
             for b in range(d):
                 C[a, b] = 0.0
         for i in range(n):
-            r = np.exp(log_resp[i, k])
+            r = resp[i, k]
+            if r == 0.0:
+                continue
             for a in range(d):
                 da = r * (X[i, a] - means[k, a])
                 for b in range(a + 1):
@@ -143,7 +149,7 @@ def _mstep(X, log_resp, reg_covar, weights, means, covs):
 
 
 def estep_numpy(X, weights, means, covs):
-    """Plain-numpy reference E-step: (log_resp, mean log-likelihood)."""
+    """Plain-numpy reference E-step: (responsibilities, mean log-likelihood)."""
     d = X.shape[1]
     logp = np.empty((X.shape[0], means.shape[0]))
     for k in range(means.shape[0]):
@@ -153,12 +159,12 @@ def estep_numpy(X, weights, means, covs):
                                                   + (z * z).sum(0)))
     mx = logp.max(axis=1, keepdims=True)
     lse = mx[:, 0] + np.log(np.exp(logp - mx).sum(axis=1))
-    return logp - lse[:, None], float(lse.mean())
+    return np.exp(logp - lse[:, None]), float(lse.mean())
 
 
-def mstep_numpy(X, log_resp, reg_covar):
+def mstep_numpy(X, resp, reg_covar):
     """Plain-numpy reference M-step: (weights, means, covariances)."""
-    r = np.exp(log_resp)
+    r = resp
     nk = r.sum(0) + 10 * np.finfo(np.float64).eps
     means = (r.T @ X) / nk[:, None]
     covs = np.empty((r.shape[1], X.shape[1], X.shape[1]))
@@ -295,8 +301,8 @@ class GaussianMixture(BaseEstimator):
             centers = np.ascontiguousarray(_kmeanspp(X, K, rng))
             labels = np.full(n, -1, dtype=np.int64)
             _lloyd(X, centers, 100 if self.init == "kmeans" else 1, labels)
-        resp = np.full((n, K), -np.inf)
-        resp[np.arange(n), labels] = 0.0
+        resp = np.zeros((n, K))
+        resp[np.arange(n), labels] = 1.0
         return resp
 
     def initial_parameters(self, X) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -325,7 +331,7 @@ class GaussianMixture(BaseEstimator):
                                   (m.shape, w.shape, c.shape))
         w, m, c = w.copy(), np.ascontiguousarray(m.copy()), np.ascontiguousarray(c.copy())
         chols = np.zeros_like(c)
-        log_resp = np.empty((X.shape[0], K))
+        resp = np.empty((X.shape[0], K))
         reg = float(self.reg_covar)
         self._regularise(c, chols, X)
         lb = -np.inf
@@ -334,8 +340,8 @@ class GaussianMixture(BaseEstimator):
         while n_iter < self.max_iter:
             n_iter += 1
             prev = lb
-            lb = _estep(X, np.log(w), m, chols, log_resp)
-            _mstep(X, log_resp, reg, w, m, c)
+            lb = _estep(X, np.log(w), m, chols, resp)
+            _mstep(X, resp, reg, w, m, c)
             self._regularise(c, chols, X)
             if abs(lb - prev) < self.tol:
                 self.converged_ = True
@@ -353,8 +359,8 @@ class GaussianMixture(BaseEstimator):
     def _regularise(self, covs: np.ndarray, chols: np.ndarray, X: np.ndarray) -> None:
         """Cholesky of every covariance; singular ones get a growing ridge and a warning."""
         bad = _chol_all(covs, chols)
-        scale = max(float(np.mean(np.var(X, axis=0))), 1e-300)
         while bad >= 0:
+            scale = max(float(np.mean(np.var(X, axis=0))), 1e-300)
             ridge = max(float(self.reg_covar), 1e-10 * scale)
             for _ in range(40):
                 covs[bad] += ridge * np.eye(covs.shape[1])
@@ -367,16 +373,16 @@ class GaussianMixture(BaseEstimator):
                           f"added {ridge:.3g} to its diagonal", RuntimeWarning, stacklevel=3)
             bad = _chol_all(covs, chols)
 
-    def _log_resp(self, X) -> tuple[np.ndarray, float]:
+    def _resp(self, X) -> tuple[np.ndarray, float]:
         check_fitted(self, "means_")
         X = as_2d(X, "X", n_cols=self.n_features_in_)
-        log_resp = np.empty((X.shape[0], self.n_components))
-        ll = _estep(X, np.log(self.weights_), self.means_, self._chols, log_resp)
-        return log_resp, ll
+        resp = np.empty((X.shape[0], self.n_components))
+        ll = _estep(X, np.log(self.weights_), self.means_, self._chols, resp)
+        return resp, ll
 
     def score(self, X, y=None) -> float:
         """Mean log-likelihood per sample of ``X``."""
-        return self._log_resp(X)[1]
+        return self._resp(X)[1]
 
     def score_samples(self, X) -> np.ndarray:
         """Log-likelihood of each sample."""
@@ -390,11 +396,11 @@ class GaussianMixture(BaseEstimator):
 
     def predict_proba(self, X) -> np.ndarray:
         """Responsibilities ``(n, K)``."""
-        return np.exp(self._log_resp(X)[0])
+        return self._resp(X)[0]
 
     def predict(self, X) -> np.ndarray:
         """Most responsible component per sample."""
-        return np.argmax(self._log_resp(X)[0], axis=1)
+        return np.argmax(self._resp(X)[0], axis=1)
 
     def _n_parameters(self) -> int:
         K, d = self.n_components, self.n_features_in_

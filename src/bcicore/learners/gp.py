@@ -67,12 +67,13 @@ def spatial_order(X: np.ndarray, cell: float) -> np.ndarray:
 def _quad_form(P0, idx, kv, m):
     """``k^T P0 k`` for ``k`` supported on ``idx[:m]`` (sorted), lower triangle only.
 
-    fastmath only lets the compiler reorder the sums (SIMD); inputs here are finite.
+    fastmath only lets the compiler reorder the sums; the inputs here are finite.
+    (Measured: gathering the active entries beats reading contiguous runs of the rows
+    for the active-set sizes that occur, and the full-row pass wins above ~n0/3.)
     """
     n0 = P0.shape[0]
     q = 0.0
     if 3 * m > n0:
-        # dense case: contiguous row reads vectorise better than gathers
         kf = np.zeros(n0)
         for a in range(m):
             kf[idx[a]] = kv[a]
@@ -90,6 +91,25 @@ def _quad_form(P0, idx, kv, m):
                 row += P0[i, idx[b]] * kv[b]
             q += kv[a] * (P0[i, i] * kv[a] + 2.0 * row)
     return q
+
+
+@njit(cache=True)
+def _sparse_rows_product(P0, K, WT):
+    """``WT = (P0 K)^T`` for symmetric ``P0`` and a sparse ``K`` (zeros skipped).
+
+    Each row of ``P0`` is read once and added to the rows of ``WT`` whose kernel column
+    is non-zero there (axpy on contiguous rows).
+    """
+    n0, k = K.shape
+    WT[:, :] = 0.0
+    for i in range(n0):
+        Pi = P0[i]
+        for c in range(k):
+            v = K[i, c]
+            if v != 0.0:
+                Wc = WT[c]
+                for j in range(n0):
+                    Wc[j] += v * Pi[j]
 
 
 @njit(cache=True)
@@ -289,6 +309,7 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
         self._W = np.zeros((n, 0))
         self._C = np.zeros((0, 0))
         self.alpha_ = np.ascontiguousarray(alpha)
+        self._a0 = self.alpha_
         self._prepare_fast()
 
     def _prepare_fast(self) -> None:
@@ -317,7 +338,15 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
         n0 = self._n0
         X0, Xa = self.X_train_[:n0], self.X_train_[n0:]
         K0n = self._kernel(X0, Xn)
-        Wn = self._P0 @ K0n
+        if self.kernel_tol > 0:
+            # kernel terms below the tolerance are skipped here as in the single query:
+            # W_n = P0 K_0n becomes a sparse-times-dense product (P0 is symmetric)
+            K0n[K0n < self._hyper[3]] = 0.0
+            WnT = np.empty((Xn.shape[0], n0))
+            _sparse_rows_product(self._P0, K0n, WnT)
+            Wn = WnT.T
+        else:
+            Wn = self._P0 @ K0n
         Knn = self._kernel(Xn, Xn)
         Knn[np.diag_indices(Xn.shape[0])] += self.noise_std_**2
         # Schur complement blocks: S_an = K_an - W_a^T K_0n, S_nn = K_nn - K_n0 W_n
@@ -354,7 +383,7 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
     def _update_alpha(self) -> None:
         n0 = self._n0
         Y0, Ya = self._Yc[:n0], self._Yc[n0:]
-        a0 = self._P0 @ Y0
+        a0 = self._a0  # P0 Y0, kept from the base factorisation
         u = cho_solve((self._C, True), Ya - self._W.T @ Y0, check_finite=False)
         self.alpha_ = np.ascontiguousarray(np.vstack([a0 - self._W @ u, u]))
 
@@ -367,6 +396,7 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
         off = -G @ Cinv
         P = np.block([[top, off], [off.T, Cinv.T @ Cinv]])
         self._P0 = np.ascontiguousarray(0.5 * (P + P.T))
+        self._a0 = self.alpha_
         self._n0 = self.X_train_.shape[0]
         self._W = np.zeros((self._n0, 0))
         self._C = np.zeros((0, 0))
