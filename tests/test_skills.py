@@ -499,3 +499,37 @@ def test_reader_and_writer_processes_at_once(tmp_path):
     assert seen_counts == sorted(seen_counts) and seen_counts[-1] == 40
     assert len(set(seen_counts)) > 5  # the reader really saw the store grow
     reader.close()
+
+
+def test_concurrent_creation_and_open_during_a_write(tmp_path):
+    import threading
+
+    path = tmp_path / "race.db"
+    errors, stores = [], []
+
+    def open_store():
+        try:
+            stores.append(SkillStore(path))
+        except Exception as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=open_store) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30)
+    assert not errors and len(stores) == 4
+    stores[0].add_demonstration("door", *make(0))
+    assert [d.id for d in stores[3].demonstrations("door")] == [1]
+    # another connection holds the write lock: opening and reading still work at once
+    writer = sqlite3.connect(path, isolation_level=None)
+    writer.execute("BEGIN IMMEDIATE")
+    writer.execute("INSERT INTO skills (name, created) VALUES ('half', 0)")
+    reader = SkillStore(path, timeout=1.0)  # would raise if opening needed the lock
+    assert reader.skills() == ["door"]  # the uncommitted skill is invisible
+    with pytest.raises(SkillStoreError, match="race.db: cannot start a write"):
+        SkillStore(path, timeout=0.1).add_demonstration("door", *make(1))
+    writer.execute("ROLLBACK")
+    writer.close()
+    for s in stores + [reader]:
+        s.close()

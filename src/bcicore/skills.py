@@ -303,29 +303,44 @@ class SkillStore:
                     raise self._fail(f"cannot switch to WAL journal mode (got {mode!r})")
             conn.execute("PRAGMA synchronous=FULL")  # a committed demo survives power loss
             conn.execute("PRAGMA foreign_keys=ON")
-            with self._write():
-                app_id, version, tables = self._header()
-                if app_id == 0 and not tables:
-                    self._create()
-                    app_id, version, tables = self._header()
-                if app_id != APPLICATION_ID:
-                    raise self._fail(
-                        f"not a bcicore skill store: an SQLite database of another "
-                        f"application (application_id {app_id:#x}, tables {sorted(tables)})"
-                    )
-                if version > SCHEMA_VERSION:
-                    raise self._fail(
-                        f"written by a newer bcicore (schema version {version}; this "
-                        f"release reads up to {SCHEMA_VERSION}): upgrade bcicore to open it"
-                    )
-                if version < SCHEMA_VERSION:
-                    self._migrate(version)
+            if self._check_header(write=False):
+                # creating or migrating: re-check under the write lock, since another
+                # process may be doing the same right now
+                with self._write():
+                    self._check_header(write=True)
             check = conn.execute("PRAGMA quick_check").fetchall()
             if check != [("ok",)]:
                 raise self._fail(f"corrupt database: {'; '.join(r[0] for r in check[:3])}")
             self._check_layout()
         except sqlite3.DatabaseError as exc:
             raise self._fail("not a readable bcicore skill store", exc) from exc
+
+    def _check_header(self, write: bool) -> bool:
+        """Validate identity and version; create or migrate when ``write``.
+
+        Returns whether the file needs creating or migrating (only when not ``write``).
+        """
+        app_id, version, tables = self._header()
+        if app_id == 0 and not tables:
+            if not write:
+                return True
+            self._create()
+            app_id, version, tables = self._header()
+        if app_id != APPLICATION_ID:
+            raise self._fail(
+                f"not a bcicore skill store: an SQLite database of another "
+                f"application (application_id {app_id:#x}, tables {sorted(tables)})"
+            )
+        if version > SCHEMA_VERSION:
+            raise self._fail(
+                f"written by a newer bcicore (schema version {version}; this "
+                f"release reads up to {SCHEMA_VERSION}): upgrade bcicore to open it"
+            )
+        if version < SCHEMA_VERSION:
+            if not write:
+                return True
+            self._migrate(version)
+        return False
 
     def _header(self) -> tuple[int, int, set[str]]:
         app_id = int(self._conn.execute("PRAGMA application_id").fetchone()[0])
@@ -372,14 +387,24 @@ class SkillStore:
         """One write transaction; rolled back on any exception."""
         with self._lock:
             self._check_open()
-            self._conn.execute("BEGIN IMMEDIATE")
+            try:
+                self._conn.execute("BEGIN IMMEDIATE")
+            except sqlite3.OperationalError as exc:  # e.g. locked beyond the timeout
+                raise self._fail("cannot start a write transaction", exc) from exc
             try:
                 yield self._conn
-            except BaseException:
-                self._conn.execute("ROLLBACK")
+            except BaseException as exc:
+                if self._conn.in_transaction:
+                    self._conn.execute("ROLLBACK")
+                if isinstance(exc, sqlite3.DatabaseError):
+                    raise self._fail("write failed, nothing was changed", exc) from exc
                 raise
-            else:
+            try:
                 self._conn.execute("COMMIT")
+            except sqlite3.DatabaseError as exc:
+                if self._conn.in_transaction:
+                    self._conn.execute("ROLLBACK")
+                raise self._fail("commit failed, nothing was changed", exc) from exc
 
     def _query(self, sql: str, params: Sequence[Any] = ()) -> list[tuple]:
         with self._lock:
