@@ -140,13 +140,17 @@ def test_paging_shows_at_most_n_options_and_every_task():
 
 
 # ------------------------------------------------------------------------- bad input
-@pytest.mark.parametrize("bad", [-1, 2, 3, 1.0, "0", True, None])
+@pytest.mark.parametrize("bad", [-1, 3, 100, 1.0, "0", True, None])
 def test_select_outside_options_raises_and_leaves_state(bad):
     menu = HierarchicalMenu()
     press(menu, "Train")
     with pytest.raises(MenuError, match="i: expected an option index in 0..2"):
-        menu.select(bad) if bad != 2 else menu.select(3)
-    assert menu.state == "train"
+        menu.select(bad)
+    assert menu.state == "train" and menu.options == ("New", "Existing", "Back")
+    import numpy as np
+
+    menu.select(np.int64(2))  # numpy integers are indices too
+    assert menu.state == "top"
 
 
 def test_interrupt_without_running_skill_raises_and_leaves_state():

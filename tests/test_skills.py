@@ -95,6 +95,8 @@ def test_models_keep_history_and_rebuild_from_class_path():
     assert [(r.version, r.demo_ids) for r in records] == [(1, (1, 2)), (2, (2,))]
     assert records[0].meta == {"score": 0.7} and records[0].plugin is None
     assert records[0].class_path.endswith(":MeanModel")
+    store.add_demonstration("wave", *make(3))
+    assert store.skills() == ["door", "wave"] and store.skills(with_model=True) == ["door"]
 
 
 def test_model_rebuilt_through_plugin_registry():
