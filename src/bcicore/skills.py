@@ -427,8 +427,16 @@ class SkillStore:
         return skill
 
     # ------------------------------------------------------------------ skills
-    def skills(self) -> list[str]:
-        """Names of the stored skills, in the order they were created."""
+    def skills(self, with_model: bool = False) -> list[str]:
+        """Names of the stored skills, in the order they were created.
+
+        With ``with_model=True`` only those with a saved model: the learned tasks a menu
+        offers (``HierarchicalMenu(tasks=store.skills(with_model=True))``).
+        """
+        if with_model:
+            return [r[0] for r in self._query(
+                "SELECT name FROM skills WHERE EXISTS (SELECT 1 FROM models "
+                "WHERE models.skill = skills.name) ORDER BY created, name")]
         return [r[0] for r in self._query("SELECT name FROM skills ORDER BY created, name")]
 
     def delete(self, skill: str) -> None:
