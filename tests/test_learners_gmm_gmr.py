@@ -137,3 +137,14 @@ def test_gmr_covariance_symmetric_psd(t):
     assert np.isfinite(cov).all()
     np.testing.assert_array_equal(cov[0], cov[0].T)
     assert np.linalg.eigvalsh(cov[0]).min() >= -1e-12
+
+
+def test_n_init_keeps_best_run():
+    X, _ = _blobs(seed=3)
+    one = GaussianMixture(6, random_state=1).fit(X)
+    runs = [GaussianMixture(6, random_state=1).initial_parameters(X, s) for s in (0, 1)]
+    assert not np.allclose(runs[0][1], runs[1][1])  # different seeds, different starts
+    many = GaussianMixture(6, random_state=1, n_init=6).fit(X)
+    assert many.score(X) >= one.score(X) - 1e-9 or many.lower_bound_ >= one.lower_bound_
+    with pytest.raises(ValidationError, match="n_init"):
+        GaussianMixture(2, n_init=0).fit(X)

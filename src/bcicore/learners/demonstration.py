@@ -65,7 +65,7 @@ class DemonstrationModel(BaseEstimator):
         Sakoe-Chiba band for DTW.
     quaternion_dims : sequence of int
         First column of each 4-column quaternion block (w, x, y, z in any fixed order).
-    init, max_iter, tol, reg_covar, random_state
+    init, max_iter, tol, reg_covar, random_state, n_init
         Passed to :class:`GaussianMixture` (``init="time-bins"`` is Calinon's choice).
 
     Attributes
@@ -82,7 +82,7 @@ class DemonstrationModel(BaseEstimator):
                  reference="medoid", window: int | None = None,
                  quaternion_dims: Sequence[int] = (), init: str = "kmeans",
                  max_iter: int = 100, tol: float = 1e-4, reg_covar: float = 1e-6,
-                 random_state=None):
+                 random_state=None, n_init: int = 1):
         self.n_components = n_components
         self.align = align
         self.reference = reference
@@ -93,6 +93,7 @@ class DemonstrationModel(BaseEstimator):
         self.tol = tol
         self.reg_covar = reg_covar
         self.random_state = random_state
+        self.n_init = n_init
 
     def _quat_blocks(self, D: int) -> list[int]:
         blocks = [int(q) for q in self.quaternion_dims]
@@ -136,7 +137,7 @@ class DemonstrationModel(BaseEstimator):
         check_int(self.n_components, "n_components", 1)
         gmr = GMR(self.n_components, input_dims=(0,), init=self.init,
                   max_iter=self.max_iter, tol=self.tol, reg_covar=self.reg_covar,
-                  random_state=self.random_state)
+                  random_state=self.random_state, n_init=self.n_init)
         self.gmr_ = gmr.fit(Z)
         self.n_steps_ = int(max(len(d) for d in ds))
         self.n_features_in_ = ds[0].shape[1]

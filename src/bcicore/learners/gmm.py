@@ -210,18 +210,30 @@ def _lloyd(X, centers, max_iter, labels):
 
 
 def _kmeanspp(X: np.ndarray, K: int, rng: np.random.Generator) -> np.ndarray:
-    """k-means++ seeding (Arthur & Vassilvitskii 2007)."""
-    centers = [X[rng.integers(X.shape[0])]]
+    """Greedy k-means++ seeding (Arthur & Vassilvitskii 2007, section 5).
+
+    Each new centre is the best of ``2 + log K`` candidates drawn with probability
+    proportional to the squared distance to the nearest chosen centre.
+    """
+    n = X.shape[0]
+    trials = 2 + int(np.log(K))
+    centers = [X[rng.integers(n)]]
     d2 = ((X - centers[0]) ** 2).sum(1)
     for _ in range(1, K):
         total = d2.sum()
         if total <= 0:
-            i = int(rng.integers(X.shape[0]))
+            cand = rng.integers(n, size=trials)
         else:
-            i = int(np.searchsorted(np.cumsum(d2), rng.random() * total))
-            i = min(i, X.shape[0] - 1)
-        centers.append(X[i])
-        d2 = np.minimum(d2, ((X - X[i]) ** 2).sum(1))
+            cand = np.searchsorted(np.cumsum(d2), rng.random(trials) * total)
+            cand = np.minimum(cand, n - 1)
+        best_i, best_pot, best_d2 = -1, np.inf, d2
+        for i in cand:
+            nd2 = np.minimum(d2, ((X - X[i]) ** 2).sum(1))
+            pot = nd2.sum()
+            if pot < best_pot:
+                best_i, best_pot, best_d2 = int(i), pot, nd2
+        centers.append(X[best_i])
+        d2 = best_d2
     return np.array(centers)
 
 
@@ -252,6 +264,8 @@ class GaussianMixture(BaseEstimator):
         Added to every covariance diagonal (units of X squared), >= 0.
     random_state : None, int or numpy.random.Generator
         Seeds the k-means initialisation.
+    n_init : int
+        Number of k-means starts; the best final log-likelihood wins.
     means_init, weights_init, covariances_init : array or None
         Start EM from these parameters instead of ``init`` (all three together).
 
@@ -266,13 +280,15 @@ class GaussianMixture(BaseEstimator):
 
     def __init__(self, n_components: int = 1, init: str = "kmeans", max_iter: int = 100,
                  tol: float = 1e-4, reg_covar: float = 1e-6, random_state=None,
-                 means_init=None, weights_init=None, covariances_init=None):
+                 n_init: int = 1, means_init=None, weights_init=None,
+                 covariances_init=None):
         self.n_components = n_components
         self.init = init
         self.max_iter = max_iter
         self.tol = tol
         self.reg_covar = reg_covar
         self.random_state = random_state
+        self.n_init = n_init
         self.means_init = means_init
         self.weights_init = weights_init
         self.covariances_init = covariances_init
@@ -290,14 +306,14 @@ class GaussianMixture(BaseEstimator):
                 or not np.isfinite(reg) or reg < 0:
             raise ValidationError("reg_covar", "a finite number >= 0", self.reg_covar)
 
-    def _initial_resp(self, X: np.ndarray) -> np.ndarray:
+    def _initial_resp(self, X: np.ndarray, seed=None) -> np.ndarray:
         K, n = self.n_components, X.shape[0]
         if self.init == "time-bins":
             order = np.argsort(X[:, 0], kind="stable")
             labels = np.empty(n, dtype=np.int64)
             labels[order] = np.minimum((np.arange(n) * K) // n, K - 1)
         else:
-            rng = np.random.default_rng(self.random_state)
+            rng = np.random.default_rng(self.random_state if seed is None else seed)
             centers = np.ascontiguousarray(_kmeanspp(X, K, rng))
             labels = np.full(n, -1, dtype=np.int64)
             _lloyd(X, centers, 100 if self.init == "kmeans" else 1, labels)
@@ -305,10 +321,11 @@ class GaussianMixture(BaseEstimator):
         resp[np.arange(n), labels] = 1.0
         return resp
 
-    def initial_parameters(self, X) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def initial_parameters(self, X, seed=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The (weights, means, covariances) that EM starts from on ``X``.
 
         Lets other implementations (scikit-learn) start from exactly the same point.
+        ``seed`` overrides ``random_state`` (used for the restarts of ``n_init``).
         """
         X = as_2d(X, "X", min_rows=2)
         self._check_params(X.shape[0])
@@ -317,13 +334,43 @@ class GaussianMixture(BaseEstimator):
             return (np.asarray(self.weights_init, float), np.asarray(self.means_init, float),
                     np.asarray(self.covariances_init, float))
         w, m, c = np.empty(K), np.empty((K, d)), np.empty((K, d, d))
-        _mstep(X, self._initial_resp(X), float(self.reg_covar), w, m, c)
+        _mstep(X, self._initial_resp(X, seed), float(self.reg_covar), w, m, c)
         return w, m, c
 
     def fit(self, X, y=None):
-        """Run EM on ``X`` (n_samples, n_features); ``y`` is ignored."""
+        """Run EM on ``X`` (n_samples, n_features); ``y`` is ignored.
+
+        With ``n_init > 1`` (random inits only), EM runs from that many k-means starts and
+        the run with the highest final mean log-likelihood is kept.
+        """
         X = as_2d(X, "X", min_rows=2)
-        w, m, c = self.initial_parameters(X)
+        n_init = check_int(self.n_init, "n_init", 1)
+        if n_init == 1 or self.init == "time-bins" or self.means_init is not None:
+            seeds: list = [None]
+        else:
+            rng = np.random.default_rng(self.random_state)
+            seeds = [int(v) for v in rng.integers(0, 2**31 - 1, n_init)]
+        best = None
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            for seed in seeds:
+                run = self._em(X, *self.initial_parameters(X, seed))
+                if best is None or run[3] > best[3]:
+                    best = run
+        for w_ in caught:  # re-issue what the runs warned about (singular covariances)
+            warnings.warn(w_.message, w_.category, stacklevel=2)
+        assert best is not None
+        w, m, c, lb, n_iter, converged, chols = best
+        self.n_iter_, self.lower_bound_, self.converged_ = n_iter, float(lb), converged
+        if not converged:
+            warnings.warn(f"GaussianMixture: EM did not converge in {self.max_iter} "
+                          f"iterations (tol={self.tol})", RuntimeWarning, stacklevel=2)
+        self.weights_, self.means_, self.covariances_ = w, m, c
+        self._chols = chols
+        self.n_features_in_ = X.shape[1]
+        return self
+
+    def _em(self, X, w, m, c):
         K, d = self.n_components, X.shape[1]
         if m.shape != (K, d) or c.shape != (K, d, d) or w.shape != (K,):
             raise ValidationError("means_init/weights_init/covariances_init",
@@ -335,7 +382,7 @@ class GaussianMixture(BaseEstimator):
         reg = float(self.reg_covar)
         self._regularise(c, chols, X)
         lb = -np.inf
-        self.converged_ = False
+        converged = False
         n_iter = 0
         while n_iter < self.max_iter:
             n_iter += 1
@@ -344,17 +391,9 @@ class GaussianMixture(BaseEstimator):
             _mstep(X, resp, reg, w, m, c)
             self._regularise(c, chols, X)
             if abs(lb - prev) < self.tol:
-                self.converged_ = True
+                converged = True
                 break
-        self.n_iter_ = n_iter
-        self.lower_bound_ = float(lb)
-        if not self.converged_:
-            warnings.warn(f"GaussianMixture: EM did not converge in {self.max_iter} "
-                          f"iterations (tol={self.tol})", RuntimeWarning, stacklevel=2)
-        self.weights_, self.means_, self.covariances_ = w, m, c
-        self._chols = chols
-        self.n_features_in_ = d
-        return self
+        return w, m, c, lb, n_iter, converged, chols
 
     def _regularise(self, covs: np.ndarray, chols: np.ndarray, X: np.ndarray) -> None:
         """Cholesky of every covariance; singular ones get a growing ridge and a warning."""

@@ -121,7 +121,7 @@ class GMR(RegressorMixin, BaseEstimator):
         Number of Gaussians of the joint mixture.
     input_dims : sequence of int
         Columns of the joint data that are inputs (e.g. time); the rest are outputs.
-    init, max_iter, tol, reg_covar, random_state
+    init, max_iter, tol, reg_covar, random_state, n_init
         Passed to :class:`GaussianMixture`.
 
     Attributes
@@ -133,7 +133,7 @@ class GMR(RegressorMixin, BaseEstimator):
 
     def __init__(self, n_components: int = 5, input_dims: Sequence[int] = (0,),
                  init: str = "kmeans", max_iter: int = 100, tol: float = 1e-4,
-                 reg_covar: float = 1e-6, random_state=None):
+                 reg_covar: float = 1e-6, random_state=None, n_init: int = 1):
         self.n_components = n_components
         self.input_dims = input_dims
         self.init = init
@@ -141,6 +141,7 @@ class GMR(RegressorMixin, BaseEstimator):
         self.tol = tol
         self.reg_covar = reg_covar
         self.random_state = random_state
+        self.n_init = n_init
 
     def fit(self, X, y=None):
         """Fit the joint GMM on ``X`` (n, D); with ``y``, the joint data is ``[X, y]``.
@@ -155,7 +156,7 @@ class GMR(RegressorMixin, BaseEstimator):
             Z = np.hstack([Z, Y])
         gmm = GaussianMixture(self.n_components, init=self.init, max_iter=self.max_iter,
                               tol=self.tol, reg_covar=self.reg_covar,
-                              random_state=self.random_state)
+                              random_state=self.random_state, n_init=self.n_init)
         self._set_gmm(gmm.fit(Z))
         return self
 
@@ -208,7 +209,7 @@ class GMR(RegressorMixin, BaseEstimator):
         gmm = GaussianMixture.from_dict(data["gmm"])
         est = cls.from_gmm(gmm, data["input_dims"])
         params = data["gmm"]["params"]
-        for key in ("init", "max_iter", "tol", "reg_covar", "random_state"):
+        for key in ("init", "max_iter", "tol", "reg_covar", "random_state", "n_init"):
             setattr(est, key, params[key])
         return est
 
