@@ -145,6 +145,6 @@ def test_n_init_keeps_best_run():
     runs = [GaussianMixture(6, random_state=1).initial_parameters(X, s) for s in (0, 1)]
     assert not np.allclose(runs[0][1], runs[1][1])  # different seeds, different starts
     many = GaussianMixture(6, random_state=1, n_init=6).fit(X)
-    assert many.score(X) >= one.score(X) - 1e-9 or many.lower_bound_ >= one.lower_bound_
+    assert many.lower_bound_ >= one.lower_bound_
     with pytest.raises(ValidationError, match="n_init"):
         GaussianMixture(2, n_init=0).fit(X)

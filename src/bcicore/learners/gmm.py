@@ -348,8 +348,9 @@ class GaussianMixture(BaseEstimator):
         if n_init == 1 or self.init == "time-bins" or self.means_init is not None:
             seeds: list = [None]
         else:
+            # the first start is the n_init=1 start, so more restarts never do worse
             rng = np.random.default_rng(self.random_state)
-            seeds = [int(v) for v in rng.integers(0, 2**31 - 1, n_init)]
+            seeds = [None] + [int(v) for v in rng.integers(0, 2**31 - 1, n_init - 1)]
         best = None
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")

@@ -38,7 +38,7 @@ __all__ = [
 ]
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath={"reassoc", "contract", "nsz"})  # SIMD dot products; NaN/inf semantics kept
 def sgd_logistic_kernel(X, s, order, alpha, eta0, n_epochs, avg_start):  # pragma: no cover
     """Numba ASGD loop; returns (w, b) = averaged iterate (or last one if no averaging).
 

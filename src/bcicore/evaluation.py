@@ -1,0 +1,165 @@
+"""Pseudo-online evaluation of streaming detectors on recorded sessions.
+
+Protocol (leave one session out, within subject):
+
+1. fit a fresh detector on the 5 s epochs (from cue onset) of every other session of the
+   subject (training-free detectors use them only to calibrate their rest threshold);
+2. cut every trial of the held-out session to ``[cue - 1.5 s, cue + 5 s]`` and
+   concatenate them **in a shuffled order**, so that neither the position in the session
+   nor the fixed class order of the recording can be learned;
+3. stream the result in chunks of 32 samples, as an amplifier would deliver it;
+4. score each trial by the last decision at or before ``cue + 4 s`` (``label=None`` counts
+   as rest) and record the delay of the first confident decision after the cue.
+
+The 3-class variant streams the same data through an *unfitted* training-free detector
+and scores the target trials only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ValidationError
+
+__all__ = ["TrialResult", "SubjectResult", "concatenate_trials", "stream_session",
+           "leave_one_session_out", "confusion_matrix"]
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """Outcome of one streamed trial."""
+
+    subject: int
+    session: int
+    true: float
+    predicted: float
+    first_label: float | None  # label of the first confident decision after the cue
+    first_delay: float | None  # seconds from cue to that decision
+
+
+@dataclass
+class SubjectResult:
+    """All trials of one subject and the accuracy over them."""
+
+    subject: int
+    trials: list[TrialResult] = field(default_factory=list)
+
+    def accuracy(self, targets_only: bool = False) -> float:
+        trials = [t for t in self.trials if t.true != 0.0 or not targets_only]
+        return float(np.mean([t.predicted == t.true for t in trials]))
+
+    def delays(self) -> np.ndarray:
+        """Delays of first confident decisions that were correct, target trials only."""
+        return np.array([t.first_delay for t in self.trials
+                         if t.true != 0.0 and t.first_delay is not None
+                         and t.first_label == t.true])
+
+
+def concatenate_trials(data: np.ndarray, onsets: np.ndarray, labels: np.ndarray, sfreq: float,
+                       tmin: float = -1.5, tmax: float = 5.0, rng=None):
+    """Cut ``[cue + tmin, cue + tmax)`` around each onset and join them in shuffled order.
+
+    Returns
+    -------
+    stream : ndarray (n_channels, n_trials * n_cut)
+    cues : ndarray of float
+        Stream time in seconds of each trial's cue, in stream order.
+    labels : ndarray
+        The trials' labels in stream order.
+    order : ndarray of int
+        Index of each streamed trial in the session.
+    """
+    a, b = int(round(tmin * sfreq)), int(round(tmax * sfreq))
+    if b <= a:
+        raise ValidationError("tmax", f"greater than tmin={tmin}", tmax)
+    if onsets.min() + a < 0 or onsets.max() + b > data.shape[1]:
+        raise ValidationError("onsets", f"trials inside the recording for [{tmin}, {tmax}] s",
+                              (int(onsets.min() + a), int(onsets.max() + b)))
+    rng = np.random.default_rng(rng)
+    order = rng.permutation(len(onsets))
+    stream = np.concatenate([data[:, onsets[i] + a : onsets[i] + b] for i in order], axis=1)
+    cues = (np.arange(len(order)) * (b - a) - a) / sfreq
+    return stream, cues, np.asarray(labels)[order], order
+
+
+def stream_session(detector, session, chunk: int = 32, score_at: float = 4.0,
+                   tmin: float = -1.5, tmax: float = 5.0, random_state=None,
+                   subject: int | None = None) -> list[TrialResult]:
+    """Stream one session's shuffled trials through ``detector`` and score every trial."""
+    if chunk < 1:
+        raise ValidationError("chunk", "at least 1 sample", chunk)
+    stream, cues, labels, _ = concatenate_trials(session.data, session.onsets, session.freqs,
+                                                 session.sfreq, tmin, tmax, random_state)
+    detector.reset()
+    decisions = []
+    for start in range(0, stream.shape[1], chunk):
+        decisions += detector.update(stream[:, start : start + chunk])
+    times = np.array([d.time for d in decisions])
+    results = []
+    for cue, true in zip(cues, labels):
+        # last decision at or before cue + score_at (a small tolerance absorbs rounding)
+        i = np.searchsorted(times, cue + score_at + 1e-9, side="right") - 1
+        in_trial = i >= 0 and times[i] >= cue + tmin
+        predicted = decisions[i].label if in_trial else None
+        first_label, first_delay = None, None
+        for j in range(np.searchsorted(times, cue, side="left"), len(decisions)):
+            if times[j] > cue + tmax:
+                break
+            d = decisions[j]
+            if d.confident and d.label is not None:
+                first_label, first_delay = d.label, float(times[j] - cue)
+                break
+        results.append(TrialResult(
+            subject if subject is not None else session.subject, session.session, float(true),
+            0.0 if predicted is None else float(predicted), first_label, first_delay))
+    return results
+
+
+def _epochs(sessions, tmin=0.0, tmax=5.0):
+    X, y = zip(*(s.epochs(tmin, tmax) for s in sessions))
+    return np.concatenate(X), np.concatenate(y)
+
+
+def leave_one_session_out(make_detector: Callable[[], object], sessions: Sequence,
+                          fit: bool = True, chunk: int = 32, score_at: float = 4.0,
+                          random_state: int = 0) -> SubjectResult:
+    """Pseudo-online leave-one-session-out evaluation of one subject's sessions.
+
+    Parameters
+    ----------
+    make_detector : callable
+        Returns a fresh, unfitted detector.
+    sessions : sequence of SSVEPSession
+        At least two sessions of one subject.
+    fit : bool
+        Fit on the other sessions (False: 3-class training-free use, no rest model).
+    chunk, score_at : int, float
+        Chunk size in samples; scoring time after the cue in seconds.
+    random_state : int
+        Seed of the trial shuffling (combined with subject and session numbers).
+    """
+    if len(sessions) < 2:
+        raise ValidationError("sessions", "at least two sessions for leave-one-out",
+                              len(sessions))
+    result = SubjectResult(sessions[0].subject)
+    for k, test in enumerate(sessions):
+        detector = make_detector()
+        if fit:
+            X, y = _epochs([s for i, s in enumerate(sessions) if i != k])
+            detector.fit(X, y)
+        seed = np.random.SeedSequence([random_state, int(test.subject), int(test.session)])
+        result.trials += stream_session(detector, test, chunk=chunk, score_at=score_at,
+                                        random_state=np.random.default_rng(seed))
+    return result
+
+
+def confusion_matrix(trials: Sequence[TrialResult], classes: Sequence[float]) -> np.ndarray:
+    """Counts ``[true, predicted]`` over ``classes`` (rest = 0.0)."""
+    index = {float(c): i for i, c in enumerate(classes)}
+    out = np.zeros((len(classes), len(classes)), dtype=np.int64)
+    for t in trials:
+        out[index[t.true], index[t.predicted]] += 1
+    return out

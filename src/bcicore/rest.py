@@ -1,0 +1,91 @@
+"""Rest-state (idle) detection: is the user looking at the menu or watching the robot?
+
+The seed system starts itself when EEG power at the stimulation frequencies rises above a
+threshold. Here the threshold is not hand-set: :class:`RestThreshold` learns it from
+labelled rest and target windows as the cut on a one-dimensional activation score that
+maximises balanced accuracy (Youden's J). Each SSVEP detector computes its own activation
+(power at the targets, or canonical correlation) and keeps a :class:`RestThreshold`;
+:class:`RestStateDetector` is a stand-alone streaming detector built on the same idea.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from sklearn.base import BaseEstimator
+
+from .errors import NotFittedError, ValidationError
+
+__all__ = ["RestThreshold", "RestStateDetector"]
+
+
+class RestThreshold(BaseEstimator):
+    """Threshold on an activation score below which the user is at rest.
+
+    Parameters
+    ----------
+    margin : float
+        Half-width, in units of the pooled within-class standard deviation, of the band
+        around the threshold in which a decision is not ``confident``.
+
+    Attributes
+    ----------
+    threshold_ : float
+        Activation at or above which the user attends the stimuli.
+    spread_ : float
+        Pooled within-class standard deviation of the activation.
+    balanced_accuracy_ : float
+        Training balanced accuracy at ``threshold_``.
+    """
+
+    def __init__(self, margin: float = 0.25):
+        self.margin = margin
+
+    def fit(self, activation, is_rest) -> RestThreshold:
+        """Choose the threshold from activations of rest and attending windows."""
+        a = np.asarray(activation, dtype=np.float64).ravel()
+        r = np.asarray(is_rest, dtype=bool).ravel()
+        if a.shape != r.shape:
+            raise ValidationError("is_rest", f"{a.shape[0]} labels like activation", r.shape)
+        if not np.all(np.isfinite(a)):
+            raise ValidationError("activation", "finite values", "NaN or inf")
+        if r.all() or not r.any():
+            raise ValidationError("is_rest", "both rest and attending windows", "one class")
+        values = np.unique(a)
+        candidates = np.concatenate([[values[0] - 1.0], (values[1:] + values[:-1]) / 2])
+        above = a[None, :] >= candidates[:, None]
+        sensitivity = above[:, ~r].mean(axis=1)  # attending windows detected
+        specificity = (~above[:, r]).mean(axis=1)  # rest windows kept at rest
+        j = sensitivity + specificity
+        best = np.flatnonzero(j == j.max())
+        self.threshold_ = float(np.median(candidates[best]))
+        self.balanced_accuracy_ = float(j.max() / 2)
+        pooled = np.sqrt((np.var(a[r]) + np.var(a[~r])) / 2)
+        self.spread_ = float(pooled if pooled > 0 else 1.0)
+        return self
+
+    def _check(self):
+        if not hasattr(self, "threshold_"):
+            raise NotFittedError("RestThreshold: call fit with rest and target windows first")
+
+    def is_rest(self, activation) -> np.ndarray:
+        """True where the activation is below the threshold."""
+        self._check()
+        return np.asarray(activation) < self.threshold_
+
+    def confident(self, activation) -> np.ndarray:
+        """True where the activation is outside the uncertainty band around the threshold."""
+        self._check()
+        return np.abs(np.asarray(activation) - self.threshold_) >= self.margin * self.spread_
+
+    def to_dict(self) -> dict:
+        self._check()
+        return {"margin": self.margin, "threshold": self.threshold_, "spread": self.spread_,
+                "balanced_accuracy": self.balanced_accuracy_}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RestThreshold:
+        obj = cls(margin=float(d["margin"]))
+        obj.threshold_ = float(d["threshold"])
+        obj.spread_ = float(d["spread"])
+        obj.balanced_accuracy_ = float(d["balanced_accuracy"])
+        return obj

@@ -1,0 +1,180 @@
+"""Windowed spectral kernels shared by the streaming detectors.
+
+Two kernels, each with a plain-numpy reference that the tests hold it to (1e-10):
+
+* :func:`segment_power` — periodogram of one tapered, mean-removed segment at a few DFT
+  bins, scaled exactly like one segment of :func:`scipy.signal.welch` (``scaling="density"``).
+  A streaming Welch estimate is then a running mean of these, one new segment per hop,
+  instead of recomputing every segment of the window at every hop.
+* :func:`lagged_moments` — second moments of a time-delay embedded window against a set of
+  reference signals, without materialising the embedding; the inputs of CCA.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "dft_tables",
+    "segment_power",
+    "segment_power_reference",
+    "lagged_moments",
+    "lagged_moments_reference",
+    "cca_correlation",
+    "sincos_references",
+]
+
+
+def dft_tables(n: int, bins: np.ndarray, taper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tapered cosine/sine tables ``(n_bins, n)`` for the DFT at integer ``bins``."""
+    k = np.asarray(bins, dtype=np.float64)[:, None]
+    phase = 2.0 * np.pi * k * np.arange(n)[None, :] / n
+    return np.cos(phase) * taper[None, :], np.sin(phase) * taper[None, :]
+
+
+@njit(cache=True, fastmath=False)
+def _segment_power(segment, cos_t, sin_t, scale, out):
+    n_ch, n = segment.shape
+    n_bins = cos_t.shape[0]
+    for c in range(n_ch):
+        mean = 0.0
+        for i in range(n):
+            mean += segment[c, i]
+        mean /= n
+        for b in range(n_bins):
+            re = 0.0
+            im = 0.0
+            for i in range(n):
+                v = segment[c, i] - mean
+                re += v * cos_t[b, i]
+                im += v * sin_t[b, i]
+            out[c, b] = (re * re + im * im) * scale[b]
+
+
+def segment_power(segment, cos_t, sin_t, scale, out=None):
+    """Power of ``segment`` ``(n_ch, n)`` at the bins of the tables, scaled by ``scale``.
+
+    The segment's mean is removed per channel first (``detrend="constant"`` in scipy).
+    """
+    if out is None:
+        out = np.empty((segment.shape[0], cos_t.shape[0]))
+    _segment_power(segment, cos_t, sin_t, scale, out)
+    return out
+
+
+def segment_power_reference(segment, taper, bins, scale):
+    """Plain-numpy reference of :func:`segment_power` through ``numpy.fft.rfft``."""
+    detrended = segment - segment.mean(axis=1, keepdims=True)
+    spectrum = np.fft.rfft(detrended * taper, axis=1)
+    return np.abs(spectrum[:, bins]) ** 2 * scale
+
+
+def welch_scale(taper: np.ndarray, sfreq: float, bins: np.ndarray, n: int) -> np.ndarray:
+    """Per-bin factor that turns ``|DFT|**2`` into scipy's one-sided density PSD."""
+    scale = np.full(len(bins), 2.0 / (sfreq * np.sum(taper**2)))
+    bins = np.asarray(bins)
+    scale[(bins == 0) | ((n % 2 == 0) & (bins == n // 2))] /= 2.0  # DC/Nyquist not doubled
+    return scale
+
+
+@njit(cache=True, fastmath=False)
+def _lagged_moments(x, lags, refs, sxx, sxy, sx, sy):
+    # x: (n_ch, n + max_lag); embedded row (c, l) at time t is x[c, t + max_lag - lag[l]]
+    n_ch = x.shape[0]
+    n_lags = lags.shape[0]
+    n_ref, n = refs.shape
+    max_lag = 0
+    for l_ in range(n_lags):
+        if lags[l_] > max_lag:
+            max_lag = lags[l_]
+    d = n_ch * n_lags
+    offs = np.empty(d, dtype=np.int64)
+    chan = np.empty(d, dtype=np.int64)
+    for c in range(n_ch):
+        for l_ in range(n_lags):
+            offs[c * n_lags + l_] = max_lag - lags[l_]
+            chan[c * n_lags + l_] = c
+    sxx[:] = 0.0
+    sxy[:] = 0.0
+    sx[:] = 0.0
+    sy[:] = 0.0
+    row = np.empty(d)
+    for t in range(n):
+        for i in range(d):
+            row[i] = x[chan[i], t + offs[i]]
+        for i in range(d):
+            ri = row[i]
+            sx[i] += ri
+            for j in range(i + 1):
+                sxx[i, j] += ri * row[j]
+            for r in range(n_ref):
+                sxy[i, r] += ri * refs[r, t]
+        for r in range(n_ref):
+            sy[r] += refs[r, t]
+    for i in range(d):
+        for j in range(i):
+            sxx[j, i] = sxx[i, j]
+
+
+def lagged_moments(x, lags, refs):
+    """Sums ``(Sxx, Sxy, sx, sy)`` of the time-delay embedding of ``x`` against ``refs``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n_ch, n + max(lags))
+        The window plus ``max(lags)`` earlier samples.
+    lags : ndarray of int, shape (n_lags,)
+        Delays in samples; row ``(c, l)`` of the embedding is channel ``c`` delayed by
+        ``lags[l]``.
+    refs : ndarray, shape (n_ref, n)
+        Reference signals over the window.
+
+    Returns
+    -------
+    sxx : (d, d), sxy : (d, n_ref), sx : (d,), sy : (n_ref,) with ``d = n_ch * n_lags``
+        Un-normalised sums over the ``n`` samples of the window.
+    """
+    d = x.shape[0] * len(lags)
+    n_ref = refs.shape[0]
+    sxx, sxy = np.empty((d, d)), np.empty((d, n_ref))
+    sx, sy = np.empty(d), np.empty(n_ref)
+    _lagged_moments(x, np.asarray(lags, dtype=np.int64), refs, sxx, sxy, sx, sy)
+    return sxx, sxy, sx, sy
+
+
+def embed_reference(x, lags, n):
+    """Plain-numpy time-delay embedding ``(n_ch * n_lags, n)`` of the last ``n`` samples."""
+    max_lag = int(np.max(lags))
+    rows = [x[c, max_lag - lag : max_lag - lag + n] for c in range(x.shape[0]) for lag in lags]
+    return np.asarray(rows)
+
+
+def lagged_moments_reference(x, lags, refs):
+    """Plain-numpy reference of :func:`lagged_moments`."""
+    e = embed_reference(x, lags, refs.shape[1])
+    return e @ e.T, e @ refs.T, e.sum(axis=1), refs.sum(axis=1)
+
+
+def sincos_references(freqs, n_harmonics, n, sfreq) -> np.ndarray:
+    """Stacked sine/cosine references ``(n_freqs, 2 * n_harmonics, n)`` over ``n`` samples."""
+    t = np.arange(n) / sfreq
+    out = np.empty((len(freqs), 2 * n_harmonics, n))
+    for i, f in enumerate(freqs):
+        for k in range(n_harmonics):
+            out[i, 2 * k] = np.sin(2 * np.pi * (k + 1) * f * t)
+            out[i, 2 * k + 1] = np.cos(2 * np.pi * (k + 1) * f * t)
+    return out
+
+
+def cca_correlation(cxx_chol_inv, cxy, cyy, ridge: float = 0.0) -> float:
+    """Largest canonical correlation from centred covariances.
+
+    ``cxx_chol_inv`` is ``L^-1`` of the Cholesky factor of ``Cxx`` (shared by all
+    references); the correlation is the largest singular value of
+    ``L^-1 Cxy Lyy^-T`` (Hotelling 1936).
+    """
+    ly = np.linalg.cholesky(cyy + ridge * np.eye(cyy.shape[0]))
+    a = cxx_chol_inv @ cxy
+    a = np.linalg.solve(ly, a.T).T
+    return float(min(1.0, np.linalg.norm(a, 2)))

@@ -1,0 +1,363 @@
+"""The streaming front-end every windowed detector shares.
+
+A detector sees continuous EEG in chunks of any length. This module turns those chunks
+into *hops*: the signal is re-referenced (channel selection / bipolar derivation), filtered
+causally with filter state carried across chunks (notch, band-pass, an optional filter
+bank), written into a ring buffer, and every ``hop`` samples the detector computes one
+*item* from the buffer (a segment spectrum, a block of second moments). A decision is made
+from the last ``n_items`` items, so it uses only samples up to the newest one.
+
+Calibration runs the very same path: :meth:`StreamingDetector.fit` streams each training
+epoch through a fresh front-end (after a mirrored warm-up that only settles the filters)
+and keeps the features of every complete window inside the epoch. Train and test
+features therefore come out of the same code, causal filters included.
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Sequence
+
+import numpy as np
+import scipy.signal
+from sklearn.base import BaseEstimator
+
+from .buffer import RingBuffer
+from .errors import NotFittedError, ValidationError
+from .protocols import Decision
+
+__all__ = ["StreamingDetector", "check_chunk", "check_epochs"]
+
+_ON_BAD = ("raise", "skip")
+
+
+def check_chunk(chunk, n_channels: int | None, on_bad: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """Validate one chunk; returns it as float64 and a bad-sample mask (or None)."""
+    if not isinstance(chunk, np.ndarray):
+        chunk = np.asarray(chunk)
+    if chunk.ndim != 2:
+        raise ValidationError("chunk", "a 2-D array (n_channels, n_samples)", chunk.shape)
+    if not (np.issubdtype(chunk.dtype, np.floating) or np.issubdtype(chunk.dtype, np.integer)):
+        raise ValidationError("chunk", "a real numeric dtype (float or int)", str(chunk.dtype))
+    if n_channels is not None and chunk.shape[0] != n_channels:
+        raise ValidationError("chunk", f"{n_channels} channels (rows)", chunk.shape[0])
+    if chunk.shape[1] < 1:
+        raise ValidationError("chunk", "at least 1 sample (column)", chunk.shape)
+    chunk = np.asarray(chunk, dtype=np.float64)
+    finite = np.isfinite(chunk)
+    if finite.all():
+        return chunk, None
+    if on_bad == "raise":
+        where = np.argwhere(~finite)[0]
+        raise ValidationError(
+            "chunk", "finite samples (pass on_bad='skip' to mark them bad instead)",
+            f"{chunk[tuple(where)]} at channel {where[0]}, sample {where[1]}",
+        )
+    bad = ~finite.all(axis=0)
+    chunk = np.where(finite, chunk, 0.0)  # keep NaN out of the filter state
+    return chunk, bad
+
+
+def check_epochs(X, y) -> tuple[np.ndarray, np.ndarray]:
+    """Validate training epochs ``(n_trials, n_channels, n_times)`` and labels ``(n_trials,)``."""
+    X = np.asarray(X)
+    if X.ndim != 3:
+        raise ValidationError("X", "a 3-D array (n_trials, n_channels, n_times)", X.shape)
+    if not (np.issubdtype(X.dtype, np.floating) or np.issubdtype(X.dtype, np.integer)):
+        raise ValidationError("X", "a real numeric dtype", str(X.dtype))
+    X = X.astype(np.float64, copy=False)
+    if not np.all(np.isfinite(X)):
+        raise ValidationError("X", "finite values", "NaN or inf")
+    y = np.asarray(y, dtype=np.float64).ravel()
+    if y.shape[0] != X.shape[0]:
+        raise ValidationError("y", f"{X.shape[0]} labels (one per trial in X)", y.shape[0])
+    if np.unique(y).size < 2:
+        raise ValidationError("y", "at least two classes", np.unique(y).tolist())
+    return X, y
+
+
+def _positive(name, value):
+    if not isinstance(value, numbers.Real) or not np.isfinite(value) or value <= 0:
+        raise ValidationError(name, "a positive finite number", value)
+    return float(value)
+
+
+class StreamingDetector(BaseEstimator):
+    """Base class: causal front-end, hop scheduling, bad samples, fit by streaming.
+
+    Subclasses set the parameters in their own ``__init__`` (scikit-learn style) and
+    implement :meth:`_item`, :meth:`_features`, :meth:`_decide` and :meth:`_calibrate`.
+    Common parameters: ``sfreq``, ``freqs``, ``window``, ``hop``, ``channels``,
+    ``bipolar``, ``notch``, ``band``, ``on_bad``, ``buffer_length``.
+    """
+
+    #: True when :meth:`update` needs :meth:`fit` first.
+    requires_fit = False
+    _warmup = 1.0  # seconds of mirrored signal that settle the filters in fit
+
+    # ---- parameters -------------------------------------------------------------------
+    def _check_params(self) -> None:
+        sfreq = _positive("sfreq", self.sfreq)
+        freqs = np.atleast_1d(np.asarray(self.freqs, dtype=np.float64))
+        if freqs.ndim != 1 or freqs.size < 2:
+            raise ValidationError("freqs", "at least two target frequencies in Hz", self.freqs)
+        if not np.all(np.isfinite(freqs)) or np.any(freqs <= 0) or np.any(freqs >= sfreq / 2):
+            raise ValidationError("freqs", f"frequencies in (0, Nyquist={sfreq / 2}) Hz",
+                                  freqs.tolist())
+        if np.unique(freqs).size != freqs.size:
+            raise ValidationError("freqs", "distinct frequencies", freqs.tolist())
+        window = _positive("window", self.window)
+        hop = _positive("hop", self.hop)
+        if self.on_bad not in _ON_BAD:
+            raise ValidationError("on_bad", f"one of {_ON_BAD}", self.on_bad)
+        self._hop_n = int(round(hop * sfreq))
+        self._window_n = int(round(window * sfreq))
+        if self._hop_n < 1:
+            raise ValidationError("hop", f"at least one sample at {sfreq} Hz", hop)
+        needed = max(self._window_n, self._span_samples())
+        if self.buffer_length is not None:
+            cap = int(round(_positive("buffer_length", self.buffer_length) * sfreq))
+            if cap < needed:
+                raise ValidationError(
+                    "window", f"a window that fits the buffer ({self.buffer_length} s = "
+                    f"{cap} samples)", f"{needed} samples ({needed / sfreq} s)")
+        self._capacity = needed
+        self._freqs = freqs
+        self._sfreq = sfreq
+
+    def _span_samples(self) -> int:
+        """Samples the buffer must hold to compute one item."""
+        return self._window_n
+
+    def _first_item_at(self) -> int:
+        """Samples needed since reset before the first item can be computed."""
+        return self._span_samples()
+
+    # ---- spatial and temporal front-end ----------------------------------------------
+    def _spatial_matrix(self, n_in: int) -> np.ndarray | None:
+        """Matrix turning input channels into the detector's channels (None = identity)."""
+        rows = []
+        if self.bipolar is not None:
+            for pair in self.bipolar:
+                a, b = pair
+                for idx in (a, b):
+                    if not isinstance(idx, numbers.Integral) or not 0 <= idx < n_in:
+                        raise ValidationError("bipolar", f"channel indices in [0, {n_in})", pair)
+                row = np.zeros(n_in)
+                row[a], row[b] = 1.0, -1.0
+                rows.append(row)
+        if self.channels is not None:
+            for idx in self.channels:
+                if not isinstance(idx, numbers.Integral) or not 0 <= idx < n_in:
+                    raise ValidationError("channels", f"indices in [0, {n_in})", self.channels)
+                row = np.zeros(n_in)
+                row[idx] = 1.0
+                rows.append(row)
+        return np.asarray(rows) if rows else None
+
+    def _filter_bank(self) -> list[np.ndarray]:
+        """Second-order sections of each parallel band (after the shared notch)."""
+        if self.band is None:
+            return []
+        lo, hi = self.band
+        return [_bandpass(lo, hi, self._sfreq)]
+
+    def _setup(self, n_in: int) -> None:
+        self._check_params()
+        self.n_channels_in_ = int(n_in)
+        self._spatial = self._spatial_matrix(n_in)
+        n_ch = n_in if self._spatial is None else self._spatial.shape[0]
+        self._n_ch = n_ch
+        self._notch_sos = None
+        if self.notch is not None:
+            f0 = _positive("notch", self.notch)
+            if f0 >= self._sfreq / 2:
+                raise ValidationError("notch", f"below Nyquist {self._sfreq / 2} Hz", f0)
+            b, a = scipy.signal.iirnotch(f0, 30.0, fs=self._sfreq)
+            self._notch_sos = scipy.signal.tf2sos(b, a)
+        self._bank = self._filter_bank()
+        self._n_bands = max(1, len(self._bank))
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        n_ch = self._n_ch
+        self._notch_zi = (None if self._notch_sos is None
+                          else np.zeros((self._notch_sos.shape[0], n_ch, 2)))
+        self._bank_zi = [np.zeros((sos.shape[0], n_ch, 2)) for sos in self._bank]
+        self._buffer = RingBuffer(self._n_bands * n_ch, self._capacity)
+        self._n_seen = 0
+        self._items: list = []
+        self._items_bad: list[bool] = []
+        self._reset_items()
+
+    def _reset_items(self) -> None:
+        """Hook for subclasses that keep per-item state (e.g. running sums)."""
+
+    def _filter(self, x: np.ndarray) -> np.ndarray:
+        if self._spatial is not None:
+            x = self._spatial @ x
+        if self._notch_sos is not None:
+            x, self._notch_zi = scipy.signal.sosfilt(self._notch_sos, x, axis=1,
+                                                     zi=self._notch_zi)
+        if not self._bank:
+            return x
+        out = np.empty((self._n_bands * x.shape[0], x.shape[1]))
+        for i, sos in enumerate(self._bank):
+            y, self._bank_zi[i] = scipy.signal.sosfilt(sos, x, axis=1, zi=self._bank_zi[i])
+            out[i * x.shape[0] : (i + 1) * x.shape[0]] = y
+        return out
+
+    # ---- streaming --------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the stream (filter state, buffer, items); keep what ``fit`` learned."""
+        if hasattr(self, "_buffer"):
+            self._reset_state()
+
+    def _ensure_setup(self, n_in: int) -> None:
+        if not hasattr(self, "_buffer"):
+            self._setup(n_in)
+
+    def update(self, chunk) -> list[Decision]:
+        """Feed a chunk ``(n_channels, n_samples)``; returns the decisions it completes."""
+        if self.requires_fit and not hasattr(self, "classes_"):
+            raise NotFittedError(f"{type(self).__name__}: call fit(X, y) before update")
+        expected = getattr(self, "n_channels_in_", None)
+        chunk, bad = check_chunk(chunk, expected, self.on_bad)
+        self._ensure_setup(chunk.shape[0])
+        out: list[Decision] = []
+        for features, t, window_bad in self._stream(chunk, bad):
+            out.append(self._bad_decision(t) if window_bad else self._decide(features, t))
+        return out
+
+    def _stream(self, chunk: np.ndarray, bad: np.ndarray | None):
+        """Yield ``(features, time, bad)`` at every hop that completes a window."""
+        pos, n = 0, chunk.shape[1]
+        hop = self._hop_n
+        while pos < n:
+            take = min(n - pos, hop - self._n_seen % hop)
+            piece = chunk[:, pos : pos + take]
+            self._buffer.write(self._filter(piece), None if bad is None else bad[pos : pos + take])
+            self._n_seen += take
+            pos += take
+            if self._n_seen % hop or self._n_seen < self._first_item_at():
+                continue
+            span = self._item_span()
+            self._items.append(self._item())
+            self._items_bad.append(self._buffer.latest_bad(span))
+            if len(self._items) > self._n_items():
+                self._items.pop(0)
+                self._items_bad.pop(0)
+            self._on_item()
+            if len(self._items) == self._n_items():
+                t = (self._n_seen - 1) / self._sfreq
+                window_bad = any(self._items_bad)
+                yield (None if window_bad else self._features()), t, window_bad
+
+    def _bad_decision(self, t: float) -> Decision:
+        return Decision(None, np.full(self._n_scores(), np.nan), t, False)
+
+    # ---- calibration ------------------------------------------------------------------
+    def _epoch_features(self, X: np.ndarray) -> list[np.ndarray]:
+        """Features of every complete window inside each epoch, streamed causally."""
+        warm = int(round(self._warmup * self._sfreq))
+        per_epoch = []
+        for epoch in X:
+            self._reset_state()
+            lead = epoch[:, : min(warm, epoch.shape[1])][:, ::-1]
+            stream = np.concatenate([lead, epoch], axis=1)
+            bad = np.zeros(stream.shape[1], dtype=bool)
+            bad[: lead.shape[1]] = True  # the warm-up only settles the filters
+            feats = [f for f, _, b in self._stream(stream, bad) if not b]
+            if not feats:
+                raise ValidationError(
+                    "X", f"epochs of at least {self._min_epoch_samples()} samples "
+                    f"({self._min_epoch_samples() / self._sfreq:g} s) for one window",
+                    X.shape[2])
+            per_epoch.append(np.asarray(feats))
+        self._reset_state()
+        return per_epoch
+
+    def _min_epoch_samples(self) -> int:
+        return self._hop_n * (self._n_items() - 1) + self._item_span()
+
+    def fit(self, X, y):
+        """Calibrate on epochs ``X (n_trials, n_channels, n_times)`` from cue onset.
+
+        ``y`` is the target frequency of each trial in Hz, 0.0 for rest.
+        """
+        X, y = check_epochs(X, y)
+        if hasattr(self, "n_channels_in_") and X.shape[1] != self.n_channels_in_:
+            del self._buffer  # a new fit may change the channel count
+        self._setup(X.shape[1])
+        unknown = sorted(set(y.tolist()) - set(self._freqs.tolist()) - {0.0})
+        if unknown:
+            raise ValidationError("y", f"0.0 (rest) or one of {self._freqs.tolist()}", unknown)
+        feats = self._epoch_features(X)
+        self._calibrate(feats, y)
+        return self
+
+    def predict(self, X) -> np.ndarray:
+        """Offline use: the label of the last window of each epoch (0.0 = rest/none)."""
+        X = np.asarray(X, dtype=np.float64)
+        if X.ndim != 3:
+            raise ValidationError("X", "a 3-D array (n_trials, n_channels, n_times)", X.shape)
+        if self.requires_fit and not hasattr(self, "classes_"):
+            raise NotFittedError(f"{type(self).__name__}: call fit(X, y) before predict")
+        self._ensure_setup(X.shape[1])
+        labels = []
+        for feats in self._epoch_features(X):
+            d = self._decide(feats[-1], 0.0)
+            labels.append(0.0 if d.label is None else d.label)
+        return np.asarray(labels)
+
+    def score(self, X, y) -> float:
+        """Accuracy of :meth:`predict` (rest counted as 0.0)."""
+        return float(np.mean(self.predict(X) == np.asarray(y, dtype=np.float64)))
+
+    # ---- subclass hooks ---------------------------------------------------------------
+    def _item_span(self) -> int:
+        """Samples one item reads from the buffer (for bad-sample bookkeeping)."""
+        return self._hop_n
+
+    def _n_items(self) -> int:
+        raise NotImplementedError
+
+    def _item(self):
+        raise NotImplementedError
+
+    def _on_item(self) -> None:
+        """Called after each new item (e.g. to update running sums)."""
+
+    def _features(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _decide(self, features: np.ndarray, t: float) -> Decision:
+        raise NotImplementedError
+
+    def _calibrate(self, features: list[np.ndarray], y: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _n_scores(self) -> int:
+        return len(self._freqs)
+
+
+def _bandpass(lo: float | None, hi: float | None, sfreq: float, order: int = 4) -> np.ndarray:
+    nyq = sfreq / 2
+    if lo is not None and not 0 < lo < nyq:
+        raise ValidationError("band", f"low edge in (0, {nyq}) Hz", lo)
+    if hi is not None and not 0 < hi < nyq:
+        raise ValidationError("band", f"high edge in (0, Nyquist={nyq}) Hz", hi)
+    if lo is not None and hi is not None:
+        if lo >= hi:
+            raise ValidationError("band", "low edge below high edge", (lo, hi))
+        return scipy.signal.butter(order, [lo, hi], "bandpass", fs=sfreq, output="sos")
+    if lo is not None:
+        return scipy.signal.butter(order, lo, "highpass", fs=sfreq, output="sos")
+    if hi is not None:
+        return scipy.signal.butter(order, hi, "lowpass", fs=sfreq, output="sos")
+    raise ValidationError("band", "(low, high) with at least one edge", (lo, hi))
+
+
+def bands_to_sos(bands: Sequence[tuple[float | None, float | None]], sfreq: float):
+    """Butterworth sections for each ``(low, high)`` band (None = open edge)."""
+    return [_bandpass(lo, hi, sfreq) for lo, hi in bands]
