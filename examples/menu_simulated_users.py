@@ -137,20 +137,21 @@ def replay_users(out: Path):
         Xtr, ytr = sessions[0].epochs(0.0, 5.0)
         det = ssvep.TDCCASSVEP(sfreq=256.0, freqs=freqs).fit(Xtr, ytr)
         user = ReplaySelector.from_session(det, sessions[1], freqs, random_state=0)
-        menu = HierarchicalMenu(n_options=3, tasks=TASKS)
         planner = Planner(("run_skill", "door"))
-        n_sel, n_none = 0, 0
-        for _ in range(60):
-            sel = user.select(planner.first_step(menu), len(menu.options))
-            n_sel += 1
-            if sel.index is None:
-                n_none += 1
-                continue
-            cmds = menu.select(sel.index)
-            if reached(cmds, ("run_skill", "door")):
-                break
+        n_sel, n_none, n_goals = 0, 0, 10
+        for _ in range(n_goals):  # ten times: from the top screen to "door" running
+            menu = HierarchicalMenu(n_options=3, tasks=TASKS)
+            for _step in range(60):
+                sel = user.select(planner.first_step(menu), len(menu.options))
+                n_sel += 1
+                if sel.index is None:  # rest decision: nothing happens, look again
+                    n_none += 1
+                    continue
+                if reached(menu.select(sel.index), ("run_skill", "door")):
+                    break
         false = [d for d in user.watch(30.0) if d.label is not None and d.confident]
-        rows.append({"subject": subject, "selections": n_sel, "no_selection": n_none,
+        rows.append({"subject": subject, "selections_per_goal": n_sel / n_goals,
+                     "no_selection": n_none / n_sel,
                      "accuracy": 1 - user.n_errors / user.n_selections,
                      "false_activations_per_min": len(false) / 0.5, "source": source})
         print(rows[-1])
