@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -111,7 +112,7 @@ class SSVEPSession:
 
     subject: int
     session: int
-    raw: object
+    raw: Any
     onsets: np.ndarray
     freqs: np.ndarray
 

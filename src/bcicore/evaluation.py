@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -123,7 +124,7 @@ def _epochs(sessions, tmin=0.0, tmax=5.0):
     return np.concatenate(X), np.concatenate(y)
 
 
-def leave_one_session_out(make_detector: Callable[[], object], sessions: Sequence,
+def leave_one_session_out(make_detector: Callable[[], Any], sessions: Sequence,
                           fit: bool = True, chunk: int = 32, score_at: float = 4.0,
                           random_state: int = 0) -> SubjectResult:
     """Pseudo-online leave-one-session-out evaluation of one subject's sessions.

@@ -99,7 +99,9 @@ def _load_entry_points(kind: str) -> None:
         try:
             factory = ep.load()
         except Exception as exc:  # a broken third-party package must say who it is
-            raise PluginError(f"entry point {ep.name!r} = {ep.value!r} failed to load: {exc}")
+            raise PluginError(
+                f"entry point {ep.name!r} = {ep.value!r} failed to load: {exc}"
+            ) from exc
         register(kind, name, factory)
 
 

@@ -14,6 +14,7 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from .errors import NotFittedError, ValidationError
+from .protocols import Decision
 
 __all__ = ["RestThreshold", "RestStateDetector"]
 
@@ -89,3 +90,87 @@ class RestThreshold(BaseEstimator):
         obj.spread_ = float(d["spread"])
         obj.balanced_accuracy_ = float(d["balanced_accuracy"])
         return obj
+
+
+
+class RestStateDetector(BaseEstimator):
+    """Streaming self-initiation: is the user attending the flickering menu at all?
+
+    Wraps a training-free SSVEP detector (by default ``"ssvep-tdcca"``; ``"ssvep-welch"``
+    gives the seed's power threshold) and keeps only its rest decision: its activation
+    (target power, or the best canonical-correlation score) is compared with the threshold
+    that ``fit`` learns from rest (``y == 0``) and target epochs.
+
+    Decisions carry ``label=1.0`` while the user attends the stimuli and ``label=None`` at
+    rest; ``scores`` holds the activation minus the threshold.
+
+    Parameters
+    ----------
+    sfreq : float
+        Sampling frequency in Hz.
+    freqs : sequence of float
+        Stimulation frequencies in Hz.
+    detector : str
+        Plugin name (kind ``"detector"``) of the wrapped training-free detector.
+    detector_params : dict, optional
+        Further parameters of the wrapped detector.
+    margin : float
+        Band around the threshold, in pooled standard deviations, with ``confident=False``.
+    """
+
+    def __init__(self, sfreq=256.0, freqs=(12.0, 15.0, 20.0), detector="ssvep-tdcca",
+                 detector_params=None, margin=0.25):
+        self.sfreq = sfreq
+        self.freqs = freqs
+        self.detector = detector
+        self.detector_params = detector_params
+        self.margin = margin
+
+    def fit(self, X, y) -> RestStateDetector:
+        """Calibrate the rest threshold on epochs ``X`` with labels ``y`` (0.0 = rest)."""
+        from . import plugins
+
+        y = np.asarray(y, dtype=np.float64).ravel()
+        if not (y == 0.0).any() or (y == 0.0).all():
+            raise ValidationError("y", "both rest (0.0) and target trials", np.unique(y).tolist())
+        params = dict(self.detector_params or {})
+        params.update(sfreq=self.sfreq, freqs=self.freqs, rest_margin=self.margin)
+        inner = plugins.create("detector", self.detector, **params)
+        if not hasattr(inner, "_activation_of"):
+            raise ValidationError("detector", "a training-free SSVEP detector with a rest "
+                                  "threshold (ssvep-welch, ssvep-tdcca)", self.detector)
+        self.detector_ = inner.fit(X, y)
+        self.rest_ = inner.rest_
+        self.classes_ = np.array([0.0, 1.0])
+        return self
+
+    def _check(self):
+        if not hasattr(self, "detector_"):
+            raise NotFittedError("RestStateDetector: call fit(X, y) with rest trials first")
+
+    @property
+    def sfreq_(self) -> float:
+        return float(self.sfreq)
+
+    def update(self, chunk) -> list[Decision]:
+        """Feed a chunk ``(n_channels, n_samples)``; returns one decision per hop."""
+        self._check()
+        out = []
+        for d in self.detector_.update(chunk):
+            if np.isnan(d.scores).any():
+                out.append(Decision(None, np.array([np.nan]), d.time, False))
+                continue
+            a = self.detector_._activation_of(d.scores)
+            out.append(Decision(None if d.label is None else 1.0,
+                                np.array([a - self.rest_.threshold_]), d.time, d.confident))
+        return out
+
+    def reset(self) -> None:
+        """Forget the stream; keep the threshold."""
+        if hasattr(self, "detector_"):
+            self.detector_.reset()
+
+    def predict(self, X) -> np.ndarray:
+        """Offline: 1.0 where the last window of an epoch is attended, 0.0 at rest."""
+        self._check()
+        return (self.detector_.predict(X) != 0.0).astype(np.float64)

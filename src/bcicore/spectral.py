@@ -177,4 +177,4 @@ def cca_correlation(cxx_chol_inv, cxy, cyy, ridge: float = 0.0) -> float:
     ly = np.linalg.cholesky(cyy + ridge * np.eye(cyy.shape[0]))
     a = cxx_chol_inv @ cxy
     a = np.linalg.solve(ly, a.T).T
-    return float(min(1.0, np.linalg.norm(a, 2)))
+    return min(1.0, float(np.linalg.norm(a, 2)))

@@ -139,9 +139,6 @@ class WelchSSVEP(StreamingDetector):
     def _n_items(self) -> int:
         return int(self.n_average)
 
-    def _reset_items(self) -> None:
-        self._power_sum = None
-
     def _item(self):
         return segment_power(self._buffer.latest(self._window_n), self._cos, self._sin,
                              self._scale)
@@ -152,8 +149,12 @@ class WelchSSVEP(StreamingDetector):
     def _activation(self, power: np.ndarray) -> float:
         return float(np.log(np.sum(power) + 1e-300))
 
+    def _activation_of(self, scores: np.ndarray) -> float:
+        """Rest-model activation from a decision's scores (the target powers)."""
+        return self._activation(scores)
+
     def _decide(self, features, t) -> Decision:
-        label = float(self._freqs[int(np.argmax(features))])
+        label: float | None = float(self._freqs[int(np.argmax(features))])
         confident = True
         rest = getattr(self, "rest_", None)
         if rest is not None:
@@ -347,7 +348,7 @@ class TDCCASSVEP(StreamingDetector):
             for k in range(len(self._ref_freqs)):
                 sl = slice(k * h2, (k + 1) * h2)
                 ak = np.linalg.solve(refs_cov[k], a[:, sl].T).T
-                rho[b, k] = min(1.0, np.linalg.norm(ak, 2))
+                rho[b, k] = min(1.0, float(np.linalg.norm(ak, 2)))
         return rho, logvar
 
     def _refs_cov(self, my: np.ndarray) -> np.ndarray:
@@ -392,9 +393,13 @@ class TDCCASSVEP(StreamingDetector):
         rho = features[: self._n_bands * len(self._ref_freqs)].reshape(self._n_bands, -1)
         return self._band_weights() @ rho[:, : len(self._freqs)] ** 2
 
+    def _activation_of(self, scores: np.ndarray) -> float:
+        """Rest-model activation from a decision's scores: the best target score."""
+        return float(np.max(scores))
+
     def _decide(self, features, t) -> Decision:
         scores = self._scores(features)
-        label = float(self._freqs[int(np.argmax(scores))])
+        label: float | None = float(self._freqs[int(np.argmax(scores))])
         confident = True
         rest = getattr(self, "rest_", None)
         if rest is not None:
@@ -415,8 +420,9 @@ class CalibratedCCASSVEP(TDCCASSVEP):
 
     Features of a window: the canonical correlations :math:`\\rho_{b,k}` of every band and
     target, and each band's log mean variance relative to the first band's (the alpha band's
-    relative power is the classic marker of rest). They are standardised and fed to an L2 multinomial logistic regression
-    whose inverse regularisation :math:`C` is chosen by cross-validation grouped by trial
+    relative power is the classic marker of rest). They are standardised and fed to an L2
+    multinomial logistic regression whose inverse regularisation :math:`C` is chosen by
+    cross-validation grouped by trial
     (windows of one trial never on both sides). Classes: 0.0 (rest) and the targets.
 
     Parameters
@@ -456,8 +462,6 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         self.neighbours = neighbours
         self.Cs = Cs
         self.min_proba = min_proba
-
-    band = None  # unused: the filter bank replaces the single band
 
     def _filter_bank(self):
         bands = self._default_bands if self.bands is None else self.bands

@@ -31,7 +31,8 @@ __all__ = ["StreamingDetector", "check_chunk", "check_epochs"]
 _ON_BAD = ("raise", "skip")
 
 
-def check_chunk(chunk, n_channels: int | None, on_bad: str) -> tuple[np.ndarray, np.ndarray | None]:
+def check_chunk(chunk, n_channels: int | None,
+                on_bad: str) -> tuple[np.ndarray, np.ndarray | None]:
     """Validate one chunk; returns it as float64 and a bad-sample mask (or None)."""
     if not isinstance(chunk, np.ndarray):
         chunk = np.asarray(chunk)
@@ -141,14 +142,14 @@ class StreamingDetector(BaseEstimator):
             for pair in self.bipolar:
                 a, b = pair
                 for idx in (a, b):
-                    if not isinstance(idx, numbers.Integral) or not 0 <= idx < n_in:
+                    if not isinstance(idx, numbers.Integral) or not 0 <= int(idx) < n_in:
                         raise ValidationError("bipolar", f"channel indices in [0, {n_in})", pair)
                 row = np.zeros(n_in)
                 row[a], row[b] = 1.0, -1.0
                 rows.append(row)
         if self.channels is not None:
             for idx in self.channels:
-                if not isinstance(idx, numbers.Integral) or not 0 <= idx < n_in:
+                if not isinstance(idx, numbers.Integral) or not 0 <= int(idx) < n_in:
                     raise ValidationError("channels", f"indices in [0, {n_in})", self.channels)
                 row = np.zeros(n_in)
                 row[idx] = 1.0
