@@ -206,6 +206,15 @@ def test_diagrams_hold_every_state_and_edge():
     assert dot.count("{") == dot.count("}")
 
 
+def test_docs_hold_the_current_diagram():
+    from pathlib import Path
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "menu.md"
+    if not doc.exists():
+        pytest.skip("docs/menu.md not in this checkout")
+    assert "```mermaid\n" + HierarchicalMenu().to_mermaid() + "```" in doc.read_text()
+
+
 # ------------------------------------------------------------------------- properties
 def escape_selections(menu: HierarchicalMenu, depth: int = 3) -> int | None:
     """Fewest selections that reach the top screen, by breadth-first search on copies."""

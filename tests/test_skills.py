@@ -425,8 +425,11 @@ def test_kill_9_inside_add_demonstration_loses_nothing_committed(tmp_path):
                 break
         else:
             pytest.fail(f"child ended early: {proc.stderr.read()}")
-        # the child holds an open write transaction right now
-        assert Path(str(db) + "-wal").exists()
+        # the child holds an open write transaction right now: its write lock is taken
+        probe = sqlite3.connect(db, timeout=0.0, isolation_level=None)
+        with pytest.raises(sqlite3.OperationalError, match="locked"):
+            probe.execute("BEGIN IMMEDIATE")
+        probe.close()
         os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.kill()

@@ -236,6 +236,11 @@ class HierarchicalMenu:
     lights : dict
         ``{"left": bool, "right": bool}``, the multitasking switches as last commanded.
 
+    Notes
+    -----
+    Not thread-safe: drive it from one thread (e.g. a ``"sync"`` subscriber of
+    :class:`bcicore.events.EventBus`, or the detector loop).
+
     Examples
     --------
     >>> menu = HierarchicalMenu(n_options=3)
