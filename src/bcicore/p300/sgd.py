@@ -38,7 +38,8 @@ __all__ = [
 ]
 
 
-@njit(cache=True, fastmath={"reassoc", "contract", "nsz"})  # SIMD dot products; NaN/inf semantics kept
+# reassociation lets the dot products use SIMD; NaN/inf semantics are kept
+@njit(cache=True, fastmath={"reassoc", "contract", "nsz"})
 def sgd_logistic_kernel(X, s, order, alpha, eta0, n_epochs, avg_start):  # pragma: no cover
     """Numba ASGD loop; returns (w, b) = averaged iterate (or last one if no averaging).
 

@@ -1,0 +1,74 @@
+"""P300 benchmarks: calibration speed vs scikit-learn, per-epoch latency, Fourier filter.
+
+Calibration = ``fit`` including the 10-fold CV of the hyper-parameters. Accuracy: both
+trained on the BCI2000 calibration run eeg3_1 (720 flashes, 8 channels, 256 Hz) and
+scored on eeg3_2. Timing: the first two characters of eeg3_1 (360 flashes), to keep the
+interleaved 2 x 15 anchor fits of the ``compare`` fixture affordable (on all of eeg3_1
+the ratio measured 11x). The anchor is the same pipeline with scikit-learn's ``LogisticRegressionCV`` (same
+10 folds, same penalty grid as ``C = 1 / (alpha n_train)``, ROC AUC scoring) in place of
+the numba SGD.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from sklearn.linear_model import LogisticRegressionCV
+
+from bcicore.datasets import load_bci2000
+from bcicore.p300 import FourierBandpass, P300Classifier, make_seed_pipeline
+from bcicore.p300.preprocessing import fourier_bandpass_reference
+from bcicore.p300.sgd import roc_auc
+
+ALPHAS = (1e-4, 1e-3, 1e-2, 3e-2, 1e-1, 3e-1)
+
+
+def sklearn_equivalent(sfreq: float, n_train: int):
+    """Seed preprocessing + LogisticRegressionCV on the same features and grid."""
+    n_fold_train = n_train * 9 / 10
+    lr = LogisticRegressionCV(Cs=[1.0 / (a * n_fold_train) for a in ALPHAS], cv=10,
+                              scoring="roc_auc", l1_ratios=(0.0,), max_iter=100,
+                              use_legacy_attributes=False)
+    return make_seed_pipeline(sfreq, final=lr)
+
+
+@pytest.fixture(scope="module")
+def runs(p300_bci2000_path):
+    train = load_bci2000(p300_bci2000_path / "eeg3_1.dat")
+    test = load_bci2000(p300_bci2000_path / "eeg3_2.dat")
+    return train.epochs() + test.epochs() + (train.sfreq,)
+
+
+def test_calibration_3x_faster_than_logistic_regression_cv(compare, runs):
+    X, y, Xt, yt, sfreq = runs
+    warnings.simplefilter("ignore")  # lbfgs convergence chatter of the anchor
+    ours = P300Classifier(sfreq, alphas=ALPHAS)
+    anchor = sklearn_equivalent(sfreq, len(y))
+    auc_ours = roc_auc(yt, ours.fit(X, y).decision_function(Xt))
+    auc_anchor = roc_auc(yt, anchor.fit(X, y).decision_function(Xt))
+    print(f"\ntest-run AUC: ours {auc_ours:.4f}, LogisticRegressionCV {auc_anchor:.4f}")
+    assert auc_ours >= auc_anchor - 0.005
+    Xc, yc = X[:360], y[:360]
+    anchor_c = sklearn_equivalent(sfreq, len(yc))
+    compare(lambda: ours.fit(Xc, yc), lambda: anchor_c.fit(Xc, yc), 3.0,
+            "calibration, 360 flashes of eeg3_1 (fit incl. 10-fold CV)")
+
+
+def test_decision_latency_per_epoch(benchmark, runs):
+    X, y, Xt, _, sfreq = runs
+    clf = P300Classifier(sfreq).fit(X, y)
+    one = Xt[:1]
+    benchmark(clf.decision_function, one)
+    benchmark.extra_info["what"] = "one 600 ms epoch, 8 channels, raw -> score"
+
+
+def test_fourier_matrix_vs_fft(compare, runs):
+    X, _, _, _, sfreq = runs
+    fb = FourierBandpass(0.5, 12.0, sfreq, decim=5).fit(X)
+    ratio = compare(lambda: fb.transform(X),
+                    lambda: fourier_bandpass_reference(X, sfreq, 0.5, 12.0, "hard", 1.0,
+                                                       fb.n_fft_, 5),
+                    1.0, "Fourier band-pass, 720 epochs (matrix vs rfft/irfft)")
+    assert np.isfinite(ratio)
