@@ -12,22 +12,35 @@ from ..errors import NotFittedError, ValidationError
 __all__ = ["as_2d", "check_positive", "check_int", "check_fitted", "check_xy"]
 
 
-def as_2d(X: Any, argument: str, min_rows: int = 1, n_cols: int | None = None) -> np.ndarray:
+def as_2d(X: Any, argument: str, min_rows: int = 1, n_cols: int | None = None,
+          owner: str = "the_model") -> np.ndarray:
     """``X`` as a finite float64 C-contiguous 2-D array (1-D is read as one column)."""
+    if hasattr(X, "tocsr") or hasattr(X, "toarray"):
+        raise ValidationError(argument, "a dense array (sparse input is not supported)",
+                              type(X).__name__)
+    raw = np.asarray(X)
+    if np.iscomplexobj(raw):
+        raise ValidationError(argument, "real numbers (Complex data not supported)",
+                              raw.dtype)
     try:
-        arr = np.asarray(X, dtype=np.float64)
+        arr = raw.astype(np.float64, copy=False)
     except (TypeError, ValueError):
-        raise ValidationError(argument, "a numeric array", type(X).__name__) from None
+        raise ValidationError(argument, "a numeric array", f"dtype {raw.dtype}") from None
     if arr.ndim == 1:
         arr = arr[:, None]
     if arr.ndim != 2:
         raise ValidationError(argument, "a 2-D array (n_samples, n_features)", arr.shape)
     if arr.shape[0] < min_rows:
-        raise ValidationError(argument, f"at least {min_rows} samples (rows)", arr.shape)
+        raise ValidationError(argument, f"at least {min_rows} samples (rows)",
+                              f"n_samples = {arr.shape[0]}, shape {arr.shape}")
     if arr.shape[1] < 1:
-        raise ValidationError(argument, "at least 1 column", arr.shape)
+        raise ValidationError(argument, "at least 1 feature (column)",
+                              f"0 feature(s) (shape={arr.shape}) while a minimum of 1 is "
+                              "required")
     if n_cols is not None and arr.shape[1] != n_cols:
-        raise ValidationError(argument, f"{n_cols} columns (as in fit)", arr.shape)
+        raise ValidationError(argument, f"{n_cols} columns (as in fit)",
+                              f"X has {arr.shape[1]} features, but {owner} is expecting "
+                              f"{n_cols} features as input")
     if not np.isfinite(arr).all():
         n_bad = int(arr.size - np.isfinite(arr).sum())
         raise ValidationError(argument, "finite values (no NaN/inf)", f"{n_bad} non-finite")
@@ -37,8 +50,11 @@ def as_2d(X: Any, argument: str, min_rows: int = 1, n_cols: int | None = None) -
 def check_xy(X: Any, Y: Any, min_rows: int = 2) -> tuple[np.ndarray, np.ndarray, bool]:
     """Validate a training pair; returns X, Y as 2-D and whether Y was 1-D."""
     Xa = as_2d(X, "X", min_rows=min_rows)
-    y_was_1d = np.ndim(Y) == 1
+    if Y is None:
+        raise ValidationError("y", "targets: this model requires y to be passed, but the "
+                              "target y is None", None)
     Ya = as_2d(Y, "Y", min_rows=min_rows)
+    y_was_1d = np.asarray(Y).ndim == 1
     if Ya.shape[0] != Xa.shape[0]:
         raise ValidationError("Y", f"{Xa.shape[0]} rows (as X)", Ya.shape)
     return Xa, Ya, y_was_1d

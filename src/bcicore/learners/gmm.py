@@ -415,7 +415,8 @@ class GaussianMixture(BaseEstimator):
 
     def _resp(self, X) -> tuple[np.ndarray, float]:
         check_fitted(self, "means_")
-        X = as_2d(X, "X", n_cols=self.n_features_in_)
+        X = as_2d(X, "X", n_cols=self.n_features_in_,
+                   owner="GaussianMixture")
         resp = np.empty((X.shape[0], self.n_components))
         ll = _estep(X, np.log(self.weights_), self.means_, self._chols, resp)
         return resp, ll
@@ -427,7 +428,8 @@ class GaussianMixture(BaseEstimator):
     def score_samples(self, X) -> np.ndarray:
         """Log-likelihood of each sample."""
         check_fitted(self, "means_")
-        Xa = as_2d(X, "X", n_cols=self.n_features_in_)
+        Xa = as_2d(X, "X", n_cols=self.n_features_in_,
+                   owner="GaussianMixture")
         out = np.empty(Xa.shape[0])
         lr = np.empty((1, self.n_components))
         for i in range(Xa.shape[0]):

@@ -146,13 +146,16 @@ class GMR(RegressorMixin, BaseEstimator):
     def fit(self, X, y=None):
         """Fit the joint GMM on ``X`` (n, D); with ``y``, the joint data is ``[X, y]``.
 
-        When ``y`` is given, ``input_dims`` must be the columns of ``X``.
+        When ``y`` is given, the inputs are the columns of ``X`` (``input_dims`` is not
+        used) and ``predict`` returns ``y``'s columns, like any regressor.
         """
         Z = as_2d(X, "X", min_rows=2)
+        self._xy_inputs = None
         if y is not None:
             Y = as_2d(y, "y", min_rows=2)
             if Y.shape[0] != Z.shape[0]:
                 raise ValidationError("y", f"{Z.shape[0]} rows (as X)", Y.shape)
+            self._xy_inputs = tuple(range(Z.shape[1]))
             Z = np.hstack([Z, Y])
         gmm = GaussianMixture(self.n_components, init=self.init, max_iter=self.max_iter,
                               tol=self.tol, reg_covar=self.reg_covar,
@@ -169,8 +172,9 @@ class GMR(RegressorMixin, BaseEstimator):
 
     def _set_gmm(self, gmm: GaussianMixture) -> None:
         D = gmm.means_.shape[1]
+        dims = getattr(self, "_xy_inputs", None) or self.input_dims
         try:
-            inp = sorted({int(i) for i in self.input_dims})
+            inp = sorted({int(i) for i in dims})
         except (TypeError, ValueError):
             raise ValidationError("input_dims", "a sequence of column indices",
                                   self.input_dims) from None
@@ -187,7 +191,8 @@ class GMR(RegressorMixin, BaseEstimator):
     def predict(self, X, return_cov: bool = False):
         """Conditional mean ``(n, d_out)`` and, if asked, covariance ``(n, d_out, d_out)``."""
         check_fitted(self, "gmm_")
-        Xq = as_2d(X, "X", n_cols=self.n_features_in_)
+        Xq = as_2d(X, "X", n_cols=self.n_features_in_,
+                   owner="GMR")
         do = len(self.output_dims_)
         mean = np.empty((Xq.shape[0], do))
         cov = np.empty((Xq.shape[0] if return_cov else 0, do, do))

@@ -332,7 +332,9 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
             return self.fit(X, y)
         Xn, Yn, _ = check_xy(X, y, min_rows=1)
         if Xn.shape[1] != self.n_features_in_:
-            raise ValidationError("X", f"{self.n_features_in_} columns (as in fit)", Xn.shape)
+            raise ValidationError("X", f"{self.n_features_in_} columns (as in fit)",
+                                  f"X has {Xn.shape[1]} features, but GaussianProcess is "
+                                  f"expecting {self.n_features_in_} features as input")
         if Yn.shape[1] != self._Yc.shape[1]:
             raise ValidationError("y", f"{self._Yc.shape[1]} outputs (as in fit)", Yn.shape)
         n0 = self._n0
@@ -421,9 +423,11 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
             std = out[d_out:]
         else:
             check_fitted(self, "alpha_")
-            if np.ndim(X) == 1 and self.n_features_in_ > 1:
+            if not hasattr(X, "toarray") and np.asarray(X).ndim == 1 \
+                    and self.n_features_in_ > 1:
                 X = np.reshape(X, (1, -1))  # one query given as a vector
-            Xq = as_2d(X, "X", n_cols=self.n_features_in_)
+            Xq = as_2d(X, "X", n_cols=self.n_features_in_,
+                   owner="GaussianProcess")
             mean, std = self._predict_batch(Xq, return_std)
         if self._y_1d:
             mean = mean[:, 0]

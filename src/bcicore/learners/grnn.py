@@ -115,7 +115,9 @@ class GRNN(RegressorMixin, BaseEstimator):
             return self.fit(X, y)
         Xn, Yn, _ = check_xy(X, y, min_rows=1)
         if Xn.shape[1] != self.n_features_in_:
-            raise ValidationError("X", f"{self.n_features_in_} columns (as in fit)", Xn.shape)
+            raise ValidationError("X", f"{self.n_features_in_} columns (as in fit)",
+                                  f"X has {Xn.shape[1]} features, but GRNN is expecting "
+                                  f"{self.n_features_in_} features as input")
         if Yn.shape[1] != self.Y_train_.shape[1]:
             raise ValidationError("y", f"{self.Y_train_.shape[1]} outputs", Yn.shape)
         self.X_train_ = np.vstack([self.X_train_, Xn])
@@ -126,9 +128,10 @@ class GRNN(RegressorMixin, BaseEstimator):
         """Network output ``(n, d_out)`` (``(n,)`` for 1-D y) and optionally the spread."""
         check_fitted(self, "X_train_")
         spread = check_positive(self.spread, "spread")
-        if np.ndim(X) == 1 and self.n_features_in_ > 1:
+        if not hasattr(X, "toarray") and np.asarray(X).ndim == 1 and self.n_features_in_ > 1:
             X = np.reshape(X, (1, -1))  # one query given as a vector
-        Xq = as_2d(X, "X", n_cols=self.n_features_in_)
+        Xq = as_2d(X, "X", n_cols=self.n_features_in_,
+                   owner="GRNN")
         mean = np.empty((Xq.shape[0], self.Y_train_.shape[1]))
         std = np.empty(Xq.shape[0])
         _grnn_predict(Xq, self.X_train_, self.Y_train_, (GRNN_BIAS / spread) ** 2, mean, std)
