@@ -2,11 +2,11 @@
 
 Calibration = ``fit`` including the 10-fold CV of the hyper-parameters. Accuracy: both
 trained on the BCI2000 calibration run eeg3_1 (720 flashes, 8 channels, 256 Hz) and
-scored on eeg3_2. Timing: the first two characters of eeg3_1 (360 flashes), to keep the
-interleaved 2 x 15 anchor fits of the ``compare`` fixture affordable (on all of eeg3_1
-the ratio measured 11x). The anchor is the same pipeline with scikit-learn's ``LogisticRegressionCV`` (same
-10 folds, same penalty grid as ``C = 1 / (alpha n_train)``, ROC AUC scoring) in place of
-the numba SGD.
+scored on eeg3_2. Timing: the first two characters of eeg3_1 (360 flashes), to keep
+the interleaved 2 x 15 anchor fits of the ``compare`` fixture affordable (on all of
+eeg3_1 the ratio measured 11x). The anchor is the same pipeline with scikit-learn's
+``LogisticRegressionCV`` (same 10 folds, same penalty grid as ``C = 1 / (alpha
+n_train)``, ROC AUC scoring) in place of the numba SGD.
 """
 
 from __future__ import annotations

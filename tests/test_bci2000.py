@@ -40,7 +40,7 @@ def _write_dat(path, signal, states, state_len=3, params=None, version=None, fmt
             break
     header = first.format(total) + body
     vec = np.zeros((n_s, state_len), dtype=np.uint8)
-    for n, (ln, b, bit) in defs.items():
+    for n, (_ln, b, bit) in defs.items():
         v = states[n].astype(np.uint64) << np.uint64(8 * b + bit)
         for k in range(state_len):
             vec[:, k] |= ((v >> np.uint64(8 * k)) & np.uint64(0xFF)).astype(np.uint8)
@@ -163,7 +163,8 @@ def test_malformed_state_and_parameter_lines(tmp_path, small_file):
     bad = _corrupt_copy(tmp_path, path, lambda b: b.replace(b"Wide 12 0 0 6", b"Wide 12 0 9 6"))
     with pytest.raises(DataFormatError, match="state Wide.*StatevectorLen"):
         read_bci2000(bad)
-    bad = _corrupt_copy(tmp_path, path, lambda b: b.replace(b"Grid= 2 { a b }", b"Grid= 2 { a b ."))
+    bad = _corrupt_copy(tmp_path, path,
+                        lambda b: b.replace(b"Grid= 2 { a b }", b"Grid= 2 { a b ."))
     with pytest.raises(DataFormatError, match=r"header byte \d+.*Grid"):
         read_bci2000(bad)
     bad = _corrupt_copy(tmp_path, path, lambda b: b.replace(b"SamplingRate= 256Hz",

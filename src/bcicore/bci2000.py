@@ -279,7 +279,8 @@ def parse_bci2000_header(text: str) -> tuple[dict[str, str], dict[str, tuple[int
             elif section is None:
                 raise DataFormatError(f"expected a '[ ... ]' section header, got {line[:80]!r}")
         except DataFormatError as exc:
-            raise DataFormatError(f"header byte {line_offset} (line {n_line + 1}): {exc}") from None
+            where = f"header byte {line_offset} (line {n_line + 1})"
+            raise DataFormatError(f"{where}: {exc}") from None
     return fields, states, params
 
 

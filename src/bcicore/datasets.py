@@ -359,8 +359,8 @@ def load_bci2000(path: str | os.PathLike) -> P300Session:
     if "TargetDefinitions" in rec.parameters:
         grid = [row[0] for row in rec.parameters["TargetDefinitions"].value]
     if "NumMatrixRows" in rec.parameters and "NumMatrixColumns" in rec.parameters:
-        n_rows = int(rec.parameters["NumMatrixRows"].as_float()[0])
-        n_cols = int(rec.parameters["NumMatrixColumns"].as_float()[0])
+        n_rows = int(np.ravel(rec.parameters["NumMatrixRows"].as_float())[0])
+        n_cols = int(np.ravel(rec.parameters["NumMatrixColumns"].as_float())[0])
     # a new character starts after a pause (PreSequenceDuration, seconds) between flashes
     session = P300Session(
         data=rec.signal, sfreq=rec.sfreq, ch_names=rec.ch_names, onsets=onsets,

@@ -12,6 +12,13 @@ from sklearn.utils.multiclass import type_of_target
 from ..errors import NotFittedError, ValidationError
 
 
+def is_real(value) -> bool:
+    """True for a finite real number (not a bool, string or array)."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        return False
+    return bool(np.isfinite(value))
+
+
 def check_epochs(X, name: str = "X", allow_2d: bool = True) -> np.ndarray:
     """Epochs as float64 ``(n_epochs, n_channels, n_times)``.
 

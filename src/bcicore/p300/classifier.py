@@ -68,7 +68,7 @@ class _EpochClassifier(ClassifierMixin, BaseEstimator):
         self.classes_, y01 = check_labels(y, Xc.shape[0])
         steps = [(name, clone(step)) for name, step in self._steps()]
         Z, yy = Xc, y01
-        for name, step in steps[:-1]:
+        for _name, step in steps[:-1]:
             Z = step.fit(Z, yy).transform(Z)
             if isinstance(step, ArtifactEditor) and not step.trial_mask_.all():
                 Z, yy = Z[step.trial_mask_], yy[step.trial_mask_]

@@ -13,7 +13,7 @@ from scipy import signal as sps
 from sklearn.base import BaseEstimator, TransformerMixin
 
 from ..errors import ValidationError
-from ._validation import check_channels, check_epochs, check_fitted, n_features_in
+from ._validation import check_channels, check_epochs, check_fitted, is_real, n_features_in
 
 __all__ = [
     "ChannelMeanRemoval",
@@ -82,7 +82,8 @@ class ArtifactEditor(_EpochTransformer):
     """Find artifact trials and channels at fit: values > ``n_sd`` SD over the median.
 
     For every channel, its typical amplitude
-    :math:`a_c = \\mathrm{median}_n \\max_t |x_{n,c}(t)|` over the training epochs; channel ``c`` is rejected when
+    :math:`a_c = \\mathrm{median}_n \\max_t |x_{n,c}(t)|` over the training epochs;
+    channel ``c`` is rejected when
     :math:`a_c > \\mathrm{median}(a) + n_{sd}\\,\\mathrm{SD}(a)` (SD: the sample SD, as
     the seed, or :math:`1.4826\\,\\mathrm{MAD}(a)` with ``scale="mad"``). Then, on the kept
     channels, each trial's amplitude :math:`b_n = \\max_{c,t}|x_{n,c}(t)|` is compared with
@@ -116,7 +117,7 @@ class ArtifactEditor(_EpochTransformer):
 
     def fit(self, X, y=None):
         """Decide which channels and trials are artifacts; returns self."""
-        if not (np.isscalar(self.n_sd) and float(self.n_sd) > 0):
+        if not (is_real(self.n_sd) and float(self.n_sd) > 0):
             raise ValidationError("n_sd", "a positive number of standard deviations", self.n_sd)
         if self.scale not in ("sd", "mad"):
             raise ValidationError("scale", "'sd' or 'mad'", self.scale)
@@ -162,7 +163,7 @@ class SpatialWhitening(_EpochTransformer):
 
     def fit(self, X, y=None):
         """Estimate :math:`W` from the training epochs; returns self."""
-        if not (np.isscalar(self.reg) and float(self.reg) >= 0):
+        if not (is_real(self.reg) and float(self.reg) >= 0):
             raise ValidationError("reg", "a non-negative number", self.reg)
         Xc = check_epochs(X)
         self._fit_shapes(X, Xc)
@@ -268,22 +269,22 @@ class FourierBandpass(_EpochTransformer):
 
     def _validate(self):
         sfreq = self.sfreq
-        if not (np.isscalar(sfreq) and np.isfinite(sfreq) and sfreq > 0):
+        if not (is_real(sfreq) and sfreq > 0):
             raise ValidationError("sfreq", "a positive sampling rate in Hz", sfreq)
         if isinstance(self.decim, bool) or int(self.decim) != self.decim or self.decim < 1:
             raise ValidationError("decim", "an integer >= 1", self.decim)
         nyq = sfreq / 2.0
-        if not (np.isscalar(self.h_freq) and self.h_freq < nyq):
+        if not (is_real(self.h_freq) and self.h_freq < nyq):
             raise ValidationError("h_freq", f"below the Nyquist frequency {nyq} Hz "
                                   f"(sfreq={sfreq})", self.h_freq)
         if self.h_freq >= nyq / self.decim:
             raise ValidationError("h_freq", f"below the decimated Nyquist {nyq / self.decim} "
                                   f"Hz (decim={self.decim})", self.h_freq)
-        if not (np.isscalar(self.l_freq) and 0 <= self.l_freq < self.h_freq):
+        if not (is_real(self.l_freq) and 0 <= self.l_freq < self.h_freq):
             raise ValidationError("l_freq", f"in [0, h_freq={self.h_freq})", self.l_freq)
         if self.weight not in ("hard", "smooth"):
             raise ValidationError("weight", "'hard' or 'smooth'", self.weight)
-        if not (np.isscalar(self.pad) and self.pad >= 0):
+        if not (is_real(self.pad) and self.pad >= 0):
             raise ValidationError("pad", "a non-negative fraction", self.pad)
 
     def n_fft_for(self, n_times: int) -> int:
@@ -333,7 +334,7 @@ def causal_bandpass(data, sfreq: float, l_freq: float = 0.5, h_freq: float = 12.
     with ``sosfilt`` along the last axis (no look-ahead, unlike ``sosfiltfilt``).
     """
     arr = np.asarray(data, dtype=np.float64)
-    if not (np.isscalar(sfreq) and sfreq > 0):
+    if not (is_real(sfreq) and sfreq > 0):
         raise ValidationError("sfreq", "a positive sampling rate in Hz", sfreq)
     if not h_freq < sfreq / 2:
         raise ValidationError("h_freq", f"below the Nyquist frequency {sfreq / 2} Hz", h_freq)

@@ -27,7 +27,7 @@ from sklearn.model_selection import StratifiedKFold
 from sklearn.utils.validation import check_array
 
 from ..errors import ValidationError
-from ._validation import check_fitted, check_labels
+from ._validation import check_fitted, check_labels, is_real
 
 __all__ = [
     "SGDLogisticRegression",
@@ -211,10 +211,10 @@ class SGDLogisticRegression(_LinearBinary):
         X = _check_X(X)
         self.classes_, y01 = check_labels(y, X.shape[0])
         self._check_common()
-        if not (np.isscalar(self.alpha) and self.alpha > 0):
+        if not (is_real(self.alpha) and self.alpha > 0):
             raise ValidationError("alpha", "a positive penalty", self.alpha)
         eta0 = _auto_eta0(X) if self.eta0 == "auto" else self.eta0
-        if not (np.isscalar(eta0) and eta0 > 0):
+        if not (is_real(eta0) and eta0 > 0):
             raise ValidationError("eta0", "'auto' or a positive step size", self.eta0)
         rng = np.random.default_rng(self.random_state)
         w, b = self._fit_one(np.ascontiguousarray(X), 2.0 * y01 - 1.0, self.alpha, eta0,

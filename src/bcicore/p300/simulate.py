@@ -61,7 +61,11 @@ def p300_session(n_characters: int = 5, grid: CommandGrid | None = None,
         raise ValidationError("n_characters", "an integer >= 1", n_characters)
     grid = CommandGrid() if grid is None else grid
     rng = np.random.default_rng(random_state)
-    onsets_s, codes, targets, groups, text = [], [], [], [], []
+    onsets_l: list[np.ndarray] = []
+    codes: list[np.ndarray] = []
+    targets: list[np.ndarray] = []
+    groups: list[np.ndarray] = []
+    text: list[str] = []
     t = 1.0
     for k in range(n_characters):
         r, c = int(rng.integers(grid.n_rows)), int(rng.integers(grid.n_cols))
@@ -69,21 +73,21 @@ def p300_session(n_characters: int = 5, grid: CommandGrid | None = None,
         text.append(label)
         sched = FlashSchedule(grid, n_repetitions, random_state=rng)
         tcodes = set(grid.codes_of(label))
-        onsets_s.append(t + sched.onsets)
+        onsets_l.append(t + sched.onsets)
         codes.append(sched.codes)
         targets.append(np.isin(sched.codes, list(tcodes)))
         groups.append(np.full(len(sched), k))
         t = t + sched.onsets[-1] + pause
-    onsets_s = np.concatenate(onsets_s)
+    onsets_s = np.concatenate(onsets_l)
     n_samples = int((t + 1.0) * sfreq)
     data = pink_noise(n_channels, n_samples, random_state=rng)
-    onsets = np.round(onsets_s * sfreq).astype(np.int64)
+    onsets = np.asarray(np.round(onsets_s * sfreq), dtype=np.int64)
     is_target = np.concatenate(targets)
     tt = np.arange(int(0.8 * sfreq)) / sfreq
     p300 = np.exp(-0.5 * ((tt - latency) / width) ** 2)
     n1 = -np.exp(-0.5 * ((tt - 0.12) / 0.03) ** 2)
     pattern = np.linspace(0.3, 1.0, n_channels)  # stronger towards parietal channels
-    for o, tgt in zip(onsets, is_target, strict=True):
+    for o, tgt in zip(onsets.tolist(), is_target.tolist(), strict=True):
         seg = slice(o, min(o + tt.size, n_samples))
         m = seg.stop - seg.start
         data[:, seg] += 0.3 * amplitude * n1[:m] * pattern[::-1, None]

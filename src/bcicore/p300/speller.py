@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..errors import ValidationError
+from ._validation import is_real
 
 __all__ = ["ROBOT_COMMANDS", "BCI2000_LETTERS", "CommandGrid", "FlashSchedule",
            "SpellerDecoder"]
@@ -159,9 +160,9 @@ class FlashSchedule:
                 or n_repetitions < 1:
             raise ValidationError("n_repetitions", "an integer >= 1", n_repetitions)
         for name, v in (("flash_duration", flash_duration), ("isi", isi)):
-            if not (np.isscalar(v) and np.isfinite(v) and v > 0):
+            if not (is_real(v) and v > 0):
                 raise ValidationError(name, "a positive duration in seconds", v)
-        if not (np.isscalar(min_gap) and np.isfinite(min_gap) and min_gap >= 0):
+        if not (is_real(min_gap) and min_gap >= 0):
             raise ValidationError("min_gap", "a non-negative duration in seconds", min_gap)
         self.grid = grid
         self.n_repetitions = int(n_repetitions)
@@ -246,7 +247,7 @@ class SpellerDecoder:
     def __init__(self, grid: CommandGrid | None = None, beta: float = 1.0,
                  threshold: float | None = None, min_repetitions: int = 1):
         self.grid = CommandGrid() if grid is None else grid
-        if not (np.isscalar(beta) and beta > 0):
+        if not (is_real(beta) and beta > 0):
             raise ValidationError("beta", "a positive scale", beta)
         if threshold is not None and not (0 < threshold <= 1):
             raise ValidationError("threshold", "None or a probability in (0, 1]", threshold)
