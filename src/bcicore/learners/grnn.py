@@ -31,11 +31,11 @@ _FORMAT = "bcicore.learners.GRNN"
 
 
 @njit(cache=True)
-def _grnn_predict(Xq, P, T, b2, mean, std):
+def _grnn_predict(Xq, P, T, b2, want_std, mean, std):
     """Normalised RBF output (and kernel-weighted spread of the targets) per query."""
     n, d = P.shape
     d_out = T.shape[1]
-    r2 = np.empty(n)
+    w = np.empty(n)
     for q in range(Xq.shape[0]):
         rmin = np.inf
         for i in range(n):
@@ -43,26 +43,30 @@ def _grnn_predict(Xq, P, T, b2, mean, std):
             for j in range(d):
                 t = Xq[q, j] - P[i, j]
                 acc += t * t
-            r2[i] = acc
+            w[i] = acc
             if acc < rmin:
                 rmin = acc
         wsum = 0.0
         for o in range(d_out):
             mean[q, o] = 0.0
-        sq = 0.0
         for i in range(n):
-            w = np.exp(-b2 * (r2[i] - rmin))
-            wsum += w
-            for o in range(d_out):
-                mean[q, o] += w * T[i, o]
+            e = -b2 * (w[i] - rmin)
+            wi = np.exp(e) if e > -700.0 else 0.0  # avoids slow denormal exp()
+            w[i] = wi
+            wsum += wi
+            if wi != 0.0:
+                for o in range(d_out):
+                    mean[q, o] += wi * T[i, o]
         for o in range(d_out):
             mean[q, o] /= wsum
-        for i in range(n):
-            w = np.exp(-b2 * (r2[i] - rmin)) / wsum
-            for o in range(d_out):
-                dev = T[i, o] - mean[q, o]
-                sq += w * dev * dev
-        std[q] = np.sqrt(sq / d_out)
+        if want_std:
+            sq = 0.0
+            for i in range(n):
+                if w[i] != 0.0:
+                    for o in range(d_out):
+                        dev = T[i, o] - mean[q, o]
+                        sq += w[i] * dev * dev
+            std[q] = np.sqrt(sq / (wsum * d_out))
 
 
 def grnn_predict_numpy(Xq: np.ndarray, P: np.ndarray, T: np.ndarray, spread: float):
@@ -134,7 +138,8 @@ class GRNN(RegressorMixin, BaseEstimator):
                    owner="GRNN")
         mean = np.empty((Xq.shape[0], self.Y_train_.shape[1]))
         std = np.empty(Xq.shape[0])
-        _grnn_predict(Xq, self.X_train_, self.Y_train_, (GRNN_BIAS / spread) ** 2, mean, std)
+        _grnn_predict(Xq, self.X_train_, self.Y_train_, (GRNN_BIAS / spread) ** 2,
+                      return_std, mean, std)
         if self._y_1d:
             mean = mean[:, 0]
         return (mean, std) if return_std else mean
