@@ -275,6 +275,9 @@ class TDCCASSVEP(StreamingDetector):
     def _span_samples(self) -> int:
         return self._hop_n + self._max_lag
 
+    def _first_item_at(self) -> int:
+        return self._hop_n  # delays reaching before the first sample see zeros
+
     def _item_span(self) -> int:
         return self._hop_n + self._max_lag
 
@@ -305,7 +308,11 @@ class TDCCASSVEP(StreamingDetector):
         self._removed: list = []
 
     def _item(self):
-        x = self._buffer.latest(self._hop_n + self._max_lag)
+        need = self._hop_n + self._max_lag
+        have = min(need, self._buffer.n_written)
+        x = self._buffer.latest(have)
+        if have < need:
+            x = np.concatenate([np.zeros((x.shape[0], need - have)), x], axis=1)
         refs = self._block_refs()
         d = self._n_ch * len(self._lags)
         n_ref = refs.shape[0]

@@ -244,7 +244,7 @@ class StreamingDetector(BaseEstimator):
                 continue
             span = self._item_span()
             self._items.append(self._item())
-            self._items_bad.append(self._buffer.latest_bad(span))
+            self._items_bad.append(self._buffer.latest_bad(min(span, self._buffer.n_written)))
             if len(self._items) > self._n_items():
                 self._items.pop(0)
                 self._items_bad.pop(0)

@@ -1,0 +1,75 @@
+"""Ring buffer and the numba spectral kernels against their numpy references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.signal
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from bcicore.buffer import RingBuffer
+from bcicore.errors import ValidationError
+from bcicore.spectral import (
+    dft_tables,
+    lagged_moments,
+    lagged_moments_reference,
+    segment_power,
+    segment_power_reference,
+    welch_scale,
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.integers(1, 40), min_size=1, max_size=20), st.integers(1, 50))
+def test_ring_buffer_keeps_the_newest_samples_in_order(sizes, capacity):
+    buf = RingBuffer(2, capacity)
+    rng = np.random.default_rng(len(sizes) + capacity)
+    history = np.zeros((2, 0))
+    for n in sizes:
+        chunk = rng.standard_normal((2, n))
+        buf.write(chunk)
+        history = np.concatenate([history, chunk], axis=1)
+    k = min(capacity, history.shape[1])
+    np.testing.assert_array_equal(buf.latest(k), history[:, -k:])
+    assert buf.n_written == history.shape[1]
+
+
+def test_ring_buffer_tracks_bad_samples_and_rejects_out_of_range_windows():
+    buf = RingBuffer(1, 8)
+    buf.write(np.zeros((1, 5)), bad=np.array([False, False, True, False, False]))
+    assert buf.latest_bad(3) is True
+    assert buf.latest_bad(2) is False
+    with pytest.raises(ValidationError, match="capacity"):
+        buf.latest(9)
+    with pytest.raises(ValidationError, match="end"):
+        buf.latest(6)  # only 5 samples written
+    with pytest.raises(ValidationError, match="capacity"):
+        RingBuffer(1, 0)
+
+
+@pytest.mark.parametrize("n", [128, 256, 255])
+def test_segment_power_matches_numpy_rfft_and_scipy_welch(n):
+    rng = np.random.default_rng(n)
+    x = rng.standard_normal((8, n)) * 1e-5 + 3e-5  # offset: mean removal matters
+    taper = np.hamming(n)
+    bins = np.array([0, 3, 13, n // 2])
+    cos_t, sin_t = dft_tables(n, bins, taper)
+    scale = welch_scale(taper, 256.0, bins, n)
+    ours = segment_power(x, cos_t, sin_t, scale)
+    ref = segment_power_reference(x, taper, bins, scale)
+    np.testing.assert_allclose(ours, ref, rtol=1e-10, atol=1e-10 * ref.max())
+    _, psd = scipy.signal.welch(x, fs=256.0, window=taper, nperseg=n, noverlap=0, axis=-1)
+    np.testing.assert_allclose(ours, psd[:, bins], rtol=1e-10, atol=1e-10 * ref.max())
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(1, 6), st.lists(st.integers(0, 6), min_size=1, max_size=4, unique=True),
+       st.integers(2, 80), st.integers(1, 6))
+def test_lagged_moments_match_the_explicit_embedding(n_ch, lags, n, n_ref):
+    rng = np.random.default_rng(n_ch * 100 + n)
+    lags = np.array(lags)
+    x = rng.standard_normal((n_ch, n + lags.max()))
+    refs = rng.standard_normal((n_ref, n))
+    for ours, ref in zip(lagged_moments(x, lags, refs), lagged_moments_reference(x, lags, refs)):
+        np.testing.assert_allclose(ours, ref, rtol=1e-10, atol=1e-10 * max(1.0, np.abs(ref).max()))
