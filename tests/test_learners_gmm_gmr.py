@@ -148,3 +148,22 @@ def test_n_init_keeps_best_run():
     assert many.lower_bound_ >= one.lower_bound_
     with pytest.raises(ValidationError, match="n_init"):
         GaussianMixture(2, n_init=0).fit(X)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 5), st.integers(1, 3), st.integers(1, 3), st.integers(0, 2**31 - 1))
+def test_gmr_psd_for_random_mixtures(K, di, do, seed):
+    rng = np.random.default_rng(seed)
+    D = di + do
+    A = rng.normal(size=(K, D, D))
+    covs = A @ np.transpose(A, (0, 2, 1)) + 1e-3 * np.eye(D)
+    gmm = GaussianMixture.from_parameters(rng.dirichlet(np.ones(K)), rng.normal(size=(K, D)),
+                                          covs)
+    inp = tuple(sorted(rng.choice(D, di, replace=False).tolist()))
+    model = GMR.from_gmm(gmm, inp)
+    Q = rng.normal(size=(20, di)) * rng.choice([1.0, 10.0, 1e3])
+    mean, cov = model.predict(Q, return_cov=True)
+    assert np.isfinite(mean).all() and np.isfinite(cov).all()
+    np.testing.assert_array_equal(cov, np.transpose(cov, (0, 2, 1)))
+    scale = max(1.0, float(np.abs(cov).max()))
+    assert np.linalg.eigvalsh(cov).min() >= -1e-10 * scale

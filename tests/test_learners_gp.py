@@ -188,3 +188,14 @@ def test_sparse_rows_product_matches_numpy():
     WT = np.empty((7, 40))
     _sparse_rows_product(P, K, WT)
     np.testing.assert_allclose(WT, (P @ K).T, atol=1e-10)
+
+
+def test_fast_path_equals_batch_path():
+    X, Y, rng = _data(n=120, d_out=1)
+    gp = GaussianProcess(length_scale=0.6).fit(X, Y[:, 0])
+    for q in rng.uniform(0, 6, (10, 2)):
+        m1, s1 = gp.predict(q, return_std=True)          # compiled single query
+        m2, s2 = gp.predict([q.tolist()], return_std=True)  # list -> batched path
+        assert m1.shape == m2.shape == (1,) and s1.shape == s2.shape == (1,)
+        np.testing.assert_allclose(m1, m2, atol=1e-10)
+        np.testing.assert_allclose(s1, s2, atol=1e-10)

@@ -56,10 +56,13 @@ def test_bad_spread(spread):
 
 
 def test_bad_input():
+    for n in (0, 1):
+        with pytest.raises(ValidationError, match="X"):
+            GRNN().fit(np.zeros((n, 2)), np.zeros(n))
     with pytest.raises(ValidationError, match="Y"):
         GRNN().fit(np.zeros((3, 1)), np.zeros(2))
     with pytest.raises(ValidationError, match="finite"):
-        GRNN().fit(np.array([[np.nan]]), np.zeros(1))
+        GRNN().fit(np.array([[np.nan], [0.0]]), np.zeros(2))
     with pytest.raises(NotFittedError):
         GRNN().predict(np.zeros((1, 1)))
     with pytest.raises(ValidationError, match="columns"):

@@ -106,9 +106,9 @@ class GRNN(RegressorMixin, BaseEstimator):
         self.spread = spread
 
     def fit(self, X, y):
-        """Store the centres ``X`` (n, d_in) and targets ``y`` (n,) or (n, d_out)."""
+        """Store the centres ``X`` (n >= 2, d_in) and targets ``y`` (n,) or (n, d_out)."""
         check_positive(self.spread, "spread")
-        X, Y, self._y_1d = check_xy(X, y, min_rows=1)
+        X, Y, self._y_1d = check_xy(X, y, min_rows=2)
         self.X_train_, self.Y_train_ = X, Y
         self.n_features_in_ = X.shape[1]
         return self
