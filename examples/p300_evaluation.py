@@ -150,7 +150,7 @@ def dynamic_stopping(train, test, real, threshold=0.99):
     for ci, target in enumerate(test.target_text):
         dec = SpellerDecoder(grid, threshold=threshold)
         idx = np.flatnonzero(test.groups == ci)
-        for used, i in enumerate(idx, start=1):
+        for i in idx:
             dec.update(test.codes[i], scores[i])
             if dec.should_stop():
                 break

@@ -181,3 +181,21 @@ def test_missing_file(tmp_path):
 def test_parse_header_rejects_text_before_sections():
     with pytest.raises(DataFormatError, match="section"):
         parse_bci2000_header("HeaderLen= 10 SourceCh= 1 StatevectorLen= 1\r\nstray\r\n")
+
+
+def test_load_bci2000_session(small_file, tmp_path):
+    from bcicore.datasets import load_bci2000
+
+    path, _, states = small_file
+    s = load_bci2000(path)
+    code = states["StimulusCode"]
+    prev = np.concatenate([[0], code[:-1]])
+    np.testing.assert_array_equal(s.onsets, np.flatnonzero((code != 0) & (prev == 0)))
+    np.testing.assert_array_equal(s.codes, code[s.onsets])
+    np.testing.assert_array_equal(s.is_target, states["StimulusType"][s.onsets] > 0)
+    # a recording without P3Speller states is refused, not half-read
+    other = _write_dat(tmp_path / "nostim.dat", np.zeros((2, 10), np.int16),
+                       {"defs": {"Running": (1, 0, 0)}, "Running": np.ones(10, int)},
+                       state_len=1)
+    with pytest.raises(DataFormatError, match="StimulusCode"):
+        load_bci2000(other)
