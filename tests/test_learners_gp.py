@@ -199,3 +199,9 @@ def test_fast_path_equals_batch_path():
         assert m1.shape == m2.shape == (1,) and s1.shape == s2.shape == (1,)
         np.testing.assert_allclose(m1, m2, atol=1e-10)
         np.testing.assert_allclose(s1, s2, atol=1e-10)
+
+
+def test_numerically_singular_kernel_is_a_clear_error():
+    X = np.zeros((5, 2))  # five identical inputs, noise far below float precision
+    with pytest.raises(ValidationError, match="noise_std"):
+        GaussianProcess(noise_std=1e-12).fit(X, np.arange(5.0))

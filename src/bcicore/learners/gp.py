@@ -296,7 +296,13 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
         n = X.shape[0]
         Ky = self._kernel(X, X)
         Ky[np.diag_indices(n)] += self.noise_std_**2
-        L = cholesky(Ky, lower=True, check_finite=False)
+        try:
+            L = cholesky(Ky, lower=True, check_finite=False)
+        except np.linalg.LinAlgError:
+            raise ValidationError(
+                "noise_std", "a value large enough for K + noise_std^2 I to be numerically "
+                "positive definite (duplicate inputs with tiny noise?)", self.noise_std_
+            ) from None
         alpha = cho_solve((L, True), Yc, check_finite=False)
         self.log_marginal_likelihood_ = float(
             -0.5 * np.sum(Yc * alpha) - Yc.shape[1] * np.sum(np.log(np.diag(L)))
