@@ -95,6 +95,8 @@ def test_artifact_trials_excluded_from_fit(synthetic):
     ed = clf.named_steps["artifacts"]
     assert not ed.trial_mask_[3] and not ed.trial_mask_[10]
     assert ed.n_rejected_trials_ >= 2
+    assert clf.n_rejected_trials_ == ed.n_rejected_trials_
+    assert clf.n_rejected_channels_ == ed.n_rejected_channels_
 
 
 def test_bad_input(synthetic):

@@ -77,6 +77,10 @@ class _EpochClassifier(ClassifierMixin, BaseEstimator):
                                           "all trials of one class rejected")
         steps[-1][1].fit(Z, yy.astype(int))
         self.steps_ = steps
+        for _, step in steps:
+            if isinstance(step, ArtifactEditor):  # the seed's rejection counts, at hand
+                self.n_rejected_trials_ = step.n_rejected_trials_
+                self.n_rejected_channels_ = step.n_rejected_channels_
         self.n_features_in_ = n_features_in(X)
         self.n_channels_, self.n_times_ = Xc.shape[1], Xc.shape[2]
         return self
@@ -134,6 +138,13 @@ class P300Classifier(_EpochClassifier):
         Artifact threshold (seed: 3 SD).
     alphas, eta0_factors, cv, n_epochs, random_state
         See :class:`~bcicore.p300.sgd.SGDLogisticRegressionCV`.
+
+    Attributes
+    ----------
+    steps_ : list of (name, estimator)
+        The fitted steps (also as ``named_steps``).
+    n_rejected_trials_, n_rejected_channels_ : int
+        Artifact trials left out of the fit, channels dropped (also at predict time).
     """
 
     def __init__(self, sfreq: float = 250.0, l_freq: float = 0.5, h_freq: float = 12.0,
