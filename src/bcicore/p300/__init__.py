@@ -13,6 +13,7 @@ from .classifier import (
     make_seed_pipeline,
 )
 from .epochs import character_groups, epochs_from_events, flash_onsets
+from .online import P300StreamDetector
 from .preprocessing import (
     ArtifactEditor,
     ChannelMeanRemoval,
@@ -33,6 +34,7 @@ __all__ = [
     "ChannelMeanRemoval",
     "FourierBandpass",
     "P300Classifier",
+    "P300StreamDetector",
     "SGDLogisticRegression",
     "SGDLogisticRegressionCV",
     "SpatialWhitening",
