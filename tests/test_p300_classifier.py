@@ -143,3 +143,30 @@ def test_tangent_space_at_mean_is_zero_and_mean_is_fixed_point():
     np.testing.assert_allclose(ts.transform(M[None]), 0, atol=1e-10)
     with pytest.raises(ValidationError, match="positive definite"):
         ts.transform(-C[:2])
+
+
+@pytest.mark.parametrize("name", ["p300-seed", "xdawn-ts", "xdawn-lda"])
+def test_save_load_roundtrip_without_pickle(name, synthetic, tmp_path):
+    X, y, Xt, _ = synthetic
+    clf = plugins.create("classifier", name, sfreq=250.0).fit(X, y)
+    json_path, npz_path = clf.save(tmp_path / "model")
+    assert json_path.suffix == ".json" and npz_path.suffix == ".npz"
+    np.load(npz_path, allow_pickle=False)  # plain arrays only
+    back = type(clf).load(tmp_path / "model")
+    np.testing.assert_array_equal(back.decision_function(Xt), clf.decision_function(Xt))
+    np.testing.assert_array_equal(back.predict_proba(Xt), clf.predict_proba(Xt))
+    assert back.get_params() == clf.get_params()
+
+
+def test_load_rejects_foreign_files(synthetic, tmp_path):
+    from bcicore.errors import DataFormatError, DataNotFoundError
+
+    X, y, _, _ = synthetic
+    P300Classifier(250.0, cv=3).fit(X, y).save(tmp_path / "m")
+    with pytest.raises(DataFormatError, match="class"):
+        XdawnLDAClassifier.load(tmp_path / "m")
+    (tmp_path / "m.json").write_text('{"format": "other"}')
+    with pytest.raises(DataFormatError, match="format"):
+        P300Classifier.load(tmp_path / "m")
+    with pytest.raises(DataNotFoundError):
+        P300Classifier.load(tmp_path / "absent")

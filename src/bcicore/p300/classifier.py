@@ -7,6 +7,9 @@ target-like), ``predict_proba`` and ``predict``.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
@@ -14,7 +17,7 @@ from sklearn.linear_model import LogisticRegression
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 
-from ..errors import ValidationError
+from ..errors import DataFormatError, DataNotFoundError, ValidationError
 from ._validation import check_channels, check_epochs, check_fitted, check_labels, n_features_in
 from .preprocessing import (
     ArtifactEditor,
@@ -54,6 +57,47 @@ def make_seed_pipeline(sfreq: float = 250.0, l_freq: float = 0.5, h_freq: float 
         ("scale", StandardScaler()),
         ("clf", SGDLogisticRegressionCV() if final is None else final),
     ])
+
+
+def _jsonable(value, where: str):
+    if isinstance(value, dict):
+        return {k: _jsonable(v, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v, where) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    raise ValidationError(where, "plain numbers, strings, lists (JSON)", type(value).__name__)
+
+
+def _learned(obj, prefix: str, arrays: dict) -> dict:
+    """Learned attributes (trailing ``_``) as JSON entries; arrays go to ``arrays``."""
+    out = {}
+    for key, value in vars(obj).items():
+        if not key.endswith("_") or key.startswith("_") or key == "steps_":
+            continue
+        if isinstance(value, np.ndarray):
+            if value.dtype.kind == "O":
+                value = value.astype(str) if all(isinstance(v, str) for v in value.flat) \
+                    else value
+            if value.dtype.kind == "O":
+                raise ValidationError(key, "numeric or string arrays", "object array")
+            arrays[prefix + key] = value
+            out[key] = {"array": prefix + key}
+        else:
+            out[key] = {"value": _jsonable(value, key)}
+    return out
+
+
+def _restore(obj, attrs: dict, arrays: dict, where) -> None:
+    for key, entry in attrs.items():
+        if "array" in entry:
+            if entry["array"] not in arrays:
+                raise DataFormatError(f"{where}: array {entry['array']!r} missing from .npz")
+            setattr(obj, key, arrays[entry["array"]])
+        else:
+            setattr(obj, key, entry["value"])
 
 
 class _EpochClassifier(ClassifierMixin, BaseEstimator):
@@ -107,6 +151,60 @@ class _EpochClassifier(ClassifierMixin, BaseEstimator):
         """Predicted label per epoch (in the label values given to ``fit``)."""
         z = self.decision_function(X)
         return self.classes_[(z > 0).astype(int)]
+
+    # -- storage as plain arrays + JSON (no pickle) -----------------------------------
+    _FORMAT = "bcicore.p300.classifier/1"
+
+    def save(self, path) -> tuple[Path, Path]:
+        """Store the fitted model as ``path.json`` (parameters, scalars) + ``path.npz``.
+
+        Only plain arrays and JSON are written; :meth:`load` reads them back with
+        ``allow_pickle=False``.
+        """
+        check_fitted(self, "steps_")
+        base = Path(path)
+        arrays: dict[str, np.ndarray] = {}
+        meta: dict = {"format": self._FORMAT, "class": type(self).__name__,
+                      "params": _jsonable(self.get_params(deep=False), "params"),
+                      "attrs": _learned(self, "", arrays), "steps": []}
+        for i, (name, step) in enumerate(self.steps_):
+            meta["steps"].append({"name": name, "attrs": _learned(step, f"{i}.", arrays)})
+        json_path, npz_path = base.with_suffix(".json"), base.with_suffix(".npz")
+        json_path.write_text(json.dumps(meta, indent=1))
+        np.savez(npz_path, **arrays)  # type: ignore[arg-type]
+        return json_path, npz_path
+
+    @classmethod
+    def load(cls, path):
+        """Rebuild a model written by :meth:`save` (same class)."""
+        base = Path(path)
+        json_path, npz_path = base.with_suffix(".json"), base.with_suffix(".npz")
+        try:
+            meta = json.loads(json_path.read_text())
+            arrays = dict(np.load(npz_path, allow_pickle=False))
+        except FileNotFoundError as exc:
+            raise DataNotFoundError(f"path: {exc.filename} does not exist") from None
+        except (ValueError, OSError) as exc:
+            raise DataFormatError(f"{base}: not a stored bcicore model ({exc})") from None
+        if not isinstance(meta, dict) or meta.get("format") != cls._FORMAT:
+            got = meta.get("format") if isinstance(meta, dict) else meta
+            raise DataFormatError(f"{json_path}: field format: expected {cls._FORMAT!r}, "
+                                  f"got {got!r}")
+        if meta.get("class") != cls.__name__:
+            raise DataFormatError(f"{json_path}: field class: expected {cls.__name__!r}, "
+                                  f"got {meta.get('class')!r}")
+        est = cls(**{k: tuple(v) if isinstance(v, list) else v
+                     for k, v in meta["params"].items()})
+        steps = [(name, clone(step)) for name, step in est._steps()]
+        stored_names = [s["name"] for s in meta["steps"]]
+        if stored_names != [name for name, _ in steps]:
+            raise DataFormatError(f"{json_path}: field steps: expected "
+                                  f"{[n for n, _ in steps]}, got {stored_names}")
+        for (_, step), stored in zip(steps, meta["steps"], strict=True):
+            _restore(step, stored["attrs"], arrays, json_path)
+        _restore(est, meta["attrs"], arrays, json_path)
+        est.steps_ = steps
+        return est
 
     @property
     def named_steps(self):

@@ -175,7 +175,7 @@ class TangentSpace(_EpochTransformer):
         C = self._check_spd(X)
         self._fit_shapes(X, C)
         self.reference_ = riemann_mean(C)
-        self._isqrt = _eig_fun(self.reference_, lambda v: 1.0 / np.sqrt(v))
+        self.reference_isqrt_ = _eig_fun(self.reference_, lambda v: 1.0 / np.sqrt(v))
         return self
 
     @staticmethod
@@ -193,7 +193,7 @@ class TangentSpace(_EpochTransformer):
         check_fitted(self, "reference_")
         C = self._check_spd(X)
         check_channels(self, C, X)
-        L = _eig_fun(self._isqrt @ C @ self._isqrt, np.log)
+        L = _eig_fun(self.reference_isqrt_ @ C @ self.reference_isqrt_, np.log)
         iu = np.triu_indices(C.shape[1])
         coef = np.where(iu[0] == iu[1], 1.0, np.sqrt(2.0))
         return L[:, iu[0], iu[1]] * coef
