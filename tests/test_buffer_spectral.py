@@ -73,3 +73,50 @@ def test_lagged_moments_match_the_explicit_embedding(n_ch, lags, n, n_ref):
     refs = rng.standard_normal((n_ref, n))
     for ours, ref in zip(lagged_moments(x, lags, refs), lagged_moments_reference(x, lags, refs)):
         np.testing.assert_allclose(ours, ref, rtol=1e-10, atol=1e-10 * max(1.0, np.abs(ref).max()))
+
+
+def test_ring_segment_power_matches_the_reference_across_the_wrap():
+    from bcicore.spectral import _ring_segment_power
+
+    rng = np.random.default_rng(11)
+    n, cap, bins = 256, 300, np.array([5, 13, 17, 21])
+    data = rng.standard_normal((4, cap)) + 2.0
+    taper = np.hamming(n)
+    cos_t, sin_t = dft_tables(n, bins, taper)
+    tsum = np.stack([cos_t.sum(axis=1), sin_t.sum(axis=1)])
+    scale = welch_scale(taper, 256.0, bins, n)
+    for start in (0, 44, 200, 299):
+        ring = rng.random((3, 4, len(bins)))
+        mean = np.empty(len(bins))
+        _ring_segment_power(data, start, n, cos_t, sin_t, tsum, scale, ring, 1, mean)
+        segment = data[:, (start + np.arange(n)) % cap]
+        ref = segment_power_reference(segment, taper, bins, scale)
+        np.testing.assert_allclose(ring[1], ref, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(mean, ring.mean(axis=(0, 1)), rtol=1e-12)
+
+
+def test_all_finite_agrees_with_numpy():
+    from bcicore.spectral import all_finite
+
+    x = np.zeros((3, 5))
+    assert all_finite(x)
+    for bad in (np.nan, np.inf, -np.inf):
+        y = x.copy()
+        y[2, 4] = bad
+        assert not all_finite(y)
+
+
+@pytest.mark.parametrize("chunks", [[1000], [1, 99, 400, 500], [7] * 143])
+def test_stateful_sosfilt_matches_scipy_across_chunks(chunks):
+    from bcicore.streaming import sosfilt_stateful
+
+    rng = np.random.default_rng(len(chunks))
+    x = rng.standard_normal((3, sum(chunks)))
+    sos = scipy.signal.butter(4, [5.0, 45.0], "bandpass", fs=256.0, output="sos")
+    expected = scipy.signal.sosfilt(sos, x, axis=1)
+    zi = np.zeros((sos.shape[0], 3, 2))
+    pos, out = 0, []
+    for n in chunks:
+        out.append(sosfilt_stateful(sos, np.ascontiguousarray(x[:, pos : pos + n]), zi))
+        pos += n
+    np.testing.assert_allclose(np.concatenate(out, axis=1), expected, rtol=1e-10, atol=1e-12)

@@ -40,6 +40,7 @@ class RingBuffer:
         self.data = np.zeros((self.n_channels, self.capacity))
         self.bad = np.zeros(self.capacity, dtype=np.bool_)
         self.n_written = 0
+        self._last_bad = -1  # absolute index of the newest bad sample, -1 if none
 
     @property
     def head(self) -> int:
@@ -51,6 +52,7 @@ class RingBuffer:
         self.data[:] = 0.0
         self.bad[:] = False
         self.n_written = 0
+        self._last_bad = -1
 
     def write(self, chunk: np.ndarray, bad: np.ndarray | None = None) -> None:
         """Append ``chunk`` of shape ``(n_channels, n)``; ``bad`` marks bad samples."""
@@ -65,15 +67,18 @@ class RingBuffer:
         first = min(n, self.capacity - start)
         self.data[:, start : start + first] = chunk[:, :first]
         self.data[:, : n - first] = chunk[:, first:]
-        if bad is None:
-            self.bad[start : start + first] = False
-            self.bad[: n - first] = False
+        if bad is None or not bad.any():
+            if self._last_bad >= self.n_written - self.capacity:  # old flags still held
+                self.bad[start : start + first] = False
+                self.bad[: n - first] = False
         else:
+            self._last_bad = self.n_written + int(np.flatnonzero(bad)[-1])
             self.bad[start : start + first] = bad[:first]
             self.bad[: n - first] = bad[first:]
         self.n_written += n
 
-    def _indices(self, n: int, end: int | None) -> np.ndarray:
+    def _span(self, n: int, end: int | None) -> tuple[int, int]:
+        """Ring positions ``(start, stop)`` of the ``n`` samples before ``end``."""
         end = self.n_written if end is None else int(end)
         if n > self.capacity:
             raise ValidationError("n", f"at most the buffer capacity {self.capacity}", n)
@@ -84,12 +89,26 @@ class RingBuffer:
                 f"[{max(0, self.n_written - self.capacity)}, {self.n_written}]",
                 (end - n, end),
             )
-        return np.arange(end - n, end) % self.capacity
+        start = (end - n) % self.capacity
+        return start, start + n
+
+    def _take(self, array: np.ndarray, n: int, end: int | None) -> np.ndarray:
+        start, stop = self._span(n, end)
+        if stop <= self.capacity:
+            return array[..., start:stop]
+        return np.concatenate([array[..., start:], array[..., : stop - self.capacity]], axis=-1)
 
     def latest(self, n: int, end: int | None = None) -> np.ndarray:
-        """Copy of the ``n`` samples before absolute sample index ``end`` (default: now)."""
-        return self.data[:, self._indices(n, end)]
+        """The ``n`` samples before absolute sample index ``end`` (default: now).
+
+        A view into the buffer when they are contiguous, a copy otherwise: read it
+        before the next :meth:`write`.
+        """
+        return self._take(self.data, n, end)
 
     def latest_bad(self, n: int, end: int | None = None) -> bool:
         """Whether any of those ``n`` samples was marked bad."""
-        return bool(self.bad[self._indices(n, end)].any())
+        if end is None or end == self.n_written:
+            self._span(n, end)  # validates the window
+            return self._last_bad >= self.n_written - n
+        return bool(self._take(self.bad, n, end).any())

@@ -52,6 +52,64 @@ def _segment_power(segment, cos_t, sin_t, scale, out):
             out[c, b] = (re * re + im * im) * scale[b]
 
 
+@njit(cache=True, fastmath={"reassoc", "contract"})
+def _ring_segment_power(data, start, n, cos_t, sin_t, tsum, scale, ring, slot, mean_out):
+    """One Welch hop on a ring buffer: segment power into ``ring[slot]``, then the mean.
+
+    ``data`` is the ring buffer ``(n_ch, capacity)``; the segment is the ``n`` samples
+    from ring position ``start`` (wrapping). ``cos_t``/``sin_t`` are the tapered tables
+    ``(n_bins, n)`` and ``tsum`` their row sums ``(2, n_bins)``, so the segment mean is
+    removed analytically: ``sum((x - m) c) = sum(x c) - m sum(c)``. ``ring`` is
+    ``(n_average, n_ch, n_bins)``; ``mean_out`` receives its mean over segments and
+    channels. Reassociation lets LLVM vectorise the dot products (agreement ~1e-15).
+    """
+    n_ch, cap = data.shape
+    n_bins = cos_t.shape[0]
+    first = min(n, cap - start)
+    rest = n - first
+    for c in range(n_ch):
+        row = data[c]
+        total = 0.0
+        for r in range(first):
+            total += row[start + r]
+        for r in range(rest):
+            total += row[r]
+        mean = total / n
+        for b in range(n_bins):
+            cb = cos_t[b]
+            sb = sin_t[b]
+            re = 0.0
+            im = 0.0
+            for r in range(first):
+                v = row[start + r]
+                re += v * cb[r]
+                im += v * sb[r]
+            for r in range(rest):
+                v = row[r]
+                re += v * cb[first + r]
+                im += v * sb[first + r]
+            re -= mean * tsum[0, b]
+            im -= mean * tsum[1, b]
+            ring[slot, c, b] = (re * re + im * im) * scale[b]
+    n_avg = ring.shape[0]
+    for b in range(n_bins):
+        acc = 0.0
+        for m in range(n_avg):
+            for c in range(n_ch):
+                acc += ring[m, c, b]
+        mean_out[b] = acc / (n_avg * n_ch)
+
+
+@njit(cache=True)
+def all_finite(x):
+    """True when every element of the 2-D array ``x`` is finite (no temporary array)."""
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            if not np.isfinite(x[i, j]):
+                return False
+    return True
+
+
 def segment_power(segment, cos_t, sin_t, scale, out=None):
     """Power of ``segment`` ``(n_ch, n)`` at the bins of the tables, scaled by ``scale``.
 

@@ -30,13 +30,7 @@ from . import plugins
 from .errors import ValidationError
 from .protocols import Decision
 from .rest import RestThreshold
-from .spectral import (
-    _lagged_moments,
-    dft_tables,
-    segment_power,
-    sincos_references,
-    welch_scale,
-)
+from .spectral import _lagged_moments, _ring_segment_power, dft_tables, welch_scale
 from .streaming import StreamingDetector, bands_to_sos
 
 __all__ = ["WelchSSVEP", "TDCCASSVEP", "CalibratedCCASSVEP"]
@@ -130,7 +124,9 @@ class WelchSSVEP(StreamingDetector):
             raise ValidationError("freqs", f"frequencies in distinct {self._sfreq / n:g} Hz bins "
                                   f"of a {self.window} s window", self._freqs.tolist())
         taper = np.hamming(n)
-        self._cos, self._sin = dft_tables(n, self._bins, taper)
+        cos_t, sin_t = dft_tables(n, self._bins, taper)
+        self._cos, self._sin = cos_t, sin_t
+        self._tsum = np.stack([cos_t.sum(axis=1), sin_t.sum(axis=1)])
         self._scale = welch_scale(taper, self._sfreq, self._bins, n)
 
     def _item_span(self) -> int:
@@ -139,12 +135,24 @@ class WelchSSVEP(StreamingDetector):
     def _n_items(self) -> int:
         return int(self.n_average)
 
+    def _reset_items(self) -> None:
+        # spectra of the last n_average segments, written in place (no allocation per hop)
+        self._ring = np.zeros((int(self.n_average), self._n_ch, len(self._bins)))
+        self._slot = 0
+
     def _item(self):
-        return segment_power(self._buffer.latest(self._window_n), self._cos, self._sin,
-                             self._scale)
+        # one numba call per hop: the newest segment's power into the ring, and the mean of
+        # the ring (which is the window's score once n_average segments exist)
+        buf = self._buffer
+        start, _ = buf._span(self._window_n, None)
+        self._mean = np.empty(len(self._bins))
+        _ring_segment_power(buf.data, start, self._window_n, self._cos, self._sin,
+                            self._tsum, self._scale, self._ring, self._slot, self._mean)
+        self._slot = (self._slot + 1) % len(self._ring)
+        return self._slot
 
     def _features(self) -> np.ndarray:
-        return np.mean(self._items, axis=0).mean(axis=0)  # (n_freqs,)
+        return self._mean  # (n_freqs,): mean power over the last n_average segments
 
     def _activation(self, power: np.ndarray) -> float:
         return float(np.log(np.sum(power) + 1e-300))
@@ -154,7 +162,7 @@ class WelchSSVEP(StreamingDetector):
         return self._activation(scores)
 
     def _decide(self, features, t) -> Decision:
-        label: float | None = float(self._freqs[int(np.argmax(features))])
+        label: float | None = float(self._freqs[features.argmax()])
         confident = True
         rest = getattr(self, "rest_", None)
         if rest is not None:
@@ -162,7 +170,7 @@ class WelchSSVEP(StreamingDetector):
             confident = bool(rest.confident(a))
             if rest.is_rest(a):
                 label = None
-        return Decision(label, features.copy(), t, confident)
+        return Decision(label, features, t, confident)
 
     def _calibrate(self, features, y) -> None:
         activation = [np.array([self._activation(f) for f in fe]) for fe in features]
@@ -285,112 +293,80 @@ class TDCCASSVEP(StreamingDetector):
         return self._window_n // self._hop_n
 
     # ---- items: per-hop block moments -------------------------------------------------
-    def _block_refs(self) -> np.ndarray:
-        start = self._n_seen - self._hop_n  # stream time of the block's first sample
-        freqs = self._ref_freqs
-        refs = sincos_references(freqs, int(self.n_harmonics), self._hop_n, self._sfreq)
-        if start:  # shift to stream time: sin(w(t0 + t)) from the window-local tables
-            t0 = start / self._sfreq
-            h = np.arange(1, int(self.n_harmonics) + 1)
-            w = 2 * np.pi * freqs[:, None] * h[None, :] * t0  # (n_freqs, H)
-            s, c = refs[:, 0::2], refs[:, 1::2]
-            sin0, cos0 = np.sin(w)[..., None], np.cos(w)[..., None]
-            refs = np.empty_like(refs)
-            refs[:, 0::2] = s * cos0 + c * sin0
-            refs[:, 1::2] = c * cos0 - s * sin0
-        return refs.reshape(-1, self._hop_n)
-
     def _reset_items(self) -> None:
+        n_items, n_bands = self._n_items(), self._n_bands
         d = self._n_ch * len(self._lags)
-        n_ref = len(self._ref_freqs) * 2 * int(self.n_harmonics)
-        self._sum = [np.zeros((self._n_bands, d, d)), np.zeros((self._n_bands, d, n_ref)),
-                     np.zeros((self._n_bands, d)), np.zeros(n_ref)]
-        self._removed: list = []
+        h = np.arange(1, int(self.n_harmonics) + 1)
+        # angular frequency of every (target, harmonic) pair, in reference-row order
+        self._omega = (2 * np.pi * self._ref_freqs[:, None] * h[None, :]).ravel()
+        n_ref = 2 * self._omega.size
+        # block-local sin/cos over one hop; the block at stream time t0 is a rotation of it
+        tau = np.arange(self._hop_n) / self._sfreq
+        self._base_sin = np.sin(self._omega[:, None] * tau[None, :])
+        self._base_cos = np.cos(self._omega[:, None] * tau[None, :])
+        # per-block moment sums of the last n_items blocks, written in place
+        self._ring = [np.zeros((n_items, n_bands, d, d)), np.zeros((n_items, n_bands, d, n_ref)),
+                      np.zeros((n_items, n_bands, d)), np.zeros((n_items, n_ref)),
+                      np.zeros((n_items, n_ref, n_ref))]
+        self._slot = 0
+
+    def _block_refs(self) -> np.ndarray:
+        """References ``(n_ref, hop)`` of the newest block, in stream time.
+
+        Rows alternate ``sin, cos`` per (target, harmonic); using stream time rather than
+        window time keeps a block's moments valid for every window that holds it.
+        """
+        t0 = (self._n_seen - self._hop_n) / self._sfreq
+        s0, c0 = np.sin(self._omega * t0)[:, None], np.cos(self._omega * t0)[:, None]
+        refs = np.empty((2 * self._omega.size, self._hop_n))
+        refs[0::2] = self._base_sin * c0 + self._base_cos * s0  # sin(w (t0 + tau))
+        refs[1::2] = self._base_cos * c0 - self._base_sin * s0  # cos(w (t0 + tau))
+        return refs
 
     def _item(self):
         need = self._hop_n + self._max_lag
         have = min(need, self._buffer.n_written)
         x = self._buffer.latest(have)
-        if have < need:
+        if have < need:  # delays reaching before the first sample see zeros
             x = np.concatenate([np.zeros((x.shape[0], need - have)), x], axis=1)
         refs = self._block_refs()
-        d = self._n_ch * len(self._lags)
-        n_ref = refs.shape[0]
-        sxx = np.empty((self._n_bands, d, d))
-        sxy = np.empty((self._n_bands, d, n_ref))
-        sx = np.empty((self._n_bands, d))
-        sy = np.empty(n_ref)
+        slot, (sxx, sxy, sx, sy, syy) = self._slot, self._ring
         for b in range(self._n_bands):
             xb = np.ascontiguousarray(x[b * self._n_ch : (b + 1) * self._n_ch])
-            _lagged_moments(xb, self._lags, refs, sxx[b], sxy[b], sx[b], sy)
-        return sxx, sxy, sx, sy
+            _lagged_moments(xb, self._lags, refs, sxx[slot, b], sxy[slot, b], sx[slot, b],
+                            sy[slot])
+        syy[slot] = refs @ refs.T
+        self._slot = (slot + 1) % self._n_items()
+        return slot
 
     def _on_item(self) -> None:
-        # Window sums = sum of the block sums it holds; recomputed from the blocks (not
-        # updated by add/subtract) so that no rounding error accumulates over a session.
-        items = self._items
-        for i in range(4):
-            self._sum[i] = np.sum([it[i] for it in items], axis=0)
+        # Window sums are re-added from the blocks they hold (never updated by add and
+        # subtract), so no rounding error builds up over a long session.
+        self._sum = [m.sum(axis=0) for m in self._ring]
 
     # ---- features and decisions -------------------------------------------------------
     def _correlations(self) -> tuple[np.ndarray, np.ndarray]:
         """Canonical correlations ``(n_bands, n_ref_freqs)`` and band log-variances."""
-        sxx, sxy, sx, sy = self._sum
+        sxx, sxy, sx, sy, syy = self._sum
         n = float(self._window_n)
-        h2 = 2 * int(self.n_harmonics)
-        my = sy / n
-        rho = np.empty((self._n_bands, len(self._ref_freqs)))
-        logvar = np.empty(self._n_bands)
-        # References are fixed per window position, so their covariance is shared by bands.
-        refs_cov = self._refs_cov(my)
-        for b in range(self._n_bands):
-            mx = sx[b] / n
-            cxx = sxx[b] / n - np.outer(mx, mx)
-            cxy = sxy[b] / n - np.outer(mx, my)
-            scale = np.trace(cxx) / cxx.shape[0]
-            logvar[b] = np.log(scale + 1e-300)
-            cxx = cxx + (self.ridge * scale + 1e-300) * np.eye(cxx.shape[0])
-            lx = np.linalg.cholesky(cxx)
-            a = np.linalg.solve(lx, cxy)  # L_xx^-1 C_xy for every reference at once
-            for k in range(len(self._ref_freqs)):
-                sl = slice(k * h2, (k + 1) * h2)
-                ak = np.linalg.solve(refs_cov[k], a[:, sl].T).T
-                rho[b, k] = min(1.0, float(np.linalg.norm(ak, 2)))
-        return rho, logvar
-
-    def _refs_cov(self, my: np.ndarray) -> np.ndarray:
-        """Cholesky factors of each target's reference covariance over the window."""
-        n = self._window_n
-        start = self._n_seen - n
-        key = (start % self._period_samples(), n)
-        cache = getattr(self, "_ref_cache", {})
-        if key not in cache:
-            t = (start + np.arange(n)) / self._sfreq
-            out = []
-            for f in self._ref_freqs:
-                refs = np.concatenate([[np.sin(2 * np.pi * h * f * t),
-                                        np.cos(2 * np.pi * h * f * t)]
-                                       for h in range(1, int(self.n_harmonics) + 1)])
-                out.append(np.linalg.cholesky(np.cov(refs, bias=True)))
-            if len(cache) > 4096:
-                cache.clear()
-            cache[key] = np.asarray(out)
-            self._ref_cache = cache
-        return cache[key]
-
-    def _period_samples(self) -> int:
-        # The references' covariance repeats when every frequency completes whole periods.
-        from math import gcd
-
-        sf = int(round(self._sfreq))
-        period = 1
-        for f in self._ref_freqs:
-            fi = int(round(f))
-            if abs(f - fi) > 1e-9 or abs(self._sfreq - sf) > 1e-9:
-                return 1 << 62  # no exact period: cache by absolute position
-            p = sf // gcd(sf, fi)
-            period = period * p // gcd(period, p)
-        return period
+        n_f, h2 = len(self._ref_freqs), 2 * int(self.n_harmonics)
+        mx, my = sx / n, sy / n
+        cxx = sxx / n - mx[:, :, None] * mx[:, None, :]
+        cxy = sxy / n - mx[:, :, None] * my[None, None, :]
+        d = cxx.shape[1]
+        scale = np.trace(cxx, axis1=1, axis2=2) / d
+        logvar = np.log(scale + 1e-300)
+        cxx = cxx + (self.ridge * scale + 1e-300)[:, None, None] * np.eye(d)
+        a = np.linalg.solve(np.linalg.cholesky(cxx), cxy)  # L_xx^-1 C_xy, every band
+        a = a.reshape(self._n_bands, d, n_f, h2).transpose(0, 2, 1, 3)
+        m = np.einsum("bkdi,bkdj->bkij", a, a)  # C_yx C_xx^-1 C_xy per band and target
+        cyy = syy / n - my[:, None] * my[None, :]
+        blocks = np.stack([cyy[k * h2 : (k + 1) * h2, k * h2 : (k + 1) * h2]
+                           for k in range(n_f)])
+        inv_ly = np.linalg.inv(np.linalg.cholesky(blocks))  # (n_f, h2, h2)
+        g = inv_ly[None] @ m @ np.swapaxes(inv_ly, 1, 2)[None]
+        rho2 = np.linalg.eigvalsh(g)[..., -1]
+        return np.sqrt(np.clip(rho2, 0.0, 1.0)), logvar
 
     def _features(self) -> np.ndarray:
         rho, logvar = self._correlations()

@@ -20,11 +20,13 @@ from collections.abc import Sequence
 
 import numpy as np
 import scipy.signal
+from numba import njit
 from sklearn.base import BaseEstimator
 
 from .buffer import RingBuffer
 from .errors import NotFittedError, ValidationError
 from .protocols import Decision
+from .spectral import all_finite
 
 __all__ = ["StreamingDetector", "check_chunk", "check_epochs"]
 
@@ -36,6 +38,10 @@ def check_chunk(chunk, n_channels: int | None,
     """Validate one chunk; returns it as float64 and a bad-sample mask (or None)."""
     if not isinstance(chunk, np.ndarray):
         chunk = np.asarray(chunk)
+    if chunk.ndim == 2 and chunk.dtype == np.float64 and chunk.shape[1] >= 1 \
+            and (n_channels is None or chunk.shape[0] == n_channels) \
+            and all_finite(chunk):
+        return chunk, None  # the common case, checked in one pass without temporaries
     if chunk.ndim != 2:
         raise ValidationError("chunk", "a 2-D array (n_channels, n_samples)", chunk.shape)
     if not (np.issubdtype(chunk.dtype, np.floating) or np.issubdtype(chunk.dtype, np.integer)):
@@ -75,6 +81,31 @@ def check_epochs(X, y) -> tuple[np.ndarray, np.ndarray]:
     if np.unique(y).size < 2:
         raise ValidationError("y", "at least two classes", np.unique(y).tolist())
     return X, y
+
+
+@njit(cache=True)
+def sosfilt_stateful(sos, x, zi):
+    """Causal second-order-section filter of ``x (n_ch, n)``, state ``zi`` updated in place.
+
+    Direct form II transposed, section by section, exactly as
+    :func:`scipy.signal.sosfilt` with ``axis=1`` and ``zi`` of shape
+    ``(n_sections, n_ch, 2)``, without its per-call Python overhead (it runs every hop).
+    """
+    n_sec = sos.shape[0]
+    n_ch, n = x.shape
+    y = np.empty((n_ch, n))
+    for c in range(n_ch):
+        for t in range(n):
+            v = x[c, t]
+            for s in range(n_sec):
+                b0, b1, b2 = sos[s, 0], sos[s, 1], sos[s, 2]
+                a1, a2 = sos[s, 4], sos[s, 5]
+                out = b0 * v + zi[s, c, 0]
+                zi[s, c, 0] = b1 * v - a1 * out + zi[s, c, 1]
+                zi[s, c, 1] = b2 * v - a2 * out
+                v = out
+            y[c, t] = v
+    return y
 
 
 def _positive(name, value):
@@ -178,6 +209,10 @@ class StreamingDetector(BaseEstimator):
             self._notch_sos = scipy.signal.tf2sos(b, a)
         self._bank = self._filter_bank()
         self._n_bands = max(1, len(self._bank))
+        # per-hop constants, looked up once instead of through method calls every hop
+        self._first_at = self._first_item_at()
+        self._item_n = self._item_span()
+        self._n_items_n = self._n_items()
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -195,17 +230,19 @@ class StreamingDetector(BaseEstimator):
         """Hook for subclasses that keep per-item state (e.g. running sums)."""
 
     def _filter(self, x: np.ndarray) -> np.ndarray:
+        if self._spatial is None and self._notch_sos is None and not self._bank:
+            return x
         if self._spatial is not None:
             x = self._spatial @ x
+        x = np.ascontiguousarray(x, dtype=np.float64)
         if self._notch_sos is not None:
-            x, self._notch_zi = scipy.signal.sosfilt(self._notch_sos, x, axis=1,
-                                                     zi=self._notch_zi)
+            x = sosfilt_stateful(self._notch_sos, x, self._notch_zi)
         if not self._bank:
             return x
         out = np.empty((self._n_bands * x.shape[0], x.shape[1]))
         for i, sos in enumerate(self._bank):
-            y, self._bank_zi[i] = scipy.signal.sosfilt(sos, x, axis=1, zi=self._bank_zi[i])
-            out[i * x.shape[0] : (i + 1) * x.shape[0]] = y
+            out[i * x.shape[0] : (i + 1) * x.shape[0]] = sosfilt_stateful(sos, x,
+                                                                          self._bank_zi[i])
         return out
 
     # ---- streaming --------------------------------------------------------------------
@@ -230,29 +267,31 @@ class StreamingDetector(BaseEstimator):
             out.append(self._bad_decision(t) if window_bad else self._decide(features, t))
         return out
 
-    def _stream(self, chunk: np.ndarray, bad: np.ndarray | None):
-        """Yield ``(features, time, bad)`` at every hop that completes a window."""
+    def _stream(self, chunk: np.ndarray, bad: np.ndarray | None) -> list:
+        """``(features, time, bad)`` of every hop in ``chunk`` that completes a window."""
+        out = []
         pos, n = 0, chunk.shape[1]
-        hop = self._hop_n
+        hop, buffer = self._hop_n, self._buffer
+        first_at, item_span, n_items = self._first_at, self._item_n, self._n_items_n
+        items, items_bad = self._items, self._items_bad
         while pos < n:
             take = min(n - pos, hop - self._n_seen % hop)
-            piece = chunk[:, pos : pos + take]
-            self._buffer.write(self._filter(piece), None if bad is None else bad[pos : pos + take])
+            piece = chunk[:, pos : pos + take] if take < n else chunk
+            buffer.write(self._filter(piece), None if bad is None else bad[pos : pos + take])
             self._n_seen += take
             pos += take
-            if self._n_seen % hop or self._n_seen < self._first_item_at():
+            if self._n_seen % hop or self._n_seen < first_at:
                 continue
-            span = self._item_span()
-            self._items.append(self._item())
-            self._items_bad.append(self._buffer.latest_bad(min(span, self._buffer.n_written)))
-            if len(self._items) > self._n_items():
-                self._items.pop(0)
-                self._items_bad.pop(0)
+            items.append(self._item())
+            items_bad.append(buffer.latest_bad(min(item_span, buffer.n_written)))
+            if len(items) > n_items:
+                del items[0], items_bad[0]
             self._on_item()
-            if len(self._items) == self._n_items():
+            if len(items) == n_items:
                 t = (self._n_seen - 1) / self._sfreq
-                window_bad = any(self._items_bad)
-                yield (None if window_bad else self._features()), t, window_bad
+                window_bad = True in items_bad
+                out.append(((None if window_bad else self._features()), t, window_bad))
+        return out
 
     def _bad_decision(self, t: float) -> Decision:
         return Decision(None, np.full(self._n_scores(), np.nan), t, False)
