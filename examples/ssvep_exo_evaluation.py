@@ -85,7 +85,7 @@ for label, (name, params, training_free) in DETECTORS.items():
         return plugins.create("detector", name, sfreq=256.0, freqs=EXO_FREQS, **params)
 
     four, three, delays, trials = [], [], [], []
-    for subject, sessions in data.items():
+    for sessions in data.values():
         r4 = leave_one_session_out(make, sessions, fit=True)
         four.append(r4.accuracy())
         delays += list(r4.delays())
