@@ -133,12 +133,13 @@ class RestStateDetector(BaseEstimator):
         y = np.asarray(y, dtype=np.float64).ravel()
         if not (y == 0.0).any() or (y == 0.0).all():
             raise ValidationError("y", "both rest (0.0) and target trials", np.unique(y).tolist())
-        params = dict(self.detector_params or {})
-        params.update(sfreq=self.sfreq, freqs=self.freqs, rest_margin=self.margin)
-        inner = plugins.create("detector", self.detector, **params)
-        if not hasattr(inner, "_activation_of"):
+        factory = plugins.get_factory("detector", self.detector)
+        if not hasattr(factory, "_activation_of") or getattr(factory, "requires_fit", True):
             raise ValidationError("detector", "a training-free SSVEP detector with a rest "
                                   "threshold (ssvep-welch, ssvep-tdcca)", self.detector)
+        params = dict(self.detector_params or {})
+        params.update(sfreq=self.sfreq, freqs=self.freqs, rest_margin=self.margin)
+        inner = factory(**params)
         self.detector_ = inner.fit(X, y)
         self.rest_ = inner.rest_
         self.classes_ = np.array([0.0, 1.0])
