@@ -1,0 +1,511 @@
+"""Top-down pymunk home plant: a walking robot, collision avoidance, GPS and lights.
+
+The plant reproduces the humanoid of the hierarchical SSVEP BCI seed (Chung et al.,
+IJCAI 2011, Sec. 3-4): it always walks forward at a constant speed unless stopped, turns
+left/right by a fixed angle with a smooth transition, avoids walls and furniture by
+itself, and its position is logged by a simulated GPS at 0.5 Hz while the user drives it.
+Two overhead lights can be switched (the multitasking commands of Study II).
+
+Model (fixed physics step :math:`\\Delta t = 1/60` s, :math:`k` = step index):
+
+.. math::
+
+    \\theta_{k+1} = \\theta_k + \\mathrm{clip}(\\mathrm{wrap}(\\theta^*_k - \\theta_k),
+                    -\\omega\\Delta t, \\omega\\Delta t), \\qquad
+    v_k = s\\,(\\cos\\theta_{k+1}, \\sin\\theta_{k+1})
+
+with turn rate :math:`\\omega`, speed :math:`s` and desired heading :math:`\\theta^*`
+(``left``/``right`` add :math:`\\pm` ``turn_angle``, :meth:`HomePlant.steer` sets it).
+While an obstacle is close, the avoidance behaviour overrides :math:`\\theta^*` and turns at
+:math:`\\omega` to the side chosen when the obstacle appeared (hysteresis: the side is
+kept until the path ahead is clear). A guard removes the velocity component towards any
+surface closer than 1 cm, so the robot slides along walls instead of pushing into them
+(pymunk integrates positions before it solves contacts, so a velocity that keeps pushing
+into a wall would sink in by several cm). The robot is a dynamic pymunk disc; walls are
+static segments and furniture static convex polygons.
+
+Sensing runs at 15 Hz (every 4th physics step): a swept disk of radius just under the
+robot's along the heading (``segment_query_first``) plus four thin rays at +-35 and
++-70 degrees; the side with more ray clearance is chosen. Everything is single-threaded
+and seeded, so the same seed and the same command sequence give the same trajectory bit
+for bit, however :meth:`HomePlant.step` is chunked.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from bcicore.errors import PlantError
+
+from ._rooms import Room
+
+try:
+    import pymunk
+except ImportError as exc:  # pragma: no cover - exercised only without the extra
+    raise ImportError(
+        "bcicore_robot.navigation needs pymunk>=7: pip install 'bcicore[robot]'"
+    ) from exc
+
+__all__ = ["Room", "HomePlant", "COMMANDS", "PHYSICS_DT", "run_commands"]
+
+#: Fixed physics step (s).
+PHYSICS_DT = 1.0 / 60.0
+#: Physics steps per sensing update (15 Hz sensing).
+SENSE_EVERY = 4
+#: Commands :meth:`HomePlant.apply` understands.
+COMMANDS = (
+    "left", "right", "stop", "go",
+    "light_left_on", "light_left_off", "light_right_on", "light_right_off",
+)
+#: Contact slop (m): pymunk's default is 0.1 "units" = 10 cm in metres, far too loose.
+COLLISION_SLOP = 0.002
+SOLVER_ITERATIONS = 10
+
+_ROBOT, _STATIC = 1, 2
+_CAT_STATIC = 0b1
+_QUERY = pymunk.ShapeFilter(mask=_CAT_STATIC)  # queries see walls/furniture only
+_RAY_ANGLES = (math.radians(35), math.radians(-35), math.radians(70), math.radians(-70))
+_GUARD_MARGIN = 0.01   # m kept between robot and any surface
+_NEAR = 0.08           # m: guard armed when a surface is this close (checked at 15 Hz)
+
+
+def _err(argument: str, expected: str, actual: Any) -> PlantError:
+    return PlantError(f"{argument}: expected {expected}, got {actual!r}")
+
+
+def _wrap(a: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _positive(value: Any, argument: str, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise _err(argument, "a finite number", value) from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise _err(argument, "a non-negative finite number" if allow_zero
+                   else "a positive finite number", value)
+    return v
+
+
+class HomePlant:
+    """A humanoid walking in a :class:`Room`, driven by BCI commands (``Plant`` protocol).
+
+    Parameters
+    ----------
+    room : Room
+        Geometry (walls, furniture, starts, goal, lights).
+    start : str or (x, y, heading)
+        A key of ``room.starts`` or an explicit pose (m, m, rad).
+    speed : float
+        Walking speed (m/s).
+    turn_angle : float
+        Heading change of one ``left``/``right`` command (rad).
+    turn_rate : float
+        Maximum angular speed of every turn, commanded or avoidance (rad/s).
+    robot_radius : float
+        Radius of the robot's footprint disc (m).
+    gps_period : float
+        Seconds between GPS samples (2 s = the seed's 0.5 Hz).
+    heading_noise : float
+        Random-walk drift of the desired heading, rad per sqrt(s) (a humanoid's gait does
+        not walk perfectly straight). 0 = noiseless.
+    random_state : int, numpy Generator or None
+        Seed of the heading drift and GPS noise.
+    avoidance : bool
+        Enable the avoidance steering (the contact guard is always on).
+    gps_noise : float
+        Standard deviation (m) of Gaussian noise added to logged GPS positions.
+
+    Raises
+    ------
+    PlantError
+        For an unknown start name, a start inside a wall/obstacle or outside the room, or
+        a non-positive parameter.
+    """
+
+    def __init__(
+        self,
+        room: Room,
+        start: str | tuple[float, float, float] = "S1",
+        speed: float = 0.25,
+        turn_angle: float = np.pi / 4,
+        turn_rate: float = np.pi / 2,
+        robot_radius: float = 0.15,
+        gps_period: float = 2.0,
+        heading_noise: float = 0.0,
+        random_state: int | np.random.Generator | None = None,
+        *,
+        avoidance: bool = True,
+        gps_noise: float = 0.0,
+        lookahead: float = 0.6,
+    ):
+        if not isinstance(room, Room):
+            raise _err("room", "a bcicore_robot.navigation.Room", type(room).__name__)
+        self.room = room
+        self.speed = _positive(speed, "speed")
+        self.turn_angle = _positive(turn_angle, "turn_angle")
+        self.turn_rate = _positive(turn_rate, "turn_rate")
+        self.robot_radius = _positive(robot_radius, "robot_radius")
+        self.gps_period = _positive(gps_period, "gps_period")
+        self.heading_noise = _positive(heading_noise, "heading_noise", allow_zero=True)
+        self.gps_noise = _positive(gps_noise, "gps_noise", allow_zero=True)
+        self.lookahead = _positive(lookahead, "lookahead")
+        self.avoidance = bool(avoidance)
+        self.random_state = random_state
+        self._max_pen: float = 0.0
+        self._collisions: int = 0
+        self._rng = np.random.default_rng(random_state)
+        self._start = self._resolve_start(start)
+        self.reset()
+
+    # ------------------------------------------------------------------ setup
+    def _resolve_start(self, start: Any) -> tuple[float, float, float]:
+        if isinstance(start, str):
+            if start not in self.room.starts:
+                raise _err("start", f"one of {sorted(self.room.starts)} or (x, y, heading)",
+                           start)
+            pose = self.room.starts[start]
+        else:
+            try:
+                arr = np.asarray(start, dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                raise _err("start", "a start name or (x, y, heading)", start) from None
+            if arr.size != 3 or not np.all(np.isfinite(arr)):
+                raise _err("start", "a start name or 3 finite numbers (x, y, heading)", start)
+            pose = (float(arr[0]), float(arr[1]), float(arr[2]))
+        x, y, h = pose
+        if not self.room.contains_free(x, y, self.robot_radius):
+            what = self.room.obstacle_at(x, y, self.robot_radius)
+            raise _err("start", f"a pose where the robot (radius {self.robot_radius} m) is "
+                       f"free in room {self.room.name!r}", f"({x}, {y}) overlapping {what}")
+        return (x, y, _wrap(h))
+
+    def _build_space(self, x: float, y: float) -> None:
+        space = pymunk.Space(threaded=False)
+        space.solver_mode = pymunk.SolverMode.BASELINE  # explicit: the default may change
+        space.iterations = SOLVER_ITERATIONS
+        space.collision_slop = COLLISION_SLOP
+        space.gravity = (0.0, 0.0)
+        body = pymunk.Body(1.0, float("inf"))  # infinite moment: heading is ours
+        body.position = (x, y)
+        disc = pymunk.Circle(body, self.robot_radius)
+        disc.collision_type = _ROBOT
+        disc.friction = 0.0
+        disc.filter = pymunk.ShapeFilter(categories=0b10)
+        shapes: list[pymunk.Shape] = []
+        r = self.room.wall_radius
+        for a, b in self.room.walls:
+            shapes.append(pymunk.Segment(space.static_body, a, b, r))
+        for poly in self.room.obstacles:
+            shapes.append(pymunk.Poly(space.static_body, [tuple(v) for v in poly]))
+        for s in shapes:
+            s.collision_type = _STATIC
+            s.friction = 0.0
+            s.filter = pymunk.ShapeFilter(categories=_CAT_STATIC)
+        space.add(body, disc, *shapes)
+        space.on_collision(_ROBOT, _STATIC, begin=self._on_begin, pre_solve=self._on_contact)
+        self._space, self._body = space, body
+
+    def _on_begin(self, arbiter: Any, space: Any, data: Any) -> None:
+        self._collisions += 1
+
+    def _on_contact(self, arbiter: Any, space: Any, data: Any) -> None:
+        for pt in arbiter.contact_point_set.points:
+            if -pt.distance > self._max_pen:
+                self._max_pen = -pt.distance
+
+    def reset(self, start: str | tuple[float, float, float] | None = None,
+              random_state: int | np.random.Generator | None = None) -> None:
+        """Put the robot back at a start (default: the last one), walking, log cleared.
+
+        The noise generator continues its stream unless ``random_state`` is given.
+        """
+        if start is not None:
+            self._start = self._resolve_start(start)
+        if random_state is not None:
+            self._rng = np.random.default_rng(random_state)
+        x, y, h = self._start
+        self._build_space(x, y)
+        self._heading = h
+        self._target = h
+        self._steering = False
+        self._walking = True
+        self._avoiding = False
+        self._side = 0.0
+        self._near = True  # check the guard on the first sensing update
+        self._n = 0
+        self._t_req = 0.0
+        self._collisions = 0
+        self._max_pen = 0.0
+        self._noise: np.ndarray = np.empty(0)
+        self._noise_i = 0
+        self._gps: list[tuple[float, float, float, float]] = []
+        self._next_gps = 0.0
+        self._lights = {name: False for name in self.room.lights}
+        self._light_log: list[tuple[float, str, bool]] = []
+        self._log_gps()
+
+    # ------------------------------------------------------------------ commands
+    def apply(self, command: str) -> None:
+        """Carry out one BCI command.
+
+        ``left``/``right`` turn the desired heading by ``turn_angle`` (the turn itself is
+        smooth at ``turn_rate``; they do not change walking/stopped); ``stop`` halts the
+        walk; ``go`` resumes it; ``light_<name>_on/off`` switch an overhead light.
+
+        Raises
+        ------
+        PlantError
+            For an unknown command or a light this room does not have.
+        """
+        if command == "left" or command == "right":
+            base = self._target if not self._steering else self._heading
+            self._target = _wrap(base + (self.turn_angle if command == "left"
+                                         else -self.turn_angle))
+            self._steering = False
+        elif command == "stop":
+            self._walking = False
+        elif command == "go":
+            self._walking = True
+        elif isinstance(command, str) and command.startswith("light_") and command in COMMANDS:
+            _, name, state = command.split("_")
+            if name not in self._lights:
+                raise _err("command", f"a light of room {self.room.name!r} "
+                           f"({sorted(self._lights) or 'it has none'})", command)
+            on = state == "on"
+            if self._lights[name] != on:
+                self._light_log.append((self.time, name, on))
+            self._lights[name] = on
+        else:
+            raise _err("command", f"one of {list(COMMANDS)}", command)
+
+    def steer(self, heading: float) -> None:
+        """Autonomous mode: set the desired heading (rad); the robot turns smoothly to it.
+
+        Does not change walking: after a ``stop``, call ``apply("go")`` to walk again.
+        """
+        try:
+            h = float(heading)
+        except (TypeError, ValueError):
+            raise _err("heading", "a finite angle (rad)", heading) from None
+        if not math.isfinite(h):
+            raise _err("heading", "a finite angle (rad)", heading)
+        self._target = _wrap(h)
+        self._steering = True
+
+    # ------------------------------------------------------------------ simulation
+    def step(self, dt: float) -> None:
+        """Advance ``dt`` seconds in fixed 1/60 s physics steps.
+
+        Requested time accumulates, so many small calls add up exactly (the plant runs
+        ``round(total_requested * 60)`` steps in all).
+        """
+        try:
+            d = float(dt)
+        except (TypeError, ValueError):
+            raise _err("dt", "a non-negative finite duration (s)", dt) from None
+        if not math.isfinite(d) or d < 0:
+            raise _err("dt", "a non-negative finite duration (s)", dt)
+        self._t_req += d
+        n_target = int(round(self._t_req / PHYSICS_DT))
+        for _ in range(n_target - self._n):
+            self._physics_step()
+
+    def _draw_noise(self) -> float:
+        if self._noise_i >= len(self._noise):
+            # blocks of draws keep the stream independent of how step() is chunked
+            self._noise = self._rng.standard_normal(1024)
+            self._noise_i = 0
+        v = float(self._noise[self._noise_i])
+        self._noise_i += 1
+        return v
+
+    def _sense(self) -> None:
+        body = self._body
+        x, y = body.position
+        h = self._heading
+        space = self._space
+        if not self.avoidance or not self._walking:
+            self._avoiding = False
+        else:
+            L = self.lookahead
+            r_q = 0.95 * self.robot_radius
+            hit = space.segment_query_first((x, y), (x + L * math.cos(h), y + L * math.sin(h)),
+                                            r_q, _QUERY)
+            d_front = L if hit is None else hit.alpha * L
+            rays = []
+            for a in _RAY_ANGLES:
+                hr = space.segment_query_first(
+                    (x, y), (x + L * math.cos(h + a), y + L * math.sin(h + a)), 0.0, _QUERY)
+                rays.append(L if hr is None else hr.alpha * L)
+            # side rays measure from the centre: a wall parallel to the walk at clearance
+            # c shows at (c + r) / sin(35 deg)
+            side_close = min(rays[0], rays[1]) < self.robot_radius + 0.12
+            close = d_front < 0.75 * L or side_close
+            if not self._avoiding and close:
+                self._avoiding = True
+                left = rays[0] + rays[2]
+                right = rays[1] + rays[3]
+                self._side = 1.0 if left >= right else -1.0
+            elif self._avoiding and d_front >= L and not side_close:
+                self._avoiding = False
+                if not self._steering:
+                    # a walking humanoid keeps walking where it now faces
+                    self._target = self._heading
+        near = space.point_query_nearest((x, y), self.robot_radius + _NEAR, _QUERY)
+        self._near = near is not None
+
+    def _guard(self, vx: float, vy: float) -> tuple[float, float]:
+        x, y = self._body.position
+        hits = self._space.point_query((x, y), self.robot_radius + _GUARD_MARGIN, _QUERY)
+        for _ in range(2):  # two passes settle corners (two constraints)
+            for q in hits:
+                gx, gy = q.gradient
+                vn = vx * gx + vy * gy
+                if vn < 0.0:
+                    vx -= vn * gx
+                    vy -= vn * gy
+        return vx, vy
+
+    def _physics_step(self) -> None:
+        if self._n % SENSE_EVERY == 0:
+            self._sense()
+        dt = PHYSICS_DT
+        if self.heading_noise > 0.0:
+            self._target = _wrap(self._target
+                                 + self.heading_noise * math.sqrt(dt) * self._draw_noise())
+        max_turn = self.turn_rate * dt
+        if self._avoiding:
+            self._heading = _wrap(self._heading + self._side * max_turn)
+        else:
+            err = _wrap(self._target - self._heading)
+            self._heading = _wrap(self._heading + max(-max_turn, min(max_turn, err)))
+        if self._walking:
+            vx = self.speed * math.cos(self._heading)
+            vy = self.speed * math.sin(self._heading)
+            if self._near:
+                vx, vy = self._guard(vx, vy)
+        else:
+            vx = vy = 0.0
+        body = self._body
+        body.velocity = (vx, vy)
+        body.angular_velocity = 0.0
+        self._space.step(dt)
+        self._n += 1
+        if self._n * dt >= self._next_gps - 1e-9:
+            self._log_gps()
+
+    def _log_gps(self) -> None:
+        x, y = self._body.position
+        if self.gps_noise > 0.0:
+            x += self.gps_noise * self._draw_noise()
+            y += self.gps_noise * self._draw_noise()
+        self._gps.append((self._n * PHYSICS_DT, float(x), float(y), self._heading))
+        self._next_gps += self.gps_period
+
+    # ------------------------------------------------------------------ observation
+    @property
+    def position(self) -> np.ndarray:
+        """Robot centre (m), shape (2,)."""
+        p = self._body.position
+        return np.array([p[0], p[1]], dtype=float)
+
+    @property
+    def heading(self) -> float:
+        """Heading (rad, in [-pi, pi), 0 = +x, counter-clockwise positive)."""
+        return self._heading
+
+    @property
+    def desired_heading(self) -> float:
+        """Heading the robot turns to when no obstacle is close (rad)."""
+        return self._target
+
+    @property
+    def time(self) -> float:
+        """Simulated time since the last reset (s): physics steps x 1/60."""
+        return self._n * PHYSICS_DT
+
+    @property
+    def n_steps(self) -> int:
+        """Physics steps since the last reset."""
+        return self._n
+
+    @property
+    def walking(self) -> bool:
+        """False after ``stop`` until ``go``."""
+        return self._walking
+
+    @property
+    def avoiding(self) -> bool:
+        """True while the avoidance behaviour overrides the desired heading."""
+        return self._avoiding
+
+    @property
+    def autonomous(self) -> bool:
+        """True after :meth:`steer` until the next ``left``/``right``."""
+        return self._steering
+
+    @property
+    def gps_log(self) -> np.ndarray:
+        """GPS samples, shape (n, 4): rows [t (s), x (m), y (m), heading (rad)]."""
+        return np.array(self._gps, dtype=float).reshape(-1, 4)
+
+    @property
+    def at_goal(self) -> bool:
+        """True when the robot centre is inside the goal disc."""
+        gx, gy, gr = self.room.goal
+        x, y = self._body.position
+        return (x - gx) ** 2 + (y - gy) ** 2 <= gr * gr
+
+    @property
+    def collisions(self) -> int:
+        """Contact begin events between the robot and walls/furniture."""
+        return self._collisions
+
+    @property
+    def max_penetration(self) -> float:
+        """Deepest contact penetration seen since reset (m); 0 without contacts."""
+        return self._max_pen
+
+    @property
+    def lights_state(self) -> dict[str, bool]:
+        """On/off state of each overhead light."""
+        return dict(self._lights)
+
+    @property
+    def light_log(self) -> list[tuple[float, str, bool]]:
+        """Each light change as (time s, light name, on)."""
+        return list(self._light_log)
+
+    def __repr__(self) -> str:
+        x, y = self.position
+        return (f"HomePlant(room={self.room.name!r}, t={self.time:.2f} s, x={x:.2f}, "
+                f"y={y:.2f}, heading={self.heading:.2f}, walking={self.walking})")
+
+
+def run_commands(plant: HomePlant, commands: Iterable[str | None], period: float = 4.0,
+                 until_goal: bool = True) -> np.ndarray:
+    """Apply one command every ``period`` s (``None`` = no command), stepping in between.
+
+    A scripted low-level session without a BCI, e.g. to time the plant alone (the
+    denominator of the closed-loop benchmark) or to replay a logged command sequence.
+
+    Returns
+    -------
+    ndarray (n, 4)
+        The GPS log.
+    """
+    period = _positive(period, "period")
+    for cmd in commands:
+        if cmd is not None:
+            plant.apply(cmd)
+        plant.step(period)
+        if until_goal and plant.at_goal:
+            break
+    return plant.gps_log
