@@ -69,6 +69,8 @@ _ROBOT, _STATIC = 1, 2
 _CAT_STATIC = 0b1
 _QUERY = pymunk.ShapeFilter(mask=_CAT_STATIC)  # queries see walls/furniture only
 _RAY_ANGLES = (math.radians(35), math.radians(-35), math.radians(70), math.radians(-70))
+_SIN_SIDE = math.sin(_RAY_ANGLES[0])
+_SIDE_CLEAR, _SIDE_CLEAR_EXIT = 0.10, 0.15  # m: side clearance hysteresis
 _GUARD_MARGIN = 0.01   # m kept between robot and any surface
 _NEAR = 0.08           # m: guard armed when a surface is this close (checked at 15 Hz)
 
@@ -121,6 +123,11 @@ class HomePlant:
         Enable the avoidance steering (the contact guard is always on).
     gps_noise : float
         Standard deviation (m) of Gaussian noise added to logged GPS positions.
+    lookahead : float
+        Range (m) of the avoidance rays and swept disk.
+    guard : bool
+        Remove velocity towards surfaces closer than 1 cm. Only for tests and
+        demonstrations: without it pymunk lets a pushing robot sink centimetres deep.
 
     Raises
     ------
@@ -144,6 +151,7 @@ class HomePlant:
         avoidance: bool = True,
         gps_noise: float = 0.0,
         lookahead: float = 0.6,
+        guard: bool = True,
     ):
         if not isinstance(room, Room):
             raise _err("room", "a bcicore_robot.navigation.Room", type(room).__name__)
@@ -157,6 +165,7 @@ class HomePlant:
         self.gps_noise = _positive(gps_noise, "gps_noise", allow_zero=True)
         self.lookahead = _positive(lookahead, "lookahead")
         self.avoidance = bool(avoidance)
+        self.guard = bool(guard)
         self.random_state = random_state
         self._max_pen: float = 0.0
         self._collisions: int = 0
@@ -232,6 +241,7 @@ class HomePlant:
             self._rng = np.random.default_rng(random_state)
         x, y, h = self._start
         self._build_space(x, y)
+        self._v = (0.0, 0.0)
         self._heading = h
         self._target = h
         self._steering = False
@@ -345,8 +355,9 @@ class HomePlant:
                     (x, y), (x + L * math.cos(h + a), y + L * math.sin(h + a)), 0.0, _QUERY)
                 rays.append(L if hr is None else hr.alpha * L)
             # side rays measure from the centre: a wall parallel to the walk at clearance
-            # c shows at (c + r) / sin(35 deg)
-            side_close = min(rays[0], rays[1]) < self.robot_radius + 0.12
+            # c shows at (c + r) / sin(35 deg); trigger below 10 cm, clear above 15 cm
+            side = min(rays[0], rays[1]) * _SIN_SIDE - self.robot_radius
+            side_close = side < (_SIDE_CLEAR if not self._avoiding else _SIDE_CLEAR_EXIT)
             close = d_front < 0.75 * L or side_close
             if not self._avoiding and close:
                 self._avoiding = True
@@ -383,19 +394,25 @@ class HomePlant:
         max_turn = self.turn_rate * dt
         if self._avoiding:
             self._heading = _wrap(self._heading + self._side * max_turn)
-        else:
+        elif self._heading != self._target:
             err = _wrap(self._target - self._heading)
-            self._heading = _wrap(self._heading + max(-max_turn, min(max_turn, err)))
+            if -max_turn <= err <= max_turn:
+                self._heading = self._target  # exactly on target: no further turning work
+            else:
+                self._heading = _wrap(self._heading + (max_turn if err > 0 else -max_turn))
         if self._walking:
             vx = self.speed * math.cos(self._heading)
             vy = self.speed * math.sin(self._heading)
-            if self._near:
+            if self._near and self.guard:
                 vx, vy = self._guard(vx, vy)
         else:
             vx = vy = 0.0
-        body = self._body
-        body.velocity = (vx, vy)
-        body.angular_velocity = 0.0
+        if self._near or vx != self._v[0] or vy != self._v[1]:
+            # setting the velocity costs more than a physics step of this tiny space:
+            # only when it changed (no damping and, far from surfaces, no contact: pymunk
+            # keeps it exactly); near a surface a contact may alter it, so always set
+            self._body.velocity = (vx, vy)
+            self._v = (math.nan, math.nan) if self._near else (vx, vy)
         self._space.step(dt)
         self._n += 1
         if self._n * dt >= self._next_gps - 1e-9:
