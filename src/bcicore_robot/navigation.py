@@ -128,6 +128,9 @@ class HomePlant:
     guard : bool
         Remove velocity towards surfaces closer than 1 cm. Only for tests and
         demonstrations: without it pymunk lets a pushing robot sink centimetres deep.
+    fast_free_space : bool
+        Skip the pymunk step when no surface is within 8 cm (the motion is then the same
+        explicit Euler step pymunk takes, bit for bit). False = step pymunk always.
 
     Raises
     ------
@@ -152,6 +155,7 @@ class HomePlant:
         gps_noise: float = 0.0,
         lookahead: float = 0.6,
         guard: bool = True,
+        fast_free_space: bool = True,
     ):
         if not isinstance(room, Room):
             raise _err("room", "a bcicore_robot.navigation.Room", type(room).__name__)
@@ -166,6 +170,7 @@ class HomePlant:
         self.lookahead = _positive(lookahead, "lookahead")
         self.avoidance = bool(avoidance)
         self.guard = bool(guard)
+        self.fast_free_space = bool(fast_free_space)
         self.random_state = random_state
         self._max_pen: float = 0.0
         self._collisions: int = 0
@@ -241,6 +246,8 @@ class HomePlant:
             self._rng = np.random.default_rng(random_state)
         x, y, h = self._start
         self._build_space(x, y)
+        self._x, self._y = x, y
+        self._synced = True
         self._v = (0.0, 0.0)
         self._heading = h
         self._target = h
@@ -250,6 +257,7 @@ class HomePlant:
         self._side = 0.0
         self._near = True  # check the guard on the first sensing update
         self._n = 0
+        self._n_engine = 0  # steps taken by pymunk (the rest took the free-space shortcut)
         self._t_req = 0.0
         self._collisions = 0
         self._max_pen = 0.0
@@ -337,8 +345,7 @@ class HomePlant:
         return v
 
     def _sense(self) -> None:
-        body = self._body
-        x, y = body.position
+        x, y = self._x, self._y
         h = self._heading
         space = self._space
         if not self.avoidance or not self._walking:
@@ -373,7 +380,7 @@ class HomePlant:
         self._near = near is not None
 
     def _guard(self, vx: float, vy: float) -> tuple[float, float]:
-        x, y = self._body.position
+        x, y = self._x, self._y
         hits = self._space.point_query((x, y), self.robot_radius + _GUARD_MARGIN, _QUERY)
         for _ in range(2):  # two passes settle corners (two constraints)
             for q in hits:
@@ -407,19 +414,38 @@ class HomePlant:
                 vx, vy = self._guard(vx, vy)
         else:
             vx = vy = 0.0
-        if self._near or vx != self._v[0] or vy != self._v[1]:
-            # setting the velocity costs more than a physics step of this tiny space:
-            # only when it changed (no damping and, far from surfaces, no contact: pymunk
-            # keeps it exactly); near a surface a contact may alter it, so always set
-            self._body.velocity = (vx, vy)
-            self._v = (math.nan, math.nan) if self._near else (vx, vy)
-        self._space.step(dt)
+        if self._near or not self.fast_free_space:
+            self._pymunk_step(vx, vy)
+        else:
+            # Nothing within 8 cm (checked at 15 Hz, the robot moves < 2 cm in between):
+            # no contact is possible, and pymunk's step would be exactly this explicit
+            # Euler update (no gravity, no damping, zero bias velocity). Skipping the
+            # engine here triples the plant's speed; tests check it is bit-identical.
+            self._synced = False
+            self._x += vx * dt
+            self._y += vy * dt
         self._n += 1
         if self._n * dt >= self._next_gps - 1e-9:
             self._log_gps()
 
+    def _pymunk_step(self, vx: float, vy: float) -> None:
+        body = self._body
+        if not self._synced:
+            body.position = (self._x, self._y)
+            self._synced = True
+            self._v = (math.nan, math.nan)
+        if self._near or vx != self._v[0] or vy != self._v[1]:
+            # setting the velocity costs more than a physics step of this tiny space:
+            # only when it changed (no damping and, far from surfaces, no contact: pymunk
+            # keeps it exactly); near a surface a contact may alter it, so always set
+            body.velocity = (vx, vy)
+            self._v = (math.nan, math.nan) if self._near else (vx, vy)
+        self._space.step(PHYSICS_DT)
+        self._n_engine += 1
+        self._x, self._y = body.position
+
     def _log_gps(self) -> None:
-        x, y = self._body.position
+        x, y = self._x, self._y
         if self.gps_noise > 0.0:
             x += self.gps_noise * self._draw_noise()
             y += self.gps_noise * self._draw_noise()
@@ -430,8 +456,7 @@ class HomePlant:
     @property
     def position(self) -> np.ndarray:
         """Robot centre (m), shape (2,)."""
-        p = self._body.position
-        return np.array([p[0], p[1]], dtype=float)
+        return np.array([self._x, self._y], dtype=float)
 
     @property
     def heading(self) -> float:
@@ -477,7 +502,7 @@ class HomePlant:
     def at_goal(self) -> bool:
         """True when the robot centre is inside the goal disc."""
         gx, gy, gr = self.room.goal
-        x, y = self._body.position
+        x, y = self._x, self._y
         return (x - gx) ** 2 + (y - gy) ** 2 <= gr * gr
 
     @property
