@@ -449,13 +449,17 @@ def test_property_random_commands_safe_and_deterministic(seed, commands, room_na
     assert len(runs[0]) == int(1.5 * len(commands) / 2) + 1
 
 
-@pytest.mark.parametrize("room_name", ["study1", "study2"])
-def test_free_space_shortcut_is_bit_identical_to_stepping_pymunk(room_name):
+@pytest.mark.parametrize("room_name,avoidance,start", [
+    ("study1", True, (0.27, 2.0, np.pi)),  # starts 7 cm from the wall, facing it
+    ("study1", False, "S1"),
+    ("study2", False, "S1"),
+])
+def test_free_space_shortcut_is_bit_identical_to_stepping_pymunk(room_name, avoidance, start):
     runs = []
     for fast in (True, False):
-        plant = HomePlant(ROOMS[room_name](), heading_noise=0.1, random_state=2,
-                          fast_free_space=fast)
-        _random_drive(plant, minutes=3, seed=8)
+        plant = HomePlant(ROOMS[room_name](), start=start, heading_noise=0.1, random_state=2,
+                          fast_free_space=fast, avoidance=avoidance)
+        _random_drive(plant, minutes=3, seed=8, p_command=0.1)
         runs.append(plant.gps_log)
         engine = plant._n_engine
         assert 0 < engine < plant.n_steps if fast else engine == plant.n_steps
