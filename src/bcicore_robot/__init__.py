@@ -1,6 +1,21 @@
 """bcicore_robot: plants (simulated robots) that bcicore commands drive.
 
 Optional: needs the ``robot`` extra (pymunk, pinocchio). ``bcicore`` never imports it.
+Top-level names are imported lazily, so ``import bcicore_robot`` works without pymunk
+until a navigation name is used.
 """
 
-__all__: list[str] = []
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__all__: list[str] = ["HomePlant", "Room"]
+
+_LAZY = {"HomePlant": "bcicore_robot.navigation", "Room": "bcicore_robot.navigation"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'bcicore_robot' has no attribute {name!r}")

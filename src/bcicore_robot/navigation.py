@@ -25,8 +25,9 @@ into a wall would sink in by several cm). The robot is a dynamic pymunk disc; wa
 static segments and furniture static convex polygons.
 
 Sensing runs at 15 Hz (every 4th physics step): a swept disk of radius just under the
-robot's along the heading (``segment_query_first``) plus four thin rays at +-35 and
-+-70 degrees; the side with more ray clearance is chosen. Everything is single-threaded
+robot's along the heading (``segment_query_first``) plus two thin rays at +-35 degrees;
+when an avoidance episode starts, two more rays at +-70 degrees are cast and the side with
+more clearance (sum of its two rays) is chosen. Everything is single-threaded
 and seeded, so the same seed and the same command sequence give the same trajectory bit
 for bit, however :meth:`HomePlant.step` is chunked.
 """
@@ -50,7 +51,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
         "bcicore_robot.navigation needs pymunk>=7: pip install 'bcicore[robot]'"
     ) from exc
 
-__all__ = ["Room", "HomePlant", "COMMANDS", "PHYSICS_DT", "run_commands"]
+__all__ = ["Room", "HomePlant", "COMMANDS", "PHYSICS_DT", "run_commands", "plant_steps_per_second"]
 
 #: Fixed physics step (s).
 PHYSICS_DT = 1.0 / 60.0
@@ -71,6 +72,8 @@ _QUERY = pymunk.ShapeFilter(mask=_CAT_STATIC)  # queries see walls/furniture onl
 _RAY_ANGLES = (math.radians(35), math.radians(-35), math.radians(70), math.radians(-70))
 _SIN_SIDE = math.sin(_RAY_ANGLES[0])
 _SIDE_CLEAR, _SIDE_CLEAR_EXIT = 0.10, 0.15  # m: side clearance hysteresis
+_QUIET_MARGIN = 0.01   # m: safety margin of the "nothing in range" shortcut
+_QUIET_RANGE = 1.5     # m: how far beyond sensor range the nearest surface is looked for
 _GUARD_MARGIN = 0.01   # m kept between robot and any surface
 _NEAR = 0.08           # m: guard armed when a surface is this close (checked at 15 Hz)
 
@@ -249,6 +252,8 @@ class HomePlant:
         self._x, self._y = x, y
         self._synced = True
         self._v = (0.0, 0.0)
+        self._vh = math.nan  # heading of the cached walking velocity _vxy
+        self._vxy = (0.0, 0.0)
         self._heading = h
         self._target = h
         self._steering = False
@@ -256,6 +261,7 @@ class HomePlant:
         self._avoiding = False
         self._side = 0.0
         self._near = True  # check the guard on the first sensing update
+        self._quiet = 0  # sense events to skip: nothing can be within range
         self._n = 0
         self._n_engine = 0  # steps taken by pymunk (the rest took the free-space shortcut)
         self._t_req = 0.0
@@ -345,6 +351,14 @@ class HomePlant:
         return v
 
     def _sense(self) -> None:
+        if self._quiet > 0:
+            # known in advance to see nothing within range: the queries below would all
+            # return None, so their outcome is the same as the "nothing seen" branch
+            self._quiet -= 1
+            self._near = False
+            if self._avoiding:
+                self._end_avoidance()
+            return
         x, y = self._x, self._y
         h = self._heading
         space = self._space
@@ -356,11 +370,7 @@ class HomePlant:
             hit = space.segment_query_first((x, y), (x + L * math.cos(h), y + L * math.sin(h)),
                                             r_q, _QUERY)
             d_front = L if hit is None else hit.alpha * L
-            rays = []
-            for a in _RAY_ANGLES:
-                hr = space.segment_query_first(
-                    (x, y), (x + L * math.cos(h + a), y + L * math.sin(h + a)), 0.0, _QUERY)
-                rays.append(L if hr is None else hr.alpha * L)
+            rays = [self._ray(x, y, h + a, L) for a in _RAY_ANGLES[:2]]
             # side rays measure from the centre: a wall parallel to the walk at clearance
             # c shows at (c + r) / sin(35 deg); trigger below 10 cm, clear above 15 cm
             side = min(rays[0], rays[1]) * _SIN_SIDE - self.robot_radius
@@ -368,16 +378,32 @@ class HomePlant:
             close = d_front < 0.75 * L or side_close
             if not self._avoiding and close:
                 self._avoiding = True
-                left = rays[0] + rays[2]
-                right = rays[1] + rays[3]
+                # the wide rays are only needed to choose the side, once per episode
+                left = rays[0] + self._ray(x, y, h + _RAY_ANGLES[2], L)
+                right = rays[1] + self._ray(x, y, h + _RAY_ANGLES[3], L)
                 self._side = 1.0 if left >= right else -1.0
             elif self._avoiding and d_front >= L and not side_close:
-                self._avoiding = False
-                if not self._steering:
-                    # a walking humanoid keeps walking where it now faces
-                    self._target = self._heading
-        near = space.point_query_nearest((x, y), self.robot_radius + _NEAR, _QUERY)
-        self._near = near is not None
+                self._end_avoidance()
+        reach = self.lookahead + self.robot_radius + _QUIET_MARGIN
+        nearest = space.point_query_nearest((x, y), reach + _QUIET_RANGE, _QUERY)
+        d = reach + _QUIET_RANGE if nearest is None else nearest.distance
+        self._near = d <= self.robot_radius + _NEAR
+        if self.fast_free_space and d > reach:
+            # every step moves at most speed * dt: the next sense events that cannot
+            # possibly see a surface within sensor range are skipped
+            self._quiet = int((d - reach) / (1.01 * self.speed * SENSE_EVERY * PHYSICS_DT))
+
+    def _end_avoidance(self) -> None:
+        self._avoiding = False
+        if not self._steering:
+            # a walking humanoid keeps walking where it now faces
+            self._target = self._heading
+
+    def _ray(self, x: float, y: float, angle: float, length: float) -> float:
+        """Distance (m) to the first surface along a thin ray (``length`` if none)."""
+        hit = self._space.segment_query_first(
+            (x, y), (x + length * math.cos(angle), y + length * math.sin(angle)), 0.0, _QUERY)
+        return length if hit is None else hit.alpha * length
 
     def _guard(self, vx: float, vy: float) -> tuple[float, float]:
         x, y = self._x, self._y
@@ -392,12 +418,13 @@ class HomePlant:
         return vx, vy
 
     def _physics_step(self) -> None:
+        dt = PHYSICS_DT
         if self._n % SENSE_EVERY == 0:
             self._sense()
-        dt = PHYSICS_DT
-        if self.heading_noise > 0.0:
-            self._target = _wrap(self._target
-                                 + self.heading_noise * math.sqrt(dt) * self._draw_noise())
+            if self.heading_noise > 0.0:
+                # drift as a random walk sampled at the 15 Hz control rate
+                self._target = _wrap(self._target + self.heading_noise
+                                     * math.sqrt(SENSE_EVERY * dt) * self._draw_noise())
         max_turn = self.turn_rate * dt
         if self._avoiding:
             self._heading = _wrap(self._heading + self._side * max_turn)
@@ -408,8 +435,10 @@ class HomePlant:
             else:
                 self._heading = _wrap(self._heading + (max_turn if err > 0 else -max_turn))
         if self._walking:
-            vx = self.speed * math.cos(self._heading)
-            vy = self.speed * math.sin(self._heading)
+            if self._heading != self._vh:
+                self._vh = self._heading
+                self._vxy = (self.speed * math.cos(self._vh), self.speed * math.sin(self._vh))
+            vx, vy = self._vxy
             if self._near and self.guard:
                 vx, vy = self._guard(vx, vy)
         else:
@@ -551,3 +580,28 @@ def run_commands(plant: HomePlant, commands: Iterable[str | None], period: float
         if until_goal and plant.at_goal:
             break
     return plant.gps_log
+
+
+def plant_steps_per_second(room: Room | None = None, duration: float = 60.0,
+                           repeat: int = 5, seed: int = 0) -> float:
+    """Median physics steps per second of the plant alone (a stopwatch, not a test).
+
+    Drives a fresh :class:`HomePlant` for ``duration`` simulated seconds with a seeded
+    random command every 4 s (the seed's selection period), ``repeat`` times, and returns
+    the median of steps / wall-clock seconds. This is the denominator of a closed-loop
+    speed ratio: ``trials_per_second * steps_per_trial / plant_steps_per_second()``.
+    """
+    import time
+
+    room = Room.study1() if room is None else room
+    rng = np.random.default_rng(seed)
+    moves: list[str | None] = ["left", "right", None, None]
+    script = [moves[int(i)] for i in rng.integers(len(moves), size=int(duration / 4.0))]
+    rates = []
+    for _ in range(max(1, int(repeat))):
+        plant = HomePlant(room, start=next(iter(room.starts)), heading_noise=0.05,
+                          random_state=seed)
+        t0 = time.perf_counter()
+        run_commands(plant, script, period=4.0, until_goal=False)
+        rates.append(plant.n_steps / (time.perf_counter() - t0))
+    return float(np.median(rates))

@@ -453,6 +453,7 @@ def test_property_random_commands_safe_and_deterministic(seed, commands, room_na
     ("study1", True, (0.27, 2.0, np.pi)),  # starts 7 cm from the wall, facing it
     ("study1", False, "S1"),
     ("study2", False, "S1"),
+    ("study2", True, "S3"),  # open floor: the "nothing in range" sensing shortcut is used
 ])
 def test_free_space_shortcut_is_bit_identical_to_stepping_pymunk(room_name, avoidance, start):
     runs = []
