@@ -12,7 +12,7 @@ import bcicore
 import bcicore.plugins as plugins
 from bcicore.errors import NotFittedError, ValidationError
 from bcicore.simulate import ssvep_eeg, ssvep_session
-from bcicore.ssvep import TDCCASSVEP, WelchSSVEP
+from bcicore.ssvep import CalibratedCCASSVEP, TDCCASSVEP, WelchSSVEP
 
 FREQS = (13.0, 17.0, 21.0)
 NAMES = ("ssvep-welch", "ssvep-tdcca", "ssvep-cca-lr")
@@ -260,3 +260,39 @@ def test_update_fuzz_only_raises_validation_errors(shape_spec, dtype, fill):
         assert d.label in (None, *FREQS)
         if np.isnan(d.scores).any():
             assert d.label is None and not d.confident
+
+
+@pytest.mark.parametrize("kwargs, argument", [
+    ({"channels": [0, 9]}, "channels"),
+    ({"bipolar": [(0, 8)]}, "bipolar"),
+    ({"notch": 200.0}, "notch"),
+    ({"n_average": 0}, "n_average"),
+])
+def test_bad_derivations_raise_naming_the_argument(kwargs, argument):
+    with pytest.raises(ValidationError, match=f"^{argument}"):
+        WelchSSVEP(sfreq=SF, freqs=FREQS, **kwargs).update(np.zeros((8, 300)))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_detectors_follow_the_scikit_learn_parameter_contract(name, epochs):
+    from sklearn.base import clone
+
+    det = make(name)
+    params = det.get_params()
+    assert params["sfreq"] == SF and tuple(params["freqs"]) == FREQS
+    X, y = epochs
+    fitted = clone(det).fit(X, y)
+    assert not hasattr(det, "classes_") and hasattr(fitted, "classes_")
+    copy = clone(fitted)  # a clone is unfitted, with the same parameters
+    assert not hasattr(copy, "classes_") and copy.get_params() == fitted.get_params()
+
+
+def test_calibrated_detector_scores_are_class_posteriors(epochs):
+    X, y = epochs
+    det = CalibratedCCASSVEP(sfreq=SF, freqs=FREQS).fit(X, y)
+    np.testing.assert_array_equal(det.classes_, [0.0, *FREQS])
+    out = stream(det, ssvep_eeg(13.0, 6.0, SF, 8, snr=0.6, random_state=12))
+    for d in out:
+        assert d.scores.shape == (4,) and np.isclose(d.scores.sum(), 1.0)
+        assert d.confident == (d.scores.max() >= det.min_proba)
+    assert out[-1].label == 13.0
