@@ -12,7 +12,7 @@ import bcicore
 import bcicore.plugins as plugins
 from bcicore.errors import NotFittedError, ValidationError
 from bcicore.simulate import ssvep_eeg, ssvep_session
-from bcicore.ssvep import CalibratedCCASSVEP, TDCCASSVEP, WelchSSVEP
+from bcicore.ssvep import TDCCASSVEP, CalibratedCCASSVEP, WelchSSVEP
 
 FREQS = (13.0, 17.0, 21.0)
 NAMES = ("ssvep-welch", "ssvep-tdcca", "ssvep-cca-lr")
