@@ -231,7 +231,7 @@ class SimulatedUser:
             # the Stop lands T seconds later: start it so it lands inside the goal
             ahead = pos + plant.speed * T * np.array([math.cos(h), math.sin(h)])
             gx, gy, gr = plant.room.goal
-            if math.hypot(ahead[0] - gx, ahead[1] - gy) < gr or plant.at_goal:
+            if math.hypot(ahead[0] - gx, ahead[1] - gy) < gr:
                 return "Stop"
         if not plant.walking:
             return "Stop" if plant.at_goal else None
@@ -409,7 +409,7 @@ class Session:
         else:
             pol.partial_fit([demo])
         self.policies[task] = pol
-        self.store.save_model(task, pol)
+        self.store.save_model(task, pol, **meta)
         self.menu.learned(task)
         return pol
 
@@ -585,17 +585,21 @@ class Session:
 # Summaries and the two studies as batchable functions
 
 
-def summarize(results: Sequence[TrialResult], keys: Sequence[str] = (
+def summarize(results: Sequence[Any], keys: Sequence[str] = (
         "selections", "task_time", "nav_time")) -> dict[str, Any]:
     """``{key: {"mean", "std", "min"}, "success_rate", "n"}`` over successful trials.
 
-    Means and stds are over the successful trials (a failed trial has no task time);
-    ``success_rate`` over all.
+    ``results`` are :class:`TrialResult` objects or their :meth:`TrialResult.metrics`
+    dicts. Means and stds (ddof=1) are over the successful trials (a failed trial has no
+    task time); ``success_rate`` over all.
     """
-    ok = [t for t in results if t.success]
+    def get(t: Any, k: str) -> Any:
+        return t[k] if isinstance(t, Mapping) else getattr(t, k)
+
+    ok = [t for t in results if get(t, "success")]
     out: dict[str, Any] = {}
     for k in keys:
-        v = np.array([getattr(t, k) for t in ok], dtype=float)
+        v = np.array([get(t, k) for t in ok], dtype=float)
         out[k] = ({"mean": float(v.mean()), "std": float(v.std(ddof=1)) if v.size > 1
                    else 0.0, "min": float(v.min())} if v.size else
                   {"mean": float("nan"), "std": float("nan"), "min": float("nan")})
@@ -613,8 +617,8 @@ def _selector(accuracy: float, selection_time: float, seed: int,
 
 def study1_user(seed: int, n_train: int = 3, n_test: int = 1, accuracy: float = 0.775,
                 selection_time: float = 4.0, make_selector: Callable[[int], Any] | None = None,
-                policy: HeadingPolicy | None = None, keep_trajectories: bool = False
-                ) -> dict[str, Any]:
+                policy: HeadingPolicy | None = None, keep_trajectories: bool = False,
+                plant_params: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Study I for one simulated user: train by demonstration, then test both modes.
 
     ``n_train`` low-level demonstrations from S1 (saved when they end in the goal;
@@ -625,7 +629,7 @@ def study1_user(seed: int, n_train: int = 3, n_test: int = 1, accuracy: float = 
     """
     room = Room.study1()
     sess = Session(room, _selector(accuracy, selection_time, seed, make_selector),
-                   policy=policy, random_state=seed)
+                   policy=policy, plant_params=plant_params, random_state=seed)
     train: list[TrialResult] = []
     task = None
     for _ in range(5 * n_train):
@@ -658,7 +662,8 @@ def study1_user(seed: int, n_train: int = 3, n_test: int = 1, accuracy: float = 
 def study2_user(seed: int, learner: str = "gp", accuracy: float = 0.775,
                 selection_time: float = 4.0, make_selector: Callable[[int], Any] | None = None,
                 policy: HeadingPolicy | None = None, store_path: str = ":memory:",
-                lights: Mapping[str, bool] | None = None) -> dict[str, Any]:
+                lights: Mapping[str, bool] | None = None, keep_trajectories: bool = False,
+                plant_params: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Study II for one simulated user and one learner (``"gp"`` or ``"grnn"``).
 
     Day 1: train from S1, test from S2, train S3, test S4, train S5, test S6 (each test
@@ -681,7 +686,7 @@ def study2_user(seed: int, learner: str = "gp", accuracy: float = 0.775,
     lights = {"left": True, "right": True} if lights is None else dict(lights)
     store = SkillStore(store_path)
     sess = Session(room, _selector(accuracy, selection_time, seed, make_selector),
-                   store=store, policy=policy, random_state=seed)
+                   store=store, policy=policy, plant_params=plant_params, random_state=seed)
     day1: list[dict[str, Any]] = []
     task = None
     for train_start, test_start in (("S1", "S2"), ("S3", "S4"), ("S5", "S6")):
@@ -700,16 +705,23 @@ def study2_user(seed: int, learner: str = "gp", accuracy: float = 0.775,
                                          selection_time=selection_time), test_start, day=1)
         day1.append({"phase": "test", **t.metrics()})
     day2: list[dict[str, Any]] = []
+    paths: list[list[list[float]]] = []
     if task is not None:
         sess2 = Session(room, _selector(accuracy, selection_time, seed + 10_000,
                                         make_selector),
-                        store=store, policy=policy, random_state=seed + 10_000)
+                        store=store, policy=policy, plant_params=plant_params,
+                        random_state=seed + 10_000)
         for start in ("S1", "S2", "S3", "S4", "S5", "S6"):
             t = sess2.run_trial(SimulatedUser("hierarchical", task=task, save=True,
                                               lights=lights, selection_time=selection_time),
                                 start, day=2)
             day2.append({"phase": "test", **t.metrics()})
-    return {"seed": seed, "learner": learner, "task": task, "day1": day1, "day2": day2}
+            paths.append(t.trajectory.tolist())
+    store.close()
+    out = {"seed": seed, "learner": learner, "task": task, "day1": day1, "day2": day2}
+    if keep_trajectories:
+        out["trajectories"] = {"day2": paths}
+    return out
 
 
 def run_batch(func: Callable[..., Any], seeds: Iterable[int], n_jobs: int = 1,
