@@ -466,3 +466,15 @@ def test_free_space_shortcut_is_bit_identical_to_stepping_pymunk(room_name, avoi
         assert 0 < engine < plant.n_steps if fast else engine == plant.n_steps
     assert len(runs[0]) == 91
     assert runs[0].tobytes() == runs[1].tobytes()
+
+
+def test_heading_noise_is_a_random_walk_of_the_stated_size():
+    # heading drift after 3 s of open-floor walking: std = heading_noise * sqrt(3 s)
+    drift = []
+    for seed in range(200):
+        plant = HomePlant(Room.study2(), start="S3", heading_noise=0.1, random_state=seed)
+        plant.step(3.0)
+        assert not plant.avoiding
+        drift.append(plant.heading - np.pi / 2)
+    assert np.std(drift) == pytest.approx(0.1 * np.sqrt(3.0), rel=0.2)
+    assert abs(np.mean(drift)) < 3 * 0.1 * np.sqrt(3.0 / 200)
