@@ -229,6 +229,30 @@ class Room:
         ax.set_ylabel("y (m)")
         return ax
 
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready description (lists and floats), e.g. to store with a skill."""
+        return {
+            "name": self.name, "width": self.width, "height": self.height,
+            "wall_radius": self.wall_radius,
+            "walls": [[list(a), list(b)] for a, b in self.walls],
+            "obstacles": [poly.tolist() for poly in self.obstacles],
+            "starts": {k: list(v) for k, v in self.starts.items()},
+            "goal": list(self.goal),
+            "lights": {k: list(v) for k, v in self.lights.items()},
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Room:
+        """Inverse of :meth:`to_dict`."""
+        try:
+            return cls(data["width"], data["height"], data["walls"],
+                       obstacles=data.get("obstacles", ()), starts=data.get("starts"),
+                       goal=data["goal"], lights=data.get("lights"),
+                       name=data.get("name", "room"),
+                       wall_radius=data.get("wall_radius", WALL_RADIUS))
+        except KeyError as exc:
+            raise _err("data", "a Room.to_dict() mapping", f"missing key {exc}") from None
+
     def __repr__(self) -> str:
         return (f"Room({self.name!r}, {self.width:g} m x {self.height:g} m, "
                 f"{len(self.walls)} walls, {len(self.obstacles)} obstacles, "

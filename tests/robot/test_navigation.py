@@ -478,3 +478,35 @@ def test_heading_noise_is_a_random_walk_of_the_stated_size():
         drift.append(plant.heading - np.pi / 2)
     assert np.std(drift) == pytest.approx(0.1 * np.sqrt(3.0), rel=0.2)
     assert abs(np.mean(drift)) < 3 * 0.1 * np.sqrt(3.0 / 200)
+
+
+def test_example_runs_and_avoidance_helps(tmp_path):
+    pytest.importorskip("matplotlib")
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[2] / "examples" / "navigation_plant.py"
+    spec = importlib.util.spec_from_file_location("navigation_plant_example", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    summary = module.main(["--out", str(tmp_path), "--minutes", "1"])
+    assert (tmp_path / "rooms.png").stat().st_size > 10_000
+    assert summary["study1_goal_time_s"] < 40
+    assert (summary["study2_share_within_5cm_avoidance_True"]
+            < summary["study2_share_within_5cm_avoidance_False"])
+
+
+def test_room_json_round_trip():
+    import json
+
+    for make in ROOMS.values():
+        room = make()
+        back = Room.from_dict(json.loads(json.dumps(room.to_dict())))
+        assert back.to_dict() == room.to_dict()
+        a = HomePlant(room, heading_noise=0.1, random_state=0)
+        b = HomePlant(back, heading_noise=0.1, random_state=0)
+        a.step(30.0)
+        b.step(30.0)
+        assert a.gps_log.tobytes() == b.gps_log.tobytes()
+    with pytest.raises(PlantError, match="missing key"):
+        Room.from_dict({"width": 3})

@@ -1,0 +1,94 @@
+# %% [markdown]
+# # The navigation plant: rooms, avoidance and the contact guard
+#
+# Draws the Study-I and Study-II rooms of the hierarchical SSVEP BCI seed (Chung et al.,
+# IJCAI 2011) with trajectories of `bcicore_robot.navigation.HomePlant`:
+#
+# 1. the shortest scripted Study-I run (6 commands: left, left / right, right /
+#    right, right);
+# 2. 5 simulated minutes of random left/right commands in Study II with the avoidance
+#    behaviour on and off (the guard alone keeps it out of the furniture, but it then
+#    slides along walls).
+#
+# No data needed. Run: `python examples/navigation_plant.py --out figures/navigation_plant`.
+
+# %%
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bcicore_robot.navigation import HomePlant, Room  # noqa: E402
+
+
+def scripted_study1() -> HomePlant:
+    """The minimum-command Study-I run (perfect user)."""
+    plant = HomePlant(Room.study1(), gps_period=0.5)
+    for at, cmds in ((0.0, ["left", "left"]), (9.5, ["right", "right"]),
+                     (27.0, ["right", "right"])):
+        plant.step(at - plant.time)
+        for c in cmds:
+            plant.apply(c)
+    while not plant.at_goal and plant.time < 120:
+        plant.step(0.1)
+    return plant
+
+
+def random_drive(room: Room, minutes: float, seed: int, avoidance: bool) -> np.ndarray:
+    """Positions every 0.25 s under random left/right commands."""
+    rng = np.random.default_rng(seed)
+    plant = HomePlant(room, start="S3", heading_noise=0.05, random_state=seed,
+                      avoidance=avoidance)
+    xy = []
+    for _ in range(int(minutes * 240)):
+        if rng.random() < 0.15:
+            plant.apply("left" if rng.random() < 0.5 else "right")
+        plant.step(0.25)
+        xy.append(plant.position)
+    return np.array(xy)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", default="figures/navigation_plant")
+    parser.add_argument("--minutes", type=float, default=5.0)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    plant = scripted_study1()
+    log = plant.gps_log
+    room2 = Room.study2()
+    runs = {av: random_drive(room2, args.minutes, args.seed, av) for av in (True, False)}
+    summary = {"study1_goal_time_s": plant.time}
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
+    plant.room.draw(axes[0])
+    axes[0].plot(log[:, 1], log[:, 2], "-", color="tab:red", label="GPS (0.5 s here)")
+    axes[0].set_title(f"Study I: 6 commands, goal at {plant.time:.1f} s")
+    axes[0].legend(loc="upper left", fontsize=8)
+    for ax, av in zip(axes[1:], (True, False)):
+        room2.draw(ax, starts=False)
+        xy = runs[av]
+        clear = room2.clearance(xy) - plant.robot_radius
+        share = float(np.mean(clear < 0.05))
+        summary[f"study2_share_within_5cm_avoidance_{av}"] = share
+        ax.plot(xy[:, 0], xy[:, 1], "-", lw=0.6, color="tab:purple")
+        ax.set_title(f"Study II, {args.minutes:g} min random turns, avoidance "
+                     f"{'on' if av else 'off'}\n{100 * share:.1f}% of the time < 5 cm "
+                     "from a surface")
+    fig.tight_layout()
+    fig.savefig(out / "rooms.png", dpi=120)
+    plt.close(fig)
+    print(summary)
+    return summary
+
+
+if __name__ == "__main__":
+    main()
