@@ -428,7 +428,9 @@ def test_reset_with_seed_replays():
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 2**31 - 1),
-    commands=st.lists(st.sampled_from(list(COMMANDS[:4]) + [None]), min_size=5, max_size=40),
+    commands=st.lists(st.one_of(st.sampled_from(list(COMMANDS[:4]) + [None]),
+                                st.floats(-10.0, 10.0)),  # a float = steer(heading)
+                      min_size=5, max_size=40),
     room_name=st.sampled_from(["study1", "study2"]),
 )
 def test_property_random_commands_safe_and_deterministic(seed, commands, room_name):
@@ -438,7 +440,9 @@ def test_property_random_commands_safe_and_deterministic(seed, commands, room_na
     for _ in range(2):
         plant = HomePlant(room, start=start, heading_noise=0.1, random_state=seed)
         for cmd in commands:
-            if cmd is not None:
+            if isinstance(cmd, float):
+                plant.steer(cmd)
+            elif cmd is not None:
                 plant.apply(cmd)
             plant.step(1.5)
             assert room.contains_free(*plant.position, plant.robot_radius)
@@ -510,3 +514,25 @@ def test_room_json_round_trip():
         assert a.gps_log.tobytes() == b.gps_log.tobytes()
     with pytest.raises(PlantError, match="missing key"):
         Room.from_dict({"width": 3})
+
+
+def test_same_seed_same_trajectory_in_another_process():
+    import subprocess
+    import sys
+
+    code = (
+        "import hashlib\n"
+        "from bcicore_robot.navigation import HomePlant, Room\n"
+        "p = HomePlant(Room.study2(), start='S4', heading_noise=0.1, random_state=3)\n"
+        "for c in ['left', None, 'right', 'right', None, 'stop', 'go', None] * 20:\n"
+        "    p.apply(c) if c else None\n"
+        "    p.step(0.7)\n"
+        "print(hashlib.sha256(p.gps_log.tobytes()).hexdigest())\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    import hashlib
+
+    cmds = ["left", None, "right", "right", None, "stop", "go", None] * 20
+    _, log = _trajectory(3, cmds)
+    assert out == hashlib.sha256(log.tobytes()).hexdigest()
