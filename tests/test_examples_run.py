@@ -1,0 +1,28 @@
+"""The P300 and menu examples run end to end on their synthetic fallbacks."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+@pytest.mark.parametrize("script, extra", [
+    ("menu_simulated_users.py", ["--runs", "20"]),
+    ("p300_evaluation.py", []),
+])
+def test_example_runs_without_data_and_writes_pngs(script, extra, tmp_path):
+    empty = tmp_path / "no-data"
+    empty.mkdir()
+    env = {**os.environ, "BCICORE_DATA": str(empty), "MPLBACKEND": "Agg",
+           "OMP_NUM_THREADS": "1"}
+    out = tmp_path / "figs"
+    subprocess.run([sys.executable, str(EXAMPLES / script), "--out", str(out), *extra],
+                   env=env, capture_output=True, text=True, timeout=900, check=True)
+    pngs = list(out.glob("*.png"))
+    assert pngs and all(p.stat().st_size > 5_000 for p in pngs)
