@@ -84,7 +84,8 @@ def _err(argument: str, expected: str, actual: Any) -> PlantError:
 
 def _wrap(a: float) -> float:
     """Angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    w = (a + math.pi) % (2.0 * math.pi) - math.pi
+    return w - 2.0 * math.pi if w >= math.pi else w  # rounding can land on +pi
 
 
 def _positive(value: Any, argument: str, allow_zero: bool = False) -> float:
