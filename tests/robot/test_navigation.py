@@ -536,3 +536,13 @@ def test_same_seed_same_trajectory_in_another_process():
     cmds = ["left", None, "right", "right", None, "stop", "go", None] * 20
     _, log = _trajectory(3, cmds)
     assert out == hashlib.sha256(log.tobytes()).hexdigest()
+
+
+@given(st.floats(-1e6, 1e6))
+def test_wrap_range_and_equivalence(a):
+    from bcicore_robot.navigation import _wrap
+
+    w = _wrap(a)
+    assert -math.pi <= w < math.pi
+    assert math.cos(w) == pytest.approx(math.cos(a), abs=1e-6)
+    assert math.sin(w) == pytest.approx(math.sin(a), abs=1e-6)
