@@ -32,6 +32,7 @@ where the std is above the threshold (property-tested in ``tests/robot``).
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -286,7 +287,7 @@ class HeadingPolicy:
         m = np.asarray(mean, dtype=np.float64).reshape(-1)
         heading = float(np.arctan2(m[1], m[0]))
         dis, weight = self.disagreement(x)
-        if self._gated_std and std > self.std_threshold:
+        if self._gated_std and self.std_threshold is not None and std > self.std_threshold:
             return PolicyOutput(heading, std, dis, True, "std")
         if (self.max_disagreement is not None and weight >= self.min_weight
                 and dis > self.max_disagreement):
@@ -414,11 +415,18 @@ class SkillExecution:
         A new contact with a wall or furniture ends the run (``"collision"``).
     trace : bool
         Record the position after every physics step in :attr:`trace` (for tests; slower).
+    stuck_time, min_progress : float
+        The run fails as ``"stuck"`` when the robot moved less than ``min_progress``
+        metres (net) in the last ``stuck_time`` seconds: a confident policy can still
+        lead into a limit cycle (e.g. the mean of two demonstrated ways round a sofa
+        points into the sofa and the avoidance turns the robot away, again and again).
+        ``stuck_time=None`` disables the check (then only ``max_time`` ends such a run).
 
     Attributes
     ----------
     status : str
-        ``"running"``, ``"goal"``, ``"uncertain"``, ``"collision"`` or ``"timeout"``.
+        ``"running"``, ``"goal"``, ``"uncertain"``, ``"collision"``, ``"stuck"`` or
+        ``"timeout"``.
     elapsed : float
         Autonomous seconds so far.
     last : PolicyOutput or None
@@ -429,7 +437,8 @@ class SkillExecution:
 
     def __init__(self, policy: HeadingPolicy, plant: Any, control_period: float = 0.5,
                  max_time: float = 300.0, fail_on_collision: bool = True,
-                 trace: bool = False):
+                 trace: bool = False, stuck_time: float | None = 30.0,
+                 min_progress: float = 0.75):
         policy._check_fitted()
         if not control_period > 0:
             raise ValidationError("control_period", "positive seconds", control_period)
@@ -442,6 +451,10 @@ class SkillExecution:
         self.elapsed = 0.0
         self.last: PolicyOutput | None = None
         self.trace: list[np.ndarray] | None = [] if trace else None
+        self.stuck_time = stuck_time
+        self.min_progress = float(min_progress)
+        self._history: deque[tuple[float, np.ndarray]] = deque(
+            [(0.0, np.array(plant.position, dtype=float))])
         self._collisions0 = int(plant.collisions)
         self._speed = float(getattr(plant, "speed", 0.25)) * _SPEED_MARGIN
         plant.apply("go")
@@ -456,7 +469,7 @@ class SkillExecution:
 
         Check :attr:`status` afterwards; it leaves ``"running"`` at the goal, on a doubt
         (the plant is stopped: raise the menu's ``"uncertain"`` interrupt), on a new
-        collision or when ``max_time`` is spent.
+        collision, when stuck, or when ``max_time`` is spent.
         """
         if self.status != "running":
             return 0.0
@@ -493,7 +506,19 @@ class SkillExecution:
             self._finish("collision")
         elif plant.at_goal:
             self._finish("goal")
+        elif self.stuck_time is not None and self._stuck(np.array(plant.position)):
+            self._finish("stuck")
         return dt
+
+    def _stuck(self, pos: np.ndarray) -> bool:
+        hist = self._history
+        hist.append((self.elapsed, pos))
+        assert self.stuck_time is not None
+        while len(hist) > 2 and self.elapsed - hist[1][0] >= self.stuck_time:
+            hist.popleft()
+        t_old, p_old = hist[0]
+        return (self.elapsed - t_old >= self.stuck_time
+                and float(np.hypot(*(pos - p_old))) < self.min_progress)
 
     def run(self) -> str:
         """Step until the status leaves ``"running"``; returns it."""

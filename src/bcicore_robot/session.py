@@ -77,11 +77,14 @@ class RoutePlanner:
         Free cells keep at least this distance (m) to walls and furniture.
     lookahead : float
         Pure-pursuit distance (m).
+    sight_clearance : float
+        The aim point must be visible with this clearance (m) along the way.
     """
 
     def __init__(self, room: Room, resolution: float = 0.05, clearance: float = 0.3,
-                 lookahead: float = 0.8):
+                 lookahead: float = 0.8, sight_clearance: float = 0.2):
         self.room = room
+        self.sight_clearance = float(sight_clearance)
         self.resolution = float(resolution)
         self.lookahead = float(lookahead)
         nx = int(math.ceil(room.width / resolution))
@@ -135,16 +138,21 @@ class RoutePlanner:
         i, j = self._cell(x, y)
         return int(self._nearest[0][i, j]), int(self._nearest[1][i, j])
 
-    def distance(self, position: Sequence[float]) -> float:
+    def distance(self, position: Any) -> float:
         """Path length (m) from ``position`` to the goal centre."""
         i, j = self._free_cell(position[0], position[1])
         return float(self.distance_field[i, j])
 
-    def heading(self, position: Sequence[float]) -> float:
-        """Direction (rad) to the path point ``lookahead`` metres ahead."""
+    def heading(self, position: Any) -> float:
+        """Direction (rad) to the farthest visible path point within ``lookahead`` metres.
+
+        "Visible": the straight segment to it keeps ``sight_clearance`` from walls and
+        furniture, so the aim never cuts a corner through a wall.
+        """
         i, j = self._free_cell(position[0], position[1])
         f = self.distance_field
         nx, ny = self.shape
+        path = [(i, j)]
         for _ in range(int(self.lookahead / self.resolution)):
             best, bi, bj = f[i, j], i, j
             for di in (-1, 0, 1):
@@ -155,11 +163,21 @@ class RoutePlanner:
             if (bi, bj) == (i, j):
                 break
             i, j = bi, bj
-        tx, ty = (i + 0.5) * self.resolution, (j + 0.5) * self.resolution
-        if math.hypot(tx - position[0], ty - position[1]) < 1e-9:
+            path.append((i, j))
+        x0, y0 = float(position[0]), float(position[1])
+        for k in range(len(path) - 1, 0, -1):
+            tx, ty = (path[k][0] + 0.5) * self.resolution, (path[k][1] + 0.5) * self.resolution
+            s = np.linspace(0.0, 1.0, 8)[1:, None]
+            seg = np.column_stack([x0 + s[:, 0] * (tx - x0), y0 + s[:, 0] * (ty - y0)])
+            if k <= 2 or self.room.clearance(seg).min() > self.sight_clearance:
+                break
+        else:
             gx, gy, _ = self.room.goal
             tx, ty = gx, gy
-        return math.atan2(ty - position[1], tx - position[0])
+        if math.hypot(tx - x0, ty - y0) < 1e-9:
+            gx, gy, _ = self.room.goal
+            tx, ty = gx, gy
+        return math.atan2(ty - y0, tx - x0)
 
 
 _PLANNERS: dict[int, RoutePlanner] = {}
@@ -388,6 +406,12 @@ class Session:
         self.bus = EventBus(clock=lambda: self.plant.time)
         self.bus.subscribe("menu.*", self._on_command, policy="sync", name="plant")
         self._execution: SkillExecution | None = None
+        self._r: dict[str, Any] = {}
+        self._r_end: float | None = None
+        self._meta: dict[str, Any] = {}
+        self._demo: tuple[str, str, float] | None = None
+        self._trace: list | None = None
+        self._restart_on_discard = False
 
     # ------------------------------------------------------------------ skills
     def policy_for(self, task: str) -> HeadingPolicy:
@@ -522,15 +546,16 @@ class Session:
         """
         start = next(iter(self.room.starts)) if start is None else start
         plant, menu = self.plant, self.menu
-        plant.reset(start)
+        plant.reset(start if isinstance(start, str) else (
+            float(start[0]), float(start[1]), float(start[2])))
         plant.apply("stop")  # the robot waits for the first command
         menu.reset()
         self._trace = trace
         self._restart_on_discard = restart_on_discard
         self._execution = None
-        self._demo: tuple[str, str, float] | None = None
+        self._demo = None
         self._meta = meta
-        self._r_end: float | None = None
+        self._r_end = None
         r: dict[str, Any] = {"start": start if isinstance(start, str) else "custom",
                              "guided_time": 0.0, "auto_time": 0.0, "interrupts": 0,
                              "lights_autonomous": 0, "failure": None, "saved_demo": None}
