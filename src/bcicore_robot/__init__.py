@@ -13,6 +13,11 @@ from typing import Any
 __all__: list[str] = ["HomePlant", "Room"]
 
 _LAZY = {"HomePlant": "bcicore_robot.navigation", "Room": "bcicore_robot.navigation"}
+# part B: learned skills and the closed loop
+_LAZY.update({name: "bcicore_robot.policies" for name in ("HeadingPolicy", "SkillExecution")})
+_LAZY.update({name: "bcicore_robot.session" for name in (
+    "Session", "SimulatedUser", "run_batch", "study1_user", "study2_user")})
+__all__ += [n for n in _LAZY if n not in __all__]
 
 
 def __getattr__(name: str) -> Any:
