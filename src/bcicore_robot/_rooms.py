@@ -166,14 +166,70 @@ class Room:
             room rectangle or for non-finite points.
         """
         p = np.atleast_2d(np.asarray(points, dtype=float))
-        if p.shape[1] != 2:
+        if p.ndim != 2 or p.shape[1] != 2:
             raise _err("points", "an (n, 2) array of positions (m)", p.shape)
-        out = np.full(len(p), np.inf)
+        if len(p) > 4096:  # bound the (n, n_edges) temporaries
+            return np.concatenate([self.clearance(p[i:i + 4096])
+                                   for i in range(0, len(p), 4096)])
+        a, ab, inv, rad, n_walls, starts, _ = self._edge_table()
+        with np.errstate(invalid="ignore"):
+            ap = p[:, None, :] - a[None, :, :]                        # (n, m, 2)
+            t = np.clip((ap[..., 0] * ab[:, 0] + ap[..., 1] * ab[:, 1]) * inv, 0.0, 1.0)
+            dx = ap[..., 0] - t * ab[:, 0]
+            dy = ap[..., 1] - t * ab[:, 1]
+            dist = np.sqrt(dx * dx + dy * dy) - rad                   # (n, m)
+            out = dist[:, :n_walls].min(axis=1) if n_walls else np.full(len(p), np.inf)
+            if len(starts):
+                # convex CCW polygons: inside when left of every edge
+                cross = ab[n_walls:, 0] * ap[:, n_walls:, 1] - ab[n_walls:, 1] * ap[:, n_walls:, 0]
+                d_poly = np.minimum.reduceat(dist[:, n_walls:], starts, axis=1)
+                outside = np.maximum.reduceat((cross < 0).astype(np.int8), starts, axis=1)
+                out = np.minimum(out, np.where(outside > 0, d_poly, -d_poly).min(axis=1))
+        inside = (
+            np.all(np.isfinite(p), axis=1)
+            & (p[:, 0] >= 0) & (p[:, 0] <= self.width)
+            & (p[:, 1] >= 0) & (p[:, 1] <= self.height)
+        )
+        return np.where(inside, out, -np.inf)
+
+    def _edge_table(self):
+        """Walls then polygon edges as arrays (cached: treat a Room as immutable)."""
+        key = (len(self.walls), len(self.obstacles), self.wall_radius)
+        cached = getattr(self, "_edges", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        a_list, b_list = [], []
         for a, b in self.walls:
-            d = _segment_distance(p, np.asarray(a), np.asarray(b)) - self.wall_radius
-            out = np.minimum(out, d)
+            a_list.append(a)
+            b_list.append(b)
+        starts, k = [], 0
         for poly in self.obstacles:
-            out = np.minimum(out, _polygon_signed_distance(p, poly))
+            starts.append(k)
+            for i in range(len(poly)):
+                a_list.append(tuple(poly[i]))
+                b_list.append(tuple(poly[(i + 1) % len(poly)]))
+            k += len(poly)
+        a = np.array(a_list, dtype=float).reshape(-1, 2)
+        ab = np.array(b_list, dtype=float).reshape(-1, 2) - a
+        denom = np.einsum("ij,ij->i", ab, ab)
+        inv = np.divide(1.0, denom, out=np.zeros_like(denom), where=denom > 0)
+        n_walls = len(self.walls)
+        rad = np.r_[np.full(n_walls, self.wall_radius), np.zeros(len(a) - n_walls)]
+        rows = [tuple(float(v) for v in r) for r in np.column_stack([a, ab, inv, rad])]
+        table = (a, ab, inv, rad, n_walls, np.array(starts, dtype=np.intp), rows)
+        self._edges = (key, table)
+        return table
+
+    def _clearance_reference(self, points: Any) -> np.ndarray:
+        """Plain per-shape loop version of :meth:`clearance` (the tests' reference)."""
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        out = np.full(len(p), np.inf)
+        with np.errstate(invalid="ignore"):  # non-finite points are masked below
+            for a, b in self.walls:
+                d = _segment_distance(p, np.asarray(a), np.asarray(b)) - self.wall_radius
+                out = np.minimum(out, d)
+            for poly in self.obstacles:
+                out = np.minimum(out, _polygon_signed_distance(p, poly))
         inside = (
             np.all(np.isfinite(p), axis=1)
             & (p[:, 0] >= 0) & (p[:, 0] <= self.width)
@@ -183,7 +239,41 @@ class Room:
 
     def contains_free(self, x: float, y: float, radius: float = 0.0) -> bool:
         """True when a disc of ``radius`` (m) at (x, y) touches no wall or obstacle."""
-        return bool(self.clearance([[x, y]])[0] > radius)
+        return self.point_clearance(x, y) > radius
+
+    def point_clearance(self, x: float, y: float) -> float:
+        """:meth:`clearance` of one point in plain Python (about 10x faster than numpy)."""
+        x, y = float(x), float(y)
+        if not (0.0 <= x <= self.width and 0.0 <= y <= self.height):  # also False for NaN
+            return -math.inf
+        table = self._edge_table()
+        rows = table[6]
+        n_walls, starts = table[4], table[5]
+        best = math.inf
+        poly_best = math.inf
+        poly_outside = False
+        bounds = [n_walls + int(k) for k in starts[1:]] + [len(rows)]  # end of each polygon
+        next_end = bounds[0] if len(starts) else -1
+        j = 0
+        for i, (ax, ay, abx, aby, inv, rad) in enumerate(rows):
+            px, py = x - ax, y - ay
+            t = (px * abx + py * aby) * inv
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            dx, dy = px - t * abx, py - t * aby
+            d = math.sqrt(dx * dx + dy * dy) - rad
+            if i < n_walls:
+                best = d if d < best else best
+                continue
+            poly_best = d if d < poly_best else poly_best
+            if abx * py - aby * px < 0.0:
+                poly_outside = True
+            if i + 1 == next_end:  # last edge of this polygon
+                signed = poly_best if poly_outside else -poly_best
+                best = signed if signed < best else best
+                poly_best, poly_outside = math.inf, False
+                j += 1
+                next_end = bounds[j] if j < len(bounds) else -1
+        return best
 
     def obstacle_at(self, x: float, y: float, radius: float = 0.0) -> str | None:
         """What a disc at (x, y) overlaps: ``"wall i"``, ``"obstacle i"``, ``"outside ..."``."""

@@ -546,3 +546,26 @@ def test_wrap_range_and_equivalence(a):
     assert -math.pi <= w < math.pi
     assert math.cos(w) == pytest.approx(math.cos(a), abs=1e-6)
     assert math.sin(w) == pytest.approx(math.sin(a), abs=1e-6)
+
+
+@pytest.mark.parametrize("room", [
+    Room.study1(), Room.study2(),
+    Room(3, 2, walls=[], obstacles=[[[1, 1], [2, 1], [1.5, 1.8]]]),   # furniture only
+    Room(3, 2, walls=Room._outer(3, 2)),                               # walls only
+], ids=["study1", "study2", "no-walls", "no-furniture"])
+def test_clearance_fast_paths_match_the_plain_loop(room):
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.uniform(-0.5, room.width + 0.5, 3000),
+                           rng.uniform(-0.5, room.height + 0.5, 3000)])
+    pts[:3] = [[np.nan, 1.0], [1.0, np.inf], [0.0, 0.0]]
+    ref = room._clearance_reference(pts)
+    fast = room.clearance(pts)
+    scalar = np.array([room.point_clearance(x, y) for x, y in pts])
+    for got in (fast, scalar):
+        assert np.array_equal(np.isfinite(got), np.isfinite(ref))
+        fin = np.isfinite(ref)
+        np.testing.assert_allclose(got[fin], ref[fin], rtol=0, atol=1e-12)
+        assert np.all(got[~fin] == -np.inf)
+    assert np.mean(ref[np.isfinite(ref)] < 0) > 0.01  # some points inside walls/furniture
+    big = np.tile(pts[3:], (3, 1))  # > 4096 points: chunked
+    np.testing.assert_array_equal(room.clearance(big), np.tile(fast[3:], 3))
