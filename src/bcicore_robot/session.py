@@ -215,11 +215,16 @@ class SimulatedUser:
         Seconds between two looks at the robot when no selection is needed.
     turn_tolerance : float
         Heading error (fraction of the turn angle) the user tolerates before turning.
+    horizon : float
+        The user judges the heading at the point the robot reaches after
+        ``horizon * selection_time`` seconds (anticipating the command's delay; 0.75 gave
+        the fewest selections for 3-5 s selections at 100 % and 77.5 % accuracy).
     """
 
     def __init__(self, goal: str = "low_level", task: str | None = None, save: bool = True,
                  lights: Mapping[str, bool] | None = None, selection_time: float = 4.0,
-                 watch_period: float = 0.5, turn_tolerance: float = 0.6):
+                 watch_period: float = 0.5, turn_tolerance: float = 0.6,
+                 horizon: float = 0.75):
         if goal not in ("low_level", "hierarchical"):
             raise ValidationError("goal", "'low_level' or 'hierarchical'", goal)
         self.goal = goal
@@ -229,6 +234,7 @@ class SimulatedUser:
         self.selection_time = float(selection_time)
         self.watch_period = float(watch_period)
         self.turn_tolerance = float(turn_tolerance)
+        self.horizon = float(horizon)
         self.last_label: str | None = None
 
     def _pick(self, options: Sequence[str], label: str) -> int:
@@ -253,8 +259,13 @@ class SimulatedUser:
                 return "Stop"
         if not plant.walking:
             return "Stop" if plant.at_goal else None
-        ahead = pos + plant.speed * min(T, 2.0) * np.array([math.cos(h), math.sin(h)])
-        if not plant.room.contains_free(ahead[0], ahead[1], plant.robot_radius):
+        # where the robot will be when the command lands (walking straight on; the
+        # prediction stops short of walls)
+        ray = pos + np.linspace(0.0, plant.speed * T * self.horizon, 9)[:, None] * np.array(
+            [math.cos(h), math.sin(h)])
+        free = plant.room.clearance(ray) > plant.robot_radius + 0.1
+        ahead = ray[int(np.argmin(free)) - 1] if not free.all() else ray[-1]
+        if not free[0]:
             ahead = pos
         err = _wrap(planner.heading(ahead) - h)
         if abs(err) > self.turn_tolerance * plant.turn_angle:
