@@ -74,8 +74,9 @@ _SIN_SIDE = math.sin(_RAY_ANGLES[0])
 _SIDE_CLEAR, _SIDE_CLEAR_EXIT = 0.10, 0.15  # m: side clearance hysteresis
 _QUIET_MARGIN = 0.01   # m: safety margin of the "nothing in range" shortcut
 _QUIET_RANGE = 1.5     # m: how far beyond sensor range the nearest surface is looked for
-_GUARD_MARGIN = 0.01   # m kept between robot and any surface
-_NEAR = 0.08           # m: guard armed when a surface is this close (checked at 15 Hz)
+_GUARD_MARGIN = 0.01   # m kept between robot and any surface (at least 1.5 steps' travel)
+_NEAR = 0.08           # m: guard armed when a surface is this close (checked at 15 Hz;
+#                        grows with the speed above 0.7 m/s)
 
 
 def _err(argument: str, expected: str, actual: Any) -> PlantError:
@@ -164,6 +165,7 @@ class HomePlant:
         if not isinstance(room, Room):
             raise _err("room", "a bcicore_robot.navigation.Room", type(room).__name__)
         self.room = room
+        self._quiet = self._far = 0
         self.speed = _positive(speed, "speed")
         self.turn_angle = _positive(turn_angle, "turn_angle")
         self.turn_rate = _positive(turn_rate, "turn_rate")
@@ -263,6 +265,7 @@ class HomePlant:
         self._side = 0.0
         self._near = True  # check the guard on the first sensing update
         self._quiet = 0  # sense events to skip: nothing can be within range
+        self._far = 0  # sense events at which no surface can be within guard range
         self._n = 0
         self._n_engine = 0  # steps taken by pymunk (the rest took the free-space shortcut)
         self._t_req = 0.0
@@ -356,6 +359,7 @@ class HomePlant:
             # known in advance to see nothing within range: the queries below would all
             # return None, so their outcome is the same as the "nothing seen" branch
             self._quiet -= 1
+            self._far -= 1
             self._near = False
             if self._avoiding:
                 self._end_avoidance()
@@ -385,14 +389,26 @@ class HomePlant:
                 self._side = 1.0 if left >= right else -1.0
             elif self._avoiding and d_front >= L and not side_close:
                 self._end_avoidance()
+        if self._far > 0:
+            # the nearest surface was far enough at an earlier update that the guard
+            # cannot be needed yet (same outcome as the query below)
+            self._far -= 1
+            self._near = False
+            return
         reach = self.lookahead + self.robot_radius + _QUIET_MARGIN
         nearest = space.point_query_nearest((x, y), reach + _QUIET_RANGE, _QUERY)
         d = reach + _QUIET_RANGE if nearest is None else nearest.distance
-        self._near = d <= self.robot_radius + _NEAR
-        if self.fast_free_space and d > reach:
-            # every step moves at most speed * dt: the next sense events that cannot
-            # possibly see a surface within sensor range are skipped
-            self._quiet = int((d - reach) / (1.01 * self.speed * SENSE_EVERY * PHYSICS_DT))
+        near = self.robot_radius + self._near_range
+        self._near = d <= near
+        if self.fast_free_space:
+            # every step moves at most speed * dt, so the next sense events that cannot
+            # possibly see a surface within sensor range (quiet) or within guard range
+            # (far) skip those queries
+            per_update = 1.01 * self.speed * SENSE_EVERY * PHYSICS_DT
+            if d > reach:
+                self._quiet = int((d - reach) / per_update)
+            if d > near + _QUIET_MARGIN:
+                self._far = int((d - near - _QUIET_MARGIN) / per_update)
 
     def _end_avoidance(self) -> None:
         self._avoiding = False
@@ -408,7 +424,7 @@ class HomePlant:
 
     def _guard(self, vx: float, vy: float) -> tuple[float, float]:
         x, y = self._x, self._y
-        hits = self._space.point_query((x, y), self.robot_radius + _GUARD_MARGIN, _QUERY)
+        hits = self._space.point_query((x, y), self.robot_radius + self._guard_margin, _QUERY)
         for _ in range(2):  # two passes settle corners (two constraints)
             for q in hits:
                 gx, gy = q.gradient
@@ -481,6 +497,22 @@ class HomePlant:
             y += self.gps_noise * self._draw_noise()
         self._gps.append((self._n * PHYSICS_DT, float(x), float(y), self._heading))
         self._next_gps += self.gps_period
+
+    @property
+    def speed(self) -> float:
+        """Walking speed (m/s); may be changed between steps."""
+        return self._speed
+
+    @speed.setter
+    def speed(self, value: float) -> None:
+        self._speed = _positive(value, "speed")
+        self._quiet = self._far = 0  # the skip counts assumed the old speed
+        # the guard must catch the robot within one step, and be armed (at 15 Hz) before
+        # the robot can reach guard range: both distances grow with the speed
+        step = self._speed * PHYSICS_DT
+        self._guard_margin = max(_GUARD_MARGIN, 1.5 * step)
+        self._near_range = max(_NEAR, self._guard_margin + 1.5 * SENSE_EVERY * step)
+        self._vh = math.nan  # recompute the cached walking velocity
 
     # ------------------------------------------------------------------ observation
     @property

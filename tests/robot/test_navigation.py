@@ -432,13 +432,15 @@ def test_reset_with_seed_replays():
                                 st.floats(-10.0, 10.0)),  # a float = steer(heading)
                       min_size=5, max_size=40),
     room_name=st.sampled_from(["study1", "study2"]),
+    speed=st.sampled_from([0.25, 0.25, 0.1, 0.6, 2.0]),
 )
-def test_property_random_commands_safe_and_deterministic(seed, commands, room_name):
+def test_property_random_commands_safe_and_deterministic(seed, commands, room_name, speed):
     room = ROOMS[room_name]()
     start = sorted(room.starts)[seed % len(room.starts)]
     runs = []
     for _ in range(2):
-        plant = HomePlant(room, start=start, heading_noise=0.1, random_state=seed)
+        plant = HomePlant(room, start=start, heading_noise=0.1, random_state=seed,
+                          speed=speed)
         for cmd in commands:
             if isinstance(cmd, float):
                 plant.steer(cmd)
@@ -569,3 +571,18 @@ def test_clearance_fast_paths_match_the_plain_loop(room):
     assert np.mean(ref[np.isfinite(ref)] < 0) > 0.01  # some points inside walls/furniture
     big = np.tile(pts[3:], (3, 1))  # > 4096 points: chunked
     np.testing.assert_array_equal(room.clearance(big), np.tile(fast[3:], 3))
+
+
+def test_speed_change_mid_run_is_safe_and_matches_the_plain_path():
+    logs = []
+    for fast in (True, False):
+        plant = HomePlant(Room.study2(), start="S3", fast_free_space=fast)
+        plant.step(2.0)
+        plant.speed = 1.5  # 6x faster: the sensing skip counts must be recomputed
+        plant.step(20.0)
+        assert plant.max_penetration < COLLISION_SLOP
+        assert plant.room.clearance(plant.gps_log[:, 1:3]).min() > plant.robot_radius
+        logs.append(plant.gps_log)
+    assert logs[0].tobytes() == logs[1].tobytes()
+    with pytest.raises(PlantError, match="speed"):
+        plant.speed = -1.0
