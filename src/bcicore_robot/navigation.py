@@ -72,6 +72,7 @@ _QUERY = pymunk.ShapeFilter(mask=_CAT_STATIC)  # queries see walls/furniture onl
 _RAY_ANGLES = (math.radians(35), math.radians(-35), math.radians(70), math.radians(-70))
 _SIN_SIDE = math.sin(_RAY_ANGLES[0])
 _SIDE_CLEAR, _SIDE_CLEAR_EXIT = 0.10, 0.15  # m: side clearance hysteresis
+_SIDE_MEMORY_STEPS = 90  # 1.5 s: a new episode this soon after the last keeps its side
 _QUIET_MARGIN = 0.01   # m: safety margin of the "nothing in range" shortcut
 _QUIET_RANGE = 1.5     # m: how far beyond sensor range the nearest surface is looked for
 _GUARD_MARGIN = 0.01   # m kept between robot and any surface (at least 1.5 steps' travel)
@@ -263,6 +264,7 @@ class HomePlant:
         self._walking = True
         self._avoiding = False
         self._side = 0.0
+        self._avoid_end_step = -(10**9)
         self._near = True  # check the guard on the first sensing update
         self._quiet = 0  # sense events to skip: nothing can be within range
         self._far = 0  # sense events at which no surface can be within guard range
@@ -383,10 +385,13 @@ class HomePlant:
             close = d_front < 0.75 * L or side_close
             if not self._avoiding and close:
                 self._avoiding = True
-                # the wide rays are only needed to choose the side, once per episode
-                left = rays[0] + self._ray(x, y, h + _RAY_ANGLES[2], L)
-                right = rays[1] + self._ray(x, y, h + _RAY_ANGLES[3], L)
-                self._side = 1.0 if left >= right else -1.0
+                if self._n - self._avoid_end_step > _SIDE_MEMORY_STEPS:
+                    # the wide rays are only needed to choose the side, once per episode
+                    left = rays[0] + self._ray(x, y, h + _RAY_ANGLES[2], L)
+                    right = rays[1] + self._ray(x, y, h + _RAY_ANGLES[3], L)
+                    self._side = 1.0 if left >= right else -1.0
+                # else: an episode right after the last one keeps its side (no dithering
+                # between sides in corners or when the steered heading points at a wall)
             elif self._avoiding and d_front >= L and not side_close:
                 self._end_avoidance()
         if self._far > 0:
@@ -412,6 +417,7 @@ class HomePlant:
 
     def _end_avoidance(self) -> None:
         self._avoiding = False
+        self._avoid_end_step = self._n
         if not self._steering:
             # a walking humanoid keeps walking where it now faces
             self._target = self._heading

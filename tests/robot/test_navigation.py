@@ -586,3 +586,27 @@ def test_speed_change_mid_run_is_safe_and_matches_the_plain_path():
     assert logs[0].tobytes() == logs[1].tobytes()
     with pytest.raises(PlantError, match="speed"):
         plant.speed = -1.0
+
+
+def test_no_side_flips_on_quick_reentry_when_steering_at_walls():
+    # random steered headings, often straight into a wall: avoidance episodes follow
+    # each other quickly, and a re-entry within 1.5 s must keep the side
+    plant = HomePlant(Room.study2(), heading_noise=0.05, random_state=3)
+    rng = np.random.default_rng(3)
+    target, prev, last_end, last_side = 0.0, False, None, None
+    reentries = flips = 0
+    for _ in range(5 * 60 * 15):
+        if rng.random() < 0.01:
+            target = rng.uniform(-np.pi, np.pi)
+        plant.steer(target)
+        plant.step(4 * PHYSICS_DT)
+        if plant.avoiding and not prev and last_end is not None and plant.time - last_end < 1.4:
+            reentries += 1
+            flips += plant._side != last_side
+        if prev and not plant.avoiding:
+            last_end = plant.time
+        if plant.avoiding:
+            last_side = plant._side
+        prev = plant.avoiding
+    assert reentries > 50 and flips == 0
+    assert plant.max_penetration < COLLISION_SLOP
