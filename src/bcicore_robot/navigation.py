@@ -18,7 +18,9 @@ with turn rate :math:`\\omega`, speed :math:`s` and desired heading :math:`\\the
 (``left``/``right`` add :math:`\\pm` ``turn_angle``, :meth:`HomePlant.steer` sets it).
 While an obstacle is close, the avoidance behaviour overrides :math:`\\theta^*` and turns at
 :math:`\\omega` to the side chosen when the obstacle appeared (hysteresis: the side is
-kept until the path ahead is clear). A guard removes the velocity component towards any
+kept until the path ahead is clear, and an episode starting within 1.5 s of the last one
+keeps its side). In manual mode the robot then keeps walking where it faces; when steered,
+the steered heading takes over again. A guard removes the velocity component towards any
 surface closer than 1 cm, so the robot slides along walls instead of pushing into them
 (pymunk integrates positions before it solves contacts, so a velocity that keeps pushing
 into a wall would sink in by several cm). The robot is a dynamic pymunk disc; walls are
@@ -27,7 +29,9 @@ static segments and furniture static convex polygons.
 Sensing runs at 15 Hz (every 4th physics step): a swept disk of radius just under the
 robot's along the heading (``segment_query_first``) plus two thin rays at +-35 degrees;
 when an avoidance episode starts, two more rays at +-70 degrees are cast and the side with
-more clearance (sum of its two rays) is chosen. Everything is single-threaded
+more clearance (sum of its two rays) is chosen. Near surfaces pymunk steps the disc; on
+open floor the plant takes the identical Euler step itself and skips queries that cannot
+see anything (see ``fast_free_space``). Everything is single-threaded
 and seeded, so the same seed and the same command sequence give the same trajectory bit
 for bit, however :meth:`HomePlant.step` is chunked.
 """
