@@ -610,3 +610,14 @@ def test_no_side_flips_on_quick_reentry_when_steering_at_walls():
         prev = plant.avoiding
     assert reentries > 50 and flips == 0
     assert plant.max_penetration < COLLISION_SLOP
+
+
+def test_reset_to_a_bad_start_is_refused_and_leaves_the_plant_usable():
+    plant = HomePlant(Room.study2(), start="S2")
+    plant.step(3.0)
+    with pytest.raises(PlantError, match="overlapping obstacle 0"):
+        plant.reset((4.5, 2.9, 0.0))  # the table
+    with pytest.raises(PlantError, match="S7"):
+        plant.reset("S7")
+    plant.reset()
+    np.testing.assert_array_equal(plant.position, Room.study2().starts["S2"][:2])
