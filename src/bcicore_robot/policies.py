@@ -49,6 +49,7 @@ __all__ = [
     "HeadingPolicy",
     "SkillExecution",
     "demonstration_from_gps",
+    "erase_loops",
     "policy_from_store",
 ]
 
@@ -131,6 +132,35 @@ def demonstration_from_gps(gps_log: Any, t_start: float = -np.inf,
     return rows.copy()
 
 
+def erase_loops(demo: np.ndarray, radius: float) -> np.ndarray:
+    """Chronological loop erasure of one demonstration (rows ``[x, y, heading]``).
+
+    A user who misses a turn often drives a loop and comes back; the loop's headings
+    form a consistent vortex that neither the GP variance nor the agreement gate can
+    see, and a policy learned from it circles for ever. When the path comes back within
+    ``radius`` of an earlier sample ``i`` after travelling more than ``4 * radius`` from
+    it, the samples from ``i`` up to the return are removed (Lawler's loop erasure on
+    the GPS path), so the route keeps its last, successful pass.
+    """
+    out: list[np.ndarray] = []
+    arc: list[float] = []
+    r2 = radius * radius
+    for row in demo:
+        s = arc[-1] + float(np.hypot(*(row[:2] - out[-1][:2]))) if out else 0.0
+        if out:
+            pts = np.asarray(out)[:, :2]
+            far_along = s - np.asarray(arc) > 4.0 * radius
+            close = np.flatnonzero(far_along & (((pts - row[:2]) ** 2).sum(axis=1) < r2))
+            if close.size:
+                k = int(close[0])
+                del out[k:]
+                del arc[k:]
+                s = arc[-1] + float(np.hypot(*(row[:2] - out[-1][:2]))) if out else 0.0
+        out.append(row)
+        arc.append(s)
+    return np.asarray(out).reshape(-1, demo.shape[1])
+
+
 class HeadingPolicy:
     """A navigation skill: position -> heading, learned from demonstrations.
 
@@ -155,6 +185,10 @@ class HeadingPolicy:
     min_weight : float
         The agreement gate only speaks where ``sum_i w_i >= min_weight`` (enough
         demonstrated points near); elsewhere the std gate is the one that knows.
+    loop_radius : float or None
+        Erase loops from each demonstration before learning (:func:`erase_loops`): a
+        sample coming back within this distance (m) of an earlier one cuts the detour
+        out. None keeps the demonstrations as recorded.
 
     Attributes
     ----------
@@ -169,16 +203,19 @@ class HeadingPolicy:
 
     def __init__(self, regressor: Any = None, std_threshold: float | None = 0.45,
                  max_disagreement: float | None = 0.7,
-                 disagreement_radius: float | None = None, min_weight: float = 1.0):
+                 disagreement_radius: float | None = None, min_weight: float = 1.0,
+                 loop_radius: float | None = 0.4):
         self.regressor = regressor
         self.std_threshold = std_threshold
         self.max_disagreement = max_disagreement
         self.disagreement_radius = disagreement_radius
         self.min_weight = min_weight
+        self.loop_radius = loop_radius
 
     # ------------------------------------------------------------------ fitting
     def _check_params(self) -> None:
-        for name in ("std_threshold", "max_disagreement", "disagreement_radius"):
+        for name in ("std_threshold", "max_disagreement", "disagreement_radius",
+                     "loop_radius"):
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)
                                   or not np.isfinite(v) or v <= 0):
@@ -186,8 +223,7 @@ class HeadingPolicy:
         if not isinstance(self.min_weight, int | float) or not self.min_weight >= 0:
             raise ValidationError("min_weight", "a non-negative number", self.min_weight)
 
-    @staticmethod
-    def _stack(demonstrations: Any, argument: str = "demonstrations") -> np.ndarray:
+    def _stack(self, demonstrations: Any, argument: str = "demonstrations") -> np.ndarray:
         if isinstance(demonstrations, np.ndarray) and demonstrations.ndim == 2:
             demonstrations = [demonstrations]
         try:
@@ -199,6 +235,8 @@ class HeadingPolicy:
             raise ValidationError(argument, "at least one demonstration (a skill with "
                                   "no demonstrations cannot be learned)", "none")
         rows = [_check_demo(d, f"{argument}[{i}]") for i, d in enumerate(demos)]
+        if self.loop_radius is not None:
+            rows = [erase_loops(r, float(self.loop_radius)) for r in rows]
         return np.concatenate(rows)
 
     def fit(self, demonstrations: Sequence[Any]) -> HeadingPolicy:
@@ -343,7 +381,7 @@ class HeadingPolicy:
                 "params": {"std_threshold": self.std_threshold,
                            "max_disagreement": self.max_disagreement,
                            "disagreement_radius": self.disagreement_radius,
-                           "min_weight": self.min_weight},
+                           "min_weight": self.min_weight, "loop_radius": self.loop_radius},
                 "regressor_plugin": plugin, "regressor": reg.to_dict(),
                 "X": self.X_.tolist(), "U": self.U_.tolist(),
                 "n_demonstrations": int(self.n_demonstrations_)}
@@ -393,7 +431,8 @@ def policy_from_store(store: Any, skill: str, template: HeadingPolicy | None = N
 def _params(p: HeadingPolicy) -> dict[str, Any]:
     return {"regressor": p.regressor, "std_threshold": p.std_threshold,
             "max_disagreement": p.max_disagreement,
-            "disagreement_radius": p.disagreement_radius, "min_weight": p.min_weight}
+            "disagreement_radius": p.disagreement_radius, "min_weight": p.min_weight,
+            "loop_radius": p.loop_radius}
 
 
 class SkillExecution:

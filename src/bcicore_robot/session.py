@@ -39,7 +39,7 @@ from bcicore.simulate import SimulatedSelector
 from bcicore.skills import SkillStore
 
 from .navigation import HomePlant, Room
-from .policies import HeadingPolicy, SkillExecution, demonstration_from_gps
+from .policies import HeadingPolicy, SkillExecution, demonstration_from_gps, erase_loops
 
 __all__ = [
     "RoutePlanner",
@@ -440,7 +440,7 @@ class Session:
         if pol is None:
             pol = HeadingPolicy(**{k: getattr(self.policy, k) for k in (
                 "regressor", "std_threshold", "max_disagreement", "disagreement_radius",
-                "min_weight")}).fit([demo])
+                "min_weight", "loop_radius")}).fit([demo])
         else:
             pol.partial_fit([demo])
         self.policies[task] = pol
@@ -469,8 +469,11 @@ class Session:
             task, mode, t0 = self._demo
             demo = demonstration_from_gps(plant.gps_log, t0, plant.time,
                                           min_step=0.25 * plant.speed * plant.gps_period)
-            if demo.shape[0] >= 1 and (demo.shape[0] >= 2 or task in self.policies
-                                       or task in self.store.skills(with_model=True)):
+            lr = self.policy.loop_radius
+            n_eff = erase_loops(demo, lr).shape[0] if lr is not None and demo.size else len(
+                demo)
+            if n_eff >= 1 and (n_eff >= 2 or task in self.policies
+                               or task in self.store.skills(with_model=True)):
                 self.learn(task, demo, mode=mode, start=r["start"], **self._meta)
                 r["saved_demo"] = demo
             self._demo = None

@@ -17,6 +17,7 @@ from bcicore_robot.policies import (
     HeadingPolicy,
     SkillExecution,
     demonstration_from_gps,
+    erase_loops,
     policy_from_store,
 )
 
@@ -151,11 +152,12 @@ def test_no_autonomous_step_where_the_gp_std_is_above_threshold(commands, thresh
     if demo.shape[0] < 2:
         return
     pol = HeadingPolicy(GaussianProcess(length_scale=length, noise_std=0.1),
-                        std_threshold=threshold, max_disagreement=None).fit([demo])
+                        std_threshold=threshold, max_disagreement=None,
+                        loop_radius=None).fit([demo])
     start = (0.7 + 0.1 * start_shift, 0.7, 0.0)
     plant = HomePlant(Room.study1(), start)
     ex = SkillExecution(pol, plant, control_period=0.5, max_time=40.0, trace=True)
-    assert ex.run() in ("goal", "uncertain", "timeout", "collision")
+    assert ex.run() in ("goal", "uncertain", "timeout", "collision", "stuck")
     positions = np.array([np.asarray(start[:2])] + ex.trace)
     if len(positions) > 1:
         # the last recorded position may be where the next query says stop, but the
@@ -180,3 +182,19 @@ def test_execution_reaches_the_goal_on_a_perfect_users_route():
     assert ex.elapsed < trial.nav_time  # no 4 s command lag: shorter than the demo
     with pytest.raises(ValidationError, match="control_period"):
         SkillExecution(pol, plant, control_period=0)
+
+
+def test_loops_in_a_demonstration_are_erased():
+    # east, then a full loop of radius 0.6 m, then on east: the loop is cut out
+    a = np.column_stack([np.linspace(0, 2, 5), np.zeros(5), np.zeros(5)])
+    t = np.linspace(0, 2 * np.pi, 16)[1:-1]
+    loop = np.column_stack([2 + 0.6 * np.sin(t), 0.6 - 0.6 * np.cos(t), t])
+    b = np.column_stack([np.linspace(2.05, 4, 5), np.zeros(5), np.zeros(5)])
+    demo = np.vstack([a, loop, b])
+    out = erase_loops(demo, 0.4)
+    assert np.all(np.diff(out[:, 0]) > 0) and np.abs(out[:, 1]).max() < 0.25  # last pass
+    assert out.shape[0] < demo.shape[0] - 10
+    np.testing.assert_array_equal(erase_loops(a, 0.4), a)  # a straight route is kept
+    pol = HeadingPolicy().fit([demo])
+    assert pol.X_.shape[0] == out.shape[0]
+    assert HeadingPolicy(loop_radius=None).fit([demo]).X_.shape[0] == demo.shape[0]
