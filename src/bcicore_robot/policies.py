@@ -189,6 +189,10 @@ class HeadingPolicy:
         Erase loops from each demonstration before learning (:func:`erase_loops`): a
         sample coming back within this distance (m) of an earlier one cuts the detour
         out. None keeps the demonstrations as recorded.
+    ask_when_stuck : bool
+        When a run of the skill makes no progress or comes back where it was (see
+        :class:`SkillExecution`), stop and ask the user (status ``"uncertain"``) instead
+        of failing (``"stuck"``): the third doubt gate of an uncertainty-aware skill.
 
     Attributes
     ----------
@@ -204,13 +208,14 @@ class HeadingPolicy:
     def __init__(self, regressor: Any = None, std_threshold: float | None = 0.45,
                  max_disagreement: float | None = 0.7,
                  disagreement_radius: float | None = None, min_weight: float = 1.0,
-                 loop_radius: float | None = 0.4):
+                 loop_radius: float | None = 0.4, ask_when_stuck: bool = True):
         self.regressor = regressor
         self.std_threshold = std_threshold
         self.max_disagreement = max_disagreement
         self.disagreement_radius = disagreement_radius
         self.min_weight = min_weight
         self.loop_radius = loop_radius
+        self.ask_when_stuck = ask_when_stuck
 
     # ------------------------------------------------------------------ fitting
     def _check_params(self) -> None:
@@ -381,7 +386,8 @@ class HeadingPolicy:
                 "params": {"std_threshold": self.std_threshold,
                            "max_disagreement": self.max_disagreement,
                            "disagreement_radius": self.disagreement_radius,
-                           "min_weight": self.min_weight, "loop_radius": self.loop_radius},
+                           "min_weight": self.min_weight, "loop_radius": self.loop_radius,
+                           "ask_when_stuck": bool(self.ask_when_stuck)},
                 "regressor_plugin": plugin, "regressor": reg.to_dict(),
                 "X": self.X_.tolist(), "U": self.U_.tolist(),
                 "n_demonstrations": int(self.n_demonstrations_)}
@@ -432,7 +438,7 @@ def _params(p: HeadingPolicy) -> dict[str, Any]:
     return {"regressor": p.regressor, "std_threshold": p.std_threshold,
             "max_disagreement": p.max_disagreement,
             "disagreement_radius": p.disagreement_radius, "min_weight": p.min_weight,
-            "loop_radius": p.loop_radius}
+            "loop_radius": p.loop_radius, "ask_when_stuck": p.ask_when_stuck}
 
 
 class SkillExecution:
@@ -454,11 +460,14 @@ class SkillExecution:
         A new contact with a wall or furniture ends the run (``"collision"``).
     trace : bool
         Record the position after every physics step in :attr:`trace` (for tests; slower).
-    stuck_time, min_progress : float
-        The run fails as ``"stuck"`` when the robot moved less than ``min_progress``
-        metres (net) in the last ``stuck_time`` seconds: a confident policy can still
-        lead into a limit cycle (e.g. the mean of two demonstrated ways round a sofa
-        points into the sofa and the avoidance turns the robot away, again and again).
+    stuck_time, min_progress, revisit_radius : float
+        The robot is stuck when it moved less than ``min_progress`` metres (net) in the
+        last ``stuck_time`` seconds, or came back within ``revisit_radius`` of where it
+        was more than ``stuck_time`` seconds ago: a confident policy can still lead into
+        a limit cycle (e.g. the mean of two demonstrated ways round a sofa points into
+        the sofa and the avoidance turns the robot away, again and again). The run then
+        ends as ``"uncertain"`` if the policy's ``ask_when_stuck`` is set (the user is
+        asked, :attr:`reason` = ``"stuck"``), else fails as ``"stuck"``.
         ``stuck_time=None`` disables the check (then only ``max_time`` ends such a run).
 
     Attributes
@@ -477,7 +486,7 @@ class SkillExecution:
     def __init__(self, policy: HeadingPolicy, plant: Any, control_period: float = 0.5,
                  max_time: float = 300.0, fail_on_collision: bool = True,
                  trace: bool = False, stuck_time: float | None = 30.0,
-                 min_progress: float = 0.75):
+                 min_progress: float = 0.75, revisit_radius: float = 0.3):
         policy._check_fitted()
         if not control_period > 0:
             raise ValidationError("control_period", "positive seconds", control_period)
@@ -492,6 +501,10 @@ class SkillExecution:
         self.trace: list[np.ndarray] | None = [] if trace else None
         self.stuck_time = stuck_time
         self.min_progress = float(min_progress)
+        self.revisit_radius = float(revisit_radius)
+        self.reason: str | None = None
+        self._all_t: list[float] = [0.0]
+        self._all_p: list[np.ndarray] = [np.array(plant.position, dtype=float)]
         self._history: deque[tuple[float, np.ndarray]] = deque(
             [(0.0, np.array(plant.position, dtype=float))])
         self._collisions0 = int(plant.collisions)
@@ -522,6 +535,7 @@ class SkillExecution:
         out = self.policy.query(plant.position)
         self.last = out
         if out.uncertain:
+            self.reason = out.reason
             self._finish("uncertain")
             return 0.0
         n = int(round(min(max_dt, self.control_period, self.max_time - self.elapsed)
@@ -546,7 +560,9 @@ class SkillExecution:
         elif plant.at_goal:
             self._finish("goal")
         elif self.stuck_time is not None and self._stuck(np.array(plant.position)):
-            self._finish("stuck")
+            self.reason = "stuck"
+            self._finish("uncertain" if getattr(self.policy, "ask_when_stuck", False)
+                         else "stuck")
         return dt
 
     def _stuck(self, pos: np.ndarray) -> bool:
@@ -556,8 +572,17 @@ class SkillExecution:
         while len(hist) > 2 and self.elapsed - hist[1][0] >= self.stuck_time:
             hist.popleft()
         t_old, p_old = hist[0]
-        return (self.elapsed - t_old >= self.stuck_time
-                and float(np.hypot(*(pos - p_old))) < self.min_progress)
+        if (self.elapsed - t_old >= self.stuck_time
+                and float(np.hypot(*(pos - p_old))) < self.min_progress):
+            return True
+        # a loop: back where it was long ago
+        old = np.searchsorted(self._all_t, self.elapsed - self.stuck_time, side="right")
+        self._all_t.append(self.elapsed)
+        self._all_p.append(pos)
+        if old == 0:
+            return False
+        past = np.asarray(self._all_p[:old])
+        return bool((((past - pos) ** 2).sum(axis=1) < self.revisit_radius ** 2).any())
 
     def run(self) -> str:
         """Step until the status leaves ``"running"``; returns it."""

@@ -440,7 +440,7 @@ class Session:
         if pol is None:
             pol = HeadingPolicy(**{k: getattr(self.policy, k) for k in (
                 "regressor", "std_threshold", "max_disagreement", "disagreement_radius",
-                "min_weight", "loop_radius")}).fit([demo])
+                "min_weight", "loop_radius", "ask_when_stuck")}).fit([demo])
         else:
             pol.partial_fit([demo])
         self.policies[task] = pol
@@ -719,7 +719,7 @@ def study2_user(seed: int, learner: str = "gp", accuracy: float = 0.775,
         elif learner == "grnn":
             # the seed's RBF network (newgrnn) has no uncertainty: it never asks
             policy = HeadingPolicy(GRNN(spread=0.6), std_threshold=None,
-                                   max_disagreement=None)
+                                   max_disagreement=None, ask_when_stuck=False)
         else:
             raise ValidationError("learner", "'gp' or 'grnn'", learner)
     lights = {"left": True, "right": True} if lights is None else dict(lights)

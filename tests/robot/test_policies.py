@@ -198,3 +198,16 @@ def test_loops_in_a_demonstration_are_erased():
     pol = HeadingPolicy().fit([demo])
     assert pol.X_.shape[0] == out.shape[0]
     assert HeadingPolicy(loop_radius=None).fit([demo]).X_.shape[0] == demo.shape[0]
+
+
+@pytest.mark.parametrize("ask", [True, False])
+def test_a_vortex_policy_is_caught_as_stuck(ask):
+    # a demonstrated circle (loop erasure off): low std, full agreement, no goal
+    t = np.linspace(0, 4 * np.pi, 50)
+    demo = np.column_stack([1.5 + 0.7 * np.cos(t), 2.5 + 0.7 * np.sin(t), t + np.pi / 2])
+    pol = HeadingPolicy(loop_radius=None, ask_when_stuck=ask).fit([demo])
+    assert not pol.query((2.2, 2.5)).uncertain
+    plant = HomePlant(Room.study1(), (2.2, 2.5, np.pi / 2))
+    ex = SkillExecution(pol, plant, max_time=200)
+    assert ex.run() == ("uncertain" if ask else "stuck")
+    assert ex.reason == "stuck" and ex.elapsed < 60 and not plant.walking
