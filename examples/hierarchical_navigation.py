@@ -65,6 +65,10 @@ def table(results: list[dict], minimum: list[dict]) -> dict:
         b = summarize(best, METRICS)
         for k in METRICS:
             s[k]["min"] = b[k]["min"]  # the 100 %-accuracy minimum, as in the seed
+        # the same over every trial, a failed one counted until it failed (no survivor bias)
+        s["all_trials"] = {k: {"mean": float(np.mean([t[k] for t in trials])),
+                               "std": float(np.std([t[k] for t in trials], ddof=1))}
+                           for k in METRICS} if len(trials) > 1 else {}
         out[mode] = s
     return out
 
