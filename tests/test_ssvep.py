@@ -249,7 +249,8 @@ def test_update_fuzz_only_raises_validation_errors(shape_spec, dtype, fill):
     try:
         chunk = np.asarray(rng.standard_normal(shape) * 1e-5).astype(dtype)
         if chunk.size and dtype in (np.float64, np.float32):
-            chunk.flat[0] = fill
+            with np.errstate(over="ignore"):  # 1e300 becomes inf in float32: also bad input
+                chunk.flat[0] = fill
     except (TypeError, ValueError, OverflowError):
         return
     try:
