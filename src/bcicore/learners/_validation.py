@@ -9,7 +9,8 @@ import numpy as np
 
 from ..errors import NotFittedError, ValidationError
 
-__all__ = ["as_2d", "check_positive", "check_int", "check_fitted", "check_xy"]
+__all__ = ["as_2d", "check_positive", "check_int", "check_fitted", "check_xy", "check_more_xy",
+           "check_format"]
 
 
 def as_2d(X: Any, argument: str, min_rows: int = 1, n_cols: int | None = None,
@@ -90,3 +91,24 @@ def check_fitted(est: Any, attribute: str) -> None:
 def array_to_list(a: np.ndarray) -> list:
     """JSON-ready nested lists (floats keep full precision through ``repr``)."""
     return np.asarray(a, dtype=np.float64).tolist()
+
+
+def check_more_xy(X: Any, Y: Any, n_features: int, n_outputs: int,
+                  owner: str) -> tuple[np.ndarray, np.ndarray]:
+    """Validate data added by ``partial_fit``: as many columns and outputs as in ``fit``."""
+    Xn, Yn, _ = check_xy(X, Y, min_rows=1)
+    if Xn.shape[1] != n_features:
+        raise ValidationError("X", f"{n_features} columns (as in fit)",
+                              f"X has {Xn.shape[1]} features, but {owner} is expecting "
+                              f"{n_features} features as input")
+    if Yn.shape[1] != n_outputs:
+        raise ValidationError("y", f"{n_outputs} outputs (as in fit)", Yn.shape)
+    return Xn, Yn
+
+
+def check_format(data: Any, fmt: str) -> dict:
+    """``data`` as written by a learner's ``to_dict`` with format tag ``fmt``."""
+    if not isinstance(data, dict) or data.get("format") != fmt:
+        raise ValidationError("data", f"a dict with format {fmt!r}",
+                              data.get("format") if isinstance(data, dict) else data)
+    return data

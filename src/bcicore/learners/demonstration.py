@@ -20,7 +20,7 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from ..errors import ValidationError
-from ._validation import array_to_list, check_fitted, check_int
+from ._validation import array_to_list, check_fitted, check_format, check_int
 from .dtw import _check_demos, align_demonstrations
 from .gmm import GaussianMixture
 from .gmr import GMR
@@ -193,9 +193,7 @@ class DemonstrationModel(BaseEstimator):
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> DemonstrationModel:
         """Rebuild from :meth:`to_dict`."""
-        if not isinstance(data, dict) or data.get("format") != _FORMAT:
-            raise ValidationError("data", f"a dict with format {_FORMAT!r}",
-                                  data.get("format") if isinstance(data, dict) else data)
+        check_format(data, _FORMAT)
         est = cls(**data["params"])
         est.gmr_ = GMR.from_dict(data["gmr"])
         est.n_steps_ = int(data["n_steps"])

@@ -26,7 +26,14 @@ from numba import njit
 from sklearn.base import BaseEstimator
 
 from ..errors import ValidationError
-from ._validation import array_to_list, as_2d, check_fitted, check_int, check_positive
+from ._validation import (
+    array_to_list,
+    as_2d,
+    check_fitted,
+    check_format,
+    check_int,
+    check_positive,
+)
 
 __all__ = ["GaussianMixture", "kmeans", "estep_numpy", "mstep_numpy"]
 
@@ -474,9 +481,7 @@ class GaussianMixture(BaseEstimator):
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GaussianMixture:
         """Rebuild from :meth:`to_dict`."""
-        if not isinstance(data, dict) or data.get("format") != _FORMAT:
-            raise ValidationError("data", f"a dict with format {_FORMAT!r}",
-                                  data.get("format") if isinstance(data, dict) else data)
+        check_format(data, _FORMAT)
         return cls.from_parameters(data["weights"], data["means"], data["covariances"],
                                    **data["params"], _meta=data)
 

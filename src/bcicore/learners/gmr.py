@@ -26,7 +26,7 @@ from numba import njit
 from sklearn.base import BaseEstimator, RegressorMixin
 
 from ..errors import ValidationError
-from ._validation import as_2d, check_fitted
+from ._validation import as_2d, check_fitted, check_format
 from .gmm import GaussianMixture
 
 __all__ = ["GMR", "gmr_predict_numpy"]
@@ -208,9 +208,7 @@ class GMR(RegressorMixin, BaseEstimator):
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GMR:
         """Rebuild from :meth:`to_dict`."""
-        if not isinstance(data, dict) or data.get("format") != _FORMAT:
-            raise ValidationError("data", f"a dict with format {_FORMAT!r}",
-                                  data.get("format") if isinstance(data, dict) else data)
+        check_format(data, _FORMAT)
         gmm = GaussianMixture.from_dict(data["gmm"])
         est = cls.from_gmm(gmm, data["input_dims"])
         params = data["gmm"]["params"]

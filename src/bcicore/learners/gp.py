@@ -31,7 +31,15 @@ from scipy.optimize import minimize
 from sklearn.base import BaseEstimator, RegressorMixin
 
 from ..errors import ValidationError
-from ._validation import array_to_list, as_2d, check_fitted, check_positive, check_xy
+from ._validation import (
+    array_to_list,
+    as_2d,
+    check_fitted,
+    check_format,
+    check_more_xy,
+    check_positive,
+    check_xy,
+)
 
 __all__ = ["GaussianProcess", "se_kernel"]
 
@@ -336,13 +344,7 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
         """
         if not hasattr(self, "alpha_"):
             return self.fit(X, y)
-        Xn, Yn, _ = check_xy(X, y, min_rows=1)
-        if Xn.shape[1] != self.n_features_in_:
-            raise ValidationError("X", f"{self.n_features_in_} columns (as in fit)",
-                                  f"X has {Xn.shape[1]} features, but GaussianProcess is "
-                                  f"expecting {self.n_features_in_} features as input")
-        if Yn.shape[1] != self._Yc.shape[1]:
-            raise ValidationError("y", f"{self._Yc.shape[1]} outputs (as in fit)", Yn.shape)
+        Xn, Yn = check_more_xy(X, y, self.n_features_in_, self._Yc.shape[1], "GaussianProcess")
         n0 = self._n0
         X0, Xa = self.X_train_[:n0], self.X_train_[n0:]
         K0n = self._kernel(X0, Xn)
@@ -469,9 +471,7 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GaussianProcess:
         """Rebuild a fitted model from :meth:`to_dict` (refactorises, O(n^3))."""
-        if not isinstance(data, dict) or data.get("format") != _FORMAT:
-            raise ValidationError("data", f"a dict with format {_FORMAT!r}",
-                                  data.get("format") if isinstance(data, dict) else data)
+        check_format(data, _FORMAT)
         est = cls(**data["params"])
         est._check_params()
         X = as_2d(data["X"], "data['X']", min_rows=2)

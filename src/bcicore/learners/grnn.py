@@ -21,8 +21,15 @@ import numpy as np
 from numba import njit
 from sklearn.base import BaseEstimator, RegressorMixin
 
-from ..errors import ValidationError
-from ._validation import array_to_list, as_2d, check_fitted, check_positive, check_xy
+from ._validation import (
+    array_to_list,
+    as_2d,
+    check_fitted,
+    check_format,
+    check_more_xy,
+    check_positive,
+    check_xy,
+)
 
 __all__ = ["GRNN", "GRNN_BIAS", "grnn_predict_numpy"]
 
@@ -117,13 +124,7 @@ class GRNN(RegressorMixin, BaseEstimator):
         """Add neurons for new samples (a GRNN has nothing else to update)."""
         if not hasattr(self, "X_train_"):
             return self.fit(X, y)
-        Xn, Yn, _ = check_xy(X, y, min_rows=1)
-        if Xn.shape[1] != self.n_features_in_:
-            raise ValidationError("X", f"{self.n_features_in_} columns (as in fit)",
-                                  f"X has {Xn.shape[1]} features, but GRNN is expecting "
-                                  f"{self.n_features_in_} features as input")
-        if Yn.shape[1] != self.Y_train_.shape[1]:
-            raise ValidationError("y", f"{self.Y_train_.shape[1]} outputs", Yn.shape)
+        Xn, Yn = check_more_xy(X, y, self.n_features_in_, self.Y_train_.shape[1], "GRNN")
         self.X_train_ = np.vstack([self.X_train_, Xn])
         self.Y_train_ = np.vstack([self.Y_train_, Yn])
         return self
@@ -154,9 +155,7 @@ class GRNN(RegressorMixin, BaseEstimator):
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GRNN:
         """Rebuild from :meth:`to_dict`."""
-        if not isinstance(data, dict) or data.get("format") != _FORMAT:
-            raise ValidationError("data", f"a dict with format {_FORMAT!r}",
-                                  data.get("format") if isinstance(data, dict) else data)
+        check_format(data, _FORMAT)
         est = cls(**data["params"]).fit(data["X"], data["Y"])
         est._y_1d = bool(data["y_1d"])
         return est
