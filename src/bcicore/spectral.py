@@ -5,7 +5,8 @@ Two kernels, each with a plain-numpy reference that the tests hold it to (1e-10)
 * :func:`segment_power` — periodogram of one tapered, mean-removed segment at a few DFT
   bins, scaled exactly like one segment of :func:`scipy.signal.welch` (``scaling="density"``).
   A streaming Welch estimate is then a running mean of these, one new segment per hop,
-  instead of recomputing every segment of the window at every hop.
+  instead of recomputing every segment of the window at every hop;
+  :func:`_ring_segment_power` does that hop in one call, reading the ring buffer in place.
 * :func:`lagged_moments` — second moments of a time-delay embedded window against a set of
   reference signals, without materialising the embedding; the inputs of CCA.
 """
@@ -21,8 +22,6 @@ __all__ = [
     "segment_power_reference",
     "lagged_moments",
     "lagged_moments_reference",
-    "cca_correlation",
-    "sincos_references",
 ]
 
 
@@ -212,27 +211,3 @@ def lagged_moments_reference(x, lags, refs):
     """Plain-numpy reference of :func:`lagged_moments`."""
     e = embed_reference(x, lags, refs.shape[1])
     return e @ e.T, e @ refs.T, e.sum(axis=1), refs.sum(axis=1)
-
-
-def sincos_references(freqs, n_harmonics, n, sfreq) -> np.ndarray:
-    """Stacked sine/cosine references ``(n_freqs, 2 * n_harmonics, n)`` over ``n`` samples."""
-    t = np.arange(n) / sfreq
-    out = np.empty((len(freqs), 2 * n_harmonics, n))
-    for i, f in enumerate(freqs):
-        for k in range(n_harmonics):
-            out[i, 2 * k] = np.sin(2 * np.pi * (k + 1) * f * t)
-            out[i, 2 * k + 1] = np.cos(2 * np.pi * (k + 1) * f * t)
-    return out
-
-
-def cca_correlation(cxx_chol_inv, cxy, cyy, ridge: float = 0.0) -> float:
-    """Largest canonical correlation from centred covariances.
-
-    ``cxx_chol_inv`` is ``L^-1`` of the Cholesky factor of ``Cxx`` (shared by all
-    references); the correlation is the largest singular value of
-    ``L^-1 Cxy Lyy^-T`` (Hotelling 1936).
-    """
-    ly = np.linalg.cholesky(cyy + ridge * np.eye(cyy.shape[0]))
-    a = cxx_chol_inv @ cxy
-    a = np.linalg.solve(ly, a.T).T
-    return min(1.0, float(np.linalg.norm(a, 2)))
