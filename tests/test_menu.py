@@ -369,3 +369,33 @@ class MenuMachine(RuleBasedStateMachine):
 
 TestMenuMachine = MenuMachine.TestCase
 TestMenuMachine.settings = settings(max_examples=100, stateful_step_count=30, deadline=None)
+
+
+def test_certain_interrupt_offers_the_skill_back_only_while_guiding():
+    menu = HierarchicalMenu(tasks=["door"])
+    for path in [(), ("Train", "New"), ("Test", "door", "Yes")]:
+        menu.reset()
+        press(menu, *path)
+        state, options = menu.state, menu.options
+        with pytest.raises(MenuError, match="expected guided navigation"):
+            menu.interrupt("certain")
+        assert (menu.state, menu.options, menu.notice) == (state, options, None)
+    menu.interrupt("uncertain")
+    press(menu, "Guide")
+    assert (menu.state, menu.mode) == ("navigate", "guided")
+    assert menu.interrupt("certain") == [Command("stop")]
+    assert menu.state == "save" and menu.notice == "certain" and "knows the way" in menu.title
+    press(menu, "Save")  # confirmation keeps the offer; No comes back to it
+    assert menu.notice == "certain"
+    press(menu, "No")
+    assert menu.state == "save" and menu.notice == "certain"
+    assert press(menu, "Save", "Yes") == [
+        Command("save_demonstration", {"task": "door", "mode": "guided"}),
+        Command("resume_skill", {"task": "door"})]
+    assert menu.state == "auto" and menu.running and menu.notice is None
+    menu.interrupt("uncertain")
+    press(menu, "Guide")
+    menu.interrupt("certain")
+    press(menu, "Continue")  # declined: guiding again, the plain screens
+    assert menu.state == "navigate" and menu.notice is None
+    assert "navigate --> save: interrupt(certain)" in menu.to_mermaid()

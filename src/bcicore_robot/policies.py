@@ -370,6 +370,27 @@ class HeadingPolicy(BaseEstimator):
             return PolicyOutput(heading, std, dis, True, "disagreement")
         return PolicyOutput(heading, std, dis, False)
 
+    def confident(self, position: Any, margin: float = 0.5) -> bool:
+        """Whether the skill knows the way at ``position`` with room to spare.
+
+        Every gate that can ask must be at most ``margin`` times its threshold there
+        (std and disagreement), and enough demonstrated points must be near to judge
+        agreement. The session offers to take control back from a guiding user only
+        where this holds, so the resumed skill does not ask again at once.
+        """
+        out = self.query(position)
+        if out.uncertain:
+            return False
+        if self._gated_std and self.std_threshold is not None and (
+                not out.std <= margin * self.std_threshold):
+            return False
+        if self.max_disagreement is not None:
+            _, weight = self.disagreement(position)
+            if weight < self.min_weight or not out.disagreement <= (
+                    margin * self.max_disagreement):
+                return False
+        return True
+
     def predict(self, X: Any) -> np.ndarray:
         """Headings (radians) at positions ``X`` (n, 2), batch."""
         self._check_fitted()

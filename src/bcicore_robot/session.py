@@ -76,7 +76,8 @@ class TrialResult:
     task_time : float
         Seconds from the trial's start to the task's end (the trial's end if it failed).
     nav_time, auto_time, guided_time : float
-        Seconds the robot walked; while the skill drove; while the user steered.
+        Seconds the robot walked before the task's end; while the skill drove; while the
+        user steered.
     watch_time : float
         Seconds the user attended no option (watching the robot) before the task's end.
     interrupts : int
@@ -163,6 +164,20 @@ class Session:
         A skill execution longer than this fails (``"timeout"``).
     random_state : int or None
         Seed of the plant noise (and of the default selector).
+    handback_dwell : float or None
+        While the user guides the robot after an ``"uncertain"`` stop, the session offers
+        to hand control back to the skill (the menu's ``"certain"`` interrupt: the robot
+        stops on the Save screen, whose Save stores the guidance and resumes the skill)
+        once the skill has been :meth:`~bcicore_robot.policies.HeadingPolicy.confident`
+        at the robot's position for this many seconds of walking, and at once when the
+        guided robot walks into the goal (where the skill itself would stop). None:
+        never offer (the user guides to the goal and stops there, as in the seed's
+        protocol).
+    handback_margin : float
+        ``margin`` of that confidence test (fraction of each gate's threshold).
+    handback_distance : float
+        Metres the robot must have walked from where it asked (or from a declined
+        offer) before the next offer.
 
     Attributes
     ----------
@@ -180,7 +195,9 @@ class Session:
                  menu: HierarchicalMenu | None = None, plant: NavigationPlant | None = None,
                  plant_params: Mapping[str, Any] | None = None, control_period: float = 0.5,
                  step: float = 0.25, max_trial_time: float = 600.0,
-                 max_auto_time: float = 240.0, random_state: int | None = None):
+                 max_auto_time: float = 240.0, random_state: int | None = None,
+                 handback_dwell: float | None = 2.0, handback_margin: float = 0.5,
+                 handback_distance: float = 1.0):
         if plant is None:
             if room is None:
                 raise ValidationError("room", "a Room (or a plant)", None)
@@ -208,6 +225,16 @@ class Session:
         self.step = check_positive(step, "step")
         self.max_trial_time = float(max_trial_time)
         self.max_auto_time = float(max_auto_time)
+        self.handback_dwell = (None if handback_dwell is None
+                               else check_positive(handback_dwell, "handback_dwell"))
+        self.handback_margin = check_positive(handback_margin, "handback_margin")
+        self.handback_distance = float(handback_distance)
+        if not (np.isfinite(self.handback_distance) and self.handback_distance >= 0):
+            raise ValidationError("handback_distance", "a finite number >= 0",
+                                  handback_distance)
+        self._confident_for = 0.0
+        self._handback_from: np.ndarray | None = None
+        self._handback_cut: float | None = None  # end of guidance an offer would keep
         self.policies: dict[str, HeadingPolicy] = {}
         self.bus = EventBus(clock=lambda: self.plant.time)
         self.bus.subscribe("menu.*", self._on_command, policy="sync", name="plant")
@@ -250,6 +277,7 @@ class Session:
         plant, r = self.plant, self._r
         name = c.name
         if name == "walk":
+            self._handback_cut = None  # a declined offer: the guidance goes on
             plant.apply("go")
         elif name in ("turn_left", "turn_right"):
             plant.apply(name[5:])
@@ -259,6 +287,8 @@ class Session:
                 self._r_end = plant.time
         elif name == "start_demonstration":
             x, y = plant.position
+            if c.args["mode"] == "guided":  # where the skill asked: no offer before
+                self._handback_from, self._confident_for = plant.position.copy(), 0.0
             self._demo = (c.args["task"], c.args["mode"], plant.time,
                           (plant.time, float(x), float(y), plant.heading))
         elif name == "save_demonstration" and self._demo is not None:
@@ -287,8 +317,12 @@ class Session:
         plant, r = self.plant, self._r
         assert self._demo is not None
         task, mode, t0, first = self._demo
-        # the demonstration starts where the robot stood when it began
-        demo = demonstration_from_gps(plant.gps_log, t0, plant.time,
+        # the demonstration starts where the robot stood when it began; guidance handed
+        # back ends where the skill knew the way again (the rest adds nothing it lacks,
+        # and an overshoot there would contradict what it knows)
+        end = plant.time if self._handback_cut is None else self._handback_cut
+        self._handback_cut = None
+        demo = demonstration_from_gps(plant.gps_log, t0, end,
                                       min_step=0.25 * plant.speed * plant.gps_period,
                                       start=first[1:])
         lr = self.policy.loop_radius
@@ -317,14 +351,17 @@ class Session:
         remaining = duration
         while remaining > 1e-9:
             ex = self._execution
+            # navigation time is the task's, as task_time and path: until the robot
+            # stood in the goal (walking after a misread Continue there is not counted)
+            counting = self._r_end is None
             if ex is None:
-                if plant.walking:
+                if plant.walking and counting:
                     r["guided_time"] += remaining
                 plant.step(remaining)
-                return False
+                return self._offer_handback(remaining)
             walking = plant.walking
             dt = ex.step(remaining)
-            if walking:
+            if walking and counting:
                 r["auto_time"] += dt
             remaining -= dt
             if ex.status != "running":
@@ -344,6 +381,35 @@ class Session:
                 plant.step(remaining)
                 break
         return False
+
+    def _offer_handback(self, dt: float) -> bool:
+        """While the user guides: offer the skill back where it knows the way again."""
+        menu, plant = self.menu, self.plant
+        pol = self.policies.get(menu.task) if menu.task is not None else None
+        if (self.handback_dwell is None or pol is None or menu.state != "navigate"
+                or menu.mode != "guided" or not plant.walking or self._r_end is not None):
+            self._confident_for = 0.0
+            return False
+        if plant.at_goal:
+            # the skill ends here whatever its doubt (SkillExecution stops in the goal):
+            # the robot stops inside the goal instead of walking through it
+            self._handback_cut, self._confident_for = None, 0.0
+            self._publish(menu.interrupt("certain"))
+            return True
+        pos = plant.position
+        far = self._handback_from is None or math.hypot(
+            pos[0] - self._handback_from[0], pos[1] - self._handback_from[1]
+        ) >= self.handback_distance
+        if not (far and pol.confident(pos, self.handback_margin)):
+            self._confident_for = 0.0
+            return False
+        self._confident_for += dt
+        if self._confident_for + 1e-9 < self.handback_dwell:
+            return False
+        self._handback_cut = plant.time - self._confident_for
+        self._confident_for, self._handback_from = 0.0, pos.copy()
+        self._publish(menu.interrupt("certain"))
+        return True
 
     def run_trial(self, user: SimulatedUser, start: str | Sequence[float] | None = None,
                   trace: list | None = None, restart_on_discard: bool = False,
@@ -378,6 +444,7 @@ class Session:
         user.reset()
         self._trace, self._restart_on_discard = trace, restart_on_discard
         self._execution, self._demo, self._meta, self._r_end = None, None, meta, None
+        self._confident_for, self._handback_from, self._handback_cut = 0.0, None, None
         r: dict[str, Any] = {"start": start if isinstance(start, str) else "custom",
                              "guided_time": 0.0, "auto_time": 0.0, "interrupts": 0,
                              "lights_autonomous": 0, "failure": None, "saved_demo": None,

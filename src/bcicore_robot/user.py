@@ -533,16 +533,22 @@ class SimulatedUser:
             if wanted and self.task in opts:
                 return str(self.task)
             return "More" if wanted and "More" in opts else "Back"
+        # a misread New (or another task of the list) makes this demonstration train a
+        # task the user does not want: leave and discard it, or the skill's data splits
+        wrong_task = not hier and self.task is not None and menu.task != self.task
         if state == "navigate":
-            if hier and menu.mode != "guided":
+            if (hier and menu.mode != "guided") or wrong_task:
                 return "Stop"  # got here by mistake: leave
             if not hier and self.task is None and menu.mode == "new":
                 self.task = menu.task  # the task this user is demonstrating
             return self.steer(plant)
         if state == "save":
-            wanted_demo = not hier or menu.mode == "guided"
+            wanted_demo = (not hier or menu.mode == "guided") and not wrong_task
             at_goal = plant.at_goal and not plant.walking
-            if wanted_demo and not at_goal:
+            # the robot offers to take over (it knows the way again): a saving user
+            # hands control back rather than guiding it all the way
+            handback = menu.mode == "guided" and menu.notice == "certain" and self.save
+            if wanted_demo and not at_goal and not handback:
                 return "Continue"
             return "Save" if wanted_demo and self.save else "Discard"
         if state == "confirm":
@@ -554,7 +560,7 @@ class SimulatedUser:
                     return label
             return None
         if state == "uncertain":
-            return "Guide"  # and guide the robot to the goal, as in the seed's protocol
+            return "Guide"  # to the goal, or until the robot offers to take over again
         return None
 
     def attend(self, menu: HierarchicalMenu, plant: Any) -> int | None:

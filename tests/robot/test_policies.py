@@ -58,6 +58,18 @@ def test_disagreement_gate_catches_opposite_demos_where_std_is_low():
     assert not ungated.query((2.0, 1.0)).uncertain
 
 
+def test_confident_needs_room_below_every_gate():
+    pol = HeadingPolicy().fit([_line(0, 4, 1.0, 0.0)])
+    assert pol.confident((2.0, 1.0)) and not pol.query((2.0, 1.0)).uncertain
+    # near the edge of the data: not yet asking, but without the margin's room
+    edge = next(x for x in np.arange(4.0, 8.0, 0.05) if pol.query((x, 1.0)).std > 0.3)
+    assert not pol.query((edge, 1.0)).uncertain and not pol.confident((edge, 1.0))
+    assert pol.confident((edge, 1.0), margin=1.0)
+    # opposite demonstrations: the std is low but they disagree
+    both = HeadingPolicy().fit([_line(0, 4, 1.0, 0.0), _line(4, 0, 1.05, np.pi)])
+    assert both.query((2.0, 1.0)).std < 0.2 and not both.confident((2.0, 1.0))
+
+
 def test_grnn_policy_never_asks():
     pol = HeadingPolicy(GRNN(spread=0.5), std_threshold=None, max_disagreement=None)
     pol.fit([_line(0, 4, 1.0, 0.0)])

@@ -269,3 +269,51 @@ def test_bad_input():
         policy_from_store(store, "door")
     with pytest.raises(ValidationError, match="at least one demonstration"):
         HeadingPolicy().fit([])
+
+
+def test_the_robot_offers_to_take_over_where_its_skill_knows_the_way_again():
+    """Hand-back: guidance stops where the skill is confident again, not at the goal."""
+    runs = {}
+    for dwell in (2.0, None):
+        sess, task, _ = _trained()
+        sess.handback_dwell = dwell
+        pol = sess.policies[task]
+        start = (0.8, 2.5, 0.0)  # beside the demonstrated route: std over threshold
+        assert pol.predict_std(np.array([start[:2]]))[0] > pol.std_threshold
+        events = []
+        sess.bus.subscribe("menu.*", lambda e, s=sess: events.append(
+            (e.payload.name, s.plant.at_goal, s.menu.notice)), policy="sync")
+        runs[dwell] = (sess.run_trial(SimulatedUser("hierarchical", task=task, save=True),
+                                      start), events, sess, task)
+    (offer, ev, sess, task), (seed_protocol, ev0, _, _) = runs[2.0], runs[None]
+    assert offer.success and seed_protocol.success
+    i = ev.index(("stop", False, "certain"))  # the offer stops the robot off the goal
+    names = [n for n, _, _ in ev[i:]]
+    assert names[1:3] == ["save_demonstration", "resume_skill"] and names[-1] == "skill_done"
+    assert not ev[i + 2][1]  # the skill resumed away from the goal
+    assert all(n != "stop" or notice is None for n, _, notice in ev0)  # never offered
+    assert offer.guided_time < seed_protocol.guided_time
+    assert offer.auto_time > seed_protocol.auto_time
+    # the stored guidance ends where the skill knew the way (before the offer's dwell)
+    demo = sess.store.demonstrations(task)[-1]
+    assert len(demo.X) >= 2 and offer.nav_time <= offer.task_time + 1e-9
+
+
+def test_a_misread_new_in_training_is_discarded_not_saved_into_another_task():
+    """The user wanted its existing task; a misread New would split the skill's data."""
+    sess, task, _ = _trained()
+    sess.menu.reset()
+    sess.selector = SimulatedSelector(1.0, 4.0, random_state=0)
+    commands = []
+    sess.bus.subscribe("menu.*", lambda e: commands.append(e.payload), policy="sync")
+    user = SimulatedUser("low_level", task=task, save=True)
+    sess.menu.select(sess.menu.options.index("Train"))
+    sess.menu.select(sess.menu.options.index("New"))  # the misread: a new task's screen
+    assert sess.menu.task != task and user._want(sess.menu, sess.plant) == "Stop"
+    sess.menu.select(sess.menu.options.index("Stop"))
+    assert user._want(sess.menu, sess.plant) == "Discard"
+    sess.menu.reset()  # on its own task the same user steers
+    sess.plant.reset("S1")
+    for label in ("Train", "Existing", task):
+        sess.menu.select(sess.menu.options.index(label))
+    assert sess.menu.task == task and user._want(sess.menu, sess.plant) != "Stop"

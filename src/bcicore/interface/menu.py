@@ -20,6 +20,12 @@ interfacing", IJCAI 2011, Fig. 2)::
              Guide -> navigation in training mode for the running task; Exit -> top
              (after guiding, Stop then Save stores the guidance and hands control back
              to the skill: auto again)
+    navigate (guided) --interrupt("certain")--> the robot stops on the Save screen:
+             the skill knows the way from here again, Save hands control back
+
+The ``"certain"`` interrupt is the mirror of ``"uncertain"``: the robot asked for help
+where its skill did not know the way and offers to take over again once it does, so a
+user guides it through the unknown stretch only, not to the goal.
 
 Selections listed in ``confirm`` go through a Yes | No confirmation screen first, so a
 misclassified selection can be undone; list screens (learned tasks) are paged to at most
@@ -176,10 +182,15 @@ STATES: dict[str, State] = {
 GUIDED_SAVE = Option("Save", "auto", ("save_demonstration", "resume_skill"))
 
 #: (state, reason) -> (next state, command names) for :meth:`HierarchicalMenu.interrupt`.
+#: ``("navigate", "certain")`` applies to guided navigation only.
 INTERRUPTS: dict[tuple[str, str], tuple[str, tuple[str, ...]]] = {
     ("auto", "uncertain"): ("uncertain", ("pause_skill",)),
     ("auto", "done"): ("top", ("skill_done",)),
+    ("navigate", "certain"): ("save", ("stop",)),
 }
+
+#: Title of the Save screen the ``"certain"`` interrupt opens.
+HANDBACK_TITLE = "The robot knows the way from here: Save hands control back to it"
 
 #: Every selection that can be configured to need confirmation, as ``"state.Label"``
 #: (``"state.<task>"`` for the task items of a list screen).
@@ -310,6 +321,7 @@ class HierarchicalMenu:
         self.mode: str | None = None  # "new", "existing" or "guided" while demonstrating
         self.running = False
         self.lights = {"left": False, "right": False}
+        self.notice: str | None = None  # the interrupt that opened this screen, if any
         self._pending: tuple[str, int, Option, str | None] | None = None
 
     @property
@@ -331,6 +343,8 @@ class HierarchicalMenu:
             assert self._pending is not None
             _, _, option, task = self._pending
             return f"{_CONFIRM_STATE.title} ({option.label if task is None else task})"
+        if self.notice == "certain":
+            return HANDBACK_TITLE
         return STATES[self.state].title
 
     def _items(self) -> list[_Item]:
@@ -392,6 +406,12 @@ class HierarchicalMenu:
                 f"(state {self.state!r}), got {i!r}"
             )
         label, option, task = items[int(i)]
+        commands = self._select(label, option, task)
+        if self.state not in ("save", _CONFIRM):
+            self.notice = None  # the offer holds until the user leaves its Save screen
+        return commands
+
+    def _select(self, label: str, option: Option, task: str | None) -> list[Command]:
         if self.state == _CONFIRM:
             assert self._pending is not None
             origin, page, pending, pending_task = self._pending
@@ -437,29 +457,43 @@ class HierarchicalMenu:
 
         Parameters
         ----------
-        reason : {"uncertain", "done"}
+        reason : {"uncertain", "done", "certain"}
             ``"uncertain"``: the learned skill is unsure here (e.g. GP std above its
             threshold); shows Guide | Exit. ``"done"``: the skill reached its goal; back
-            to the top screen.
+            to the top screen. ``"certain"`` (while the user guides the robot): the skill
+            knows the way again; the robot stops on the Save screen, whose Save stores the
+            guidance and hands control back (:attr:`notice` is ``"certain"`` there).
 
         Raises
         ------
         MenuError
-            If no skill is running or the reason is unknown (the state is unchanged).
+            If the reason is unknown, or no skill is running (``"uncertain"``,
+            ``"done"``), or the user is not guiding (``"certain"``); the state is then
+            unchanged.
         """
         reasons = sorted({r for _, r in INTERRUPTS})
         if reason not in reasons:
             raise MenuError(f"reason: expected one of {reasons}, got {reason!r}")
-        if not self.running:
+        if reason == "certain":
+            if self.state != "navigate" or self.mode != "guided":
+                raise MenuError(
+                    f"interrupt: expected guided navigation (state 'navigate', mode "
+                    f"'guided'), got state {self.state!r} with mode {self.mode!r}"
+                )
+            source = "navigate"
+        elif not self.running:
             raise MenuError(
                 f"interrupt: expected a running skill (state 'auto'), got state "
                 f"{self.state!r} with no running skill"
             )
-        target, names = INTERRUPTS[("auto", reason)]
+        else:
+            source = "auto"
+        target, names = INTERRUPTS[(source, reason)]
         commands = [self._command(n, reason=reason) for n in names]
         self._pending = None  # an interrupt cancels a pending confirmation
         self.state, self.page = target, 0
         self.running = False
+        self.notice = reason if reason == "certain" else None
         if target == "top":
             self.task, self.mode = None, None
         return commands
