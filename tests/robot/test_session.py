@@ -281,7 +281,7 @@ def test_the_robot_offers_to_take_over_where_its_skill_knows_the_way_again():
         start = (0.8, 2.5, 0.0)  # beside the demonstrated route: std over threshold
         assert pol.predict_std(np.array([start[:2]]))[0] > pol.std_threshold
         events = []
-        sess.bus.subscribe("menu.*", lambda e, s=sess: events.append(
+        sess.bus.subscribe("menu.*", lambda e, s=sess, out=events: out.append(
             (e.payload.name, s.plant.at_goal, s.menu.notice)), policy="sync")
         runs[dwell] = (sess.run_trial(SimulatedUser("hierarchical", task=task, save=True),
                                       start), events, sess, task)
