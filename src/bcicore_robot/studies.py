@@ -272,7 +272,8 @@ def study1_user(seed: int, n_train: int = 3, n_test: int = 1, accuracy: float = 
                 policy: HeadingPolicy | None = None, keep_trajectories: bool = False,
                 plant_params: Mapping[str, Any] | None = None,
                 max_trial_time: float = 600.0,
-                user_params: Mapping[str, Any] | None = None) -> dict[str, Any]:
+                user_params: Mapping[str, Any] | None = None,
+                session_params: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Study I for one simulated user: train by demonstration, then test both modes.
 
     ``n_train`` low-level demonstrations from S1 (a run that did not end in the goal is
@@ -281,14 +282,17 @@ def study1_user(seed: int, n_train: int = 3, n_test: int = 1, accuracy: float = 
     guides when asked, guidance saved). ``user_params`` go to every
     :class:`SimulatedUser` (e.g. ``{"stop_margin": 0.2}``); every trial of the user shares
     one memory of its steering latencies (``latencies``), so the user learns its BCI's
-    timing over the study. Returns per-trial metrics (and the trajectories if asked).
+    timing over the study; ``session_params`` go to the :class:`Session` (e.g.
+    ``{"handback_dwell": None}``: the seed's guidance to the goal). Returns per-trial
+    metrics (and the trajectories if asked).
     """
     # one memory of its own steering latencies per user, carried across its trials
     up = {"latencies": [], **dict(user_params or {})}
     room = Room.study1()
     selector, selection_time = _selector(accuracy, selection_time, seed, make_selector)
     sess = Session(room, selector, policy=policy, plant_params=plant_params,
-                   random_state=seed, max_trial_time=max_trial_time)
+                   random_state=seed, max_trial_time=max_trial_time,
+                   **dict(session_params or {}))
     train: list[TrialResult] = []
     task = None
     budget = 5 * n_train
@@ -329,14 +333,16 @@ def study2_user(seed: int, learner: str = "gp", accuracy: float = 0.775,
                 lights: Mapping[str, bool] | None = None, keep_trajectories: bool = False,
                 plant_params: Mapping[str, Any] | None = None,
                 max_trial_time: float = 600.0,
-                user_params: Mapping[str, Any] | None = None) -> dict[str, Any]:
+                user_params: Mapping[str, Any] | None = None,
+                session_params: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Study II for one simulated user and one learner (``"gp"`` or ``"grnn"``).
 
     Day 1: train from S1, test from S2, train S3, test S4, train S5, test S6 (each test
     run hierarchical, guidance saved; a training run that did not end in the goal is
     repeated, at most 5 times). Day 2: a new session whose skill is loaded from the
     store, tested from S1-S6. While the skill drives, the user switches the lights
-    (``lights``, default both on). ``user_params`` go to every :class:`SimulatedUser`.
+    (``lights``, default both on). ``user_params`` go to every :class:`SimulatedUser`,
+    ``session_params`` to both days' :class:`Session`.
     """
     up = {"latencies": [], **dict(user_params or {})}
     policy = study_policy(learner) if policy is None else policy
@@ -345,7 +351,8 @@ def study2_user(seed: int, learner: str = "gp", accuracy: float = 0.775,
     store = SkillStore(store_path)
     selector, selection_time = _selector(accuracy, selection_time, seed, make_selector)
     sess = Session(room, selector, store=store, policy=policy, plant_params=plant_params,
-                   random_state=seed, max_trial_time=max_trial_time)
+                   random_state=seed, max_trial_time=max_trial_time,
+                   **dict(session_params or {}))
 
     def test(session: Session, start: str, day: int) -> dict[str, Any]:
         if task is None:
@@ -369,7 +376,8 @@ def study2_user(seed: int, learner: str = "gp", accuracy: float = 0.775,
     selector2, selection_time = _selector(accuracy, selection_time, seed, make_selector,
                                           day=2)
     sess2 = Session(room, selector2, store=store, policy=policy, plant_params=plant_params,
-                    random_state=seed + 10_000, max_trial_time=max_trial_time)
+                    random_state=seed + 10_000, max_trial_time=max_trial_time,
+                    **dict(session_params or {}))
     day2 = [test(sess2, start, 2) for start in ("S1", "S2", "S3", "S4", "S5", "S6")]
     store.close()
     out: dict[str, Any] = {"seed": seed, "learner": learner, "task": task, "day1": day1,
