@@ -220,7 +220,7 @@ def _learners_gp_fit(d: dict):
 
 
 _GMR_STARTS = ("ours", "ours_time_bins", "ours_kmeans_n5", "ours_kmeanspp_n5",
-               "sklearn_same_init")
+               "ours_reg_time_0", "sklearn_same_init")
 
 
 def _at_most(a: float, b: float) -> bool:
@@ -231,7 +231,8 @@ def _at_most(a: float, b: float) -> bool:
 @view("learners_gmr_heldout.json", "rmse")
 def _learners_gmr(d: dict):
     header = ["shape", "K", "ours (default)", "time-bins", "kmeans, n_init=5",
-              "kmeans++, n_init=5", "sklearn, same start", "sklearn, own start",
+              "kmeans++, n_init=5", "ours, reg_time 0", "sklearn, same start (reg_time 0)",
+              "sklearn, own start",
               "ours, median over seeds", "sklearn own, median over seeds", "spread raw",
               "spread aligned"]
     rows = d["rows"]
@@ -250,6 +251,25 @@ def _learners_gmr(d: dict):
 
 _CV_OPTIONS = ("ours", "ours_time_bins", "ours_kmeans_n5", "ours_kmeanspp_n5",
                "sklearn_own_init")
+
+
+@view("learners_gmr_reg_time_cv.json", "summary")
+def _learners_reg_time_summary(d: dict):
+    header = ["reg_time", "held-out MSE - reg_time 0 (mm^2)", "95% CI (bootstrap over rows)",
+              "rows better than reg_time 0", "chosen"]
+    return header, [[r["option"].split("=")[1], f"{r['mean_diff']:+.4f}",
+                     f"[{r['ci_low']:+.4f}, {r['ci_high']:+.4f}]",
+                     f"{r['rows_better']}/{r['rows']}",
+                     "**yes**" if float(r["option"].split("=")[1]) == d["chosen"] else ""]
+                    for r in sorted(d["summary"], key=lambda r: float(r["option"][9:]))]
+
+
+@view("learners_gmr_reg_time_cv.json", "loso")
+def _learners_reg_time_loso(d: dict):
+    header = ["left-out shape", "K", "reg_time chosen on the other shapes",
+              "its held-out MSE (mm^2)", "reg_time 0 (mm^2)"]
+    return header, [[r["left_out"], r["K"], r["chosen"], r["heldout_mse"],
+                     r["heldout_mse_reg_time_0"]] for r in d["leave_one_shape_out"]]
 
 
 @view("learners_gmm_start_cv.json", "rows")
@@ -989,6 +1009,17 @@ def _summary_rows(r: dict) -> list[list[str]]:
                      f"{ratios} faster", "scikit-learn GaussianProcessRegressor",
                      "[learners](docs/learners.md)",
                      _cmd(d)])
+    for name, label in (("learners_gmr.json", "5 dev shapes"),
+                        ("learners_gmr_heldout.json", "21 held-out shapes")):
+        if name in r:
+            rs = r[name]["rows"]
+            ours = sum(x["ours"] for x in rs) / len(rs)
+            sk = sum(x["sklearn_own_init"] for x in rs) / len(rs)
+            n_le = sum(_at_most(x["ours"], x["sklearn_own_init"]) for x in rs)
+            rows.append([f"DTW + GMM-GMR reproduction of LASA handwriting, {label}, K = 8 "
+                         "and 10", f"mean RMSE {ours:.3f} mm; at or below scikit-learn on "
+                         f"{n_le}/{len(rs)} rows", f"scikit-learn GaussianMixture {sk:.3f} mm",
+                         "[learners](docs/learners.md)", _cmd(r[name])])
     return rows
 
 

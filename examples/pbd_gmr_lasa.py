@@ -15,8 +15,9 @@
 #
 # Run: `python examples/pbd_gmr_lasa.py --out figures/pbd_gmr_lasa`; the measured tables
 # of docs/learners.md come from `--json docs/results/learners_gmr.json --seeds 12`
-# (dev shapes), `--heldout` (the other single-motion shapes) and `--cv` (the protocol
-# that chose the GMM start default).
+# (dev shapes), `--heldout` (the other single-motion shapes), `--cv` (the protocol
+# that chose the GMM start default) and `--cv-reg-time` (the same protocol choosing
+# `DemonstrationModel`'s `reg_time`).
 
 # %%
 """PbD on LASA handwriting: DTW + GMM + GMR against scikit-learn, and a GP heading field.
@@ -24,7 +25,8 @@
 Reports the GMR reproduction RMSE (mm) to the mean aligned demonstration for our
 GaussianMixture with each start option and for scikit-learn's GaussianMixture fed into
 the same GMR; --cv runs the leave-one-demonstration-out protocol that chose the default
-start; --json writes the rows as flat JSON.
+start, --cv-reg-time the same protocol over the time-column regularisation; --json
+writes the rows as flat JSON.
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ from bcicore.learners import (  # noqa: E402
     GaussianProcess,
     align_demonstrations,
 )
+from bcicore.learners.demonstration import REG_TIME  # noqa: E402
 from bcicore.learners.lasa import (  # noqa: E402
     LASA_EVAL_SHAPES,
     LASA_HELDOUT_SHAPES,
@@ -115,10 +118,23 @@ def joint_data(aligned: np.ndarray) -> np.ndarray:
     return np.vstack([np.column_stack([np.linspace(0, 1, T), d]) for d in aligned])
 
 
-def ours_gmm(Z, K, seed=0, **start) -> GaussianMixture:
+#: Candidates of DemonstrationModel's ``reg_time`` (units of (1/K)^2) for --cv-reg-time.
+REG_TIME_CANDIDATES = (0.0, 0.001, 0.003, 0.01, 0.03, 0.1)
+
+
+def time_ridge(K: int, d: int, reg_time: float) -> np.ndarray:
+    """The ridge per column DemonstrationModel uses: 1e-6, plus reg_time / K^2 on t."""
+    reg = np.full(d, 1e-6)
+    reg[0] += reg_time / K**2
+    return reg
+
+
+def ours_gmm(Z, K, seed=0, reg_time=REG_TIME, **start) -> GaussianMixture:
+    """Our GaussianMixture as DemonstrationModel fits it (its default ``reg_time``)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return GaussianMixture(K, tol=1e-4, random_state=seed, **start).fit(Z)
+        return GaussianMixture(K, tol=1e-4, random_state=seed,
+                               reg_covar=time_ridge(K, Z.shape[1], reg_time), **start).fit(Z)
 
 
 def reproduction_rmse(gmm: GaussianMixture, target: np.ndarray) -> float:
@@ -143,6 +159,7 @@ def evaluate_shape(demos, K: int, seed: int = 0, n_seeds: int = 0) -> dict:
     Z, target = joint_data(aligned), model.mean_demo_
     row = {name: reproduction_rmse(ours_gmm(Z, K, seed, **opts), target)
            for name, opts in START_OPTIONS.items()}
+    row["ours_reg_time_0"] = reproduction_rmse(ours_gmm(Z, K, seed, reg_time=0.0), target)
     # the example's own GMM is exactly the model's (same data, same defaults)
     assert abs(row["ours"] - model.rmse_to_mean_demo()) < 1e-12
     init = GaussianMixture(K, random_state=seed).initial_parameters(Z)
@@ -159,7 +176,8 @@ def evaluate_shape(demos, K: int, seed: int = 0, n_seeds: int = 0) -> dict:
     return {**row, "model": model, "aligned": aligned}
 
 
-def heldout_mse(aligned: np.ndarray, K: int, seeds, option: str) -> list[float]:
+def heldout_mse(aligned: np.ndarray, K: int, seeds, option: str,
+                reg_time: float = REG_TIME) -> list[float]:
     """Leave-one-demo-out: MSE (mm^2) of the GMR mean fitted on the other demos to the
     held-out one, for every seed and fold (the --cv protocol)."""
     out = []
@@ -167,7 +185,7 @@ def heldout_mse(aligned: np.ndarray, K: int, seeds, option: str) -> list[float]:
         for j in range(aligned.shape[0]):
             Z = joint_data(np.delete(aligned, j, axis=0))
             gmm = (sklearn_gmm(Z, K, None, seed) if option == "sklearn_own_init"
-                   else ours_gmm(Z, K, seed, **START_OPTIONS[option]))
+                   else ours_gmm(Z, K, seed, reg_time, **START_OPTIONS[option]))
             out.append(reproduction_rmse(gmm, aligned[j]) ** 2)
     return out
 
@@ -288,6 +306,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="run the protocol that chose the default start instead of "
                              "the table: leave-one-demonstration-out held-out MSE of "
                              "every start option and scikit-learn's, over seeds")
+    parser.add_argument("--cv-reg-time", action="store_true",
+                        help="run the same protocol over DemonstrationModel's reg_time "
+                             f"candidates {list(REG_TIME_CANDIDATES)} (default start), "
+                             "with leave-one-shape-out of the choice")
     parser.add_argument("--json", type=Path, default=None, metavar="PATH",
                         help="also write the rows as flat, self-describing JSON here "
                              "(e.g. docs/results/learners_gmr.json)")
@@ -350,9 +372,69 @@ def run_cv(data, args, source, argv) -> dict:
     return {"source": source, "cv": rows, "summary": summary}
 
 
+def _reg_time_option(c: float) -> str:
+    return f"reg_time={c:g}"
+
+
+def choose_reg_time(rows: list[dict], shapes) -> float:
+    """The candidate of lowest mean held-out MSE over the (shape, K) rows of ``shapes``."""
+    score = {c: np.mean([r["heldout_mse"] for r in rows if r["shape"] in shapes
+                         and r["option"] == _reg_time_option(c)])
+             for c in REG_TIME_CANDIDATES}
+    return float(min(score, key=score.__getitem__))
+
+
+def run_cv_reg_time(data, args, source, argv) -> dict:
+    """The --cv protocol over ``reg_time`` (default start), and the choice carried to a
+    shape left out of it (leave-one-shape-out of the design choice)."""
+    seeds = range(args.seeds or 5)
+    rows = []
+    for shape, demos in data.items():
+        aligned, _ = align_demonstrations(demos)
+        for K in args.components:
+            for c in REG_TIME_CANDIDATES:
+                mse = heldout_mse(aligned, K, seeds, "ours", reg_time=c)
+                rows.append({"shape": shape, "K": K, "option": _reg_time_option(c),
+                             "reg_time": c, "heldout_mse": float(np.mean(mse)),
+                             "n_seeds": len(seeds), "n_folds": aligned.shape[0]})
+            print(f"{shape:10s} K={K:2d} " + " ".join(
+                f"{r['option']}:{r['heldout_mse']:.4f}"
+                for r in rows[-len(REG_TIME_CANDIDATES):]), flush=True)
+    chosen = choose_reg_time(rows, list(data))
+    summary = cv_summary(rows, reference=_reg_time_option(0.0))
+    for option, v in summary.items():
+        print(f"{option:16s} held-out MSE - reg_time=0: {v['mean_diff']:+.4f} mm^2 "
+              f"[{v['ci_low']:+.4f}, {v['ci_high']:+.4f}], better on {v['rows_better']}"
+              f"/{v['rows']} rows")
+    by = {(r["shape"], r["K"], r["reg_time"]): r["heldout_mse"] for r in rows}
+    loso = []
+    for shape in data:  # the choice made without this shape, scored on it
+        c = choose_reg_time(rows, [s for s in data if s != shape])
+        for K in args.components:
+            loso.append({"left_out": shape, "K": K, "chosen": c,
+                         "heldout_mse": by[(shape, K, c)],
+                         "heldout_mse_reg_time_0": by[(shape, K, 0.0)]})
+    print(f"chosen reg_time = {chosen} (pooled); leave-one-shape-out choices: "
+          + ", ".join(f"{r['left_out']}:{r['chosen']:g}" for r in loso[::len(args.components)]))
+    if args.json:
+        write_json(args.json, "DemonstrationModel reg_time: leave-one-demonstration-out "
+                   "held-out MSE (mm^2) of the GMR mean, per shape, K and candidate", argv,
+                   source, rows, chosen=chosen, candidates=list(REG_TIME_CANDIDATES),
+                   summary=[{"option": k, **v} for k, v in summary.items()],
+                   leave_one_shape_out=loso,
+                   protocol="for each seed and each demo j: fit on the other demos "
+                            "(aligned once by DTW), MSE of the GMR mean to demo j; "
+                            "averaged over folds and seeds; chosen = lowest mean over "
+                            "(shape, K) rows; summary: difference to reg_time=0, 95% "
+                            "bootstrap CI over rows; leave_one_shape_out: the choice "
+                            "made on the other shapes, scored on the left-out one")
+    return {"source": source, "cv": rows, "chosen": chosen, "summary": summary,
+            "leave_one_shape_out": loso}
+
+
 def run_table(data, args, source, argv, out: Path, split: str) -> dict:
     results: dict = {"source": source, "shapes": {}}
-    cols = [*START_OPTIONS, "sklearn_same_init", "sklearn_own_init"]
+    cols = [*START_OPTIONS, "ours_reg_time_0", "sklearn_same_init", "sklearn_own_init"]
     print(f"{'shape':16s} {'K':>3s} " + " ".join(f"{c[:14]:>14s}" for c in cols)
           + f" {'spread raw':>10s} {'aligned':>8s}")
     rows = []
@@ -375,7 +457,9 @@ def run_table(data, args, source, argv, out: Path, split: str) -> dict:
         write_json(args.json, "GMR reproduction RMSE (mm) to the mean DTW-aligned demo: "
                    "our GaussianMixture with each start option vs scikit-learn's, same GMR",
                    argv, source, rows,
-                   columns={"ours": "our default start (init='kmeans', n_init=1)",
+                   reg_time=REG_TIME,
+                   columns={"ours": "our default (init='kmeans', n_init=1, reg_time)",
+                            "ours_reg_time_0": "our default start without reg_time",
                             "ours_time_bins": "init='time-bins' (equal time slices)",
                             "ours_kmeans_n5": "init='kmeans', n_init=5 (best LL)",
                             "ours_kmeanspp_n5": "init='kmeans++', n_init=5 (best LL)",
@@ -399,6 +483,8 @@ def main(argv=None) -> dict:
     print(f"data: {source}")
     if args.cv:
         return run_cv(data, args, source, argv)
+    if args.cv_reg_time:
+        return run_cv_reg_time(data, args, source, argv)
     results = run_table(data, args, source, argv, out, split)
     results["gp_field"] = gp_heading_field(out, args.seed)
     print(f"GP field: {results['gp_field']}")

@@ -39,9 +39,10 @@ def test_e_and_m_steps_match_numpy():
     np.testing.assert_allclose(lr, lr_ref, atol=1e-10)
     assert abs(ll - ll_ref) < 1e-10
     w, m, c = np.empty(3), np.empty((3, 3)), np.empty((3, 3, 3))
-    _mstep(X, lr, 1e-6, w, m, c)
-    for a, b in zip((w, m, c), mstep_numpy(X, lr, 1e-6), strict=True):
-        np.testing.assert_allclose(a, b, atol=1e-10)
+    for reg in (1e-6, np.array([1e-3, 1e-6, 0.0])):  # one ridge, or one per feature
+        _mstep(X, lr, np.broadcast_to(reg, (3,)).copy(), w, m, c)
+        for a, b in zip((w, m, c), mstep_numpy(X, lr, reg), strict=True):
+            np.testing.assert_allclose(a, b, atol=1e-10)
 
 
 @pytest.mark.parametrize("init", ["kmeans", "kmeans++", "time-bins"])
@@ -223,3 +224,22 @@ def test_time_bins_start_is_deterministic_and_ignores_n_init():
     w, m, _ = GaussianMixture(5, init="time-bins").initial_parameters(Z)
     assert np.all(np.diff(m[:, 0]) > 0)  # one component per time slice, in time order
     np.testing.assert_allclose(w, 0.2, atol=0.01)
+
+
+def test_reg_covar_per_feature():
+    X, _ = _blobs(60)
+    d = X.shape[1]
+    reg = np.linspace(1e-3, 1e-1, d)
+    gmm = GaussianMixture(2, reg_covar=reg, random_state=0).fit(X)
+    back = GaussianMixture.from_dict(json.loads(json.dumps(gmm.to_dict())))
+    np.testing.assert_allclose(back.covariances_, gmm.covariances_)
+    assert back.reg_covar == list(reg)
+    # the same ridge for every feature is the scalar one
+    same = GaussianMixture(2, reg_covar=np.full(d, 1e-3), random_state=0).fit(X)
+    np.testing.assert_allclose(same.covariances_,
+                               GaussianMixture(2, reg_covar=1e-3, random_state=0).fit(X)
+                               .covariances_, atol=1e-12)
+    for bad in (np.ones(d + 1), [[1e-3] * d], [-1.0] + [0.0] * (d - 1), ["a"] * d):
+        with pytest.raises(ValidationError, match="reg_covar") as err:
+            GaussianMixture(2, reg_covar=bad).fit(X)
+        assert "one per feature" in str(err.value)

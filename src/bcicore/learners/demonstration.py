@@ -22,12 +22,14 @@ from sklearn.base import BaseEstimator
 from .._validation import array_to_list, as_array, check_fitted, check_format, check_int
 from ..errors import ValidationError
 from .dtw import _check_demos, align_demonstrations
-from .gmm import GaussianMixture
+from .gmm import GaussianMixture, per_feature_ridge
 from .gmr import GMR
 
 __all__ = ["DemonstrationModel", "normalize_quaternions"]
 
 _FORMAT = "bcicore.learners.DemonstrationModel"
+#: Default ``reg_time`` (units of the squared component width); see DemonstrationModel.
+REG_TIME = 0.03
 
 
 def normalize_quaternions(Q: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
@@ -67,6 +69,15 @@ class DemonstrationModel(BaseEstimator):
         First column of each 4-column quaternion block (w, x, y, z in any fixed order).
     init, max_iter, tol, reg_covar, random_state, n_init
         Passed to :class:`GaussianMixture` (``init="time-bins"`` is Calinon's choice).
+    reg_time : float
+        Variance added to the time column of every component, in units of the squared
+        component width ``(1 / n_components)^2`` of the phase in [0, 1] (so it does not
+        depend on the units of the state, and means the same at any ``n_components``):
+        a floor on how short a stretch of the motion one Gaussian may cover, so GMR
+        blends neighbouring components instead of switching between them. 0 leaves the
+        time column with ``reg_covar`` alone. The default was chosen by
+        leave-one-demonstration-out cross-validation inside the training demonstrations
+        of the dev shapes (docs/learners.md).
 
     Attributes
     ----------
@@ -82,7 +93,7 @@ class DemonstrationModel(BaseEstimator):
                  reference="medoid", window: int | None = None,
                  quaternion_dims: Sequence[int] = (), init: str = "kmeans",
                  max_iter: int = 100, tol: float = 1e-4, reg_covar: float = 1e-6,
-                 random_state=None, n_init: int = 1):
+                 random_state=None, n_init: int = 1, reg_time: float = REG_TIME):
         self.n_components = n_components
         self.align = align
         self.reference = reference
@@ -94,6 +105,7 @@ class DemonstrationModel(BaseEstimator):
         self.reg_covar = reg_covar
         self.random_state = random_state
         self.n_init = n_init
+        self.reg_time = reg_time
 
     def _quat_blocks(self, D: int) -> list[int]:
         blocks = [int(q) for q in self.quaternion_dims]
@@ -134,9 +146,15 @@ class DemonstrationModel(BaseEstimator):
         else:
             self.mean_demo_ = None
         Z = np.vstack([np.column_stack([np.linspace(0.0, 1.0, len(d)), d]) for d in ds])
-        check_int(self.n_components, "n_components", 1)
-        gmr = GMR(self.n_components, input_dims=(0,), init=self.init,
-                  max_iter=self.max_iter, tol=self.tol, reg_covar=self.reg_covar,
+        K = check_int(self.n_components, "n_components", 1)
+        rt = self.reg_time
+        if isinstance(rt, bool) or not isinstance(rt, (int, float)) or not (
+                np.isfinite(rt) and rt >= 0):
+            raise ValidationError("reg_time", "a finite number >= 0", rt)
+        reg = per_feature_ridge(self.reg_covar, Z.shape[1])
+        reg[0] += float(rt) / K**2  # the phase column; the state keeps reg_covar
+        gmr = GMR(K, input_dims=(0,), init=self.init,
+                  max_iter=self.max_iter, tol=self.tol, reg_covar=reg,
                   random_state=self.random_state, n_init=self.n_init)
         self.gmr_ = gmr.fit(Z)
         self.n_steps_ = int(max(len(d) for d in ds))

@@ -117,7 +117,10 @@ def _estep(X, log_w, means, chols, resp):
 
 @njit(cache=True)
 def _mstep(X, resp, reg_covar, weights, means, covs):
-    """Weights, means and regularised covariances from responsibilities ``(n, K)``."""
+    """Weights, means and regularised covariances from responsibilities ``(n, K)``.
+
+    ``reg_covar`` is one ridge per feature ``(d,)``, added to the diagonal.
+    """
     n, d = X.shape
     K = resp.shape[1]
     eps = 10.0 * np.finfo(np.float64).eps  # keeps empty components finite (as sklearn)
@@ -148,7 +151,7 @@ def _mstep(X, resp, reg_covar, weights, means, covs):
             for b in range(a + 1):
                 C[a, b] /= nk
                 C[b, a] = C[a, b]
-            C[a, a] += reg_covar
+            C[a, a] += reg_covar[a]
         weights[k] = nk
     s = 0.0
     for k in range(K):
@@ -172,14 +175,16 @@ def estep_numpy(X, weights, means, covs):
 
 
 def mstep_numpy(X, resp, reg_covar):
-    """Plain-numpy reference M-step: (weights, means, covariances)."""
+    """Plain-numpy reference M-step: (weights, means, covariances); ``reg_covar`` a
+    number or one per feature."""
+    ridge = np.diag(np.broadcast_to(np.asarray(reg_covar, dtype=np.float64), X.shape[1:]))
     r = resp
     nk = r.sum(0) + 10 * np.finfo(np.float64).eps
     means = (r.T @ X) / nk[:, None]
     covs = np.empty((r.shape[1], X.shape[1], X.shape[1]))
     for k in range(r.shape[1]):
         D = X - means[k]
-        covs[k] = (r[:, k, None] * D).T @ D / nk[k] + reg_covar * np.eye(X.shape[1])
+        covs[k] = (r[:, k, None] * D).T @ D / nk[k] + ridge
     return nk / nk.sum(), means, covs
 
 
@@ -276,6 +281,25 @@ def kmeans(X: np.ndarray, K: int, random_state=None, max_iter: int = 100):
     return centers, labels
 
 
+def per_feature_ridge(reg: Any, d: int) -> np.ndarray:
+    """``reg_covar`` as one ridge per feature ``(d,)``: a number for all, or d numbers."""
+    expected = f"a finite number >= 0, or {d} of them (one per feature)"
+    if isinstance(reg, bool):
+        raise ValidationError("reg_covar", expected, reg)
+    if isinstance(reg, (int, float)):
+        arr = np.full(d, float(reg))
+    else:
+        try:
+            arr = np.asarray(reg, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValidationError("reg_covar", expected, reg) from None
+        if arr.shape != (d,):
+            raise ValidationError("reg_covar", expected, f"shape {arr.shape}")
+    if not (np.isfinite(arr).all() and (arr >= 0).all()):
+        raise ValidationError("reg_covar", expected, reg)
+    return np.ascontiguousarray(arr)
+
+
 class GaussianMixture(BaseEstimator):
     """Full-covariance Gaussian mixture fitted by EM.
 
@@ -299,8 +323,10 @@ class GaussianMixture(BaseEstimator):
         Maximum EM iterations.
     tol : float
         Stop when the mean log-likelihood per sample changes by less than this.
-    reg_covar : float
-        Added to every covariance diagonal (units of X squared), >= 0.
+    reg_covar : float or array-like (n_features,)
+        Added to every covariance diagonal (units of X squared), >= 0; one value per
+        feature regularises features of different scales differently (e.g. the time
+        column of trajectory data, see :class:`DemonstrationModel`).
     random_state : None, int or numpy.random.Generator
         Seeds the k-means initialisation.
     n_init : int
@@ -334,7 +360,8 @@ class GaussianMixture(BaseEstimator):
         self.weights_init = weights_init
         self.covariances_init = covariances_init
 
-    def _check_params(self, n: int) -> None:
+    def _check_params(self, n: int, d: int) -> np.ndarray:
+        """Validate the parameters; returns the ridge per feature ``(d,)``."""
         K = check_int(self.n_components, "n_components", 1)
         if K > n:
             raise ValidationError("n_components", f"at most n_samples = {n}", K)
@@ -342,10 +369,11 @@ class GaussianMixture(BaseEstimator):
             raise ValidationError("init", f"one of {_INITS}", self.init)
         check_int(self.max_iter, "max_iter", 1)
         check_positive(self.tol, "tol")
-        reg = self.reg_covar
-        if isinstance(reg, bool) or not isinstance(reg, (int, float)) \
-                or not np.isfinite(reg) or reg < 0:
-            raise ValidationError("reg_covar", "a finite number >= 0", self.reg_covar)
+        return self._ridge(d)
+
+    def _ridge(self, d: int) -> np.ndarray:
+        return per_feature_ridge(self.reg_covar, d)
+
 
     def _initial_resp(self, X: np.ndarray, seed=None) -> np.ndarray:
         K, n = self.n_components, X.shape[0]
@@ -367,13 +395,13 @@ class GaussianMixture(BaseEstimator):
         ``seed`` overrides ``random_state`` (used for the restarts of ``n_init``).
         """
         X = as_2d(X, "X", min_rows=2)
-        self._check_params(X.shape[0])
+        ridge = self._check_params(*X.shape)
         K, d = self.n_components, X.shape[1]
         if self.means_init is not None:
             return (np.asarray(self.weights_init, float), np.asarray(self.means_init, float),
                     np.asarray(self.covariances_init, float))
         w, m, c = np.empty(K), np.empty((K, d)), np.empty((K, d, d))
-        _mstep(X, self._initial_resp(X, seed), float(self.reg_covar), w, m, c)
+        _mstep(X, self._initial_resp(X, seed), ridge, w, m, c)
         return w, m, c
 
     def fit(self, X, y=None):
@@ -419,7 +447,7 @@ class GaussianMixture(BaseEstimator):
         w, m, c = w.copy(), np.ascontiguousarray(m.copy()), np.ascontiguousarray(c.copy())
         chols = np.zeros_like(c)
         resp = np.empty((X.shape[0], K))
-        reg = float(self.reg_covar)
+        reg = self._ridge(d)
         self._regularise(c, chols, X)
         lb = -np.inf
         converged = False
@@ -440,7 +468,7 @@ class GaussianMixture(BaseEstimator):
         bad = _chol_all(covs, chols)
         while bad >= 0:
             scale = max(float(np.mean(np.var(X, axis=0))), 1e-300)
-            ridge = max(float(self.reg_covar), 1e-10 * scale)
+            ridge = max(float(self._ridge(X.shape[1]).max()), 1e-10 * scale)
             for _ in range(40):
                 covs[bad] += ridge * np.eye(covs.shape[1])
                 if _chol_all(covs[bad:bad + 1], chols[bad:bad + 1]) < 0:
@@ -502,6 +530,8 @@ class GaussianMixture(BaseEstimator):
         check_fitted(self, "means_")
         params = {k: v for k, v in self.get_params().items()
                   if k not in ("means_init", "weights_init", "covariances_init")}
+        if not isinstance(params["reg_covar"], (int, float)):
+            params["reg_covar"] = [float(v) for v in params["reg_covar"]]
         if not (params["random_state"] is None or isinstance(params["random_state"], int)):
             params["random_state"] = None
         return {"format": _FORMAT, "version": 1, "params": params,
