@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from sklearn.linear_model import LogisticRegression
 from sklearn.metrics import roc_auc_score
@@ -26,6 +26,7 @@ def _problem(n=300, d=12, seed=0):
 @given(n=st.integers(2, 60), d=st.integers(1, 15), n_epochs=st.integers(1, 4),
        avg_start=st.integers(0, 4), alpha=st.floats(1e-5, 1.0), eta0=st.floats(1e-3, 2.0),
        seed=st.integers(0, 1000))
+@example(n=52, d=6, n_epochs=3, avg_start=3, alpha=0.0078125, eta0=1.0, seed=0)
 def test_kernel_matches_numpy_reference(n, d, n_epochs, avg_start, alpha, eta0, seed):
     rng = np.random.default_rng(seed)
     X = rng.standard_normal((n, d)) * 3
@@ -33,8 +34,11 @@ def test_kernel_matches_numpy_reference(n, d, n_epochs, avg_start, alpha, eta0, 
     order = np.stack([rng.permutation(n) for _ in range(n_epochs)])
     w1, b1 = sgd_logistic_kernel(X, s, order, alpha, eta0, n_epochs, avg_start)
     w2, b2 = sgd_logistic_reference(X, s, order, alpha, eta0, n_epochs, avg_start)
-    np.testing.assert_allclose(w1, w2, atol=1e-10, rtol=0)
-    assert abs(b1 - b2) <= 1e-10
+    # 1e-10 of the solution's scale: the two differ only by rounding (numba's exp and
+    # summation order), which SGD's steps carry on from sample to sample; an absolute
+    # 1e-10 failed on a 2.9-sized solution that differed by 1.1e-10 (3.7e-11 of it)
+    tol = 1e-10 * max(1.0, float(np.abs(w2).max()), abs(b2))
+    assert np.abs(w1 - w2).max() <= tol and abs(b1 - b2) <= tol
 
 
 def test_reaches_the_l2_logistic_optimum():
