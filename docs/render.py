@@ -219,8 +219,8 @@ def _learners_gp_fit(d: dict):
                      f"{r['ratio_fit_first_query']:.2f}x", r["rounds"]] for r in d["rows"]]
 
 
-_GMR_STARTS = ("ours", "ours_time_bins", "ours_kmeans_n5", "ours_kmeanspp_n5",
-               "ours_reg_time_0", "sklearn_same_init")
+_GMR_STARTS = ("ours", "ours_kmeans", "ours_kmeans_n5", "ours_kmeanspp_n5",
+               "ours_plain", "sklearn_same_init")
 
 
 def _at_most(a: float, b: float) -> bool:
@@ -230,9 +230,9 @@ def _at_most(a: float, b: float) -> bool:
 @view("learners_gmr.json", "rmse")
 @view("learners_gmr_heldout.json", "rmse")
 def _learners_gmr(d: dict):
-    header = ["shape", "K", "ours (default)", "time-bins", "kmeans, n_init=5",
-              "kmeans++, n_init=5", "ours, reg_time 0", "sklearn, same start (reg_time 0)",
-              "sklearn, own start",
+    header = ["shape", "K", "ours (default: time-bins, reg_time)", "kmeans",
+              "kmeans, n_init=5", "kmeans++, n_init=5", "plain mixture (kmeans, reg_time 0)",
+              "sklearn, same start", "sklearn, own start",
               "ours, median over seeds", "sklearn own, median over seeds", "spread raw",
               "spread aligned"]
     rows = d["rows"]
@@ -249,27 +249,35 @@ def _learners_gmr(d: dict):
     return header, out
 
 
-_CV_OPTIONS = ("ours", "ours_time_bins", "ours_kmeans_n5", "ours_kmeanspp_n5",
+_CV_OPTIONS = ("ours", "ours_kmeans", "ours_kmeans_n5", "ours_kmeanspp_n5",
                "sklearn_own_init")
+
+
+def _start_reg(option: str) -> tuple[str, float]:
+    start, _, c = option.partition(" reg_time=")
+    return start, float(c)
 
 
 @view("learners_gmr_reg_time_cv.json", "summary")
 def _learners_reg_time_summary(d: dict):
-    header = ["reg_time", "held-out MSE - reg_time 0 (mm^2)", "95% CI (bootstrap over rows)",
-              "rows better than reg_time 0", "chosen"]
-    return header, [[r["option"].split("=")[1], f"{r['mean_diff']:+.4f}",
-                     f"[{r['ci_low']:+.4f}, {r['ci_high']:+.4f}]",
+    header = ["start", "reg_time", "held-out MSE - plain mixture (mm^2)",
+              "95% CI (bootstrap over rows)", "rows better than the plain mixture",
+              "chosen"]
+    chosen = (d["chosen_start"], d["chosen"])
+    rows = sorted(d["summary"], key=lambda r: _start_reg(r["option"]))
+    return header, [[f"`{_start_reg(r['option'])[0]}`", f"{_start_reg(r['option'])[1]:g}",
+                     f"{r['mean_diff']:+.4f}", f"[{r['ci_low']:+.4f}, {r['ci_high']:+.4f}]",
                      f"{r['rows_better']}/{r['rows']}",
-                     "**yes**" if float(r["option"].split("=")[1]) == d["chosen"] else ""]
-                    for r in sorted(d["summary"], key=lambda r: float(r["option"][9:]))]
+                     "**yes**" if _start_reg(r["option"]) == chosen else ""] for r in rows]
 
 
 @view("learners_gmr_reg_time_cv.json", "loso")
 def _learners_reg_time_loso(d: dict):
-    header = ["left-out shape", "K", "reg_time chosen on the other shapes",
-              "its held-out MSE (mm^2)", "reg_time 0 (mm^2)"]
-    return header, [[r["left_out"], r["K"], r["chosen"], r["heldout_mse"],
-                     r["heldout_mse_reg_time_0"]] for r in d["leave_one_shape_out"]]
+    header = ["left-out shape", "K", "start, reg_time chosen on the other shapes",
+              "its held-out MSE (mm^2)", "plain mixture (mm^2)"]
+    return header, [[r["left_out"], r["K"], f"`{r['chosen_start']}`, {r['chosen']:g}",
+                     r["heldout_mse"], r["heldout_mse_reg_time_0"]]
+                    for r in d["leave_one_shape_out"]]
 
 
 @view("learners_gmm_start_cv.json", "rows")

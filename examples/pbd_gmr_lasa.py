@@ -15,18 +15,19 @@
 #
 # Run: `python examples/pbd_gmr_lasa.py --out figures/pbd_gmr_lasa`; the measured tables
 # of docs/learners.md come from `--json docs/results/learners_gmr.json --seeds 12`
-# (dev shapes), `--heldout` (the other single-motion shapes), `--cv` (the protocol
-# that chose the GMM start default) and `--cv-reg-time` (the same protocol choosing
-# `DemonstrationModel`'s `reg_time`).
+# (dev shapes), `--heldout` (the other single-motion shapes), `--cv-reg-time` (the
+# leave-one-demonstration-out protocol that chose `DemonstrationModel`'s start and
+# `reg_time` together) and `--cv` (the same protocol over every start option at that
+# `reg_time`).
 
 # %%
 """PbD on LASA handwriting: DTW + GMM + GMR against scikit-learn, and a GP heading field.
 
 Reports the GMR reproduction RMSE (mm) to the mean aligned demonstration for our
 GaussianMixture with each start option and for scikit-learn's GaussianMixture fed into
-the same GMR; --cv runs the leave-one-demonstration-out protocol that chose the default
-start, --cv-reg-time the same protocol over the time-column regularisation; --json
-writes the rows as flat JSON.
+the same GMR; --cv-reg-time runs the leave-one-demonstration-out protocol that chose the
+default start and time regularisation together, --cv the same protocol over every start
+option; --json writes the rows as flat JSON.
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ from bcicore.learners import (  # noqa: E402
     GaussianProcess,
     align_demonstrations,
 )
-from bcicore.learners.demonstration import REG_TIME  # noqa: E402
+from bcicore.learners.demonstration import INIT, REG_TIME  # noqa: E402
 from bcicore.learners.lasa import (  # noqa: E402
     LASA_EVAL_SHAPES,
     LASA_HELDOUT_SHAPES,
@@ -102,11 +103,12 @@ def sklearn_gmm(Z, K, init_params=None, seed=0) -> GaussianMixture:
     return GaussianMixture.from_parameters(sk.weights_, sk.means_, sk.covariances_)
 
 
-#: Our start options (GaussianMixture parameters), one column each. "ours" is the
-#: default, chosen by the --cv protocol on the dev shapes (docs/learners.md).
+#: Our start options (GaussianMixture parameters), one column each, all at the default
+#: reg_time. "ours" is DemonstrationModel's default (time slices), chosen with reg_time
+#: by the --cv-reg-time protocol on the dev shapes (docs/learners.md).
 START_OPTIONS: dict[str, dict] = {
-    "ours": {},
-    "ours_time_bins": {"init": "time-bins"},
+    "ours": {"init": INIT},
+    "ours_kmeans": {"init": "kmeans"},
     "ours_kmeans_n5": {"init": "kmeans", "n_init": 5},
     "ours_kmeanspp_n5": {"init": "kmeans++", "n_init": 5},
 }
@@ -130,11 +132,12 @@ def time_ridge(K: int, d: int, reg_time: float) -> np.ndarray:
 
 
 def ours_gmm(Z, K, seed=0, reg_time=REG_TIME, **start) -> GaussianMixture:
-    """Our GaussianMixture as DemonstrationModel fits it (its default ``reg_time``)."""
+    """Our GaussianMixture as DemonstrationModel fits it (its defaults unless given)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return GaussianMixture(K, tol=1e-4, random_state=seed,
-                               reg_covar=time_ridge(K, Z.shape[1], reg_time), **start).fit(Z)
+                               reg_covar=time_ridge(K, Z.shape[1], reg_time),
+                               **{"init": INIT, **start}).fit(Z)
 
 
 def reproduction_rmse(gmm: GaussianMixture, target: np.ndarray) -> float:
@@ -159,7 +162,9 @@ def evaluate_shape(demos, K: int, seed: int = 0, n_seeds: int = 0) -> dict:
     Z, target = joint_data(aligned), model.mean_demo_
     row = {name: reproduction_rmse(ours_gmm(Z, K, seed, **opts), target)
            for name, opts in START_OPTIONS.items()}
-    row["ours_reg_time_0"] = reproduction_rmse(ours_gmm(Z, K, seed, reg_time=0.0), target)
+    # the plain mixture (k-means start, no time floor): the default before the protocol
+    row["ours_plain"] = reproduction_rmse(ours_gmm(Z, K, seed, reg_time=0.0, init="kmeans"),
+                                          target)
     # the example's own GMM is exactly the model's (same data, same defaults)
     assert abs(row["ours"] - model.rmse_to_mean_demo()) < 1e-12
     init = GaussianMixture(K, random_state=seed).initial_parameters(Z)
@@ -176,16 +181,17 @@ def evaluate_shape(demos, K: int, seed: int = 0, n_seeds: int = 0) -> dict:
     return {**row, "model": model, "aligned": aligned}
 
 
-def heldout_mse(aligned: np.ndarray, K: int, seeds, option: str,
+def heldout_mse(aligned: np.ndarray, K: int, seeds, start: dict | None,
                 reg_time: float = REG_TIME) -> list[float]:
     """Leave-one-demo-out: MSE (mm^2) of the GMR mean fitted on the other demos to the
-    held-out one, for every seed and fold (the --cv protocol)."""
+    held-out one, for every seed and fold (the --cv protocol); ``start`` None is
+    scikit-learn's own start."""
     out = []
     for seed in seeds:
         for j in range(aligned.shape[0]):
             Z = joint_data(np.delete(aligned, j, axis=0))
-            gmm = (sklearn_gmm(Z, K, None, seed) if option == "sklearn_own_init"
-                   else ours_gmm(Z, K, seed, reg_time, **START_OPTIONS[option]))
+            gmm = (sklearn_gmm(Z, K, None, seed) if start is None
+                   else ours_gmm(Z, K, seed, reg_time, **start))
             out.append(reproduction_rmse(gmm, aligned[j]) ** 2)
     return out
 
@@ -300,16 +306,18 @@ def build_parser() -> argparse.ArgumentParser:
                              "(default: %(default)s)")
     parser.add_argument("--seeds", type=int, default=0, metavar="N",
                         help="also report medians over seeds 0..N-1 of our default and "
-                             "scikit-learn's own start; with --cv, the seeds of the "
-                             "protocol (default: %(default)s, i.e. none; --cv uses 5)")
+                             "scikit-learn's own start; with --cv or --cv-reg-time, the "
+                             "seeds of the protocol (default: %(default)s, i.e. none; "
+                             "the protocols use 5)")
     parser.add_argument("--cv", action="store_true",
-                        help="run the protocol that chose the default start instead of "
-                             "the table: leave-one-demonstration-out held-out MSE of "
-                             "every start option and scikit-learn's, over seeds")
+                        help="run the protocol instead of the table for every start "
+                             "option at the default reg_time: leave-one-demonstration-"
+                             "out held-out MSE of each and of scikit-learn's, over seeds")
     parser.add_argument("--cv-reg-time", action="store_true",
-                        help="run the same protocol over DemonstrationModel's reg_time "
-                             f"candidates {list(REG_TIME_CANDIDATES)} (default start), "
-                             "with leave-one-shape-out of the choice")
+                        help="run the protocol that chose DemonstrationModel's defaults: "
+                             f"reg_time in {list(REG_TIME_CANDIDATES)} jointly with the "
+                             "start (k-means or time slices), with leave-one-shape-out "
+                             "of the choice")
     parser.add_argument("--json", type=Path, default=None, metavar="PATH",
                         help="also write the rows as flat, self-describing JSON here "
                              "(e.g. docs/results/learners_gmr.json)")
@@ -350,7 +358,7 @@ def run_cv(data, args, source, argv) -> dict:
         aligned, _ = align_demonstrations(demos)
         for K in args.components:
             for option in options:
-                mse = heldout_mse(aligned, K, seeds, option)
+                mse = heldout_mse(aligned, K, seeds, START_OPTIONS.get(option))
                 rows.append({"shape": shape, "K": K, "option": option,
                              "heldout_mse": float(np.mean(mse)), "n_seeds": len(seeds),
                              "n_folds": aligned.shape[0]})
@@ -372,69 +380,84 @@ def run_cv(data, args, source, argv) -> dict:
     return {"source": source, "cv": rows, "summary": summary}
 
 
-def _reg_time_option(c: float) -> str:
-    return f"reg_time={c:g}"
+#: Starts searched jointly with reg_time by --cv-reg-time: k-means (GaussianMixture's
+#: default) and equal time slices (the n_init=5 starts cost five fits and were not
+#: better in --cv at reg_time 0 or 0.03)
+REG_TIME_STARTS = ("kmeans", "time-bins")
 
 
-def choose_reg_time(rows: list[dict], shapes) -> float:
-    """The candidate of lowest mean held-out MSE over the (shape, K) rows of ``shapes``."""
-    score = {c: np.mean([r["heldout_mse"] for r in rows if r["shape"] in shapes
-                         and r["option"] == _reg_time_option(c)])
-             for c in REG_TIME_CANDIDATES}
-    return float(min(score, key=score.__getitem__))
+def _reg_time_option(start: str, c: float) -> str:
+    return f"{start} reg_time={c:g}"
+
+
+def choose_reg_time(rows: list[dict], shapes) -> tuple[str, float]:
+    """The (start, reg_time) of lowest mean held-out MSE over the rows of ``shapes``."""
+    score = {(st, c): np.mean([r["heldout_mse"] for r in rows if r["shape"] in shapes
+                               and r["option"] == _reg_time_option(st, c)])
+             for st in REG_TIME_STARTS for c in REG_TIME_CANDIDATES}
+    start, c = min(score, key=score.__getitem__)
+    return start, float(c)
 
 
 def run_cv_reg_time(data, args, source, argv) -> dict:
-    """The --cv protocol over ``reg_time`` (default start), and the choice carried to a
+    """The --cv protocol over (start, ``reg_time``) jointly, and the choice carried to a
     shape left out of it (leave-one-shape-out of the design choice)."""
     seeds = range(args.seeds or 5)
     rows = []
     for shape, demos in data.items():
         aligned, _ = align_demonstrations(demos)
         for K in args.components:
-            for c in REG_TIME_CANDIDATES:
-                mse = heldout_mse(aligned, K, seeds, "ours", reg_time=c)
-                rows.append({"shape": shape, "K": K, "option": _reg_time_option(c),
-                             "reg_time": c, "heldout_mse": float(np.mean(mse)),
-                             "n_seeds": len(seeds), "n_folds": aligned.shape[0]})
-            print(f"{shape:10s} K={K:2d} " + " ".join(
-                f"{r['option']}:{r['heldout_mse']:.4f}"
-                for r in rows[-len(REG_TIME_CANDIDATES):]), flush=True)
+            for start in REG_TIME_STARTS:
+                for c in REG_TIME_CANDIDATES:
+                    mse = heldout_mse(aligned, K, seeds, {"init": start}, reg_time=c)
+                    rows.append({"shape": shape, "K": K, "option": _reg_time_option(start, c),
+                                 "start": start, "reg_time": c,
+                                 "heldout_mse": float(np.mean(mse)),
+                                 "n_seeds": len(seeds), "n_folds": aligned.shape[0]})
+                print(f"{shape:10s} K={K:2d} {start:15s} " + " ".join(
+                    f"{r['reg_time']:g}:{r['heldout_mse']:.4f}"
+                    for r in rows[-len(REG_TIME_CANDIDATES):]), flush=True)
     chosen = choose_reg_time(rows, list(data))
-    summary = cv_summary(rows, reference=_reg_time_option(0.0))
+    summary = cv_summary(rows, reference=_reg_time_option("kmeans", 0.0))
     for option, v in summary.items():
-        print(f"{option:16s} held-out MSE - reg_time=0: {v['mean_diff']:+.4f} mm^2 "
+        print(f"{option:22s} held-out MSE - kmeans reg_time=0: {v['mean_diff']:+.4f} mm^2 "
               f"[{v['ci_low']:+.4f}, {v['ci_high']:+.4f}], better on {v['rows_better']}"
               f"/{v['rows']} rows")
-    by = {(r["shape"], r["K"], r["reg_time"]): r["heldout_mse"] for r in rows}
+    by = {(r["shape"], r["K"], r["option"]): r["heldout_mse"] for r in rows}
     loso = []
     for shape in data:  # the choice made without this shape, scored on it
-        c = choose_reg_time(rows, [s for s in data if s != shape])
+        st, c = choose_reg_time(rows, [s for s in data if s != shape])
         for K in args.components:
-            loso.append({"left_out": shape, "K": K, "chosen": c,
-                         "heldout_mse": by[(shape, K, c)],
-                         "heldout_mse_reg_time_0": by[(shape, K, 0.0)]})
-    print(f"chosen reg_time = {chosen} (pooled); leave-one-shape-out choices: "
-          + ", ".join(f"{r['left_out']}:{r['chosen']:g}" for r in loso[::len(args.components)]))
+            loso.append({"left_out": shape, "K": K, "chosen_start": st, "chosen": c,
+                         "heldout_mse": by[(shape, K, _reg_time_option(st, c))],
+                         "heldout_mse_reg_time_0": by[(shape, K,
+                                                       _reg_time_option("kmeans", 0.0))]})
+    print(f"chosen {chosen} (pooled); leave-one-shape-out choices: " + ", ".join(
+        f"{r['left_out']}:{r['chosen_start']}/{r['chosen']:g}"
+        for r in loso[::len(args.components)]))
     if args.json:
-        write_json(args.json, "DemonstrationModel reg_time: leave-one-demonstration-out "
-                   "held-out MSE (mm^2) of the GMR mean, per shape, K and candidate", argv,
-                   source, rows, chosen=chosen, candidates=list(REG_TIME_CANDIDATES),
+        write_json(args.json, "DemonstrationModel start and reg_time: leave-one-"
+                   "demonstration-out held-out MSE (mm^2) of the GMR mean, per shape, K "
+                   "and candidate", argv, source, rows, chosen_start=chosen[0],
+                   chosen=chosen[1], candidates=list(REG_TIME_CANDIDATES),
+                   starts=list(REG_TIME_STARTS),
                    summary=[{"option": k, **v} for k, v in summary.items()],
                    leave_one_shape_out=loso,
                    protocol="for each seed and each demo j: fit on the other demos "
                             "(aligned once by DTW), MSE of the GMR mean to demo j; "
                             "averaged over folds and seeds; chosen = lowest mean over "
-                            "(shape, K) rows; summary: difference to reg_time=0, 95% "
-                            "bootstrap CI over rows; leave_one_shape_out: the choice "
-                            "made on the other shapes, scored on the left-out one")
+                            "(shape, K) rows of every (start, reg_time); summary: "
+                            "difference to kmeans at reg_time=0 (the plain mixture), 95% "
+                            "bootstrap "
+                            "CI over rows; leave_one_shape_out: the choice made on the "
+                            "other shapes, scored on the left-out one")
     return {"source": source, "cv": rows, "chosen": chosen, "summary": summary,
             "leave_one_shape_out": loso}
 
 
 def run_table(data, args, source, argv, out: Path, split: str) -> dict:
     results: dict = {"source": source, "shapes": {}}
-    cols = [*START_OPTIONS, "ours_reg_time_0", "sklearn_same_init", "sklearn_own_init"]
+    cols = [*START_OPTIONS, "ours_plain", "sklearn_same_init", "sklearn_own_init"]
     print(f"{'shape':16s} {'K':>3s} " + " ".join(f"{c[:14]:>14s}" for c in cols)
           + f" {'spread raw':>10s} {'aligned':>8s}")
     rows = []
@@ -458,9 +481,10 @@ def run_table(data, args, source, argv, out: Path, split: str) -> dict:
                    "our GaussianMixture with each start option vs scikit-learn's, same GMR",
                    argv, source, rows,
                    reg_time=REG_TIME,
-                   columns={"ours": "our default (init='kmeans', n_init=1, reg_time)",
-                            "ours_reg_time_0": "our default start without reg_time",
-                            "ours_time_bins": "init='time-bins' (equal time slices)",
+                   init=INIT,
+                   columns={"ours": "our default (init='time-bins', reg_time)",
+                            "ours_kmeans": "init='kmeans', n_init=1 (reg_time)",
+                            "ours_plain": "init='kmeans', reg_time=0: the plain mixture",
                             "ours_kmeans_n5": "init='kmeans', n_init=5 (best LL)",
                             "ours_kmeanspp_n5": "init='kmeans++', n_init=5 (best LL)",
                             "sklearn_same_init": "sklearn EM from our default start",

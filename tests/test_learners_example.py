@@ -28,9 +28,11 @@ def test_example_runs_on_synthetic_demos(example, tmp_path):
                             "--json", str(tmp_path / "gmr.json")])
     assert res["source"] == "synthetic"
     row = res["shapes"]["Angle"]["4"]
-    assert np.isfinite(row["ours"]) and row["ours"] <= row["sklearn_same_init"] + 1e-3
+    assert np.isfinite(row["ours"])
+    # the plain mixture from our start is scikit-learn's EM from the same start
+    assert abs(row["ours_plain"] - row["sklearn_same_init"]) < 1e-3
     assert row["spread_aligned"] < row["spread_raw"]  # DTW brings the demos together
-    assert {"ours_time_bins", "ours_kmeans_n5", "ours_kmeanspp_n5",
+    assert {"ours_kmeans", "ours_kmeans_n5", "ours_kmeanspp_n5", "ours_plain",
             "ours_median_seeds", "sklearn_own_median_seeds"} <= set(row)
     assert (tmp_path / "lasa_gmr_K4.png").stat().st_size > 0
     assert (tmp_path / "gp_heading_field.png").stat().st_size > 0
@@ -53,6 +55,25 @@ def test_cv_protocol_writes_summary(example, tmp_path):
     assert res["summary"]["ours"]["mean_diff"] == 0.0
     doc = json.loads((tmp_path / "cv.json").read_text())
     assert len(doc["rows"]) == 2 * len(options) and doc["summary"]
+
+
+def test_joint_start_and_reg_time_protocol(example, tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = example.main(["--out", str(tmp_path), "--synthetic", "--components", "3",
+                            "--shapes", "Angle", "Sine", "--seeds", "1", "--cv-reg-time",
+                            "--json", str(tmp_path / "cv.json")])
+    grid = {(st, c) for st in example.REG_TIME_STARTS for c in example.REG_TIME_CANDIDATES}
+    assert {(r["start"], r["reg_time"]) for r in res["cv"]} == grid
+    assert res["chosen"] in grid
+    # the chosen pair is the lowest mean held-out MSE over the rows
+    mean = {(st, c): np.mean([r["heldout_mse"] for r in res["cv"]
+                              if (r["start"], r["reg_time"]) == (st, c)]) for st, c in grid}
+    assert mean[res["chosen"]] == min(mean.values())
+    assert res["summary"]["kmeans reg_time=0"]["mean_diff"] == 0.0
+    assert {r["left_out"] for r in res["leave_one_shape_out"]} == {"Angle", "Sine"}
+    doc = json.loads((tmp_path / "cv.json").read_text())
+    assert (doc["chosen_start"], doc["chosen"]) == res["chosen"]
 
 
 def test_synthetic_shapes_of_equal_name_length_differ(example):

@@ -28,8 +28,11 @@ from .gmr import GMR
 __all__ = ["DemonstrationModel", "normalize_quaternions"]
 
 _FORMAT = "bcicore.learners.DemonstrationModel"
-#: Default ``reg_time`` (units of the squared component width); see DemonstrationModel.
-REG_TIME = 0.03
+#: Default start and ``reg_time`` (units of the squared component width) of
+#: DemonstrationModel, chosen together by leave-one-demonstration-out cross-validation
+#: (docs/learners.md).
+INIT = "time-bins"
+REG_TIME = 0.01
 
 
 def normalize_quaternions(Q: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
@@ -68,16 +71,19 @@ class DemonstrationModel(BaseEstimator):
     quaternion_dims : sequence of int
         First column of each 4-column quaternion block (w, x, y, z in any fixed order).
     init, max_iter, tol, reg_covar, random_state, n_init
-        Passed to :class:`GaussianMixture` (``init="time-bins"`` is Calinon's choice).
+        Passed to :class:`GaussianMixture`. The default start here is ``"time-bins"``
+        (equal time slices, Calinon's choice; deterministic, so ``random_state`` does
+        not matter), chosen together with ``reg_time`` (below).
     reg_time : float
         Variance added to the time column of every component, in units of the squared
         component width ``(1 / n_components)^2`` of the phase in [0, 1] (so it does not
         depend on the units of the state, and means the same at any ``n_components``):
         a floor on how short a stretch of the motion one Gaussian may cover, so GMR
         blends neighbouring components instead of switching between them. 0 leaves the
-        time column with ``reg_covar`` alone. The default was chosen by
-        leave-one-demonstration-out cross-validation inside the training demonstrations
-        of the dev shapes (docs/learners.md).
+        time column with ``reg_covar`` alone. The defaults of ``init`` and
+        ``reg_time`` were chosen together by leave-one-demonstration-out
+        cross-validation inside the training demonstrations of the dev shapes
+        (docs/learners.md).
 
     Attributes
     ----------
@@ -91,7 +97,7 @@ class DemonstrationModel(BaseEstimator):
 
     def __init__(self, n_components: int = 8, align: str | None = "dtw",
                  reference="medoid", window: int | None = None,
-                 quaternion_dims: Sequence[int] = (), init: str = "kmeans",
+                 quaternion_dims: Sequence[int] = (), init: str = INIT,
                  max_iter: int = 100, tol: float = 1e-4, reg_covar: float = 1e-6,
                  random_state=None, n_init: int = 1, reg_time: float = REG_TIME):
         self.n_components = n_components
