@@ -378,6 +378,9 @@ class HeadingPolicy(BaseEstimator):
         agreement. The session offers to take control back from a guiding user only
         where this holds, so the resumed skill does not ask again at once.
         """
+        if isinstance(margin, bool) or not isinstance(margin, int | float) or not (
+                0 < margin <= 1):
+            raise ValidationError("margin", "a fraction of the thresholds in (0, 1]", margin)
         out = self.query(position)
         if out.uncertain:
             return False

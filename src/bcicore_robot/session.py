@@ -228,6 +228,9 @@ class Session:
         self.handback_dwell = (None if handback_dwell is None
                                else check_positive(handback_dwell, "handback_dwell"))
         self.handback_margin = check_positive(handback_margin, "handback_margin")
+        if self.handback_margin > 1:
+            raise ValidationError("handback_margin", "a fraction of the thresholds in (0, 1]",
+                                  handback_margin)
         self.handback_distance = float(handback_distance)
         if not (np.isfinite(self.handback_distance) and self.handback_distance >= 0):
             raise ValidationError("handback_distance", "a finite number >= 0",
@@ -287,6 +290,7 @@ class Session:
                 self._r_end = plant.time
         elif name == "start_demonstration":
             x, y = plant.position
+            self._handback_cut = None  # an offer belongs to its own demonstration
             if c.args["mode"] == "guided":  # where the skill asked: no offer before
                 self._handback_from, self._confident_for = plant.position.copy(), 0.0
             self._demo = (c.args["task"], c.args["mode"], plant.time,

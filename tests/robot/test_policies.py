@@ -65,6 +65,9 @@ def test_confident_needs_room_below_every_gate():
     edge = next(x for x in np.arange(4.0, 8.0, 0.05) if pol.query((x, 1.0)).std > 0.3)
     assert not pol.query((edge, 1.0)).uncertain and not pol.confident((edge, 1.0))
     assert pol.confident((edge, 1.0), margin=1.0)
+    for bad in (0.0, -0.5, 1.5, np.nan, True, "0.5"):
+        with pytest.raises(ValidationError, match="margin"):
+            pol.confident((2.0, 1.0), margin=bad)
     # opposite demonstrations: the std is low but they disagree
     both = HeadingPolicy().fit([_line(0, 4, 1.0, 0.0), _line(4, 0, 1.05, np.pi)])
     assert both.query((2.0, 1.0)).std < 0.2 and not both.confident((2.0, 1.0))

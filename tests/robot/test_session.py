@@ -81,6 +81,12 @@ def test_protocols_are_what_the_session_uses():
         Session()
     with pytest.raises(ValidationError, match="step"):
         Session(Room.study1(), step=0.0)
+    for bad in ({"handback_dwell": 0.0}, {"handback_dwell": np.nan},
+                {"handback_margin": 0.0}, {"handback_margin": 1.5},
+                {"handback_distance": -1.0}, {"handback_distance": np.inf}):
+        (name, value), = bad.items()
+        with pytest.raises(ValidationError, match=name):
+            Session(Room.study1(), **bad)
 
 
 def test_perfect_user_low_level_trial_trains_and_stores_a_skill():
