@@ -264,11 +264,11 @@ def _learners_reg_time_summary(d: dict):
               "95% CI (bootstrap over rows)", "rows better than the plain mixture",
               "chosen"]
     chosen = (d["chosen_start"], d["chosen"])
-    rows = sorted(d["summary"], key=lambda r: _start_reg(r["option"]))
-    return header, [[f"`{_start_reg(r['option'])[0]}`", f"{_start_reg(r['option'])[1]:g}",
-                     f"{r['mean_diff']:+.4f}", f"[{r['ci_low']:+.4f}, {r['ci_high']:+.4f}]",
+    rows = sorted((_start_reg(r["option"]), r) for r in d["summary"])
+    return header, [[f"`{start}`", f"{c:g}", f"{r['mean_diff']:+.4f}",
+                     f"[{r['ci_low']:+.4f}, {r['ci_high']:+.4f}]",
                      f"{r['rows_better']}/{r['rows']}",
-                     "**yes**" if _start_reg(r["option"]) == chosen else ""] for r in rows]
+                     "**yes**" if (start, c) == chosen else ""] for (start, c), r in rows]
 
 
 @view("learners_gmr_reg_time_cv.json", "loso")

@@ -56,7 +56,7 @@ from bcicore.learners import (  # noqa: E402
     GaussianProcess,
     align_demonstrations,
 )
-from bcicore.learners.demonstration import INIT, REG_TIME  # noqa: E402
+from bcicore.learners.demonstration import INIT, REG_TIME, time_ridge  # noqa: E402
 from bcicore.learners.lasa import (  # noqa: E402
     LASA_EVAL_SHAPES,
     LASA_HELDOUT_SHAPES,
@@ -124,19 +124,12 @@ def joint_data(aligned: np.ndarray) -> np.ndarray:
 REG_TIME_CANDIDATES = (0.0, 0.001, 0.003, 0.01, 0.03, 0.1)
 
 
-def time_ridge(K: int, d: int, reg_time: float) -> np.ndarray:
-    """The ridge per column DemonstrationModel uses: 1e-6, plus reg_time / K^2 on t."""
-    reg = np.full(d, 1e-6)
-    reg[0] += reg_time / K**2
-    return reg
-
-
 def ours_gmm(Z, K, seed=0, reg_time=REG_TIME, **start) -> GaussianMixture:
     """Our GaussianMixture as DemonstrationModel fits it (its defaults unless given)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return GaussianMixture(K, tol=1e-4, random_state=seed,
-                               reg_covar=time_ridge(K, Z.shape[1], reg_time),
+                               reg_covar=time_ridge(1e-6, reg_time, K, Z.shape[1]),
                                **{"init": INIT, **start}).fit(Z)
 
 

@@ -44,12 +44,17 @@ def test_example_runs_on_synthetic_demos(example, tmp_path):
     assert all(isinstance(v, (int, float, str)) for v in flat.values())
 
 
-def test_cv_protocol_writes_summary(example, tmp_path):
+def _run_protocol(example, tmp_path, flag: str) -> dict:
+    """A protocol of the example on two synthetic shapes, K = 3, one seed."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = example.main(["--out", str(tmp_path), "--synthetic", "--components", "3",
-                            "--shapes", "Angle", "Sine", "--seeds", "1", "--cv",
-                            "--json", str(tmp_path / "cv.json")])
+        return example.main(["--out", str(tmp_path), "--synthetic", "--components", "3",
+                             "--shapes", "Angle", "Sine", "--seeds", "1", flag,
+                             "--json", str(tmp_path / "cv.json")])
+
+
+def test_cv_protocol_writes_summary(example, tmp_path):
+    res = _run_protocol(example, tmp_path, "--cv")
     options = {r["option"] for r in res["cv"]}
     assert options == {*example.START_OPTIONS, "sklearn_own_init"}
     assert res["summary"]["ours"]["mean_diff"] == 0.0
@@ -58,11 +63,7 @@ def test_cv_protocol_writes_summary(example, tmp_path):
 
 
 def test_joint_start_and_reg_time_protocol(example, tmp_path):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        res = example.main(["--out", str(tmp_path), "--synthetic", "--components", "3",
-                            "--shapes", "Angle", "Sine", "--seeds", "1", "--cv-reg-time",
-                            "--json", str(tmp_path / "cv.json")])
+    res = _run_protocol(example, tmp_path, "--cv-reg-time")
     grid = {(st, c) for st in example.REG_TIME_STARTS for c in example.REG_TIME_CANDIDATES}
     assert {(r["start"], r["reg_time"]) for r in res["cv"]} == grid
     assert res["chosen"] in grid

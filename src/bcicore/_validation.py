@@ -121,6 +121,22 @@ def check_positive(value: Any, argument: str) -> float:
     return v
 
 
+def check_nonnegative(value: Any, argument: str) -> float:
+    """A finite float >= 0."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+            np.isfinite(float(value)) and float(value) >= 0):
+        raise ValidationError(argument, "a finite number >= 0", value)
+    return float(value)
+
+
+def check_fraction(value: Any, argument: str, of: str = "the thresholds") -> float:
+    """A float in (0, 1]."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+            0 < float(value) <= 1):
+        raise ValidationError(argument, f"a fraction of {of} in (0, 1]", value)
+    return float(value)
+
+
 def check_int(value: Any, argument: str, minimum: int = 1,
               maximum: int | None = None) -> int:
     """An integer >= ``minimum`` (and <= ``maximum`` when given)."""

@@ -41,6 +41,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, clone
 
 from bcicore import plugins
+from bcicore._validation import check_fraction
 from bcicore.errors import NotFittedError, ValidationError
 from bcicore.learners import GaussianProcess
 
@@ -351,6 +352,10 @@ class HeadingPolicy(BaseEstimator):
 
     def query(self, position: Any) -> PolicyOutput:
         """Heading, std, disagreement and the gate decision at ``position`` (x, y)."""
+        return self._evaluate(position)[0]
+
+    def _evaluate(self, position: Any) -> tuple[PolicyOutput, float]:
+        """:meth:`query` and the agreement weight near ``position``."""
         self._check_fitted()
         x = np.asarray(position, dtype=np.float64).reshape(-1)[:2]
         if x.shape != (2,) or not np.isfinite(x).all():
@@ -364,11 +369,11 @@ class HeadingPolicy(BaseEstimator):
         heading = float(np.arctan2(m[1], m[0]))
         dis, weight = self.disagreement(x)
         if self._gated_std and self.std_threshold is not None and std > self.std_threshold:
-            return PolicyOutput(heading, std, dis, True, "std")
+            return PolicyOutput(heading, std, dis, True, "std"), weight
         if (self.max_disagreement is not None and weight >= self.min_weight
                 and dis > self.max_disagreement):
-            return PolicyOutput(heading, std, dis, True, "disagreement")
-        return PolicyOutput(heading, std, dis, False)
+            return PolicyOutput(heading, std, dis, True, "disagreement"), weight
+        return PolicyOutput(heading, std, dis, False), weight
 
     def confident(self, position: Any, margin: float = 0.5) -> bool:
         """Whether the skill knows the way at ``position`` with room to spare.
@@ -378,21 +383,15 @@ class HeadingPolicy(BaseEstimator):
         agreement. The session offers to take control back from a guiding user only
         where this holds, so the resumed skill does not ask again at once.
         """
-        if isinstance(margin, bool) or not isinstance(margin, int | float) or not (
-                0 < margin <= 1):
-            raise ValidationError("margin", "a fraction of the thresholds in (0, 1]", margin)
-        out = self.query(position)
+        margin = check_fraction(margin, "margin")
+        out, weight = self._evaluate(position)
         if out.uncertain:
             return False
         if self._gated_std and self.std_threshold is not None and (
                 not out.std <= margin * self.std_threshold):
             return False
-        if self.max_disagreement is not None:
-            _, weight = self.disagreement(position)
-            if weight < self.min_weight or not out.disagreement <= (
-                    margin * self.max_disagreement):
-                return False
-        return True
+        return self.max_disagreement is None or (
+            weight >= self.min_weight and out.disagreement <= margin * self.max_disagreement)
 
     def predict(self, X: Any) -> np.ndarray:
         """Headings (radians) at positions ``X`` (n, 2), batch."""

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from sklearn.base import clone
 
-from bcicore._validation import check_positive
+from bcicore._validation import check_fraction, check_nonnegative, check_positive
 from bcicore.errors import ValidationError
 from bcicore.interface.events import EventBus
 from bcicore.interface.menu import Command, HierarchicalMenu
@@ -227,14 +227,8 @@ class Session:
         self.max_auto_time = float(max_auto_time)
         self.handback_dwell = (None if handback_dwell is None
                                else check_positive(handback_dwell, "handback_dwell"))
-        self.handback_margin = check_positive(handback_margin, "handback_margin")
-        if self.handback_margin > 1:
-            raise ValidationError("handback_margin", "a fraction of the thresholds in (0, 1]",
-                                  handback_margin)
-        self.handback_distance = float(handback_distance)
-        if not (np.isfinite(self.handback_distance) and self.handback_distance >= 0):
-            raise ValidationError("handback_distance", "a finite number >= 0",
-                                  handback_distance)
+        self.handback_margin = check_fraction(handback_margin, "handback_margin")
+        self.handback_distance = check_nonnegative(handback_distance, "handback_distance")
         self._confident_for = 0.0
         self._handback_from: np.ndarray | None = None
         self._handback_cut: float | None = None  # end of guidance an offer would keep

@@ -19,7 +19,14 @@ from typing import Any
 import numpy as np
 from sklearn.base import BaseEstimator
 
-from .._validation import array_to_list, as_array, check_fitted, check_format, check_int
+from .._validation import (
+    array_to_list,
+    as_array,
+    check_fitted,
+    check_format,
+    check_int,
+    check_nonnegative,
+)
 from ..errors import ValidationError
 from .dtw import _check_demos, align_demonstrations
 from .gmm import GaussianMixture, per_feature_ridge
@@ -52,6 +59,15 @@ def normalize_quaternions(Q: np.ndarray, reference: np.ndarray | None = None) ->
             out[t] = -out[t]
         prev = out[t]
     return out
+
+
+def time_ridge(reg_covar: Any, reg_time: Any, n_components: int,
+               n_features: int) -> np.ndarray:
+    """The ridge per column of ``(t, state)`` data: ``reg_covar``, plus
+    ``reg_time / n_components**2`` on the phase column 0 (see :class:`DemonstrationModel`)."""
+    reg = per_feature_ridge(reg_covar, n_features)
+    reg[0] += check_nonnegative(reg_time, "reg_time") / n_components**2
+    return reg
 
 
 class DemonstrationModel(BaseEstimator):
@@ -153,12 +169,7 @@ class DemonstrationModel(BaseEstimator):
             self.mean_demo_ = None
         Z = np.vstack([np.column_stack([np.linspace(0.0, 1.0, len(d)), d]) for d in ds])
         K = check_int(self.n_components, "n_components", 1)
-        rt = self.reg_time
-        if isinstance(rt, bool) or not isinstance(rt, (int, float)) or not (
-                np.isfinite(rt) and rt >= 0):
-            raise ValidationError("reg_time", "a finite number >= 0", rt)
-        reg = per_feature_ridge(self.reg_covar, Z.shape[1])
-        reg[0] += float(rt) / K**2  # the phase column; the state keeps reg_covar
+        reg = time_ridge(self.reg_covar, self.reg_time, K, Z.shape[1])
         gmr = GMR(K, input_dims=(0,), init=self.init,
                   max_iter=self.max_iter, tol=self.tol, reg_covar=reg,
                   random_state=self.random_state, n_init=self.n_init)
