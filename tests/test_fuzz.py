@@ -58,7 +58,18 @@ pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")
 
 _DTYPES = [np.float64, np.float32, np.int8, np.int16, np.int64, np.uint8, np.bool_,
            np.complex128]
-_SPECIAL = st.sampled_from([np.nan, np.inf, -np.inf, 0.0, 1e30, -1e300, 1e-300, 5.0])
+
+
+def _specials(dtype):
+    """Non-finite, huge, subnormal and ordinary values, each exactly representable in
+    ``dtype``: hypothesis (since 6.17x) refuses an array element that the dtype would
+    round (1e30 or 1e-300 into float32) with ``InvalidArgument`` rather than a failing
+    example, so every constant is cast to the dtype before it is offered."""
+    info = np.finfo(dtype)
+    values = [np.nan, np.inf, -np.inf, 0.0, 1e30, -float(info.max),
+              float(info.smallest_subnormal), 5.0]
+    return st.sampled_from([float(dtype(v)) if np.isfinite(v) and abs(v) <= info.max else v
+                            for v in values])
 
 
 def _filled(dtype, shape):
@@ -66,11 +77,12 @@ def _filled(dtype, shape):
     if dtype == np.complex128:
         return arrays(dtype, shape)
     if np.issubdtype(dtype, np.floating):
-        elements = st.one_of(st.floats(-2.0**-10, 2.0**-10, width=32), _SPECIAL,
+        special = _specials(dtype)
+        elements = st.one_of(st.floats(-2.0**-10, 2.0**-10, width=32), special,
                              st.floats(allow_nan=True, allow_infinity=True, width=32))
         return st.one_of(arrays(dtype, shape, elements=elements),
                          arrays(dtype, shape, elements=st.floats(-2.0**-13, 2.0**-13, width=32)),
-                         _SPECIAL.map(lambda v: np.full(shape, v, dtype=dtype)))
+                         special.map(lambda v: np.full(shape, v, dtype=dtype)))
     return arrays(dtype, shape)
 
 
