@@ -13,13 +13,18 @@
 ``bcicore app``
     The live stimulus page (:mod:`bcicore.app.cli`, the ``app`` extra).
 
-Run ``bcicore replay -h`` / ``bcicore run -h`` for the options.
+Run ``bcicore replay -h`` / ``bcicore run -h`` for the options. ``bcicore`` and every
+``--help`` work with the core install alone; a subcommand whose optional extra is missing
+says which extra to install and exits with status 3 (no traceback). Library logs (mne,
+mne-lsl, liblsl) stay quiet unless ``-v`` is given.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
+import logging
 import math
 import sys
 import time
@@ -30,7 +35,40 @@ import numpy as np
 
 from .errors import BcicoreError
 
-__all__ = ["main", "build_parser", "build_detector", "calibration_epochs", "parse_param"]
+__all__ = ["main", "build_parser", "build_detector", "calibration_epochs", "parse_param",
+           "MissingExtraError", "require_extra"]
+
+#: Exit status of a subcommand whose optional extra is not installed.
+EXIT_MISSING_EXTRA = 3
+
+
+class MissingExtraError(BcicoreError):
+    """A subcommand needs an optional extra that is not installed."""
+
+    def __init__(self, command: str, extra: str, module: str):
+        self.command, self.extra, self.module = command, extra, module
+        super().__init__(f"bcicore {command} needs the {extra!r} extra ({module} is not "
+                         f"installed): pip install 'bcicore[{extra}]'")
+
+
+def require_extra(command: str, extra: str, *modules: str) -> None:
+    """Raise :class:`MissingExtraError` unless every module of ``modules`` is importable."""
+    for module in modules:
+        if importlib.util.find_spec(module) is None:
+            raise MissingExtraError(command, extra, module)
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows every option's default (``--help``), once: help texts that already say
+    ``(default: ...)`` are left as they are, and empty defaults (None, False, []) are not
+    shown."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "%(default)" in text or "default" in text.lower() \
+                or action.default in (None, False, [], argparse.SUPPRESS):
+            return text
+        return super()._get_help_string(action) or text
 
 
 def parse_param(text: str) -> tuple[str, Any]:
@@ -48,13 +86,18 @@ def parse_param(text: str) -> tuple[str, Any]:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``bcicore`` (sub-commands ``replay`` and ``run``)."""
     parser = argparse.ArgumentParser(
-        prog="bcicore", description="Serve EEG recordings over LSL, run bcicore "
-        "detectors on live LSL streams, serve the live stimulus page.")
+        prog="bcicore", formatter_class=_Formatter,
+        description="Serve EEG recordings over LSL, run bcicore detectors on live LSL "
+        "streams, serve the live stimulus page.")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="show the libraries' log messages (mne, mne-lsl, liblsl)")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    rp = sub.add_parser("replay", help="serve a recording as a live LSL stream",
+    rp = sub.add_parser("replay", help="serve a recording as a live LSL stream "
+                        "(needs the 'lsl' extra)", formatter_class=_Formatter,
                         description="Serve a recording as a live LSL EEG stream with its "
-                        "events as string markers on NAME-annotations.")
+                        "events as string markers on NAME-annotations (needs the 'lsl' "
+                        "extra: pip install 'bcicore[lsl]').")
     rp.add_argument("recording", help="a .fif file (events from its annotations or the "
                     "-eve.fif beside it), a BCI2000 .dat run (or a run name such as "
                     "eeg3_2), or synthetic / synthetic-ssvep / synthetic-p300")
@@ -70,26 +113,36 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--duration", type=float, default=None,
                     help="stop after this many seconds (default: the recording's length)")
 
-    rn = sub.add_parser("run", help="run a detector on a live LSL stream",
+    rn = sub.add_parser("run", help="run a detector on a live LSL stream (needs the "
+                        "'lsl' extra)", formatter_class=_Formatter,
                         description="Run a detector plugin on a live LSL EEG stream and "
-                        "print its decisions and their end-to-end latency.")
+                        "print its decisions and their end-to-end latency, until the "
+                        "stream ends for good (--wait: keep waiting for it), --duration "
+                        "or Ctrl-C (needs the 'lsl' extra: pip install 'bcicore[lsl]').")
     rn.add_argument("--detector", required=True, help="detector plugin name, e.g. "
                     "ssvep-tdcca, ssvep-welch, ssvep-cca-lr, ssvep-rest, p300-stream")
     rn.add_argument("--stream", required=True, help="name of the LSL EEG stream")
     rn.add_argument("--markers", default=None, help="name of the LSL marker stream "
                     "(P300 flashes, cues); e.g. STREAM-annotations from bcicore replay")
     rn.add_argument("--freqs", type=float, nargs="+", default=None,
-                    help="SSVEP target frequencies in Hz (default: the detector's)")
+                    help="SSVEP target frequencies in Hz (default: those of the "
+                    "--calibrate recording, else the detector's)")
     rn.add_argument("--param", type=parse_param, action="append", default=[],
                     metavar="KEY=VALUE", help="further detector parameter (JSON value), "
                     "repeatable, e.g. --param window=2.0 --param 'channels=[0,1]'")
     rn.add_argument("--calibrate", default=None, metavar="RECORDING",
                     help="fit the detector (p300-stream: its classifier) on this "
-                    "recording first (same forms as for replay)")
+                    "recording first (same forms as for replay); its target frequencies "
+                    "and channels (by name, in the live stream) are the run's")
     rn.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the "
                     "stream to appear (default: %(default)s)")
     rn.add_argument("--stall-timeout", type=float, default=2.0, help="seconds of silence "
                     "before reconnecting (default: %(default)s)")
+    rn.add_argument("--end-timeout", type=float, default=5.0, help="after a stall, "
+                    "seconds to wait for the stream to come back before the run ends "
+                    "(default: %(default)s)")
+    rn.add_argument("--wait", action="store_true", help="keep waiting for a stream that "
+                    "stopped, until Ctrl-C (default: end when it is gone for good)")
     rn.add_argument("--duration", type=float, default=None, help="stop after this many "
                     "seconds (default: until Ctrl-C)")
     rn.add_argument("--confident-only", action="store_true",
@@ -97,10 +150,27 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("--json", default=None, metavar="PATH",
                     help="write the run's counters and latency percentiles here")
 
-    from .app.cli import add_app_parser  # the live page (`bcicore app`, the app extra)
-
-    add_app_parser(sub)
+    _add_app_parser(sub)
     return parser
+
+
+def _add_app_parser(sub: Any) -> None:
+    """``bcicore app``: its options come from :mod:`bcicore.app.cli`, which imports without
+    the app extra; if even that is missing, a stand-in says which extra to install."""
+    try:
+        from .app.cli import add_app_parser
+    except ImportError:
+        ap = sub.add_parser("app", help="serve the live stimulus page (needs the 'app' "
+                            "extra)", description="Serve the live stimulus page (needs "
+                            "the 'app' extra: pip install 'bcicore[app]').")
+        ap.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+
+        def missing(args: argparse.Namespace) -> int:
+            raise MissingExtraError("app", "app", "aiohttp")
+
+        ap.set_defaults(func=missing)
+        return
+    add_app_parser(sub)
 
 
 def calibration_epochs(recording, kind: str) -> tuple[np.ndarray, np.ndarray]:
@@ -130,8 +200,45 @@ def calibration_epochs(recording, kind: str) -> tuple[np.ndarray, np.ndarray]:
     return X, y
 
 
-def build_detector(name: str, sfreq: float, freqs=None, params=None, calibrate=None):
-    """The detector plugin ``name`` at ``sfreq``, fitted on ``calibrate`` when given."""
+def _stream_layout(X: np.ndarray, rec_names: list[str], stream_names: list[str] | None,
+                   params: dict) -> np.ndarray:
+    """Calibration epochs laid out as the live stream's channels.
+
+    The detector sees the stream's channels at run time, so it is fitted on epochs in
+    the same layout: the recording's channels are found by name in the stream, and
+    ``channels`` (unless the user gave it) selects them; the stream's other channels are
+    never read. A stream without some of the recording's channels is refused.
+    """
+    from .errors import ValidationError
+
+    if stream_names is None or list(stream_names) == list(rec_names):
+        return X
+    missing = [n for n in rec_names if n not in stream_names]
+    if missing:
+        if len(stream_names) == len(rec_names) and not set(rec_names) & set(stream_names):
+            # unnamed channels (an amplifier that sends 0, 1, 2 ...): the same order
+            logging.getLogger(__name__).warning(
+                "calibration channels %s and stream channels %s share no name; assuming "
+                "the same order", rec_names, list(stream_names))
+            return X
+        raise ValidationError("calibrate", "a recording whose channels the stream has "
+                              f"(stream: {list(stream_names)})", f"missing {missing}")
+    index = [list(stream_names).index(n) for n in rec_names]
+    if params.get("channels") is None:
+        params["channels"] = index
+    out = np.zeros((X.shape[0], len(stream_names), X.shape[2]))
+    out[:, index] = X
+    return out
+
+
+def build_detector(name: str, sfreq: float, freqs=None, params=None, calibrate=None,
+                   ch_names: list[str] | None = None):
+    """The detector plugin ``name`` at ``sfreq``, fitted on ``calibrate`` when given.
+
+    With a calibration recording, an SSVEP detector's target frequencies default to the
+    recording's (its cue codes say which it holds) and its channels to the recording's,
+    found by name in ``ch_names`` (the live stream's channel names).
+    """
     from . import plugins
     from .stream.replay import load_recording
 
@@ -165,16 +272,22 @@ def build_detector(name: str, sfreq: float, freqs=None, params=None, calibrate=N
                     params.setdefault("grid", CommandGrid.from_flat(s.grid, s.n_rows,
                                                                     s.n_cols))
         return plugins.create("detector", name, sfreq=sfreq, **params)
+    X = y = None
+    if rec is not None:
+        X, y = calibration_epochs(rec, "ssvep")
+        X = _stream_layout(X, list(rec.raw.ch_names), ch_names, params)
+        if freqs is None and "freqs" not in params:
+            freqs = sorted({float(f) for f in y if f != 0.0})
     if freqs is not None:
         params["freqs"] = tuple(freqs)
     det = plugins.create("detector", name, sfreq=sfreq, **params)
-    if rec is not None:
-        X, y = calibration_epochs(rec, "ssvep")
+    if X is not None:
         det.fit(X, y)
     return det
 
 
 def _replay(args) -> int:
+    require_extra("replay", "lsl", "mne_lsl")
     from .stream.replay import Replay, load_recording
 
     rec = load_recording(args.recording)
@@ -200,6 +313,8 @@ def _replay(args) -> int:
 
 
 def _run(args) -> int:
+    require_extra("run", "lsl", "mne_lsl")
+    from .errors import StreamTimeoutError
     from .stream.runner import OnlineRunner
     from .stream.sources import LSLMarkerSource, LSLSource
 
@@ -209,7 +324,8 @@ def _run(args) -> int:
         if args.markers:
             markers = LSLMarkerSource(args.markers, timeout=args.timeout)
         detector = build_detector(args.detector, source.sfreq, args.freqs,
-                                  dict(args.param), args.calibrate)
+                                  dict(args.param), args.calibrate,
+                                  ch_names=list(source.ch_names))
 
         def show(live) -> None:
             d = live.decision
@@ -221,8 +337,14 @@ def _run(args) -> int:
 
         print(f"running {args.detector} on {source!r}" + (" with markers "
               f"{args.markers!r}" if markers else "") + "; Ctrl-C to stop", flush=True)
-        with OnlineRunner(source, detector, show, markers=markers) as runner:
-            stats = runner.run(duration=args.duration)
+        end_timeout = None if args.wait else args.end_timeout
+        with OnlineRunner(source, detector, show, markers=markers,
+                          reconnect_timeout=end_timeout) as runner:
+            try:
+                stats = runner.run(duration=args.duration)
+            except StreamTimeoutError as exc:  # gone for good (not back in end_timeout)
+                stats = runner.stats
+                print(f"stream ended: {exc}", flush=True)
         summary = stats.to_dict()
         lat = summary["latency_ms"]
         print(f"{stats.n_decisions} decisions ({stats.n_confident} confident), "
@@ -238,15 +360,41 @@ def _run(args) -> int:
     return 0
 
 
+def quiet_libraries(verbose: bool) -> None:
+    """Library logs at WARNING and above (INFO with ``verbose``); liblsl's own log, which
+    prints INFO and ERR lines of its network threads, at fatal only unless ``verbose``."""
+    level = logging.INFO if verbose else logging.WARNING
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    for name in ("mne", "mne_lsl", "bcicore"):
+        logging.getLogger(name).setLevel(level)
+    if importlib.util.find_spec("mne_lsl") is not None:
+        try:
+            from mne_lsl import set_log_level
+            from mne_lsl.lsl import set_config_content
+
+            set_log_level("INFO" if verbose else "ERROR")
+            set_config_content(f"[log]\nlevel = {0 if verbose else -3}\n")
+        except Exception as exc:  # an older liblsl without in-memory configuration
+            logging.getLogger(__name__).debug("liblsl log level not set: %s", exc)
+    if not verbose:
+        # mne-lsl warns "End of file reached" when a replayed recording ends: the run
+        # reports the end itself
+        warnings.filterwarnings("ignore", message=".*[Ee]nd of file.*")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``bcicore`` console script; returns the exit status."""
     args = build_parser().parse_args(argv)
+    quiet_libraries(args.verbose)
     try:
         if args.command == "replay":
             return _replay(args)
         if args.command == "run":
             return _run(args)
         return int(args.func(args))  # subcommands that bring their own handler
+    except MissingExtraError as exc:
+        print(f"bcicore: {exc}", file=sys.stderr)
+        return EXIT_MISSING_EXTRA
     except BcicoreError as exc:
         print(f"bcicore {args.command}: {exc}", file=sys.stderr)
         return 2
