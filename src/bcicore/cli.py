@@ -272,7 +272,8 @@ def build_detector(name: str, sfreq: float, freqs=None, params=None, calibrate=N
                     params.setdefault("grid", CommandGrid.from_flat(s.grid, s.n_rows,
                                                                     s.n_cols))
         return plugins.create("detector", name, sfreq=sfreq, **params)
-    X = y = None
+    X: np.ndarray | None = None
+    y: np.ndarray | None = None
     if rec is not None:
         X, y = calibration_epochs(rec, "ssvep")
         X = _stream_layout(X, list(rec.raw.ch_names), ch_names, params)
