@@ -272,18 +272,17 @@ def build_detector(name: str, sfreq: float, freqs=None, params=None, calibrate=N
                     params.setdefault("grid", CommandGrid.from_flat(s.grid, s.n_rows,
                                                                     s.n_cols))
         return plugins.create("detector", name, sfreq=sfreq, **params)
-    X: np.ndarray | None = None
-    y: np.ndarray | None = None
+    epochs = None
     if rec is not None:
-        X, y = calibration_epochs(rec, "ssvep")
-        X = _stream_layout(X, list(rec.raw.ch_names), ch_names, params)
+        X_rec, y_rec = calibration_epochs(rec, "ssvep")
+        epochs = (_stream_layout(X_rec, list(rec.raw.ch_names), ch_names, params), y_rec)
         if freqs is None and "freqs" not in params:
-            freqs = sorted({float(f) for f in y if f != 0.0})
+            freqs = sorted({float(f) for f in y_rec if f != 0.0})
     if freqs is not None:
         params["freqs"] = tuple(freqs)
     det = plugins.create("detector", name, sfreq=sfreq, **params)
-    if X is not None:
-        det.fit(X, y)
+    if epochs is not None:
+        det.fit(*epochs)
     return det
 
 
