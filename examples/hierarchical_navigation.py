@@ -101,7 +101,7 @@ def selector_factory(args, subject: int | None = None):
 
     detector = (args.detector, parse_params(args.detector_param))
     return StreamUsers(args.eeg, subject=subject, detector=detector,
-                       policy=(args.policy, {}), data_path=args.data)
+                       policy=(args.policy, {}), data_path=exo_folder(args.data))
 
 
 class ReplayFactory:
@@ -496,9 +496,9 @@ def main(argv=None) -> dict:
                              "attention; none: the SimulatedSelector accuracy model")
     parser.add_argument("--subjects", type=int, nargs="+", default=list(range(1, 9)),
                         help="ssvep-exo subjects (--eeg real)")
-    parser.add_argument("--data", default=None,
-                        help="the ssvep-exo folder (--eeg real; default: BCICORE_DATA or "
-                             "../shared/data)")
+    parser.add_argument("--data", type=Path, default=None,
+                        help="folder holding ssvep-exo/, as BCICORE_DATA names it (--eeg "
+                             "real; default: BCICORE_DATA or ../shared/data)")
     parser.add_argument("--detector", default="ssvep-cca-lr",
                         help="streaming detector plugin name (--eeg synthetic|real)")
     parser.add_argument("--detector-param", action="append", default=["window=2.0"],
@@ -582,9 +582,16 @@ def main(argv=None) -> dict:
         title = ("accuracy model" if args.eeg == "none" else f"{args.eeg} EEG"
                  + (f", subject {args.subjects[0]}" if args.eeg == "real" else ""))
         fig_field(out, res[0], title)
+        print(f"figures written to {out.resolve()}")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1))
     return result
+
+
+def exo_folder(data: Path | None) -> Path | None:
+    """The ssvep-exo folder inside ``--data`` (the folder holding ssvep-exo/, as
+    BCICORE_DATA), or None to let bcicore.datasets search."""
+    return None if data is None else data / "ssvep-exo"
 
 
 if __name__ == "__main__":

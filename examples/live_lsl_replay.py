@@ -247,4 +247,5 @@ if plant is not None:
     fig.tight_layout()
     fig.savefig(args.out / "robot_path.png", dpi=120)
 plt.close("all")
+print(f"figures written to {args.out.resolve()}")
 sys.exit(0)

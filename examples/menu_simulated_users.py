@@ -198,6 +198,7 @@ def main(argv=None):
     for k, v in table.items():
         print(k, {a: (round(s, 2), round(b, 3)) for a, (s, b) in v.items()})
     rows = replay_users(out)
+    print(f"figures written to {out.resolve()}")
     if args.json:
         command = "python examples/menu_simulated_users.py " + " ".join(
             argv if argv is not None else __import__("sys").argv[1:])

@@ -156,6 +156,7 @@ def main(argv: list[str] | None = None) -> dict:
         Path(args.json).write_text(json.dumps({"command": command.strip(), **summary},
                                               indent=2) + "\n")
     print({k: v for k, v in summary.items() if k != "safety"})
+    print(f"figures written to {out.resolve()}")
     return summary
 
 

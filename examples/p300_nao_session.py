@@ -307,6 +307,7 @@ def main(argv: list[str] | None = None) -> dict:
                 plot_demonstrations(args.out / f"{stem}_demonstrations.png", library, name)
             plot_arm(args.out / "wave_arm.png", library, "*WAVE")
             plot_arm(args.out / "knock_arm.png", library, "*KNOCK")
+            print(f"figures written to {args.out.resolve()}")
         if args.study:
             out["study"] = study(args, library)
         library.store.close()

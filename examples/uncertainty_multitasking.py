@@ -270,7 +270,9 @@ def main(argv=None) -> dict:
                              "by attention (--subject); none: the SimulatedSelector accuracy "
                              "model")
     parser.add_argument("--subject", type=int, default=3, help="ssvep-exo subject (--eeg real)")
-    parser.add_argument("--data", default=None, help="the ssvep-exo folder (--eeg real)")
+    parser.add_argument("--data", type=Path, default=None,
+                        help="folder holding ssvep-exo/, as BCICORE_DATA names it (--eeg "
+                             "real; default: BCICORE_DATA or ../shared/data)")
     parser.add_argument("--detector", default="ssvep-cca-lr",
                         help="streaming detector plugin name (--eeg synthetic|real)")
     parser.add_argument("--detector-param", action="append", default=["window=2.0"],
@@ -292,7 +294,7 @@ def main(argv=None) -> dict:
 
         make = StreamUsers(args.eeg, subject=args.subject if args.eeg == "real" else None,
                            detector=(args.detector, parse_params(args.detector_param)),
-                           policy=(args.policy, {}), data_path=args.data)
+                           policy=(args.policy, {}), data_path=exo_folder(args.data))
     res = {learner: run_batch(study2_user, seeds, n_jobs=args.n_jobs, desc=learner,
                               learner=learner, accuracy=args.accuracy, make_selector=make)
            for learner in LEARNERS}
@@ -313,9 +315,16 @@ def main(argv=None) -> dict:
     if not args.no_figures:
         fig_bars(out, result)
         fig_confidence(out, args.seed, args.accuracy, make)
+        print(f"figures written to {out.resolve()}")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1))
     return result
+
+
+def exo_folder(data: Path | None) -> Path | None:
+    """The ssvep-exo folder inside ``--data`` (the folder holding ssvep-exo/, as
+    BCICORE_DATA), or None to let bcicore.datasets search."""
+    return None if data is None else data / "ssvep-exo"
 
 
 if __name__ == "__main__":

@@ -22,7 +22,9 @@ def test_example_runs_without_data_and_writes_pngs(script, extra, tmp_path):
     env = {**os.environ, "BCICORE_DATA": str(empty), "MPLBACKEND": "Agg",
            "OMP_NUM_THREADS": "1"}
     out = tmp_path / "figs"
-    subprocess.run([sys.executable, str(EXAMPLES / script), "--out", str(out), *extra],
-                   env=env, capture_output=True, text=True, timeout=900, check=True)
+    run = subprocess.run([sys.executable, str(EXAMPLES / script), "--out", str(out), *extra],
+                         env=env, capture_output=True, text=True, timeout=900, check=True)
     pngs = list(out.glob("*.png"))
     assert pngs and all(p.stat().st_size > 5_000 for p in pngs)
+    # the example says where its figures went
+    assert f"figures written to {out}" in run.stdout
