@@ -9,6 +9,12 @@ factor: seconds of EEG streamed (= simulated seconds of the trial) per wall-cloc
 the median over rounds. The issue asks >= 100x on one core (so that the README's Study I
 finishes in minutes); the floor below is set from measurement (a failing ratio is measured
 again, as the ``compare`` fixture does, so that a load burst does not fail CI).
+
+"On one core" is measured as the process's CPU time (``time.process_time``), not wall
+time: on the shared 2-core machine another job can hold the core for seconds at a time
+(a suite run at load 4-6 measured 75x on the wall clock for a loop that costs the same),
+and the time the scheduler gives to someone else is not a cost of the loop. The wall-clock
+factor is reported beside it.
 """
 
 from __future__ import annotations
@@ -57,15 +63,19 @@ def trained():
     return sess, task, snr, calibrated
 
 
-def _realtime_factor(trial) -> tuple[float, float, float]:
-    """(median simulated s per wall s, simulated s, median wall s) over ROUNDS rounds."""
-    walls, sims = [], []
+def _realtime_factor(trial) -> tuple[float, float, float, float]:
+    """(median simulated s per CPU s, simulated s, median CPU s, median wall-clock factor)
+    over ROUNDS rounds."""
+    cpus, walls, sims = [], [], []
     for _ in range(ROUNDS):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sims.append(trial())
+        cpus.append(max(time.process_time() - c0, 1e-9))
         walls.append(time.perf_counter() - t0)
-    ratios = [s / w for s, w in zip(sims, walls, strict=True)]
-    return statistics.median(ratios), statistics.median(sims), statistics.median(walls)
+    ratios = [s / c for s, c in zip(sims, cpus, strict=True)]
+    wall_ratios = [s / w for s, w in zip(sims, walls, strict=True)]
+    return (statistics.median(ratios), statistics.median(sims), statistics.median(cpus),
+            statistics.median(wall_ratios))
 
 
 @pytest.mark.parametrize("mode", ["low_level", "hierarchical"])
@@ -86,13 +96,14 @@ def test_stream_driven_trial_runs_faster_than_real_time(trained, benchmark, mode
     benchmark.pedantic(trial, rounds=1, iterations=1)
     attempts = []
     for _ in range(ATTEMPTS):
-        factor, sim, wall = _realtime_factor(trial)
+        factor, sim, cpu, wall_factor = _realtime_factor(trial)
         attempts.append(factor)
         if factor >= REALTIME_FLOOR:
             break
-    benchmark.extra_info.update({"simulated_s": sim, "wall_s": wall, "realtime_factor": factor,
-                                 "floor": REALTIME_FLOOR, "attempts": attempts})
-    print(f"\n{mode} stream-driven Study-I trial: {sim:.0f} s simulated in {wall:.2f} s, "
-          f"{factor:.0f}x real time (need >= {REALTIME_FLOOR:.0f}x; attempts "
-          f"{', '.join(f'{a:.0f}' for a in attempts)})")
+    benchmark.extra_info.update({"simulated_s": sim, "cpu_s": cpu, "realtime_factor": factor,
+                                 "wall_clock_factor": wall_factor, "floor": REALTIME_FLOOR,
+                                 "attempts": attempts})
+    print(f"\n{mode} stream-driven Study-I trial: {sim:.0f} s simulated in {cpu:.2f} CPU s, "
+          f"{factor:.0f}x real time on one core (need >= {REALTIME_FLOOR:.0f}x; attempts "
+          f"{', '.join(f'{a:.0f}' for a in attempts)}; wall clock {wall_factor:.0f}x)")
     assert factor >= REALTIME_FLOOR, (mode, attempts)
