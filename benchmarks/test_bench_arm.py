@@ -41,14 +41,21 @@ ATTEMPTS = 3  # as benchmarks/conftest.py: a failing figure is measured again up
 
 
 def median_seconds(func: Callable[[], object], repeat: int = 15) -> float:
-    """Median seconds per call of ``func`` (one call per round, after a warm-up)."""
+    """Median CPU seconds of this process per call of ``func`` (one call per round, after
+    a warm-up).
+
+    The absolute figures (solves per second, times real time) are claims about the cost
+    on one core, so they are measured on the process's CPU clock: on the shared 2-core
+    machine another job holding the core for a while made the wall clock read 3,851
+    solves/s for a loop that costs the same (ratios against an anchor stay on the wall
+    clock, interleaved, in ``compare``)."""
     func()
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        c0 = time.process_time()
         func()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        times.append(time.process_time() - c0)
+    return max(statistics.median(times), 1e-9)
 
 
 def textbook_dls(arm: ArmModel, targets: list, q0: np.ndarray, weights: np.ndarray,
@@ -117,9 +124,10 @@ def test_ik_warm_start_along_a_gesture_vs_textbook_dls(compare, benchmark, wave)
     anchor_pos, anchor_ori = _errors(arm, theirs, targets)
     assert anchor_pos <= ik.position_tol and anchor_ori <= ik.orientation_tol
     ratio = compare(ours, anchor, MIN_IK_RATIO, f"IK warm start, {N_POINTS}-point *WAVE")
-    t_ours, t_anchor = benchmark.extra_info["ours_s"], benchmark.extra_info["anchor_s"]
-    # the absolute figure of the issue (>= 10,000 solves/s) gets the same two retries
-    solves = [N_POINTS / t_ours]
+    t_anchor = benchmark.extra_info["anchor_s"]
+    # the absolute figure of the issue (>= 10,000 solves/s, on one core: CPU time) gets
+    # the same two retries
+    solves = [N_POINTS / median_seconds(ours)]
     while solves[-1] < MIN_SOLVES_PER_S and len(solves) < ATTEMPTS:
         solves.append(N_POINTS / median_seconds(ours))
     benchmark.extra_info.update({"solves_per_s": max(solves), "solves_attempts": solves,

@@ -106,23 +106,29 @@ def test_run_finds_the_calibration_channels_by_name_in_the_stream():
 
 def test_run_ends_when_its_stream_ends_for_good(tmp_path):
     pytest.importorskip("mne_lsl", reason="the lsl extra (mne-lsl) is not installed")
+    from bcicore.stream.replay import Replay
+
     name = f"cli-end-{np.random.default_rng().integers(1 << 30)}"
-    replay = subprocess.Popen([sys.executable, "-m", "bcicore.cli", "replay",
-                               "synthetic-ssvep", "--name", name, "--duration", "6"],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # the run connects first (its --timeout waits for the stream), then 10 s of EEG are
+    # served and the sender goes away: the run must end by itself, 2 s after its stall
+    run = subprocess.Popen([sys.executable, "-m", "bcicore.cli", "run", "--detector",
+                            "ssvep-welch", "--stream", name, "--timeout", "120",
+                            "--end-timeout", "2", "--json", str(tmp_path / "run.json")],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        out = subprocess.run([sys.executable, "-m", "bcicore.cli", "run", "--detector",
-                              "ssvep-welch", "--stream", name, "--timeout", "30",
-                              "--end-timeout", "2", "--json", str(tmp_path / "run.json")],
-                             capture_output=True, text=True, timeout=120)
+        with Replay(load_recording("synthetic-ssvep").crop(0.0, 10.0), name=name):
+            out, err = run.communicate(timeout=600)  # ends after the replay is gone
     finally:
-        replay.wait(timeout=60)
-    assert out.returncode == 0, out.stderr
-    assert "stream ended" in out.stdout
-    assert (tmp_path / "run.json").is_file()
+        if run.poll() is None:
+            run.kill()
+            run.communicate()
+    assert run.returncode == 0, err
+    assert "stream ended" in out
+    summary = __import__("json").loads((tmp_path / "run.json").read_text())
+    assert summary["n_decisions"] > 0
     # library chatter stays out of the output without -v
     for noise in ("liblsl", "End of file", "Traceback"):
-        assert noise not in out.stdout + out.stderr
+        assert noise not in out + err
 
 
 def test_main_returns_2_with_the_message_on_a_bcicore_error(capsys):
