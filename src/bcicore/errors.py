@@ -20,6 +20,7 @@ __all__ = [
     "MenuError",
     "PlantError",
     "StreamTimeoutError",
+    "MissingDependencyError",
     "invalid",
 ]
 
@@ -119,6 +120,11 @@ class StreamTimeoutError(BcicoreError, TimeoutError):
 
     The message names the stream that was looked for (name, type, source id).
     """
+
+
+class MissingDependencyError(BcicoreError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install
+    (e.g. ``pip install 'bcicore[brainflow]'``)."""
 
 
 def invalid(argument: str, expected: str, actual: Any) -> ValidationError:
