@@ -153,9 +153,10 @@ class Recorder:
         gives the decisions of the live run.
     max_jitter : float
         Seconds of time-stamp jitter tolerated before a jump counts as a gap.
-    max_marker_delay : float
-        Seconds a marker may arrive after its sample and still be annotated (markers
-        arriving before their sample wait for it).
+        A marker is annotated on the sample whose time stamp is within half a sample
+        plus ``max_jitter`` of its own; one that arrives before its sample waits for
+        it, one whose sample is older than the previous segment or fell in a gap is
+        only in ``markers.jsonl`` (counted in ``n_late_markers``).
     min_free : float
         Bytes that must be free on the disk at start.
     expected_duration : float, optional
@@ -169,7 +170,7 @@ class Recorder:
                  stream_name: str = "EEG", protocol: Mapping | None = None,
                  ch_types: str | Sequence[str] = "eeg", segment_length: float = 60.0,
                  flush_interval: float = 1.0, fmt: str = "double",
-                 max_jitter: float = 0.05, max_marker_delay: float = 2.0,
+                 max_jitter: float = 0.05,
                  min_free: float = 100e6, expected_duration: float | None = None,
                  fsync: bool = True):
         import mne
@@ -195,7 +196,6 @@ class Recorder:
         self.segment_length = check_positive(segment_length, "segment_length")
         self.flush_interval = check_positive(flush_interval, "flush_interval")
         self.max_jitter = check_positive(max_jitter, "max_jitter")
-        self.max_marker_delay = check_positive(max_marker_delay, "max_marker_delay")
         self.fsync = bool(fsync)
         if protocol is not None and not isinstance(protocol, Mapping):
             raise ValidationError("protocol", "a mapping (JSON object)", protocol)
@@ -287,7 +287,7 @@ class Recorder:
             return
         with self._lock:
             self._check_open()
-            self._note_gaps(ts)
+            gaps = self._find_gaps(ts)
             pos = 0
             while pos < ts.size:
                 seg = self._current
@@ -303,24 +303,28 @@ class Recorder:
                 self.first_timestamp = float(ts[0])
             self.last_timestamp = float(ts[-1])
             self.n_samples += ts.size
+            for gap in gaps:  # annotated once their sample is held
+                self.gaps.append(gap)
+                self._annotate(gap["sample"], GAP, 0.0)
             self._place_markers()
 
-    def _note_gaps(self, ts: np.ndarray) -> None:
+    def _find_gaps(self, ts: np.ndarray) -> list[dict]:
         step, tol = 1.0 / self.sfreq, self.max_jitter
         prev = self.last_timestamp
         d = np.diff(ts) if prev is None else np.diff(np.concatenate([[prev], ts]))
         at = np.flatnonzero((d > step + tol) | (d < -tol))
         offset = 0 if prev is None else 1
+        gaps = []
         for i in at:
             j = int(i) + 1 - offset  # index into ts of the first sample after the gap
             before = float(ts[j - 1]) if j > 0 else float(prev)  # type: ignore[arg-type]
             sample = self.n_samples + j
             gap = {"sample": sample, "before": before, "after": float(ts[j]),
                    "n_missing": int(round((ts[j] - before) * self.sfreq)) - 1}
-            self.gaps.append(gap)
-            self._annotate(sample, GAP, 0.0)
+            gaps.append(gap)
             logger.warning("Recorder: gap of %d samples at sample %d", gap["n_missing"],
                            sample)
+        return gaps
 
     def _roll(self) -> None:
         seg = self._current
@@ -370,8 +374,8 @@ class Recorder:
             sample = self._sample_of(m.timestamp)
             if sample is None:
                 self.n_late_markers += 1
-                logger.warning("Recorder: marker %r at %.3f s is before the samples still "
-                               "held; in markers.jsonl only", m.code, m.timestamp)
+                logger.warning("Recorder: marker %r at %.3f s falls on no held sample; "
+                               "in markers.jsonl only", m.code, m.timestamp)
                 continue
             self._annotate(sample, str(m.code), 0.0)
             self.n_annotated += 1
@@ -379,10 +383,11 @@ class Recorder:
 
     def _sample_of(self, timestamp: float) -> int | None:
         """Index (from the start) of the held sample nearest to ``timestamp``."""
+        held = [seg for seg in (self._previous, self._current) if seg is not None and seg.n]
+        if not held or timestamp < held[0].times[0] - 0.5 / self.sfreq:
+            return None  # its sample is older than the samples still held
         best: tuple[float, int] | None = None
-        for seg in (self._previous, self._current):
-            if seg is None or seg.n == 0:
-                continue
+        for seg in held:
             ts = seg.times[:seg.n]
             j = int(np.searchsorted(ts, timestamp))
             for k in (j - 1, j):
@@ -390,8 +395,8 @@ class Recorder:
                     d = abs(ts[k] - timestamp)
                     if best is None or d < best[0]:
                         best = (d, seg.first + k)
-        if best is None or best[0] > self.max_marker_delay + 1.0 / self.sfreq:
-            return None
+        if best is None or best[0] > 0.5 / self.sfreq + self.max_jitter:
+            return None  # before the held samples, or in a gap
         return best[1]
 
     def _annotate(self, sample: int, text: str, duration: float) -> None:
