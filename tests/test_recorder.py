@@ -11,7 +11,6 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 import uuid
 
@@ -22,8 +21,13 @@ import pytest
 from bcicore import plugins
 from bcicore.errors import DataFormatError, DataNotFoundError, ValidationError
 from bcicore.interface.events import EventBus
-from bcicore.stream.recorder import Recorder, read_events, read_markers, read_recording, \
-    read_timestamps
+from bcicore.stream.recorder import (
+    Recorder,
+    read_events,
+    read_markers,
+    read_recording,
+    read_timestamps,
+)
 from bcicore.stream.runner import OnlineRunner
 from bcicore.stream.sources import ArraySource, Marker
 
