@@ -213,41 +213,59 @@ class CalibratedP300(_BinaryEpochTags, ClassifierMixin, BaseEstimator):
     # -- storage -------------------------------------------------------------------------
     _FORMAT = "bcicore.p300.calibrated/1"
 
+    _ARRAYS = ("grid", "llr", "bandwidths", "classes", "oof_scores", "oof_labels")
+
     def save(self, path) -> tuple[Path, Path]:
         """Store as ``path.json`` + ``path.npz`` (the wrapped model included; no pickle)."""
+        arrays: dict[str, np.ndarray] = {}
+        return _write(path, {"format": self._FORMAT, **self._state("", arrays)}, arrays)
+
+    def _state(self, prefix: str, arrays: dict) -> dict:
+        """JSON description of the fitted model; its arrays go to ``arrays`` under keys
+        starting with ``prefix`` (so it can be stored inside another model's file)."""
         check_fitted(self, "estimator_")
-        arrays: dict[str, np.ndarray] = {"grid": self.likelihoods_.grid_,
-                                         "llr": self.likelihoods_.llr_,
-                                         "bandwidths": self.likelihoods_.bandwidths_,
-                                         "classes": np.asarray(self.classes_),
-                                         "oof_scores": self.oof_scores_,
-                                         "oof_labels": self.oof_labels_}
-        meta = {"format": self._FORMAT, "class": type(self).__name__,
+        values = {"grid": self.likelihoods_.grid_, "llr": self.likelihoods_.llr_,
+                  "bandwidths": self.likelihoods_.bandwidths_,
+                  "classes": np.asarray(self.classes_), "oof_scores": self.oof_scores_,
+                  "oof_labels": self.oof_labels_}
+        for key in self._ARRAYS:
+            arrays[prefix + key] = values[key]
+        return {"class": type(self).__name__,
                 "params": _jsonable({"cv": self.cv, "pseudo_count": self.pseudo_count},
                                     "params"),
                 "prior": self.prior_, "shape": [self.n_channels_, self.n_times_],
                 "n_features_in": int(self.n_features_in_),
-                "estimator": self.estimator_._state("e.", arrays)}
-        return _write(path, meta, arrays)
+                "arrays": {key: prefix + key for key in self._ARRAYS},
+                "estimator": self.estimator_._state(prefix + "e.", arrays)}
 
     @classmethod
     def load(cls, path):
         """Rebuild a model written by :meth:`save`."""
+        meta, arrays, json_path = _read(path, cls._FORMAT)
+        return cls._from_state(meta, arrays, json_path)
+
+    @classmethod
+    def _from_state(cls, meta: dict, arrays: dict, where):
+        """Rebuild from :meth:`_state` output; the wrapped model only of bcicore classes."""
         from .ensemble import _member_class
 
-        meta, arrays, json_path = _read(path, cls._FORMAT)
-        for key in ("grid", "llr", "bandwidths", "classes", "oof_scores", "oof_labels"):
-            if key not in arrays:
-                raise DataFormatError(f"{json_path}: array {key!r} missing from .npz")
-        base = _member_class(meta["estimator"], json_path)._from_state(
-            meta["estimator"], arrays, json_path)
+        if meta.get("class", cls.__name__) != cls.__name__:
+            raise DataFormatError(f"{where}: field class: expected {cls.__name__!r}, "
+                                  f"got {meta.get('class')!r}")
+        keys = meta.get("arrays") or {key: key for key in cls._ARRAYS}
+        got = {}
+        for key in cls._ARRAYS:
+            if not isinstance(keys, dict) or keys.get(key) not in arrays:
+                raise DataFormatError(f"{where}: array {key!r} missing from .npz")
+            got[key] = arrays[keys[key]]
+        base = _member_class(meta["estimator"], where)._from_state(
+            meta["estimator"], arrays, where)
         est = cls(clone(base), **meta["params"])
         lik = ScoreLikelihoods(est.pseudo_count)
-        lik.grid_, lik.llr_, lik.bandwidths_ = arrays["grid"], arrays["llr"], \
-            arrays["bandwidths"]
+        lik.grid_, lik.llr_, lik.bandwidths_ = got["grid"], got["llr"], got["bandwidths"]
         est.likelihoods_, est.estimator_ = lik, base
-        est.classes_, est.prior_ = arrays["classes"], float(meta["prior"])
-        est.oof_scores_, est.oof_labels_ = arrays["oof_scores"], arrays["oof_labels"]
+        est.classes_, est.prior_ = got["classes"], float(meta["prior"])
+        est.oof_scores_, est.oof_labels_ = got["oof_scores"], got["oof_labels"]
         est.n_channels_, est.n_times_ = (int(v) for v in meta["shape"])
         est.n_features_in_ = int(meta["n_features_in"])
         return est
