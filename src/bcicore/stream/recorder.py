@@ -144,8 +144,9 @@ class Recorder:
     ch_types : str or sequence of str
         MNE channel types (``"eeg"``; ``"misc"`` for a trigger or a bipolar channel).
     segment_length : float
-        Seconds per FIF segment. Every flush rewrites the current segment, so the cost
-        per flush grows with it (60 s of 64 channels at 1 kHz is 31 MB in double).
+        Seconds per FIF segment. Every flush rewrites the current segment: measured
+        here, a full 30-s segment costs 60 ms (16 channels at 256 Hz) to 200 ms (64
+        channels at 1 kHz) in the background thread, about 40 ms of it MNE's fixed cost.
     flush_interval : float
         Seconds between flushes: at most this much (plus one write) is lost on a kill.
     fmt : {"double", "single"}
@@ -168,7 +169,7 @@ class Recorder:
 
     def __init__(self, folder, *, sfreq: float, ch_names: Sequence[str],
                  stream_name: str = "EEG", protocol: Mapping | None = None,
-                 ch_types: str | Sequence[str] = "eeg", segment_length: float = 60.0,
+                 ch_types: str | Sequence[str] = "eeg", segment_length: float = 30.0,
                  flush_interval: float = 1.0, fmt: str = "double",
                  max_jitter: float = 0.05,
                  min_free: float = 100e6, expected_duration: float | None = None,
