@@ -250,3 +250,64 @@ def test_save_refuses_what_it_cannot_store(tmp_path, ssvep):
     with pytest.raises(ValidationError, match="registered"):
         save_decoder(Unregistered(), tmp_path / "x", ch_names=["a"])
     assert not list(tmp_path.glob("x.*"))
+
+
+class MeanPowerDetector:
+    """A third-party detector: one decision per second from per-class channel weights."""
+
+    def __init__(self, sfreq=SF, classes=("left", "right")):
+        self.sfreq = sfreq
+        self.classes_ = tuple(classes)
+        self.weights_ = None
+
+    def fit(self, n_channels, seed=0):
+        self.weights_ = np.random.default_rng(seed).standard_normal((len(self.classes_),
+                                                                     n_channels))
+        self.n_channels_in_ = n_channels
+        return self
+
+    def update(self, chunk, events=None):
+        from bcicore.protocols import Decision
+
+        self._buf = np.concatenate([self._buf, chunk], axis=1)
+        out = []
+        while self._buf.shape[1] >= int(self.sfreq):
+            block, self._buf = self._buf[:, :int(self.sfreq)], self._buf[:, int(self.sfreq):]
+            self._n += int(self.sfreq)
+            scores = self.weights_ @ (block**2).mean(axis=1)
+            i = int(np.argmax(scores))
+            out.append(Decision(self.classes_[i], scores, (self._n - 1) / self.sfreq, True))
+        return out
+
+    def reset(self):
+        self._buf = np.zeros((self.n_channels_in_, 0))
+        self._n = 0
+
+    def get_state(self):
+        return ({"sfreq": self.sfreq, "classes": list(self.classes_),
+                 "n_channels": self.n_channels_in_}, {"weights": self.weights_})
+
+    @classmethod
+    def from_state(cls, state, arrays):
+        det = cls(state["sfreq"], state["classes"])
+        det.weights_ = arrays["weights"]
+        det.n_channels_in_ = int(state["n_channels"])
+        det.reset()
+        return det
+
+
+def test_third_party_detectors_store_through_get_state(tmp_path):
+    plugins.register("detector", "test-mean-power", MeanPowerDetector)
+    try:
+        det = MeanPowerDetector().fit(3)
+        save_decoder(det, tmp_path / "tp", ch_names=["C3", "Cz", "C4"])
+        saved = load_decoder(tmp_path / "tp", ch_names=["C3", "Cz", "C4"])
+        x = np.random.default_rng(1).standard_normal((3, 2000))
+        det.reset()
+        _same(saved.detector.update(x), det.update(x))
+        assert saved.plugin == "detector:test-mean-power" and saved.classes == ["left",
+                                                                                 "right"]
+    finally:
+        plugins._registry["detector"].pop("test-mean-power", None)
+    with pytest.raises(DataFormatError, match="not registered"):  # the plugin is gone
+        load_decoder(tmp_path / "tp")

@@ -364,3 +364,28 @@ def test_lsl_stream_and_markers_recorded_as_they_arrive(tmp_path):
     for onset, text in zip(raw.annotations.onset, raw.annotations.description):
         assert first + int(round(onset * SFREQ)) == int(text[1:])
     assert len(raw.annotations) >= 1
+
+
+def test_a_disk_that_goes_away_keeps_the_data_in_memory_and_close_says_so(tmp_path):
+    folder = tmp_path / "gone"
+    x = _signal(seconds=2.0)
+    rec = Recorder(folder, sfreq=SFREQ, ch_names=list("abcd"), flush_interval=0.05)
+    rec.write(x[:, :256], np.arange(256) / SFREQ)
+    rec.flush()
+    import shutil
+
+    shutil.rmtree(folder)  # the USB disk pulled out
+    rec.write(x[:, 256:], np.arange(256, 512) / SFREQ)
+    with pytest.raises(OSError):
+        rec.flush()
+    assert isinstance(rec.write_error, OSError)  # the background thread keeps trying
+    assert rec.n_samples == 512
+    folder.mkdir()  # back: the next flush writes the current segment whole again
+    rec.flush()
+    assert rec.write_error is None
+    seg = mne.io.read_raw_fif(folder / "eeg_000_raw.fif", preload=True, verbose=False)
+    np.testing.assert_array_equal(seg.get_data(), x[:, :512])
+    shutil.rmtree(folder)
+    with pytest.raises(OSError):
+        rec.close()  # the final write failed: said, not swallowed
+    assert rec.closed

@@ -477,14 +477,14 @@ class Recorder:
                         for seg in [*self._unsaved, self._current] if seg.dirty and seg.n]
                 times, self._new_times = self._new_times, []
             try:
-                if times:
+                for seg, n, n_ann, data, ann in todo:
+                    self._save_segment(seg.index, seg.first, data, ann)
+                    seg.written, seg.written_ann = n, n_ann
+                if times:  # after the segments: a failed flush appends nothing twice
                     self._times_fh.write(np.concatenate(times).astype("<f8").tobytes())
                     self._times_fh.flush()
                     if self.fsync:
                         os.fsync(self._times_fh.fileno())
-                for seg, n, n_ann, data, ann in todo:
-                    self._save_segment(seg.index, seg.first, data, ann)
-                    seg.written, seg.written_ann = n, n_ann
                 self.write_error = None
             except OSError as exc:
                 self.write_error = exc
