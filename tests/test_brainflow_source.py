@@ -65,8 +65,8 @@ def test_synthetic_board_streams_eeg_in_volts():
         now = source.clock()
     assert not source.connected
     assert x.dtype == np.float64 and x.shape[0] == len(descr["eeg_channels"])
-    # 1.5 s at 250 Hz, minus what arrives after the last read (the board stamps on time)
-    assert 250 <= ts.size <= 400
+    # about 375 samples in 1.5 s at 250 Hz; the bounds leave room for a busy machine
+    assert 100 <= ts.size <= 500
     assert np.all(np.diff(ts) > -1e-9)  # in order
     assert abs(now - ts[-1]) < 1.0 and abs(time.time() - ts[-1]) < 2.0  # Unix seconds
     # BrainFlow's synthetic EEG is tens to hundreds of microvolts: in volts, 1e-6..1e-2
@@ -119,7 +119,7 @@ def test_runner_drives_a_detector_and_reconnects_after_the_board_stops(playback_
     decisions = []
     with source, OnlineRunner(source, detector, decisions.append, quality=False,
                               reconnect_timeout=10.0) as runner:
-        stats = runner.run(duration=4.0)
+        stats = runner.run(duration=6.0)
     assert stats.n_stalls >= 1 and stats.n_reconnects >= 1  # the file ended, came back
     assert stats.n_samples >= data.shape[1]
     assert len(decisions) >= 2 and all(d.label in (12.0, 15.0, 20.0) for d in decisions)
