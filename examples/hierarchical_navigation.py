@@ -385,7 +385,8 @@ def fig_field(out: Path, result: dict, title: str) -> None:
 def fig_paths(out: Path, results: list[dict]) -> None:
     """Low-level and hierarchical paths of the first users, over the room (Fig. 3)."""
     room = Room.study1()
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    # tall enough for two equal-aspect rooms and their titles (4.2 in cut the titles)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.9))
     for ax, mode, color in zip(axes, MODES, ("0.3", "tab:blue"), strict=True):
         room.draw(ax)
         for r in results[:12]:
@@ -394,7 +395,7 @@ def fig_paths(out: Path, results: list[dict]) -> None:
                 ax.plot(t[:, 1], t[:, 2], "-", color=color, lw=0.8, alpha=0.6)
         ax.set_title(f"{mode.replace('_', '-')} runs (12 users)")
     fig.tight_layout()
-    fig.savefig(out / "study1_paths.png", dpi=110)
+    fig.savefig(out / "study1_paths.png", dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 

@@ -13,14 +13,14 @@ screen). GP variance only measures how much data is near, not whether the demons
 agree there (field notes: routes looping around a room give low variance everywhere), so
 a second gate checks the local agreement of the demonstrated headings, the circular
 spread of a kernel-weighted mean resultant (Mardia & Jupp, *Directional Statistics*,
-2000, sec. 2.3.1):
+2000, sec. 2.3.1)::
 
     R(x) = |sum_i w_i u_i| / sum_i w_i,   w_i = exp(-|x - x_i|^2 / (2 r^2)),
     disagreement(x) = 1 - R(x)  (0 = all agree, 1 = no common direction).
 
 **Gating between control steps.** The robot moves between two queries. For the SE kernel
 the latent posterior std is Lipschitz in feature space: with ``phi`` the kernel's feature
-map, ``sigma(x) = |A phi(x)|`` for an operator ``A`` of norm <= 1 (noise included), so
+map, ``sigma(x) = |A phi(x)|`` for an operator ``A`` of norm <= 1 (noise included), so::
 
     |sigma(x) - sigma(y)| <= |phi(x) - phi(y)| = s sqrt(2 (1 - exp(-d^2 / (2 l^2)))),
 

@@ -90,7 +90,7 @@ def _method(freq: float, refresh_rate: float, method: str) -> str:
 
 def flicker(freq: float, n_frames: int, refresh_rate: float = 60.0, method: str = "auto",
             phase: float = 0.0, start: int = 0) -> np.ndarray:
-    """Luminance of one option for frames ``start .. start + n_frames - 1``, in [0, 1].
+    """Luminance of one option for frames ``start`` to ``start + n_frames - 1``, in [0, 1].
 
     Parameters
     ----------

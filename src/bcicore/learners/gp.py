@@ -1,7 +1,7 @@
 """Gaussian-process regression with an isotropic squared-exponential kernel.
 
 The model of the hierarchical SSVEP seed (robot position -> heading, noise sd 0.1) after
-Rasmussen & Williams, *Gaussian Processes for Machine Learning* (2006), Algorithm 2.1:
+Rasmussen & Williams, *Gaussian Processes for Machine Learning* (2006), Algorithm 2.1::
 
     k(x, x') = s^2 exp(-|x - x'|^2 / (2 l^2)),   K_y = K + sigma_n^2 I,
     mean(x*) = k*^T K_y^{-1} Y,                   var(x*) = s^2 - k*^T K_y^{-1} k*.
@@ -18,7 +18,7 @@ are in reach, 2x when all are; ``test_gp_precision_pays_for_single_query``).
 The posterior is stored as a block factorisation that ``partial_fit`` can extend without an
 O(n^3) refit: a base precision ``P0 = K_00^{-1}`` (from the Cholesky factor of the first
 fit) and, for the points appended later, ``W = P0 K_0a`` and the Cholesky factor ``C`` of
-the Schur complement ``S = K_aa - K_a0 P0 K_0a``. Then (block inversion)
+the Schur complement ``S = K_aa - K_a0 P0 K_0a``. Then (block inversion)::
 
     k*^T K_y^{-1} k* = k0^T P0 k0 + |C^{-1} (W^T k0 - ka)|^2,
 

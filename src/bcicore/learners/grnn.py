@@ -3,7 +3,7 @@
 Specht, "A general regression neural network", IEEE Trans. Neural Netw. 2(6), 1991; the
 hierarchical SSVEP seed calls it an RBF network and builds it with Matlab's
 ``newgrnn(P, T, spread)``: one radial basis neuron per training point with bias
-``b = sqrt(-log 0.5) / spread = 0.8326 / spread`` and a normalised linear output layer,
+``b = sqrt(-log 0.5) / spread = 0.8326 / spread`` and a normalised linear output layer::
 
     a_i(x) = exp(-(b |x - p_i|)^2),    y(x) = sum_i a_i(x) t_i / sum_i a_i(x).
 

@@ -434,7 +434,7 @@ class EvidencePolicy(SelectionPolicy):
 
     Attributes
     ----------
-    alpha_, hazard_, threshold_, release_ : float (release_ may be None)
+    alpha_, hazard_, threshold_, release_ : float (``release_`` may be None)
         The chosen setting.
     classes_ : ndarray
         The detector's classes (from the calibration records).
