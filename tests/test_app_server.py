@@ -2,7 +2,7 @@
 
 These tests speak the page's protocol from Python: roles, reconnection, read-only tabs,
 onsets -> LSL markers on the clock-synchronised time, acks -> latencies. The browser tests
-(test_app_browser.py) run the real page.
+(test_app_browser.py) run the real page; test_app_security.py attacks the server.
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ import time
 import numpy as np
 import pytest
 
-aiohttp = pytest.importorskip("aiohttp")
+aiohttp = pytest.importorskip("aiohttp", reason="the page server needs the app extra "
+                                                "(aiohttp)")
 
 from bcicore.app import AppError, AppServer, P300Grid, SsvepScreens  # noqa: E402
 from bcicore.app.markers import ClockSync, clock  # noqa: E402
@@ -24,19 +25,29 @@ from bcicore.protocols import Decision, Selection  # noqa: E402
 
 
 class Tab:
-    """A minimal page: says hello, answers pings, collects messages."""
+    """A minimal page: says hello (with a resume key if given), answers pings, collects
+    messages."""
 
-    def __init__(self, session, url, tab, rate=60.0):
-        self.session, self.url, self.tab, self.rate = session, url, tab, rate
+    def __init__(self, session, server, tab, rate=60.0, resume=None):
+        self.session, self.server, self.tab, self.rate = session, server, tab, rate
+        self.resume = resume
         self.messages: list[dict] = []
         self.ws = None
 
     async def open(self):
-        self.ws = await self.session.ws_connect(self.url + "ws")
-        await self.ws.send_json({"type": "hello", "tab": self.tab,
-                                 "refresh_measured": self.rate})
+        self.ws = await self.session.ws_connect(self.server.ws_url)
+        hello = {"type": "hello", "tab": self.tab, "refresh_measured": self.rate}
+        if self.resume is not None:
+            hello["resume"] = self.resume
+        await self.ws.send_json(hello)
         self._task = asyncio.ensure_future(self._read())
         return self
+
+    @property
+    def key(self):
+        """The resume key of this tab's (last) controller welcome."""
+        return next(m["resume"] for m in reversed(self.messages)
+                    if m["type"] == "welcome" and m["role"] == "controller")
 
     async def _read(self):
         async for msg in self.ws:
@@ -68,11 +79,11 @@ def test_first_tab_controls_a_second_tab_is_read_only():
     with AppServer(screens, markers=False) as server:
         async def scenario():
             async with aiohttp.ClientSession() as s:
-                a = await Tab(s, server.url, "tab-a").open()
+                a = await Tab(s, server, "tab-a").open()
                 await a.wait(lambda m: m["type"] == "welcome" and m["role"] == "controller")
                 screen = await a.wait(lambda m: m["type"] == "screen")
                 assert len(screen["tiles"][0]["levels"]) == 5  # 12 Hz at 60 Hz
-                b = await Tab(s, server.url, "tab-b", rate=144.0).open()
+                b = await Tab(s, server, "tab-b", rate=144.0).open()
                 await b.wait(lambda m: m["type"] == "welcome" and m["role"] == "viewer")
                 vscreen = await b.wait(lambda m: m["type"] == "screen")
                 assert "levels" not in vscreen["tiles"][0]  # viewers draw no stimuli
@@ -94,21 +105,52 @@ def test_a_controller_that_reconnects_keeps_its_role_and_the_lease_expires():
     with AppServer(SsvepScreens(), markers=False, controller_grace=0.5) as server:
         async def scenario():
             async with aiohttp.ClientSession() as s:
-                a = await Tab(s, server.url, "tab-a").open()
+                a = await Tab(s, server, "tab-a").open()
                 await a.wait(lambda m: m.get("role") == "controller")
-                b = await Tab(s, server.url, "tab-b").open()
+                b = await Tab(s, server, "tab-b").open()
                 await b.wait(lambda m: m.get("role") == "viewer")
+                assert "resume" not in next(m for m in b.messages if m["type"] == "welcome")
+                key = a.key
                 await a.ws.close()
-                a2 = await Tab(s, server.url, "tab-a").open()  # same tab id: reconnect
+                # within the grace: the controller's tab id alone claims nothing ...
+                thief = await Tab(s, server, "tab-a").open()
+                await thief.wait(lambda m: m.get("role") == "viewer")
+                # ... its resume key does: the page reconnecting
+                a2 = await Tab(s, server, "tab-a", resume=key).open()
                 await a2.wait(lambda m: m.get("role") == "controller")
+                assert a2.key != key  # a new lease, a new key
+                await thief.ws.close()
                 await b.ws.close()
-                b2 = await Tab(s, server.url, "tab-b").open()
+                b2 = await Tab(s, server, "tab-b").open()
                 await b2.wait(lambda m: m.get("role") == "viewer")
                 await a2.ws.close()   # the controller leaves for good
                 await b2.wait(lambda m: m.get("role") == "controller", timeout=3.0)
-                c = await Tab(s, server.url, "tab-c").open()
+                old = await Tab(s, server, "tab-a", resume=a2.key).open()  # too late
+                await old.wait(lambda m: m.get("role") == "viewer")
+                c = await Tab(s, server, "tab-c").open()
                 await c.wait(lambda m: m.get("role") == "viewer")
                 assert [x["role"] for x in server.clients()].count("controller") == 1
+        _run(scenario())
+
+
+def test_a_controller_that_reconnects_before_its_old_socket_closed_gets_its_role_back():
+    """The key holder waits as a viewer while the old socket is open, then takes over at
+    once (not the oldest viewer after the grace)."""
+    with AppServer(SsvepScreens(), markers=False, controller_grace=30.0) as server:
+        async def scenario():
+            async with aiohttp.ClientSession() as s:
+                a = await Tab(s, server, "tab-a").open()
+                await a.wait(lambda m: m.get("role") == "controller")
+                b = await Tab(s, server, "tab-b").open()  # the oldest viewer
+                await b.wait(lambda m: m.get("role") == "viewer")
+                a2 = await Tab(s, server, "tab-a", resume=a.key).open()
+                await a2.wait(lambda m: m.get("role") == "viewer")  # a is still here
+                await a.ws.close()
+                await a2.wait(lambda m: m.get("role") == "controller", timeout=3.0)
+                assert sorted(c["role"] for c in server.clients()) == ["controller",
+                                                                       "viewer"]
+                assert [m.get("role") for m in b.messages if m["type"] == "welcome"] == [
+                    "viewer"]
         _run(scenario())
 
 
@@ -116,7 +158,7 @@ def test_drop_connections_closes_every_socket():
     with AppServer(SsvepScreens(), markers=False) as server:
         async def scenario():
             async with aiohttp.ClientSession() as s:
-                a = await Tab(s, server.url, "tab-a").open()
+                a = await Tab(s, server, "tab-a").open()
                 await a.wait(lambda m: m.get("role") == "controller")
                 await asyncio.get_running_loop().run_in_executor(None,
                                                                  server.drop_connections)
@@ -135,24 +177,33 @@ def test_decisions_from_another_thread_and_the_bus_reach_the_page_with_latencies
 
         async def scenario():
             async with aiohttp.ClientSession() as s:
-                a = await Tab(s, server.url, "tab-a").open()
+                a = await Tab(s, server, "tab-a").open()
                 await a.wait(lambda m: m.get("role") == "controller")
                 await a.wait(lambda m: m["type"] == "ping")
                 await asyncio.sleep(0.1)
+                t0 = clock()
                 server.on_decision(Decision(12.0, np.ones(3), 1.0, True))     # Train
+                t1 = clock()
                 up = await a.wait(lambda m: m["type"] == "screen" and m.get("seq"))
-                await a.send(type="ack", seq=up["seq"], applied=1000.0 * (clock() - 100.0),
-                             painted=1000.0 * (clock() - 100.0))
+                t_applied = clock()  # the tab's clock is the server's minus 100 s
+                await a.send(type="ack", seq=up["seq"], applied=1000.0 * (t_applied - 100.0),
+                             painted=1000.0 * (t_applied - 100.0))
                 bus.publish("bci.selection", Selection(0, 0, 1.0))            # New
                 up2 = await a.wait(lambda m: m["type"] == "screen" and m.get("seq", 0)
                                    > up["seq"])
                 assert up2["state"] == "navigate"
                 await asyncio.sleep(0.2)
-        _run(scenario())
+                return t0, t1, t_applied
+        t0, t1, t_applied = _run(scenario())
         assert bus.join(2.0)
         assert commands == ["new_task", "start_demonstration", "walk"]
         [row] = list(server.latencies)
-        assert row["source"] == "decision" and 0 <= row["applied_ms"] < 1000
+        # the latency is the interval from the call to the page's update, on the server's
+        # clock through the sync (error <= half its round trip)
+        err = server.clients()[0]["rtt_ms"] / 2 + 1e-6
+        assert row["source"] == "decision"
+        assert 1000 * (t_applied - t1) - err <= row["applied_ms"] <= 1000 * (t_applied - t0) + err
+        assert row["painted_ms"] == row["applied_ms"] and row["server_ms"] >= 0
     bus.close()
     with pytest.raises(AppError, match="not running"):
         server.on_decision(Decision(12.0, np.ones(3), 1.0, True))
@@ -171,7 +222,7 @@ def test_onsets_are_pushed_as_lsl_markers_on_the_synchronised_clock():
 
         async def scenario():
             async with aiohttp.ClientSession() as s:
-                a = await Tab(s, server.url, "tab-a").open()
+                a = await Tab(s, server, "tab-a").open()
                 plan = await a.wait(lambda m: m["type"] == "flashes")
                 # the tab's clock is the server's minus 100 s (see Tab._read)
                 await a.wait(lambda m: m["type"] == "ping")
@@ -212,6 +263,11 @@ def test_bad_server_arguments_are_refused():
         AppServer(SsvepScreens(), on_command="print")
     with pytest.raises(ValidationError, match="plant_rate"):
         AppServer(SsvepScreens(), plant_rate=0)
+    for bad in ({"max_clients": 0}, {"max_message_bytes": 10}, {"hello_timeout": 0},
+                {"controller_grace": float("nan")}, {"port": 70000}, {"host": 1},
+                {"allowed_hosts": ["evil.example:80"]}, {"allowed_hosts": [3]}):
+        with pytest.raises(ValidationError, match=next(iter(bad))):
+            AppServer(SsvepScreens(), **bad)
     with AppServer(SsvepScreens(), markers=False) as server:
         with pytest.raises(AppError, match="could not listen"):
             AppServer(SsvepScreens(), markers=False, port=server.port).start()

@@ -5,9 +5,14 @@ Hooked into the ``bcicore`` console script with::
     from bcicore.app.cli import add_app_parser, run_app   # in bcicore/cli.py
     add_app_parser(subparsers)                             # sets func=run_app
 
-and runnable alone as ``python -m bcicore.app``. The keyboard of the controlling tab
-drives the page; a stream drives it through :meth:`bcicore.app.AppServer.on_decision`
-(the online runner, or :func:`bcicore.app.drive.feed`).
+and runnable alone as ``python -m bcicore.app``. This module imports without aiohttp (the
+parser is part of ``bcicore --help`` with the core install alone); :func:`run_app` says
+which extra to install and returns 2 when it is missing. The printed address carries the
+run's random token (``?token=...``, as Jupyter's): the page, its files and its WebSocket
+refuse a request without it, or with a Host/Origin that is not this server's. The
+keyboard of the controlling tab drives the page; a stream drives it through
+:meth:`bcicore.app.AppServer.on_decision` (the online runner, or
+:func:`bcicore.app.drive.feed`).
 
 The robot's top view needs a plant, built through the plugin registry (kind
 ``"plant"``): ``--room study1|study2`` builds plugin ``plant:home`` (the navigation plant
@@ -19,6 +24,7 @@ extra) in that room, ``--plant NAME`` any other registered plant. bcicore never 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import logging
 import signal
@@ -26,7 +32,8 @@ import sys
 import threading
 from typing import Any
 
-__all__ = ["add_app_parser", "run_app", "build_parser", "main", "make_plant"]
+__all__ = ["add_app_parser", "run_app", "build_parser", "main", "make_plant",
+           "missing_extra"]
 
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
@@ -37,6 +44,13 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
                    help="address to listen on (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8765,
                    help="port to listen on; 0 picks a free one (default 8765)")
+    p.add_argument("--allow-host", action="append", default=[], metavar="NAME",
+                   help="a host name the page may also be reached by (repeatable; "
+                        "localhost, 127.0.0.1, [::1] and --host always are): e.g. the "
+                        "machine's LAN name with --host 0.0.0.0. Others are refused "
+                        "(DNS rebinding)")
+    p.add_argument("--max-clients", type=int, default=8,
+                   help="open page connections at most (default 8)")
     p.add_argument("--freqs", type=float, nargs="+", default=[12.0, 15.0, 20.0],
                    help="SSVEP: one frequency (Hz) per tile position (default: the seed's "
                         "12 15 20; the ssvep-exo recordings: 13 21 17)")
@@ -135,8 +149,23 @@ def _screens(args: argparse.Namespace):
     return P300Grid(n_repetitions=args.repetitions, random_state=args.seed, **kw)
 
 
+def missing_extra() -> str | None:
+    """Why ``bcicore app`` cannot run here (the app extra is not installed), or None."""
+    if importlib.util.find_spec("aiohttp") is None:
+        return ("bcicore app needs the app extra: pip install 'bcicore[app]' (aiohttp is "
+                "not installed)")
+    return None
+
+
 def run_app(args: argparse.Namespace) -> int:
-    """Serve until Ctrl-C (or measure with ``--measure``); returns the exit status."""
+    """Serve until Ctrl-C (or measure with ``--measure``); returns the exit status.
+
+    2, with the reason on stderr, when the app extra (aiohttp) is not installed.
+    """
+    problem = missing_extra()
+    if problem is not None:
+        print(problem, file=sys.stderr)
+        return 2
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     if args.measure:
@@ -146,12 +175,20 @@ def run_app(args: argparse.Namespace) -> int:
                          images=args.images)
         print(json.dumps(result, indent=2))
         return 0
+    from ..errors import BcicoreError
     from .server import AppServer
 
-    server = AppServer(_screens(args), plant=make_plant(args.room, args.plant),
-                       host=args.host, port=args.port, refresh_rate=args.refresh_rate,
-                       markers=not args.no_markers, marker_name=args.marker_name)
-    url = server.start()
+    try:
+        server = AppServer(_screens(args), plant=make_plant(args.room, args.plant),
+                           host=args.host, port=args.port, refresh_rate=args.refresh_rate,
+                           markers=not args.no_markers, marker_name=args.marker_name,
+                           max_clients=args.max_clients,
+                           allowed_hosts=tuple(args.allow_host))
+        url = server.start()
+    except BcicoreError as exc:  # a bad option, the port taken: said, not a traceback
+        print(f"bcicore app: {exc}", file=sys.stderr)
+        return 2
+    # the token is the key to the robot: print it where the user is, log it nowhere else
     print(f"bcicore {args.paradigm} page at {url}", flush=True)
     if server.markers.stream_names:
         print("LSL markers: " + ", ".join(server.markers.stream_names), flush=True)

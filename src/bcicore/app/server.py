@@ -7,39 +7,51 @@ calls :meth:`AppServer.on_decision` (or publishes on an
 :class:`~bcicore.interface.events.EventBus` the server is attached to) from its own
 thread; the call only hands the decision to the server's loop.
 
-Roles: the first tab that connects is the *controller*: its refresh rate sets the
+Who may connect (:mod:`.security`): every HTTP request and the WebSocket handshake carry
+the run's random token (:attr:`AppServer.token`, in the address :meth:`AppServer.start`
+returns) and a Host/Origin of this server; at most ``max_clients`` sockets are open.
+Every message a page sends is checked (:mod:`.messages`: size, depth, schema) before it
+changes anything; a bad one is answered with an ``error`` message.
+
+Roles: the first tab that says hello is the *controller*: its refresh rate sets the
 stimuli, its frames are the stimuli whose onsets are published and its keys drive the
 menu. Every other tab is a read-only *viewer* (no flicker, keys ignored by the server).
-A controller whose socket closes keeps its role for ``controller_grace`` seconds so that
-it can reconnect (the page reconnects by itself, with the tab id it keeps in
-``sessionStorage``); after that the oldest viewer is promoted.
+The controller gets a secret *resume key* in its welcome; while it is connected nobody
+else becomes controller, whatever it sends. A controller whose socket closes keeps its
+role for ``controller_grace`` seconds for the tab that presents that key (the page
+reconnects by itself and keeps the key in ``sessionStorage``); after that the oldest
+viewer is promoted. ``/status`` names no tab and no key.
 """
 
 from __future__ import annotations
 
 import asyncio
+import html
 import json
 import logging
 import math
 import threading
 import uuid
-from collections import deque
-from dataclasses import dataclass, field
+from collections import Counter, deque
 from importlib import resources
 from typing import Any
 
+from .._validation import check_int, check_positive
 from ..errors import BcicoreError, ValidationError
 from ..interface.events import EventBus, Subscription
 from ..interface.menu import Command
 from ..protocols import Decision
 from .errors import AppError
-from .markers import ClockSync, Markers, clock
+from .markers import Markers, clock
+from .messages import MAX_BYTES, MessageError, parse_message
 from .plant import apply_menu_command, plant_state, room_geometry
+from .roles import Client, Roles
 from .screens import P300Grid, SsvepScreens, Update
+from .security import Guard
 from .stimulus import nominal_refresh_rate
 
 try:
-    from aiohttp import WSMsgType, web
+    from aiohttp import WSCloseCode, WSMsgType, web
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
     raise ImportError("bcicore.app needs aiohttp>=3.9: pip install 'bcicore[app]'") from exc
 
@@ -48,19 +60,8 @@ __all__ = ["AppServer", "AppError"]
 logger = logging.getLogger("bcicore.app")
 
 _PING_PERIOD = 1.0
+_GOOD_RTT = 0.002  # s: a round trip that gives the offset to within 1 ms
 _STATIC = resources.files("bcicore.app") / "static"
-
-
-@dataclass(eq=False)
-class _Client:
-    ws: web.WebSocketResponse
-    tab: str
-    role: str = "viewer"
-    refresh_measured: float | None = None
-    sync: ClockSync = field(default_factory=ClockSync)
-    pings: dict[int, float] = field(default_factory=dict)
-    early_onsets: list[dict[str, Any]] = field(default_factory=list)
-    connected_at: float = field(default_factory=clock)
 
 
 class AppServer:
@@ -90,9 +91,22 @@ class AppServer:
         Hz at which the plant is stepped and its state pushed.
     controller_grace : float
         Seconds a disconnected controller keeps its role.
+    max_clients : int
+        Open WebSockets at most (tabs, and sockets that have not said hello yet); one
+        more is refused with HTTP 503.
+    max_message_bytes : int
+        Largest message a page may send; a bigger one closes that socket (code 1009,
+        before it is buffered).
+    hello_timeout : float
+        Seconds a socket may stay open without a valid hello.
+    allowed_hosts : sequence of str
+        Host names the page may be reached by besides ``localhost``, ``127.0.0.1``,
+        ``[::1]`` and ``host`` (e.g. a LAN name when listening on ``0.0.0.0``).
 
     Attributes
     ----------
+    token : str
+        This run's random token; every request must carry it (see :mod:`.security`).
     latencies : deque of dict
         For every injected decision/selection that changed the page: ``seq``, ``source``,
         ``server_ms`` (call -> message sent) and ``applied_ms``/``painted_ms``, the delay
@@ -102,13 +116,21 @@ class AppServer:
         Latest frame statistics reported by the controller (frames, dropped, doubled).
     warnings : list of str
         Problems reported to the page and the log (unrenderable frequencies...).
+    refused : collections.Counter
+        Requests and messages refused, by kind: ``host``, ``origin``, ``token`` (HTTP
+        403), ``busy`` (503, too many sockets), ``message`` (a message that failed its
+        check, answered with an error), ``oversized`` (a message over
+        ``max_message_bytes``: that socket closed with 1009), ``hello`` (no valid hello
+        in time), ``binary``.
     """
 
     def __init__(self, screens: SsvepScreens | P300Grid, plant: Any = None,
                  on_command: Any = None, bus: EventBus | None = None,
                  host: str = "127.0.0.1", port: int = 0, refresh_rate: float | None = None,
                  markers: bool = True, marker_name: str = "bcicore-app",
-                 plant_rate: float = 30.0, controller_grace: float = 5.0):
+                 plant_rate: float = 30.0, controller_grace: float = 5.0,
+                 max_clients: int = 8, max_message_bytes: int = MAX_BYTES,
+                 hello_timeout: float = 10.0, allowed_hosts: tuple[str, ...] = ()):
         if not isinstance(screens, SsvepScreens | P300Grid):
             raise ValidationError("screens", "an SsvepScreens or a P300Grid",
                                   type(screens).__name__)
@@ -119,6 +141,12 @@ class AppServer:
             raise ValidationError("plant_rate", "a positive rate in Hz", plant_rate)
         if on_command is not None and not callable(on_command):
             raise ValidationError("on_command", "a callable taking a Command", on_command)
+        check_int(max_clients, "max_clients", 1)
+        check_int(max_message_bytes, "max_message_bytes", 1024)
+        check_int(port, "port", 0, 65535)
+        check_positive(controller_grace, "controller_grace")
+        check_positive(hello_timeout, "hello_timeout")
+        self.guard = Guard(host, port, allowed_hosts)
         self.screens = screens
         self.plant = plant
         self.on_command = on_command
@@ -128,12 +156,15 @@ class AppServer:
         self.markers = Markers(marker_name, enabled=markers)
         self.plant_rate = float(plant_rate)
         self.controller_grace = float(controller_grace)
+        self.max_clients = int(max_clients)
+        self.max_message_bytes = int(max_message_bytes)
+        self.hello_timeout = float(hello_timeout)
+        self.refused: Counter[str] = Counter()
         self.latencies: deque[dict[str, Any]] = deque(maxlen=100_000)
         self.frame_stats: dict[str, Any] = {}
         self.warnings: list[str] = []
-        self._clients: list[_Client] = []
-        self._controller_tab: str | None = None
-        self._controller_left: float | None = None
+        self.roles = Roles(controller_grace)  # the tabs that said hello, the lease
+        self._sockets: set[Client] = set()   # every open WebSocket
         self._seq = 0
         self._pending: dict[int, tuple[float, str, float]] = {}
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -150,9 +181,31 @@ class AppServer:
 
     # ------------------------------------------------------------------ lifecycle
     @property
+    def token(self) -> str:
+        """This run's token (in :attr:`url`; required on every request)."""
+        return self.guard.token
+
+    @property
+    def base_url(self) -> str:
+        """Address of the page without the token."""
+        host = self.host
+        if host in ("", "0.0.0.0"):
+            host = "127.0.0.1"
+        elif host in ("::", "[::]"):
+            host = "[::1]"
+        elif ":" in host and not host.startswith("["):
+            host = f"[{host}]"
+        return f"http://{host}:{self.port}/"
+
+    @property
     def url(self) -> str:
-        """Address of the page (after :meth:`start`)."""
-        return f"http://{self.host}:{self.port}/"
+        """Address of the page with its token, as the command prints it (after start)."""
+        return f"{self.base_url}?token={self.token}"
+
+    @property
+    def ws_url(self) -> str:
+        """The page's WebSocket address, token included."""
+        return f"ws{self.base_url[4:]}ws?token={self.token}"
 
     @property
     def running(self) -> bool:
@@ -207,7 +260,7 @@ class AppServer:
     async def _main(self) -> None:
         self._stopping = asyncio.Event()
         self._decided = asyncio.Event()
-        app = web.Application()
+        app = web.Application(middlewares=[self._guard_requests], client_max_size=4096)
         app.router.add_get("/", self._index)
         app.router.add_get("/ws", self._websocket)
         app.router.add_get("/static/{name}", self._static)
@@ -219,7 +272,9 @@ class AppServer:
         sockets = site._server.sockets if site._server is not None else []  # type: ignore
         if sockets:
             self.port = int(sockets[0].getsockname()[1])
-        logger.info("bcicore page at %s", self.url)
+        self.guard.port = self.port  # the Host/Origin a page must name
+        logger.info("bcicore page at %s (token in the address start() returns)",
+                    self.base_url)
         self._tasks = [asyncio.create_task(self._pinger())]
         if self.plant is not None:
             self._tasks.append(asyncio.create_task(self._plant_loop()))
@@ -231,21 +286,46 @@ class AppServer:
         finally:
             for task in [*self._tasks, *self._bursts]:
                 task.cancel()
-            for c in list(self._clients):
+            for c in list(self._sockets):
                 await c.ws.close()
             await runner.cleanup()
 
     # ------------------------------------------------------------------ HTTP
     @staticmethod
     def _headers() -> dict[str, str]:
-        # cross-origin isolation gives the page 5 us timers instead of 100 us ones
+        # cross-origin isolation gives the page 5 us timers instead of 100 us ones; the
+        # page may not be framed (a foreign page could not capture its keys) and sends
+        # no Referer (the token is in its address)
         return {"Cross-Origin-Opener-Policy": "same-origin",
                 "Cross-Origin-Embedder-Policy": "require-corp",
-                "Cache-Control": "no-store"}
+                "Cache-Control": "no-store", "X-Content-Type-Options": "nosniff",
+                "X-Frame-Options": "DENY", "Referrer-Policy": "no-referrer",
+                "Content-Security-Policy": "default-src 'self'; connect-src 'self'; "
+                                           "frame-ancestors 'none'; base-uri 'none'"}
+
+    @web.middleware
+    async def _guard_requests(self, request: web.Request, handler: Any) -> web.StreamResponse:
+        """Host, Origin and token of every request (the WebSocket handshake included)."""
+        refusal = self.guard.refusal(request.headers, request.query, request.cookies)
+        if refusal is not None:
+            kind, reason = refusal
+            self.refused[kind] += 1
+            logger.warning("refused %s %s from %s: %s", request.method, request.path,
+                           request.remote, reason)
+            return web.Response(status=403, text=f"bcicore: {reason}\n",
+                                headers=self._headers())
+        response = await handler(request)
+        if request.path == "/" and self.guard.token_ok(request.query.get("token")):
+            # the page's own requests (scripts, a reload without the token) carry this
+            response.set_cookie(self.guard.cookie_name, self.token, httponly=True,
+                                samesite="Strict", path="/")
+        return response
 
     async def _index(self, request: web.Request) -> web.Response:
-        html = (_STATIC / "index.html").read_text(encoding="utf-8")
-        return web.Response(text=html, content_type="text/html", headers=self._headers())
+        page = (_STATIC / "index.html").read_text(encoding="utf-8")
+        # the page's script opens its WebSocket with the token (the handshake is checked)
+        page = page.replace("{{token}}", html.escape(self.token, quote=True))
+        return web.Response(text=page, content_type="text/html", headers=self._headers())
 
     async def _static(self, request: web.Request) -> web.Response:
         name = request.match_info["name"]
@@ -260,71 +340,102 @@ class AppServer:
                             headers=self._headers())
 
     async def _status(self, request: web.Request) -> web.Response:
+        # counts only: no tab id, no key (nothing here lets a client claim a role)
         return web.json_response({
-            "paradigm": self.screens.paradigm, "clients": len(self._clients),
-            "controller": self._controller_tab, "refresh_rate": self.screens.refresh_rate,
-            "frame_stats": self.frame_stats, "warnings": self.warnings,
-            "markers": list(self.markers.stream_names)})
+            "paradigm": self.screens.paradigm, "clients": len(self.roles.tabs),
+            "controller": self.roles.controller is not None,
+            "refresh_rate": self.screens.refresh_rate, "frame_stats": self.frame_stats,
+            "warnings": self.warnings, "markers": list(self.markers.stream_names),
+            "refused": dict(self.refused)}, headers=self._headers())
 
     # ------------------------------------------------------------------ WebSocket
-    async def _websocket(self, request: web.Request) -> web.WebSocketResponse:
-        ws = web.WebSocketResponse(heartbeat=5.0, max_msg_size=0)
+    async def _websocket(self, request: web.Request) -> web.StreamResponse:
+        if len(self._sockets) >= self.max_clients:
+            self.refused["busy"] += 1
+            logger.warning("refused a WebSocket from %s: %d open already (max_clients)",
+                           request.remote, len(self._sockets))
+            return web.Response(status=503, text="bcicore: too many connections\n",
+                                headers=self._headers())
+        ws = web.WebSocketResponse(heartbeat=5.0, max_msg_size=self.max_message_bytes)
         await ws.prepare(request)
-        client: _Client | None = None
+        client = Client(ws)
+        self._sockets.add(client)
+        timer = asyncio.get_running_loop().call_later(self.hello_timeout, self._no_hello,
+                                                      client)
         try:
             async for msg in ws:
-                if msg.type != WSMsgType.TEXT:
-                    continue
-                try:
-                    data = json.loads(msg.data)
-                except json.JSONDecodeError:
-                    logger.warning("page sent a message that is not JSON: %.80r", msg.data)
-                    continue
-                if not isinstance(data, dict):
-                    continue
-                if client is None:
-                    if data.get("type") == "hello":
-                        client = await self._hello(ws, data)
-                    continue
-                try:
-                    await self._receive(client, data)
-                except Exception:  # one bad message must not close the page's socket
-                    logger.exception("page message %.120r failed", data)
+                if msg.type == WSMsgType.TEXT:
+                    await self._message(client, msg.data)
+                elif msg.type == WSMsgType.BINARY:
+                    self.refused["binary"] += 1
+                    await self._error(client, "message: binary frames are not accepted")
+                elif msg.type == WSMsgType.ERROR:  # too big (1009) or broken: closing
+                    exc = ws.exception()
+                    big = getattr(exc, "code", None) == WSCloseCode.MESSAGE_TOO_BIG
+                    self.refused["oversized" if big else "message"] += 1
+                    logger.warning("a page's socket failed: %s", exc)
         finally:
-            if client is not None:
-                self._leave(client)
+            timer.cancel()
+            self._sockets.discard(client)
+            self._leave(client)
         return ws
 
-    async def _hello(self, ws: web.WebSocketResponse, data: dict[str, Any]) -> _Client:
-        tab = str(data.get("tab") or uuid.uuid4())
-        client = _Client(ws, tab)
+    def _no_hello(self, client: Client) -> None:
+        if client.role is None and not client.ws.closed:
+            self.refused["hello"] += 1
+            asyncio.ensure_future(client.ws.close(code=WSCloseCode.POLICY_VIOLATION,
+                                                  message=b"no valid hello"))
+
+    async def _error(self, client: Client, reason: str) -> None:
+        await self._send(client, {"type": "error", "error": reason})
+
+    async def _message(self, client: Client, text: str) -> None:
+        """One text frame: checked completely, then acted on (or answered with an error)."""
+        try:
+            data = parse_message(text)
+            if (client.role is None) != (data["type"] == "hello"):
+                raise MessageError("message: say hello first" if client.role is None
+                                   else "hello: this socket has said hello already")
+        except MessageError as exc:
+            self.refused["message"] += 1
+            logger.warning("refused a page message: %s", exc)
+            await self._error(client, str(exc))
+            return
+        try:
+            if client.role is None:
+                await self._hello(client, data)
+            else:
+                await self._receive(client, data)
+        except Exception:  # one failing message must not close the page's socket
+            logger.exception("page message %.120r failed", data)
+            await self._error(client, f"{data['type']}: failed on the server (see its log)")
+
+    async def _hello(self, client: Client, data: dict[str, Any]) -> None:
         measured = data.get("refresh_measured")
-        if isinstance(measured, int | float) and math.isfinite(measured) and measured >= 1:
-            client.refresh_measured = float(measured)
-        self._clients.append(client)
-        now = clock()
-        lease_over = self._controller_left is not None and \
-            now - self._controller_left > self.controller_grace
-        controller_here = any(c.role == "controller" for c in self._clients)
-        if self._controller_tab in (None, tab) or (lease_over and not controller_here):
-            await self._promote(client)
+        client.tab = data.get("tab") or uuid.uuid4().hex
+        client.refresh_measured = None if measured is None else float(measured)
+        client.resume = data.get("resume")
+        if self.roles.may_control(client.resume):
+            await self._promote(client)  # configures first: a failure leaves no controller
         else:
+            self.roles.admit(client)
             await self._welcome(client)
         task = asyncio.ensure_future(self._ping_burst(client))
         self._bursts.add(task)
         task.add_done_callback(self._bursts.discard)
-        return client
 
-    async def _ping_burst(self, client: _Client, n: int = 5) -> None:
+    async def _ping_burst(self, client: Client, n: int = 5) -> None:
         """A few round trips right away, so onsets get a good clock offset quickly."""
         for _ in range(n):
             await self._ping(client)
             await asyncio.sleep(0.02)
 
-    async def _welcome(self, client: _Client) -> None:
-        await self._send(client, {"type": "welcome", "role": client.role,
-                                  "paradigm": self.screens.paradigm, "tab": client.tab,
-                                  "markers": list(self.markers.stream_names)})
+    async def _welcome(self, client: Client) -> None:
+        welcome = {"type": "welcome", "role": client.role, "paradigm": self.screens.paradigm,
+                   "tab": client.tab, "markers": list(self.markers.stream_names)}
+        if client.role == "controller":
+            welcome["resume"] = self.roles.key  # only the controller ever sees it
+        await self._send(client, welcome)
         room = room_geometry(self.plant) if self.plant is not None else None
         if room is not None:
             await self._send(client, {"type": "room", "room": room})
@@ -333,45 +444,53 @@ class AppServer:
         for m in self.screens.snapshot():
             await self._send(client, m)
 
-    async def _promote(self, client: _Client) -> None:
-        client.role = "controller"
-        self._controller_tab, self._controller_left = client.tab, None
+    async def _promote(self, client: Client) -> None:
+        """Make ``client`` the controller: stimuli for its rate, a new resume key.
+
+        Nothing changes if it raises (its hello is answered with an error), and a tab
+        that closed or lost its turn while this was scheduled is not crowned.
+        """
+        if client.ws.closed or self.roles.controller not in (None, client) or (
+                client.role is not None and client not in self.roles.tabs):
+            return
         rate = self.refresh_override or client.refresh_measured
         if rate is not None:
             nominal = nominal_refresh_rate(rate)
             if nominal != self.screens.refresh_rate:
-                problems = self.screens.configure(nominal)
+                before = self.screens.refresh_rate
+                try:
+                    problems = self.screens.configure(nominal)
+                except Exception:
+                    self.screens.refresh_rate = before  # as it was: no half-made controller
+                    raise
                 self.warnings = list(problems)
                 for p in problems:
                     logger.warning("refresh rate %g Hz (measured %s): %s", nominal,
                                    client.refresh_measured, p)
                 logger.info("stimuli for %g Hz (page measured %s Hz)", nominal,
                             client.refresh_measured)
+        self.roles.crown(client)
         await self._welcome(client)
-        for other in self._clients:  # viewers hear about the new rate/warnings too
+        for other in self.roles.tabs:  # viewers hear about the new rate/warnings too
             if other is not client:
                 for m in self.screens.snapshot():
                     await self._send(other, m)
 
-    def _leave(self, client: _Client) -> None:
-        if client in self._clients:
-            self._clients.remove(client)
-        if client.role == "controller":
-            self._controller_left = clock()
-            if self._loop is not None:
-                self._loop.call_later(self.controller_grace + 0.05, self._hand_over)
+    def _leave(self, client: Client) -> None:
+        was_controller = client.role == "controller"
+        heir = self.roles.leave(client)
+        if heir is not None:  # the controller's own tab, already reconnected
+            asyncio.ensure_future(self._promote(heir))
+        elif was_controller and self._loop is not None:
+            self._loop.call_later(self.controller_grace + 0.05, self._hand_over)
 
     def _hand_over(self) -> None:
         """Grace over: the oldest viewer becomes the controller."""
-        if any(c.role == "controller" for c in self._clients) or not self._clients:
-            return
-        if self._controller_left is None or clock() - self._controller_left \
-                < self.controller_grace:
-            return
-        oldest = min(self._clients, key=lambda c: c.connected_at)
-        asyncio.ensure_future(self._promote(oldest))
+        oldest = self.roles.successor()
+        if oldest is not None:
+            asyncio.ensure_future(self._promote(oldest))
 
-    async def _send(self, client: _Client, message: dict[str, Any]) -> None:
+    async def _send(self, client: Client, message: dict[str, Any]) -> None:
         if client.ws.closed:
             return
         if client.role != "controller" and "tiles" in message:
@@ -385,14 +504,15 @@ class AppServer:
             pass  # the socket is closing: the page reconnects and gets a snapshot
 
     async def _broadcast(self, message: dict[str, Any]) -> None:
-        for c in list(self._clients):
+        for c in list(self.roles.tabs):
             await self._send(c, message)
 
-    async def _receive(self, client: _Client, data: dict[str, Any]) -> None:
-        kind = data.get("type")
+    async def _receive(self, client: Client, data: dict[str, Any]) -> None:
+        """A checked message (:data:`.messages.SCHEMAS`) of a tab that said hello."""
+        kind = data["type"]
         if kind == "pong":
-            t_send = client.pings.pop(int(data.get("id", -1)), None)
-            if t_send is not None and isinstance(data.get("page"), int | float):
+            t_send = client.pings.pop(data["id"], None)
+            if t_send is not None:
                 client.sync.add(t_send, float(data["page"]), clock())
                 if not client.sync.good:
                     return
@@ -402,7 +522,7 @@ class AppServer:
             return
         if client.role != "controller":
             return  # viewers are read-only: keys, onsets and acks are the controller's
-        if kind == "key" and isinstance(data.get("key"), str):
+        if kind == "key":
             update = self.screens.key(data["key"])
             if update is not None:
                 await self._apply(update, "keyboard", None)
@@ -410,22 +530,20 @@ class AppServer:
             self._onset(client, data)
         elif kind == "ack":
             self._ack(client, data)
-        elif kind == "stats" and isinstance(data.get("stats"), dict):
+        elif kind == "stats":
             before = self.frame_stats.get("dropped", 0) or 0
             self.frame_stats = data["stats"]
-            dropped = self.frame_stats.get("dropped", 0)
-            if isinstance(dropped, int) and dropped > before:
+            dropped = self.frame_stats["dropped"]
+            if dropped > before:
                 logger.warning("the page dropped %d frame(s) in the last second (%d of %s "
                                "so far)", dropped - before, dropped,
                                self.frame_stats.get("frames"))
-        elif kind == "flashes_done":
-            self._flashes_done[int(data.get("id", 0))] = clock()
+        elif kind == "flashes_done" and isinstance(self.screens, P300Grid) \
+                and data["id"] == self.screens.schedule_id:  # only the schedule playing
+            self._flashes_done[data["id"]] = clock()
 
-    def _onset(self, client: _Client, data: dict[str, Any]) -> None:
-        page_ms = data.get("t")
-        if not isinstance(page_ms, int | float):
-            logger.warning("onset without a usable frame time: %.120r", data)
-            return
+    def _onset(self, client: Client, data: dict[str, Any]) -> None:
+        page_ms = data["t"]
         if not client.sync.good:  # published once the clock offset is known well
             client.early_onsets.append(data)
             del client.early_onsets[:-1000]
@@ -435,7 +553,7 @@ class AppServer:
         event["clock_error_ms"] = round(500.0 * client.sync.rtt, 3)
         self.markers.push(event, client.sync.to_server(float(page_ms)))
 
-    def _ack(self, client: _Client, data: dict[str, Any]) -> None:
+    def _ack(self, client: Client, data: dict[str, Any]) -> None:
         seq = data.get("seq")
         pending = self._pending.pop(seq, None) if isinstance(seq, int) else None
         if pending is None or not client.sync.ready:
@@ -449,19 +567,24 @@ class AppServer:
                                              - t_inject)
         self.latencies.append(row)
 
-    async def _ping(self, client: _Client) -> None:
+    async def _ping(self, client: Client) -> None:
         self._ping_id += 1
         ping_id = self._ping_id
-        client.pings[ping_id] = clock()
+        client.pings[ping_id] = client.last_ping = clock()
         if len(client.pings) > 50:  # unanswered pings of a stalled page
             client.pings.pop(next(iter(client.pings)))
         await self._send(client, {"type": "ping", "id": ping_id})
 
     async def _pinger(self) -> None:
+        # once a second; four times a second while a tab's best round trip is still slow
+        # (a busy machine): the offset, and the error each marker states, improve sooner
         while True:
-            await asyncio.sleep(_PING_PERIOD)
-            for c in list(self._clients):
-                await self._ping(c)
+            await asyncio.sleep(_PING_PERIOD / 4)
+            now = clock()
+            for c in list(self.roles.tabs):
+                fast = c.sync.good and c.sync.rtt < _GOOD_RTT
+                if now - c.last_ping >= (_PING_PERIOD if fast else _PING_PERIOD / 4):
+                    await self._ping(c)
 
     # ------------------------------------------------------------------ driving
     def _post(self, kind: str, payload: Any) -> None:
@@ -567,7 +690,7 @@ class AppServer:
         grid = self.screens
         assert isinstance(grid, P300Grid) and self._decided is not None
         while True:
-            controller = next((c for c in self._clients if c.role == "controller"), None)
+            controller = self.roles.controller
             if controller is None or grid.refresh_rate is None or grid.paused \
                     or not controller.sync.good:
                 await asyncio.sleep(0.05)
@@ -596,7 +719,7 @@ class AppServer:
             raise AppError("the page server is not running")
 
         async def _close() -> None:
-            for c in list(self._clients):
+            for c in list(self._sockets):
                 await c.ws.close()
 
         asyncio.run_coroutine_threadsafe(_close(), self._loop).result(5.0)
@@ -604,4 +727,4 @@ class AppServer:
     def clients(self) -> list[dict[str, Any]]:
         """Connected tabs: their id, role and measured refresh rate."""
         return [{"tab": c.tab, "role": c.role, "refresh_measured": c.refresh_measured,
-                 "rtt_ms": 1000 * c.sync.rtt} for c in list(self._clients)]
+                 "rtt_ms": 1000 * c.sync.rtt} for c in list(self.roles.tabs)]

@@ -9,17 +9,25 @@
   const QUEUE_SIZE = 2000;          // messages kept while the socket is closed
   const $ = (id) => document.getElementById(id);
 
-  let tab = null;
-  try {
-    tab = sessionStorage.getItem("bcicore-tab");
-    if (!tab) { tab = Math.random().toString(36).slice(2) + Date.now().toString(36); sessionStorage.setItem("bcicore-tab", tab); }
-  } catch (e) { tab = Math.random().toString(36).slice(2); }
+  // the run's token, put in the page by the server (the WebSocket handshake needs it);
+  // the address bar loses it (a reload is let in by the cookie the server set)
+  const tokenMeta = document.querySelector('meta[name="bcicore-token"]');
+  const TOKEN = tokenMeta ? tokenMeta.content : "";
+  if (/[?&]token=/.test(location.search)) {
+    try { history.replaceState(null, "", location.pathname); } catch (e) { /* keep it */ }
+  }
+  const store = {   // sessionStorage: per tab, kept over reloads and reconnections
+    get: (k) => { try { return sessionStorage.getItem(k); } catch (e) { return null; } },
+    set: (k, v) => { try { v ? sessionStorage.setItem(k, v) : sessionStorage.removeItem(k); } catch (e) { /* private mode */ } },
+  };
+  let tab = store.get("bcicore-tab");
+  if (!tab) { tab = Math.random().toString(36).slice(2) + Date.now().toString(36); store.set("bcicore-tab", tab); }
 
   const app = {
     tab: tab, role: null, paradigm: null, connected: false, connections: 0,
     refreshMeasured: null, refreshRate: null,
     stats: { frames: 0, dropped: 0, doubled: 0, intervals: [] },
-    log: [], flashLog: [], screen: null, grid: null, warnings: [], updates: [],
+    log: [], flashLog: [], screen: null, grid: null, warnings: [], updates: [], errors: [],
     plant: null, room: null, trail: [],
   };
   window.bcicoreApp = app;
@@ -36,11 +44,13 @@
   }
   function connect() {
     const proto = location.protocol === "https:" ? "wss:" : "ws:";
-    ws = new WebSocket(proto + "//" + location.host + "/ws");
+    ws = new WebSocket(proto + "//" + location.host + "/ws?token=" + encodeURIComponent(TOKEN));
     ws.onopen = () => {
       app.connected = true; app.connections += 1; backoff = 250;
+      // resume: the key the server gave this tab when it was the controller (its lease)
       ws.send(JSON.stringify({ type: "hello", tab: tab, refresh_measured: app.refreshMeasured,
-                               user_agent: navigator.userAgent }));
+                               user_agent: navigator.userAgent.slice(0, 500),
+                               resume: store.get("bcicore-resume") }));
       const q = queue; queue = []; q.forEach(send);
       status();
     };
@@ -57,6 +67,11 @@
     switch (m.type) {
       case "ping": send({ type: "pong", id: m.id, page: performance.now() }); return;
       case "welcome": welcome(m); break;
+      case "error":   // a message of ours the server refused (it changed nothing)
+        console.warn("bcicore server: " + m.error); app.errors.push(m.error);
+        if (!app.role) banner("the server refused this page: " + m.error, true);
+        if (app.errors.length > 100) app.errors.shift();
+        return;
       case "warning": warn(m.message); break;
       case "room": app.room = m.room; break;
       case "plant": plantState(m); return;
@@ -78,6 +93,7 @@
 
   function welcome(m) {
     app.role = m.role; app.paradigm = m.paradigm;
+    store.set("bcicore-resume", m.role === "controller" ? m.resume : null);
     app.warnings = []; $("warnings").innerHTML = "";
     if (m.role === "controller") banner(null);
     else banner("read-only view: another tab controls the stimuli (keys are ignored here)", false);
