@@ -3,27 +3,33 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import signal
 import subprocess
 import sys
 import threading
-import time
+import urllib.error
 import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-pytest.importorskip("aiohttp")
-
-from bcicore.app.cli import add_app_parser, build_parser, make_plant, run_app  # noqa: E402
-from bcicore.app.drive import feed  # noqa: E402
-from bcicore.errors import ValidationError  # noqa: E402
-from bcicore.protocols import Decision  # noqa: E402
+from bcicore.app.cli import add_app_parser, build_parser, make_plant, run_app
+from bcicore.app.drive import feed
+from bcicore.errors import ValidationError
+from bcicore.protocols import Decision
 
 SRC = str(Path(__file__).resolve().parent.parent / "src")
+_ENV = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
+needs_aiohttp = pytest.mark.skipif(
+    importlib.util.find_spec("aiohttp") is None,
+    reason="serving the page needs the app extra (aiohttp)")
+
+# a Python without aiohttp: the import fails as it does without the extra
+_NO_AIOHTTP = "import sys; sys.modules['aiohttp'] = None; "
 
 
 def test_the_subcommand_plugs_into_a_bcicore_parser():
@@ -38,26 +44,57 @@ def test_the_subcommand_plugs_into_a_bcicore_parser():
         parser.parse_args(["app", "--paradigm", "mi"])
 
 
-def test_the_command_prints_the_address_and_serves_until_interrupted():
-    env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
+def test_the_parser_and_the_handler_import_without_aiohttp():
+    """``bcicore --help`` builds this parser with the core install alone; the handler says
+    which extra is missing and exits 2, without a traceback."""
+    code = _NO_AIOHTTP + (
+        "import argparse; from bcicore.app.cli import add_app_parser, run_app; "
+        "p = argparse.ArgumentParser(prog='bcicore'); sub = p.add_subparsers(); "
+        "add_app_parser(sub); args = p.parse_args(['app', '--port', '0']); "
+        "sys.exit(args.func(args))")
+    done = subprocess.run([sys.executable, "-c", code], env=_ENV, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert "pip install 'bcicore[app]'" in done.stderr and "Traceback" not in done.stderr
+    code = _NO_AIOHTTP + "import bcicore.app as a; print(a.SsvepScreens.paradigm); a.AppServer"
+    done = subprocess.run([sys.executable, "-c", code], env=_ENV, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 1 and done.stdout.strip() == "ssvep"
+    assert "ImportError: bcicore.app needs aiohttp" in done.stderr
+    assert "bcicore[app]" in done.stderr
+
+
+def _fetch(url):
+    try:
+        with urllib.request.urlopen(url, timeout=10) as r:
+            return r.status, r.read(), r.headers
+    except urllib.error.HTTPError as e:
+        return e.code, e.read(), e.headers
+
+
+@needs_aiohttp
+def test_the_command_prints_the_address_with_its_token_and_serves_until_interrupted():
     proc = subprocess.Popen([sys.executable, "-m", "bcicore.app", "--paradigm", "p300",
                              "--port", "0", "--no-markers"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
+                            stderr=subprocess.PIPE, text=True, env=_ENV)
     try:
         line = proc.stdout.readline()
         assert line.startswith("bcicore p300 page at http://127.0.0.1:"), line
         url = line.split(" at ", 1)[1].strip()
-        with urllib.request.urlopen(url + "status", timeout=10) as r:
-            status = json.loads(r.read())
+        base, token = url.split("?token=")
+        assert base.endswith("/") and len(token) >= 43
+        code, body, _ = _fetch(base + "status")
+        assert code == 403 and b"token" in body
+        code, body, _ = _fetch(f"{base}status?token={token}")
+        status = json.loads(body)
         assert status["paradigm"] == "p300" and status["clients"] == 0
-        with urllib.request.urlopen(url, timeout=10) as r:
-            html = r.read().decode()
-            assert r.headers["Cross-Origin-Opener-Policy"] == "same-origin"
-        assert "/static/app.js" in html
-        with urllib.request.urlopen(url + "static/app.js", timeout=10) as r:
-            assert b"requestAnimationFrame" in r.read()
-        with pytest.raises(urllib.error.HTTPError):
-            urllib.request.urlopen(url + "static/..%2Fserver.py", timeout=10)
+        code, body, headers = _fetch(url)
+        assert code == 200 and headers["Cross-Origin-Opener-Policy"] == "same-origin"
+        html = body.decode()
+        assert "/static/app.js" in html and f'content="{token}"' in html
+        code, body, _ = _fetch(f"{base}static/app.js?token={token}")
+        assert code == 200 and b"requestAnimationFrame" in body
+        assert _fetch(f"{base}static/..%2Fserver.py?token={token}")[0] == 404
         proc.send_signal(signal.SIGINT)
         assert proc.wait(20) == 0
     finally:
@@ -66,8 +103,18 @@ def test_the_command_prints_the_address_and_serves_until_interrupted():
             proc.wait()
 
 
+def test_a_bad_option_is_said_without_a_traceback():
+    done = subprocess.run([sys.executable, "-m", "bcicore.app", "--port", "0",
+                           "--max-clients", "0", "--no-markers"], env=_ENV,
+                          capture_output=True, text=True, timeout=120)
+    if "bcicore[app]" in done.stderr:
+        pytest.skip("the app extra (aiohttp) is not installed")
+    assert done.returncode == 2 and "max_clients" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
 def test_plants_come_from_the_plugin_registry():
-    pytest.importorskip("pymunk")
+    pytest.importorskip("pymunk", reason="the navigation plant needs the robot extra")
     plant = make_plant(room="study2")
     assert plant.room.name == "study2" and plant.walking is False  # waits for a command
     assert make_plant() is None
@@ -104,8 +151,8 @@ def test_feed_streams_a_source_through_a_detector_until_it_ends():
         args = {"source": _Chunks(1), "detector": _EveryChunk(), "on_decision": print, **bad}
         with pytest.raises(ValidationError, match=next(iter(bad))):
             feed(**args)
-    t0 = time.monotonic()
     stop = threading.Event()
     stop.set()
-    assert feed(_Chunks(10**9), _EveryChunk(), seen.append, stop=stop) == 0
-    assert time.monotonic() - t0 < 5
+    endless = _Chunks(10**9)
+    assert feed(endless, _EveryChunk(), seen.append, stop=stop) == 0
+    assert endless.n == 10**9  # a set stop ends the loop before any read
