@@ -15,15 +15,23 @@ from __future__ import annotations
 
 import pytest
 
-pytest.importorskip("aiohttp")
+pytest.importorskip("aiohttp", reason="the page server needs the app extra (aiohttp)")
 
 from bcicore.app.browser import Browser, find_chromium  # noqa: E402
-from bcicore.app.measure import measure_latency, measure_ssvep  # noqa: E402
+from bcicore.app.measure import (  # noqa: E402
+    measure_latency,
+    measure_marker_clock,
+    measure_ssvep,
+)
 
 pytestmark = pytest.mark.skipif(find_chromium() is None,
                                 reason="needs Chromium: apt-get install -y chromium")
 
 LATENCY_BOUND_MS = 50.0
+#: The markers' stated clock error (half the best recent round trip): its median over 48
+#: flashes and its 90th percentile, in ms. Loopback round trips are about 1 ms; a busy
+#: machine delays some (a 12 ms best round trip was seen once at load 5).
+CLOCK_ERROR_P50_MS, CLOCK_ERROR_P90_MS = 2.0, 5.0
 #: Measurements of a failing p99 (as benchmarks/conftest.py ATTEMPTS).
 ATTEMPTS = 3
 
@@ -67,3 +75,24 @@ def test_decision_to_page_update_p99_below_50_ms(benchmark, browser):
           f"{result['painted_ms_p99']:.2f} ms (attempts {attempts})")
     assert result["updates"] == result["decisions"]
     assert result["painted_ms_p99"] < LATENCY_BOUND_MS, attempts
+
+
+def test_marker_clock_error_over_48_flashes(benchmark, browser):
+    """The claim the browser test leaves here: each flash marker is within a few ms of
+    its frame's time on the LSL clock (the browser test checks that the stated errors are
+    honest bounds; this one how small they are, as statistics over 48 flashes)."""
+    attempts = []
+    for _ in range(ATTEMPTS):
+        result = measure_marker_clock(browser, n_flashes=48)
+        attempts.append((result.get("clock_error_ms_p50"), result.get("clock_error_ms_p90")))
+        if result["flashes"] == 48 and result["clock_error_ms_p50"] < CLOCK_ERROR_P50_MS \
+                and result["clock_error_ms_p90"] < CLOCK_ERROR_P90_MS:
+            break
+    benchmark.pedantic(lambda: None, rounds=1, iterations=1)
+    benchmark.extra_info.update({**result, "attempts_p50_p90_ms": attempts})
+    print(f"\n{result['flashes']} flashes: stated clock error p50 "
+          f"{result.get('clock_error_ms_p50')} ms, p90 {result.get('clock_error_ms_p90')} ms, "
+          f"max {result.get('clock_error_ms_max')} ms (attempts {attempts})")
+    assert result["flashes"] == 48
+    assert result["clock_error_ms_p50"] < CLOCK_ERROR_P50_MS, attempts
+    assert result["clock_error_ms_p90"] < CLOCK_ERROR_P90_MS, attempts

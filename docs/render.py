@@ -153,6 +153,15 @@ def _app_latency(d: dict):
     ]
 
 
+@view("app_security.json", "attacks")
+def _app_security(d: dict):
+    header = ["attack", "tried", "refused", "app usable after"]
+    rows = [[r["attack"], r["tried"], r["refused"], fmt(r["usable_after"])]
+            for r in d["rows"]]
+    rows.append(["**all**", d["tried"], d["refused"], fmt(d["usable_after_each"])])
+    return header, rows
+
+
 # -- p300.json (examples/p300_evaluation.py) ------------------------------------------
 
 

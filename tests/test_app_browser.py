@@ -6,19 +6,31 @@ its own server and tab for a few seconds; one browser serves the module.
 
 from __future__ import annotations
 
+import http.server
 import logging
+import threading
 import time
 
 import numpy as np
 import pytest
 
-pytest.importorskip("aiohttp")
+pytest.importorskip("aiohttp", reason="the page server and the browser driver need the app "
+                                     "extra (aiohttp)")
 
 from bcicore.app import AppServer, P300Grid, SsvepScreens  # noqa: E402
 from bcicore.app.browser import Browser, find_chromium  # noqa: E402
 from bcicore.app.drive import feed  # noqa: E402
 from bcicore.app.measure import check_frame_log, frame_intervals  # noqa: E402
 from bcicore.protocols import Decision  # noqa: E402
+
+
+def _navigation():
+    """bcicore_robot's navigation plant (ours: imported plainly once its third-party
+    dependency, pymunk of the robot extra, is there)."""
+    pytest.importorskip("pymunk", reason="the navigation plant needs the robot extra (pymunk)")
+    from bcicore_robot.plants import navigation
+
+    return navigation
 
 pytestmark = pytest.mark.skipif(
     find_chromium() is None,
@@ -29,9 +41,13 @@ READY = ("window.bcicoreApp && bcicoreApp.role === 'controller' && bcicoreApp.re
          "&& bcicoreApp.frameLog().length > 2")
 
 
+#: A foreign name the browser resolves to this machine: DNS rebinding, without a DNS server.
+REBOUND = "rebound.example"
+
+
 @pytest.fixture(scope="module")
 def browser():
-    with Browser() as b:
+    with Browser(flags=(f"--host-resolver-rules=MAP {REBOUND} 127.0.0.1",)) as b:
         yield b
 
 
@@ -71,7 +87,7 @@ def test_every_tiles_frames_are_the_stimuli_sequence(browser, freqs):
 
 
 def test_an_injected_decision_changes_the_menu_on_the_page(browser, tmp_path):
-    nav = pytest.importorskip("bcicore_robot.plants.navigation")
+    nav = _navigation()
     plant = nav.HomePlant(nav.Room.study1())
     plant.apply("stop")
     screens = SsvepScreens(feedback=0.4)
@@ -174,7 +190,7 @@ def test_an_unrenderable_frequency_is_reported_on_the_page_and_in_the_log(browse
 
 
 def test_p300_flashes_follow_the_schedule_and_their_onsets_are_markers(browser, tmp_path):
-    nav = pytest.importorskip("bcicore_robot.plants.navigation")
+    nav = _navigation()
     plant = nav.HomePlant(nav.Room.study2())
     grid = P300Grid(random_state=3, n_repetitions=1, decision_timeout=30.0)
     with AppServer(grid, plant=plant, marker_name="bcicore-test-p300") as server:
@@ -197,13 +213,21 @@ def test_p300_flashes_follow_the_schedule_and_their_onsets_are_markers(browser, 
     assert [r[1] for r in log] == list(range(n)) and [r[3] for r in log] == want
     onsets = [(t, e) for t, e in server.markers.pushed if e["kind"] == "flash"]
     assert [e["code"] for _, e in onsets] == codes
-    # marker times are the page's frame times on the LSL clock: the same spacing, up to
-    # the clock sync's stated error (the offset improves as faster round trips come in)
+    # Every marker is the page's frame time mapped through the clock offset known when it
+    # was published; that estimate is within the marker's stated error (half the round
+    # trip it comes from) of the true offset, one constant, since the page's clock and the
+    # server's are both the machine's monotonic clock. So one offset lies within every
+    # marker's error (the intervals intersect), and marker spacing equals frame spacing
+    # within the two markers' errors. This holds however slow the round trips are (a busy
+    # machine); how small the errors are is benchmarks/test_bench_app.py's claim.
     frame_t = np.array([r[2] for r in log if r[1] % 12 == 0]) / 1000.0
-    error = max(e["clock_error_ms"] for _, e in onsets) / 1000.0
-    assert error < 5e-3
-    np.testing.assert_allclose(np.diff([t for t, _ in onsets]), np.diff(frame_t),
-                               atol=2 * error + 1e-6)
+    marker_t = np.array([t for t, _ in onsets])
+    # + 20 us: the stated error is rounded to 1 us, the page's clock to 5 us
+    error = np.array([e["clock_error_ms"] for _, e in onsets]) / 1000.0 + 2e-5
+    offset = marker_t - frame_t
+    assert frame_t.size == marker_t.size == len(codes)
+    assert np.max(offset - error) <= np.min(offset + error)
+    assert np.all(np.abs(np.diff(marker_t) - np.diff(frame_t)) <= error[1:] + error[:-1])
     assert "turn right" in text
     assert plant.desired_heading == pytest.approx(h0 - plant.turn_angle)
     assert shot.stat().st_size > 5000
@@ -270,3 +294,100 @@ def test_a_synthetic_stream_drives_the_page(browser):
     data = np.concatenate([ssvep_eeg(f, 5.0, random_state=i)
                            for i, f in enumerate((13.0, 17.0, 21.0))], axis=1)
     _drive_from_stream(browser, data, 256.0, (13.0, 21.0, 17.0))
+
+
+class _ForeignSite:
+    """Another origin on this machine (any web page the person's browser opens): it knows
+    the token (the worst case: leaked) and tries the WebSocket and /status with it."""
+
+    def __init__(self, target):
+        script = (
+            "window.results = {};"
+            f"const ws = new WebSocket('{target.ws_url}');"
+            "ws.onopen = () => { results.ws = 'open'; ws.send(JSON.stringify("
+            "{type: 'hello', tab: 'evil', refresh_measured: 60})); };"
+            "ws.onclose = (e) => { results.ws = results.ws || 'closed ' + e.code; };"
+            f"fetch('{target.base_url}status?token={target.token}')"
+            ".then(r => { results.fetch = 'status ' + r.status; })"
+            ".catch(e => { results.fetch = 'failed'; });")
+        body = f"<!doctype html><title>foreign</title><script>{script}</script>".encode()
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            def do_GET(self):  # noqa: N802 - http.server's name
+                self.send_response(200)
+                self.send_header("Content-Type", "text/html")
+                self.end_headers()
+                self.wfile.write(body)
+
+            def log_message(self, *args):
+                pass
+
+        self.httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/"
+        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
+
+    def close(self):
+        self.httpd.shutdown()
+        self.httpd.server_close()
+
+
+def test_a_foreign_page_in_the_browser_gets_nothing_even_with_the_token(browser):
+    screens = SsvepScreens(feedback=0.0)
+    with AppServer(screens, markers=False) as server:
+        site = _ForeignSite(server)
+        try:
+            evil = browser.new_page(site.url)
+            results = evil.wait_for("window.results && results.ws && results.fetch && "
+                                    "results", timeout=20)
+            evil.close()
+        finally:
+            site.close()
+        assert results["ws"].startswith("closed") and results["fetch"] in ("failed",
+                                                                           "status 403")
+        assert server.refused["origin"] >= 2 and server.clients() == []
+        page = _open(browser, server)   # the person's own tab: controls as before
+        page.press("1")
+        page.wait_for("bcicoreApp.screen.state === 'train'")
+        page.close()
+
+
+def test_a_rebound_name_is_refused_and_the_page_stays_usable(browser):
+    """DNS rebinding: a foreign name resolving to 127.0.0.1 makes the server the foreign
+    page's own origin; its Host header still names the foreign name."""
+    screens = SsvepScreens(feedback=0.0)
+    with AppServer(screens, markers=False) as server:
+        rebound = server.url.replace("127.0.0.1", REBOUND)
+        page = browser.new_page(rebound)
+        text = page.wait_for("document.body && document.body.innerText", timeout=20)
+        assert "is not this server's" in text and server.token not in text
+        assert page.evaluate("typeof window.bcicoreApp") == "undefined"
+        # the rebound page's own script: same origin for the browser, refused by the Host
+        page.evaluate(f"window.r = null; const w = new WebSocket('{server.ws_url}'"
+                      f".replace('127.0.0.1', '{REBOUND}')); w.onopen = () => r = 'open';"
+                      "w.onclose = (e) => r = r || 'closed'; true")
+        assert page.wait_for("window.r", timeout=10) == "closed"
+        page.close()
+        assert server.refused["host"] >= 2 and server.clients() == []
+        own = _open(browser, server)
+        own.press("1")
+        own.wait_for("bcicoreApp.screen.state === 'train'")
+        assert own.evaluate("location.search") == ""  # the token left the address bar
+        own.close()
+
+
+def test_a_reloaded_page_gets_in_with_its_cookie_and_keeps_control(browser):
+    screens = SsvepScreens(feedback=0.0)
+    # a grace that outlasts a reload on a busy machine (it measures 90 frames first)
+    with AppServer(screens, markers=False, controller_grace=60.0) as server:
+        page = _open(browser, server)
+        viewer = browser.new_page(server.url)
+        assert viewer.wait_for("window.bcicoreApp && bcicoreApp.role") == "viewer"
+        page.call("Page.bringToFront")  # a hidden tab draws no frames: it would not connect
+        page.call("Page.reload")   # the address has no token any more: the cookie lets in
+        page.wait_for(READY, timeout=20)
+        assert page.evaluate("bcicoreApp.role") == "controller"  # its resume key
+        assert viewer.evaluate("bcicoreApp.role") == "viewer"
+        page.press("1")
+        page.wait_for("bcicoreApp.screen.state === 'train'")
+        viewer.close()
+        page.close()

@@ -5,14 +5,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("aiohttp")
+from bcicore.app.plant import apply_menu_command, p300_action, plant_state, room_geometry
+from bcicore.app.screens import P300Grid, SsvepScreens
+from bcicore.errors import ValidationError
+from bcicore.interface.menu import Command, HierarchicalMenu
+from bcicore.p300.speller import ROBOT_COMMANDS, CommandGrid, FlashSchedule
+from bcicore.protocols import Decision, Selection
 
-from bcicore.app.plant import apply_menu_command, p300_action, plant_state, room_geometry  # noqa: E402
-from bcicore.app.screens import P300Grid, SsvepScreens  # noqa: E402
-from bcicore.errors import ValidationError  # noqa: E402
-from bcicore.interface.menu import Command, HierarchicalMenu  # noqa: E402
-from bcicore.p300.speller import ROBOT_COMMANDS, CommandGrid, FlashSchedule  # noqa: E402
-from bcicore.protocols import Decision, Selection  # noqa: E402
+
+def _navigation():
+    """bcicore_robot's navigation plant (ours: imported plainly once its third-party
+    dependency, pymunk of the robot extra, is there)."""
+    pytest.importorskip("pymunk", reason="the navigation plant needs the robot extra (pymunk)")
+    from bcicore_robot.plants import navigation
+
+    return navigation
 
 
 def _d(label, confident=True, n=3):
@@ -133,7 +140,7 @@ def test_every_seed_command_has_an_action():
 
 
 def test_the_navigation_plant_is_drawn_and_driven_by_menu_commands():
-    nav = pytest.importorskip("bcicore_robot.plants.navigation")
+    nav = _navigation()
     plant = nav.HomePlant(nav.Room.study2())
     room = room_geometry(plant)
     assert room["width"] == 9.0 and len(room["obstacles"]) == 5 and set(room["lights"]) == {

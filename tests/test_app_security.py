@@ -32,6 +32,7 @@ aiohttp = pytest.importorskip("aiohttp", reason="the page server needs the app e
                                                 "(aiohttp)")
 
 from bcicore.app import AppServer  # noqa: E402
+from bcicore.app.probe import BAD_MESSAGES, probe  # noqa: E402
 
 
 def _run(coro):
@@ -253,24 +254,6 @@ def test_a_hello_whose_setup_fails_changes_nothing_and_the_next_one_controls():
 
 # ---------------------------------------------------------------------- messages
 
-BAD_MESSAGES = [
-    "not json", "", "[" * 60_000, '{"type": "key", "key": ' + "[" * 5000 + "]" * 5000 + "}",
-    "[]", "3", "null", '"hello"', '{"type": "launch"}', '{"key": "1"}',
-    '{"type": "key"}', '{"type": "key", "key": 1}', '{"type": "key", "key": "1", "x": 0}',
-    '{"type": "key", "key": "' + "1" * 100 + '"}',
-    '{"type": "pong", "id": 1, "page": NaN}', '{"type": "pong", "id": 1, "page": Infinity}',
-    '{"type": "pong", "id": true, "page": 1}', '{"type": "pong", "id": 1, "page": 1e400}',
-    '{"type": "pong", "id": 1, "page": 1' + "0" * 5000 + "}",
-    '{"type": "onset", "kind": "flash", "t": 1, "id": 1, "index": 0}',
-    '{"type": "onset", "kind": "flash", "t": 1, "id": 1, "index": 0, "code": 3, '
-    '"payload": "into the recording"}',
-    '{"type": "onset", "kind": "boom", "t": 1}',
-    '{"type": "stats", "stats": {"frames": -1, "dropped": 0, "doubled": 0}}',
-    '{"type": "stats", "stats": {"frames": 1, "dropped": 0, "doubled": 0, "x": {}}}',
-    '{"type": "ack", "seq": "1"}', '{"type": "hello", "refresh_measured": 1e6}',
-]
-
-
 def test_malformed_messages_are_answered_with_an_error_and_change_nothing():
     screens = SsvepScreens()
     with AppServer(screens, markers=False) as server:
@@ -334,6 +317,10 @@ def test_an_oversized_message_is_refused_before_it_is_read_and_the_app_stays_usa
                 data = rest + await asyncio.to_thread(sock.recv, 64)
                 sock.close()
                 assert data[0] == 0x88 and struct.unpack("!H", data[2:4])[0] == 1009, data
+                for _ in range(100):  # the server counts once its handler has seen the end
+                    if server.refused["oversized"] == 2:
+                        break
+                    await asyncio.sleep(0.02)
                 assert server.refused["oversized"] == 2
                 # the controller's page reconnects with its key and goes on
                 a2 = await s.ws_connect(server.ws_url)
@@ -358,6 +345,15 @@ def test_connections_are_capped_and_a_socket_without_hello_is_closed():
                 assert server.refused["busy"] == 1 and server.refused["hello"] == 3
                 await _usable(server, s)
         _run(scenario())
+
+
+def test_the_probe_of_the_docs_finds_every_attack_refused_and_the_app_usable(tmp_path):
+    result = probe(tmp_path / "app_security.json")
+    assert json.loads((tmp_path / "app_security.json").read_text()) == result
+    assert result["tried"] == sum(r["tried"] for r in result["rows"]) >= 59
+    for row in result["rows"]:
+        assert row["refused"] == row["tried"] and row["usable_after"], row
+    assert result["usable_after_each"] and result["server_refusals_by_kind"]["token"] >= 13
 
 
 # ---------------------------------------------------------------------- the rules alone

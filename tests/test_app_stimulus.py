@@ -7,9 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-pytest.importorskip("aiohttp")
-
-from bcicore.app.stimulus import (  # noqa: E402
+from bcicore.app.stimulus import (
     MAX_PERIOD,
     encode_levels,
     nearest_renderable,
@@ -19,9 +17,9 @@ from bcicore.app.stimulus import (  # noqa: E402
     renderability,
     sequence_period,
 )
-from bcicore.errors import ValidationError  # noqa: E402
-from bcicore.interface.stimuli import flicker  # noqa: E402
-from bcicore.p300.speller import FlashSchedule  # noqa: E402
+from bcicore.errors import ValidationError
+from bcicore.interface.stimuli import flicker
+from bcicore.p300.speller import FlashSchedule
 
 
 def test_the_seeds_tiles_at_60_hz_are_frame_counted_square_waves():

@@ -82,8 +82,12 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--measure", action="store_true",
                    help="instead of serving: measure frame log, jitter and decision -> page "
                         "latency in headless Chromium and print them as JSON")
+    p.add_argument("--probe", action="store_true",
+                   help="instead of serving: attack a fresh server on loopback (token, "
+                        "Host/Origin, second controller, bad messages, caps) and print "
+                        "what it refused as JSON")
     p.add_argument("--json", default=None, metavar="PATH",
-                   help="with --measure: also write the figures to PATH")
+                   help="with --measure or --probe: also write the figures to PATH")
     p.add_argument("--duration", type=float, default=10.0,
                    help="with --measure: seconds of flicker per frame-log run (default 10)")
     p.add_argument("--decisions", type=int, default=300,
@@ -168,6 +172,13 @@ def run_app(args: argparse.Namespace) -> int:
         return 2
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    if args.probe:
+        from .probe import probe
+
+        result = probe(args.json)
+        print(json.dumps(result, indent=2))
+        return 0 if result["refused"] == result["tried"] and result["usable_after_each"] \
+            else 1
     if args.measure:
         from .measure import measure
 

@@ -36,7 +36,7 @@ from .server import AppServer
 from .stimulus import encode_levels
 
 __all__ = ["check_frame_log", "frame_intervals", "measure_ssvep", "measure_latency",
-           "measure_p300", "screenshots", "measure"]
+           "measure_p300", "measure_marker_clock", "screenshots", "measure"]
 
 
 def check_frame_log(log: list[list[Any]], freqs: tuple[float, ...], refresh_rate: float,
@@ -193,6 +193,33 @@ def measure_p300(browser: Browser, screenshot: str | Path | None = None,
             "onsets_published": len(onsets),
             **{f"flash_{k}": v for k, v in frame_intervals(
                 np.array([r[2] for r in log]), rate).items() if k in ("dropped", "doubled")}}
+
+
+def measure_marker_clock(browser: Browser, n_flashes: int = 48) -> dict[str, Any]:
+    """Play P300 schedules back to back; the clock error each published flash states.
+
+    A marker's stated error is half the round trip its page-to-server clock offset comes
+    from (the fastest of the last 20 pings), a bound on how far its timestamp can be from
+    the frame's true time on the LSL clock.
+    """
+    grid = P300Grid(random_state=0, decision_timeout=0.0, feedback=0.0)
+    with AppServer(grid) as server:
+        page = _open(browser, server)
+        deadline = time.monotonic() + 60 + n_flashes * 0.5
+        errors: list[float] = []
+        while time.monotonic() < deadline:
+            errors = [e["clock_error_ms"] for _, e in list(server.markers.pushed)
+                      if e.get("kind") == "flash"]
+            if len(errors) >= n_flashes:
+                break
+            time.sleep(0.1)
+        page.close()
+    err = np.array(errors[:n_flashes], dtype=float)
+    if err.size == 0:
+        return {"flashes": 0}
+    return {"flashes": int(err.size), "clock_error_ms_p50": float(np.median(err)),
+            "clock_error_ms_p90": float(np.percentile(err, 90)),
+            "clock_error_ms_max": float(err.max())}
 
 
 def screenshots(browser: Browser, images: str | Path) -> list[Path]:
