@@ -26,14 +26,12 @@ viewer is promoted. ``/status`` names no tab and no key.
 from __future__ import annotations
 
 import asyncio
-import html
 import json
 import logging
 import math
 import threading
 import uuid
 from collections import Counter, deque
-from importlib import resources
 from typing import Any
 
 from .._validation import check_int, check_positive
@@ -55,13 +53,14 @@ try:
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
     raise ImportError("bcicore.app needs aiohttp>=3.9: pip install 'bcicore[app]'") from exc
 
+from .pages import http_app, security_headers  # noqa: E402 - needs aiohttp, checked above
+
 __all__ = ["AppServer", "AppError"]
 
 logger = logging.getLogger("bcicore.app")
 
 _PING_PERIOD = 1.0
 _GOOD_RTT = 0.002  # s: a round trip that gives the offset to within 1 ms
-_STATIC = resources.files("bcicore.app") / "static"
 
 
 class AppServer:
@@ -260,11 +259,7 @@ class AppServer:
     async def _main(self) -> None:
         self._stopping = asyncio.Event()
         self._decided = asyncio.Event()
-        app = web.Application(middlewares=[self._guard_requests], client_max_size=4096)
-        app.router.add_get("/", self._index)
-        app.router.add_get("/ws", self._websocket)
-        app.router.add_get("/static/{name}", self._static)
-        app.router.add_get("/status", self._status)
+        app = http_app(self, self._websocket)
         runner = web.AppRunner(app, access_log=None)
         await runner.setup()
         site = web.TCPSite(runner, self.host, self.port)
@@ -290,64 +285,6 @@ class AppServer:
                 await c.ws.close()
             await runner.cleanup()
 
-    # ------------------------------------------------------------------ HTTP
-    @staticmethod
-    def _headers() -> dict[str, str]:
-        # cross-origin isolation gives the page 5 us timers instead of 100 us ones; the
-        # page may not be framed (a foreign page could not capture its keys) and sends
-        # no Referer (the token is in its address)
-        return {"Cross-Origin-Opener-Policy": "same-origin",
-                "Cross-Origin-Embedder-Policy": "require-corp",
-                "Cache-Control": "no-store", "X-Content-Type-Options": "nosniff",
-                "X-Frame-Options": "DENY", "Referrer-Policy": "no-referrer",
-                "Content-Security-Policy": "default-src 'self'; connect-src 'self'; "
-                                           "frame-ancestors 'none'; base-uri 'none'"}
-
-    @web.middleware
-    async def _guard_requests(self, request: web.Request, handler: Any) -> web.StreamResponse:
-        """Host, Origin and token of every request (the WebSocket handshake included)."""
-        refusal = self.guard.refusal(request.headers, request.query, request.cookies)
-        if refusal is not None:
-            kind, reason = refusal
-            self.refused[kind] += 1
-            logger.warning("refused %s %s from %s: %s", request.method, request.path,
-                           request.remote, reason)
-            return web.Response(status=403, text=f"bcicore: {reason}\n",
-                                headers=self._headers())
-        response = await handler(request)
-        if request.path == "/" and self.guard.token_ok(request.query.get("token")):
-            # the page's own requests (scripts, a reload without the token) carry this
-            response.set_cookie(self.guard.cookie_name, self.token, httponly=True,
-                                samesite="Strict", path="/")
-        return response
-
-    async def _index(self, request: web.Request) -> web.Response:
-        page = (_STATIC / "index.html").read_text(encoding="utf-8")
-        # the page's script opens its WebSocket with the token (the handshake is checked)
-        page = page.replace("{{token}}", html.escape(self.token, quote=True))
-        return web.Response(text=page, content_type="text/html", headers=self._headers())
-
-    async def _static(self, request: web.Request) -> web.Response:
-        name = request.match_info["name"]
-        types = {".js": "application/javascript", ".css": "text/css"}
-        ext = name[name.rfind("."):] if "." in name else ""
-        if "/" in name or "\\" in name or ext not in types:
-            raise web.HTTPNotFound()
-        path = _STATIC / name
-        if not path.is_file():
-            raise web.HTTPNotFound()
-        return web.Response(text=path.read_text(encoding="utf-8"), content_type=types[ext],
-                            headers=self._headers())
-
-    async def _status(self, request: web.Request) -> web.Response:
-        # counts only: no tab id, no key (nothing here lets a client claim a role)
-        return web.json_response({
-            "paradigm": self.screens.paradigm, "clients": len(self.roles.tabs),
-            "controller": self.roles.controller is not None,
-            "refresh_rate": self.screens.refresh_rate, "frame_stats": self.frame_stats,
-            "warnings": self.warnings, "markers": list(self.markers.stream_names),
-            "refused": dict(self.refused)}, headers=self._headers())
-
     # ------------------------------------------------------------------ WebSocket
     async def _websocket(self, request: web.Request) -> web.StreamResponse:
         if len(self._sockets) >= self.max_clients:
@@ -355,7 +292,7 @@ class AppServer:
             logger.warning("refused a WebSocket from %s: %d open already (max_clients)",
                            request.remote, len(self._sockets))
             return web.Response(status=503, text="bcicore: too many connections\n",
-                                headers=self._headers())
+                                headers=security_headers())
         ws = web.WebSocketResponse(heartbeat=5.0, max_msg_size=self.max_message_bytes)
         await ws.prepare(request)
         client = Client(ws)
