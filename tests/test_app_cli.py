@@ -60,7 +60,7 @@ def test_the_parser_and_the_handler_import_without_aiohttp():
     done = subprocess.run([sys.executable, "-c", code], env=_ENV, capture_output=True,
                           text=True, timeout=120)
     assert done.returncode == 1 and done.stdout.strip() == "ssvep"
-    assert "ImportError: bcicore.app needs aiohttp" in done.stderr
+    assert "ImportError: bcicore.app needs aiohttp>=" in done.stderr
     assert "bcicore[app]" in done.stderr
 
 

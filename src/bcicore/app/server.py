@@ -51,7 +51,8 @@ from .stimulus import nominal_refresh_rate
 try:
     from aiohttp import WSCloseCode, WSMsgType, web
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
-    raise ImportError("bcicore.app needs aiohttp>=3.9: pip install 'bcicore[app]'") from exc
+    raise ImportError("bcicore.app needs aiohttp>=3.14.1: pip install 'bcicore[app]'"
+                      ) from exc
 
 from .pages import http_app, security_headers  # noqa: E402 - needs aiohttp, checked above
 
