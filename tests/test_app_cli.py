@@ -46,7 +46,7 @@ def test_the_subcommand_plugs_into_a_bcicore_parser():
 
 def test_the_parser_and_the_handler_import_without_aiohttp():
     """``bcicore --help`` builds this parser with the core install alone; the handler says
-    which extra is missing and exits 2, without a traceback."""
+    which extra is missing and exits 3 (as every bcicore subcommand), without a traceback."""
     code = _NO_AIOHTTP + (
         "import argparse; from bcicore.app.cli import add_app_parser, run_app; "
         "p = argparse.ArgumentParser(prog='bcicore'); sub = p.add_subparsers(); "
@@ -54,7 +54,7 @@ def test_the_parser_and_the_handler_import_without_aiohttp():
         "sys.exit(args.func(args))")
     done = subprocess.run([sys.executable, "-c", code], env=_ENV, capture_output=True,
                           text=True, timeout=120)
-    assert done.returncode == 2, done.stderr
+    assert done.returncode == 3, done.stderr
     assert "pip install 'bcicore[app]'" in done.stderr and "Traceback" not in done.stderr
     code = _NO_AIOHTTP + "import bcicore.app as a; print(a.SsvepScreens.paradigm); a.AppServer"
     done = subprocess.run([sys.executable, "-c", code], env=_ENV, capture_output=True,

@@ -7,7 +7,7 @@ Hooked into the ``bcicore`` console script with::
 
 and runnable alone as ``python -m bcicore.app``. This module imports without aiohttp (the
 parser is part of ``bcicore --help`` with the core install alone); :func:`run_app` says
-which extra to install and returns 2 when it is missing. The printed address carries the
+which extra to install and returns 3 when it is missing. The printed address carries the
 run's random token (``?token=...``, as Jupyter's): the page, its files and its WebSocket
 refuse a request without it, or with a Host/Origin that is not this server's. The
 keyboard of the controlling tab drives the page; a stream drives it through
@@ -33,7 +33,10 @@ import threading
 from typing import Any
 
 __all__ = ["add_app_parser", "run_app", "build_parser", "main", "make_plant",
-           "missing_extra"]
+           "missing_extra", "EXIT_MISSING_EXTRA"]
+
+#: Exit status when the app extra is missing (that of ``bcicore.cli`` for every extra).
+EXIT_MISSING_EXTRA = 3
 
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
@@ -156,20 +159,22 @@ def _screens(args: argparse.Namespace):
 def missing_extra() -> str | None:
     """Why ``bcicore app`` cannot run here (the app extra is not installed), or None."""
     if importlib.util.find_spec("aiohttp") is None:
-        return ("bcicore app needs the app extra: pip install 'bcicore[app]' (aiohttp is "
-                "not installed)")
+        return ("bcicore app needs the 'app' extra (aiohttp is not installed): pip install "
+                "'bcicore[app]'")
     return None
 
 
 def run_app(args: argparse.Namespace) -> int:
     """Serve until Ctrl-C (or measure with ``--measure``); returns the exit status.
 
-    2, with the reason on stderr, when the app extra (aiohttp) is not installed.
+    :data:`EXIT_MISSING_EXTRA` (3, as every ``bcicore`` subcommand), with the reason on
+    stderr and no traceback, when the app extra (aiohttp) is not installed; 2 for a bad
+    option or a port that cannot be listened on.
     """
     problem = missing_extra()
     if problem is not None:
         print(problem, file=sys.stderr)
-        return 2
+        return EXIT_MISSING_EXTRA
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     if args.probe:
