@@ -53,7 +53,7 @@ def browser():
 
 def _open(browser, server, ready=READY):
     page = browser.new_page(server.url)
-    page.wait_for(ready, timeout=20)
+    page.wait_for(ready, timeout=40)  # a limit, not a claim: a busy machine is slow
     return page
 
 
@@ -384,7 +384,7 @@ def test_a_reloaded_page_gets_in_with_its_cookie_and_keeps_control(browser):
         assert viewer.wait_for("window.bcicoreApp && bcicoreApp.role") == "viewer"
         page.call("Page.bringToFront")  # a hidden tab draws no frames: it would not connect
         page.call("Page.reload")   # the address has no token any more: the cookie lets in
-        page.wait_for(READY, timeout=20)
+        page.wait_for(READY, timeout=40)
         assert page.evaluate("bcicoreApp.role") == "controller"  # its resume key
         assert viewer.evaluate("bcicoreApp.role") == "viewer"
         page.press("1")

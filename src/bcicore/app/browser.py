@@ -105,9 +105,16 @@ class Page:
         deadline = time.monotonic() + timeout
         while True:
             try:
-                value = self.evaluate(expression)
+                # a call may stall while a busy machine starts the tab's renderer: retry
+                # until the deadline rather than spend it all on one call
+                value = self.evaluate(expression,
+                                      timeout=max(1.0, min(5.0, deadline - time.monotonic())))
             except AppError as exc:  # the page is still loading: no context to run in
                 if "context" not in str(exc) or time.monotonic() > deadline:
+                    raise
+                value = None
+            except TimeoutError:
+                if time.monotonic() > deadline:
                     raise
                 value = None
             if value:
