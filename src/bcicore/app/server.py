@@ -298,10 +298,20 @@ class AppServer:
         await ws.prepare(request)
         client = Client(ws)
         self._sockets.add(client)
-        timer = asyncio.get_running_loop().call_later(self.hello_timeout, self._no_hello,
-                                                      client)
+        loop = asyncio.get_running_loop()
+        hello_by = loop.time() + self.hello_timeout
         try:
-            async for msg in ws:
+            while True:
+                # until its hello is accepted a socket has hello_timeout s; closing from
+                # this task (not a timer's) keeps the close handshake whole (1008 arrives)
+                wait = None if client.role is not None else max(0.0, hello_by - loop.time())
+                try:
+                    msg = await ws.receive(timeout=wait)
+                except TimeoutError:
+                    self.refused["hello"] += 1
+                    await ws.close(code=WSCloseCode.POLICY_VIOLATION,
+                                   message=b"no valid hello")
+                    break
                 if msg.type == WSMsgType.TEXT:
                     await self._message(client, msg.data)
                 elif msg.type == WSMsgType.BINARY:
@@ -312,17 +322,13 @@ class AppServer:
                     big = getattr(exc, "code", None) == WSCloseCode.MESSAGE_TOO_BIG
                     self.refused["oversized" if big else "message"] += 1
                     logger.warning("a page's socket failed: %s", exc)
+                    break
+                elif msg.type in (WSMsgType.CLOSE, WSMsgType.CLOSING, WSMsgType.CLOSED):
+                    break
         finally:
-            timer.cancel()
             self._sockets.discard(client)
             self._leave(client)
         return ws
-
-    def _no_hello(self, client: Client) -> None:
-        if client.role is None and not client.ws.closed:
-            self.refused["hello"] += 1
-            asyncio.ensure_future(client.ws.close(code=WSCloseCode.POLICY_VIOLATION,
-                                                  message=b"no valid hello"))
 
     async def _error(self, client: Client, reason: str) -> None:
         await self._send(client, {"type": "error", "error": reason})
