@@ -315,6 +315,11 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         label = None if self.classes_[i] == 0.0 else float(self.classes_[i])
         return Decision(label, proba, t, bool(proba[i] >= self.min_proba))
 
+    def predict_proba(self, X) -> np.ndarray:
+        """Offline use: class posteriors ``(n_epochs, n_classes)`` in ``classes_`` order,
+        those of each epoch's last window (which ends on the epoch's last sample)."""
+        return self.decision_function(X)
+
     # ---- calibration ------------------------------------------------------------------
     def fit(self, X, y):
         """Calibrate on epochs ``X (n_trials, n_channels, n_times)`` from cue onset.

@@ -363,7 +363,7 @@ class StreamingDetector(BaseEstimator):
         per_epoch = []
         for epoch in X:
             self._reset_state()
-            stream, bad = self._with_warmup(epoch)
+            stream, bad = self._epoch_stream(epoch)
             feats = [f for f, _, b in self._stream(stream, bad) if not b]
             if not feats:
                 raise ValidationError(
@@ -384,8 +384,31 @@ class StreamingDetector(BaseEstimator):
         bad[: lead.shape[1]] = True
         return np.ascontiguousarray(stream, dtype=np.float64), bad
 
+    def _epoch_stream(self, epoch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One offline epoch as a stream: a mirrored warm-up, then the epoch, laid out so
+        that the epoch's last sample completes a hop.
+
+        The last decision of the stream is then made on the epoch's last window, whatever
+        the epoch's length (a 2 s epoch of 513 samples is decided on its last 512, not on
+        a hop grid that ends before it). The warm-up only settles the filters and is
+        marked bad, except the few samples a window's delayed copies read before its first
+        sample (``max(lags)`` for the CCA detectors): an epoch needs only the window's own
+        samples, :meth:`_min_epoch_samples`.
+        """
+        n, hop = epoch.shape[1], self._hop_n
+        lead = min(int(round(self._warmup * self._sfreq)), n)
+        lead -= (lead + n) % hop  # the epoch's end on a hop boundary
+        if lead < 0:  # an epoch shorter than a hop: no window fits in any case
+            lead = 0
+        stream = np.concatenate([epoch[:, :lead][:, ::-1], epoch], axis=1)
+        bad = np.zeros(stream.shape[1], dtype=bool)
+        bad[: max(0, lead - (self._span_samples() - self._window_n))] = True
+        return np.ascontiguousarray(stream, dtype=np.float64), bad
+
     def _min_epoch_samples(self) -> int:
-        return self._hop_n * (self._n_items() - 1) + self._item_span()
+        """Samples an epoch needs for one window (delays may reach into the warm-up)."""
+        return (self._hop_n * (self._n_items() - 1) + self._item_span()
+                - (self._span_samples() - self._window_n))
 
     def fit(self, X, y):
         """Calibrate on epochs ``X (n_trials, n_channels, n_times)`` from cue onset.
@@ -403,8 +426,8 @@ class StreamingDetector(BaseEstimator):
         self._calibrate(feats, y)
         return self
 
-    def predict(self, X) -> np.ndarray:
-        """Offline use: the label of the last window of each epoch (0.0 = rest/none)."""
+    def _last_decisions(self, X) -> list[Decision]:
+        """The decision on each epoch of ``X``: the one made on its last window."""
         X = as_array(X, "X", np.float64)
         if X.ndim != 3:
             raise ValidationError("X", "a 3-D array (n_trials, n_channels, n_times)", X.shape)
@@ -415,12 +438,13 @@ class StreamingDetector(BaseEstimator):
             raise ValidationError("X", f"{expected} channels (axis 1), as fitted", X.shape[1])
         # Offline scoring runs on a copy, so the live stream state (filters, buffer) of
         # this detector is left exactly as it was. Each epoch is streamed on its own, after
-        # a mirrored warm-up that only settles the filters, and scored by its last decision.
+        # a mirrored warm-up that only settles the filters, and scored by its last decision,
+        # which ends on the epoch's last sample (_epoch_stream).
         offline = copy.deepcopy(self)
         offline._ensure_setup(X.shape[1])
-        labels = []
+        out = []
         for epoch in X:
-            stream, bad = offline._with_warmup(epoch)
+            stream, bad = offline._epoch_stream(epoch)
             offline._reset_state()
             decisions = offline._decisions(stream, bad)
             if not decisions or np.isnan(decisions[-1].scores).all():
@@ -428,9 +452,25 @@ class StreamingDetector(BaseEstimator):
                     "X", f"epochs of at least {offline._min_epoch_samples()} samples "
                     f"({offline._min_epoch_samples() / offline._sfreq:g} s) for one window",
                     X.shape[2])
-            label = decisions[-1].label
-            labels.append(0.0 if label is None else label)
-        return np.asarray(labels)
+            out.append(decisions[-1])
+        return out
+
+    def predict(self, X) -> np.ndarray:
+        """Offline use: the label of the last window of each epoch (0.0 = rest/none).
+
+        The last window ends on the epoch's last sample, so an epoch as long as the
+        window (plus nothing for delays or hop alignment) is decided on as given.
+        """
+        labels = [d.label for d in self._last_decisions(X)]
+        return np.asarray([0.0 if label is None else label for label in labels])
+
+    def decision_function(self, X) -> np.ndarray:
+        """Offline use: the scores ``(n_epochs, n_scores)`` of each epoch's last window.
+
+        ``Decision.scores`` of that window: one per target frequency (per class of
+        ``classes_``, rest first, for the calibrated detector).
+        """
+        return np.stack([d.scores for d in self._last_decisions(X)])
 
     def score(self, X, y) -> float:
         """Accuracy of :meth:`predict` (rest counted as 0.0)."""
