@@ -230,7 +230,8 @@ class SSVEPClassifier(ClassifierMixin, BaseEstimator):
         A detected rest (0.0) maps to the rest class; where there is none (a
         training-free detector fitted on targets only never says rest), it cannot occur.
         """
-        hz = self.detector_.predict(self._check_X(X))
+        X = self._check_X(X)  # first: NotFittedError before any attribute of the fit
+        hz = self.detector_.predict(X)
         lookup = dict(zip(self.freqs_.tolist(), range(len(self.classes_))))
         unknown = sorted(set(hz.tolist()) - set(lookup))
         if unknown:  # cannot happen with the bcicore detectors; a plugin may differ
@@ -241,7 +242,8 @@ class SSVEPClassifier(ClassifierMixin, BaseEstimator):
     def predict_proba(self, X) -> np.ndarray:
         """Class posteriors ``(n_epochs, n_classes)`` in ``classes_`` order (the calibrated
         detector's posteriors of each epoch's last window)."""
-        proba = self.detector_.predict_proba(self._check_X(X))
+        X = self._check_X(X)
+        proba = self.detector_.predict_proba(X)
         columns = np.searchsorted(np.asarray(self.detector_.classes_, dtype=np.float64),
                                   self.freqs_)
         return proba[:, columns]
