@@ -59,13 +59,13 @@ parser = argparse.ArgumentParser(
                 "SSVEP pipelines and bcicore's decoders on the same folds, 4 and 3 classes.",
     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
 parser.add_argument("--data", type=Path, default=_default_data(),
-                    help="the folder that holds ssvep-exo/ (default: $BCICORE_DATA, else "
+                    help="the folder that holds ssvep-exo/ ($BCICORE_DATA if set, else "
                          "../shared/data)")
 parser.add_argument("--mne-data", type=Path, default=_default_cache(),
                     help="cache folder used as MNE_DATA for MOABB's file layout (built from "
                          "--data; never inside the repository)")
 parser.add_argument("--subjects", type=int, nargs="+", default=None,
-                    help="subjects to evaluate (default: every one in --data, 1-8 here)")
+                    help="subjects to evaluate (None: every one in --data, 1-8 here)")
 parser.add_argument("--out", type=Path, default=Path("figures/moabb_ssvep_exo"),
                     help="folder for the PNG figures")
 parser.add_argument("--json", type=Path, default=None,
@@ -79,7 +79,7 @@ try:
     from moabb.evaluations import WithinSessionEvaluation
     from moabb.evaluations.splitters import WithinSessionSplitter
     from moabb.paradigms import SSVEP, FilterBankSSVEP
-    from moabb.pipelines import ExtendedSSVEPSignal, SSVEP_CCA
+    from moabb.pipelines import SSVEP_CCA, ExtendedSSVEPSignal
     from pyriemann.classification import MDM
     from pyriemann.estimation import Covariances
     from pyriemann.tangentspace import TangentSpace
@@ -92,12 +92,12 @@ from sklearn.pipeline import make_pipeline  # noqa: E402
 from sklearn.svm import SVC  # noqa: E402
 
 from bcicore.errors import DataNotFoundError  # noqa: E402
-from bcicore.io.datasets import dataset_path  # noqa: E402
 from bcicore.integrations.moabb import (  # noqa: E402
     local_kalunga2016,
     moabb_pipelines,
     prepare_kalunga2016,
 )
+from bcicore.io.datasets import dataset_path  # noqa: E402
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 warnings.filterwarnings("ignore")

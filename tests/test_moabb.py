@@ -253,3 +253,14 @@ def test_local_kalunga2016_is_read_by_moabb_from_the_mne_data_layout(tmp_path, m
     assert X.shape == (64, 8, 513)  # cue + 2-4 s, both runs, 8 trials per class per run
     assert sorted(set(y)) == ["13", "17", "21", "rest"] and (y == "rest").sum() == 16
     assert not list(tmp_path.glob("**/NEMAR"))  # nothing fetched
+
+
+def test_the_example_explains_every_option_in_its_help():
+    # --help is answered before MOABB is imported: it works without the extra
+    out = subprocess.run([sys.executable, str(ROOT / "examples" / "moabb_ssvep_exo.py"),
+                          "--help"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    for option in ("--data", "--mne-data", "--subjects", "--out", "--json", "--n-boot"):
+        assert option in out.stdout
+    assert "holds ssvep-exo/" in out.stdout and "MNE_DATA" in out.stdout
+    assert out.stdout.count("(default:") >= 4

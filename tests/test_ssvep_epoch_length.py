@@ -12,7 +12,7 @@ import pytest
 
 from bcicore.errors import ValidationError
 from bcicore.simulate import ssvep_eeg
-from bcicore.ssvep import CalibratedCCASSVEP, TDCCASSVEP, WelchSSVEP
+from bcicore.ssvep import TDCCASSVEP, CalibratedCCASSVEP, WelchSSVEP
 
 FREQS = (13.0, 17.0, 21.0)
 RNG = np.random.default_rng(0)
