@@ -1031,6 +1031,86 @@ def _summary_rows(r: dict) -> list[list[str]]:
     return rows
 
 
+def _moabb_ci(p: dict) -> str:
+    return f"{pct(p['mean'])} [{100 * p['ci'][0]:.1f}, {100 * p['ci'][1]:.1f}]"
+
+
+def _moabb_order(entry: dict) -> list[str]:
+    """Pipelines of one class count, MOABB's first, each group by mean accuracy."""
+    pipes = entry["pipelines"]
+    return sorted(pipes, key=lambda k: (pipes[k]["origin"] != "moabb", -pipes[k]["mean"]))
+
+
+@view("moabb.json", "subjects4")
+def _moabb_subjects4(d: dict):
+    return _moabb_subjects(d, "4")
+
+
+@view("moabb.json", "subjects3")
+def _moabb_subjects3(d: dict):
+    return _moabb_subjects(d, "3")
+
+
+def _moabb_subjects(d: dict, n: str):
+    entry = d["classes"][n]
+    header = (["pipeline", "from", "folds run by"] + [f"S{s:02d}" for s in d["subjects"]]
+              + [f"**mean** (95 % CI), {len(d['subjects'])} subjects"])
+    rows = []
+    for name in _moabb_order(entry):
+        p = entry["pipelines"][name]
+        how = "MOABB" if p["evaluation"].startswith("MOABB WithinSession") else \
+            "MOABB's splitter, by hand (all bands)"
+        rows.append([name, p["origin"], how] + [f"{a:.2f}" for a in p["acc"]]
+                    + [_moabb_ci(p)])
+    return header, rows
+
+
+@view("moabb.json", "summary")
+def _moabb_summary(d: dict):
+    four, three = d["classes"]["4"], d["classes"]["3"]
+    header = ["pipeline", f"4 classes here ({len(d['subjects'])} subjects)",
+              "4 classes, MOABB's results page (12 subjects)",
+              "4 classes, MOABB 1.7.2's evaluation as shipped (first band only)",
+              f"3 classes here ({len(d['subjects'])} subjects)",
+              "bcicore minus best MOABB (4 / 3 classes, same folds)"]
+    rows = []
+    names = _moabb_order(four) + [k for k in _moabb_order(three)
+                                  if k not in four["pipelines"]]
+    for name in names:
+        p4, p3 = four["pipelines"].get(name), three["pipelines"].get(name)
+        first = four["moabb_first_band_only_mean"].get(name)
+        gain = "—"
+        if p4 is not None and "minus_best_moabb" in p4:
+            gain = " / ".join(
+                f"{100 * p['minus_best_moabb']:+.1f} [{100 * p['minus_best_moabb_ci'][0]:+.1f}, "
+                f"{100 * p['minus_best_moabb_ci'][1]:+.1f}]" for p in (p4, p3))
+        rows.append([name, "— (refuses rest)" if p4 is None else _moabb_ci(p4),
+                     pct(d["published"].get(name)), pct(first),
+                     "—" if p3 is None else _moabb_ci(p3), gain])
+    return header, rows
+
+
+@view(ALL, "moabb-bcicore")
+def _moabb_bcicore(r: dict):
+    """bcicore's decoders in MOABB's protocol next to bcicore's own (docs/ssvep.md)."""
+    m, own = r["moabb.json"], r["ssvep.json"]["detectors"]
+    by_plugin = {v["plugin"]: v for k, v in own.items() if k != "seed FFT (Oz)"}
+    header = ["decoder", "MOABB within-session 5-fold, cue + 2-4 s: 4 / 3 classes",
+              "bcicore leave-one-session-out, streamed, cue + 2 s: 4 classes",
+              "same, cue + 4 s: 4 / 3 classes"]
+    rows = []
+    for name, p4 in m["classes"]["4"]["pipelines"].items():
+        if p4["origin"] != "bcicore":
+            continue
+        plugin = name.split()[-1]
+        o = by_plugin.get(plugin)
+        p3 = m["classes"]["3"]["pipelines"][name]
+        rows.append([f"`{plugin}`", f"{pct(p4['mean'])} / {pct(p3['mean'])}",
+                     "—" if o is None else pct(o["acc4_mean_at"]["2.0"]),
+                     "—" if o is None else f"{pct(o['acc4_mean'])} / {pct(o['acc3_mean'])}"])
+    return header, rows
+
+
 @view(ALL, "summary")
 def _summary(r: dict):
     return (["capability", "measured", "reference", "page", "measured by"],

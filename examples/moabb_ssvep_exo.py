@@ -72,7 +72,44 @@ parser.add_argument("--json", type=Path, default=None,
                     help="write the results here (docs/results/moabb.json for the docs)")
 parser.add_argument("--n-boot", type=int, default=2000,
                     help="bootstrap resamples of subjects for the 95 %% CIs")
+parser.add_argument("--replot", type=Path, default=None,
+                    help="only redraw the figure from a results file written by --json "
+                         "(no evaluation, no MOABB needed)")
 args, _ = parser.parse_known_args()
+
+
+def plot(results: dict, out: Path) -> Path:
+    """Mean accuracy per pipeline (95 % CI), each subject, MOABB's published figures."""
+    out.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
+    for ax, (n, entry) in zip(axes, results["classes"].items()):
+        pipes = sorted(entry["pipelines"].items(), key=lambda kv: kv[1]["mean"])
+        for i, (name, p) in enumerate(pipes):
+            color = "tab:green" if p["origin"] == "bcicore" else "tab:blue"
+            ax.barh(i, p["mean"], color=color, alpha=0.6)
+            ax.errorbar(p["mean"], i, xerr=[[p["mean"] - p["ci"][0]],
+                                            [p["ci"][1] - p["mean"]]], color="k", capsize=3)
+            ax.plot(p["acc"], np.full(len(p["acc"]), i), "k.", alpha=0.5)
+            if n == "4" and name in results["published"]:
+                ax.plot(results["published"][name], i, "r|", markersize=18, mew=2)
+        ax.set_yticks(range(len(pipes)), [name for name, _ in pipes])
+        ax.axvline(1 / int(n), color="grey", ls=":")
+        ax.set_xlim(0, 1)
+        ax.set_xlabel("accuracy (5-fold within session; dots: subjects)")
+        published = " (red: MOABB's published, 12)" if n == "4" else ""
+        ax.set_title(f"{n} classes, {len(results['subjects'])} subjects{published}")
+    fig.suptitle("ssvep-exo / Kalunga2016 in MOABB: bcicore (green) and MOABB (blue), "
+                 "95 % CI over subjects")
+    fig.tight_layout()
+    path = out / "moabb_ssvep_exo.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+if args.replot is not None:
+    print(f"figure written to {plot(json.loads(args.replot.read_text()), args.out)}")
+    sys.exit(0)
 
 try:
     import moabb
@@ -249,27 +286,7 @@ results["seconds"]["total"] = time.perf_counter() - t_start
 # ## Figure: mean accuracy per pipeline (95 % CI) and each subject
 
 # %%
-args.out.mkdir(parents=True, exist_ok=True)
-fig, axes = plt.subplots(1, 2, figsize=(12, 4.6), sharey=True)
-for ax, (n, entry) in zip(axes, results["classes"].items()):
-    pipes = sorted(entry["pipelines"].items(), key=lambda kv: kv[1]["mean"])
-    for i, (name, p) in enumerate(pipes):
-        color = "tab:green" if p["origin"] == "bcicore" else "tab:blue"
-        ax.barh(i, p["mean"], color=color, alpha=0.6)
-        ax.errorbar(p["mean"], i, xerr=[[p["mean"] - p["ci"][0]], [p["ci"][1] - p["mean"]]],
-                    color="k", capsize=3)
-        ax.plot(p["acc"], np.full(len(p["acc"]), i), "k.", alpha=0.5)
-        if n == "4" and name in PUBLISHED:
-            ax.plot(PUBLISHED[name], i, "r|", markersize=18, mew=2)
-    ax.set_yticks(range(len(pipes)), [name for name, _ in pipes])
-    ax.axvline(1 / int(n), color="grey", ls=":")
-    ax.set_xlim(0, 1)
-    ax.set_xlabel("accuracy (5-fold within session)")
-    ax.set_title(f"{n} classes, {len(subjects)} subjects (red: MOABB's published, 12)")
-fig.suptitle("ssvep-exo / Kalunga2016 in MOABB: bcicore (green) and MOABB (blue)")
-fig.tight_layout()
-figure = args.out / "moabb_ssvep_exo.png"
-fig.savefig(figure, dpi=110)
+figure = plot(results, args.out)
 print(f"\nfigure written to {figure}")
 
 # %%

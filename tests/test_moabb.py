@@ -260,7 +260,19 @@ def test_the_example_explains_every_option_in_its_help():
     out = subprocess.run([sys.executable, str(ROOT / "examples" / "moabb_ssvep_exo.py"),
                           "--help"], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
-    for option in ("--data", "--mne-data", "--subjects", "--out", "--json", "--n-boot"):
+    for option in ("--data", "--mne-data", "--subjects", "--out", "--json", "--n-boot",
+                   "--replot"):
         assert option in out.stdout
     assert "holds ssvep-exo/" in out.stdout and "MNE_DATA" in out.stdout
     assert out.stdout.count("(default:") >= 4
+
+
+def test_the_example_redraws_its_figure_from_the_committed_results(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "examples" / "moabb_ssvep_exo.py"),
+                          "--replot", str(ROOT / "docs" / "results" / "moabb.json"),
+                          "--out", str(tmp_path)], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    figure = tmp_path / "moabb_ssvep_exo.png"
+    assert f"figure written to {figure}" in out.stdout
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
