@@ -4,7 +4,6 @@ The adapter (``bcicore.integrations.moabb``) imports without MOABB; the tests th
 MOABB itself skip, saying so, when it is not installed (the ``moabb`` extra).
 """
 
-import importlib
 import subprocess
 import sys
 import warnings
@@ -161,13 +160,19 @@ def test_label_frequency_reads_moabb_class_names():
         label_frequency(True)
 
 
-def test_the_adapter_imports_without_moabb(monkeypatch):
-    # a None entry makes "import moabb" fail, as on an install without the extra
-    monkeypatch.setitem(sys.modules, "moabb", None)
-    module = importlib.reload(importlib.import_module("bcicore.integrations.moabb"))
-    assert set(moabb_pipelines()) == {"bcicore ssvep-cca-lr", "bcicore ssvep-tdcca",
-                                      "bcicore ssvep-welch"}
-    assert module.SSVEPClassifier.__name__ == "SSVEPClassifier"
+def test_the_adapter_imports_without_moabb():
+    # in a fresh interpreter where "import moabb" fails, as on an install without the extra
+    code = ("import sys; sys.modules['moabb'] = None; sys.path.insert(0, sys.argv[1]); "
+            "import bcicore.integrations.moabb as m; "
+            "print(sorted(m.moabb_pipelines()), 'moabb' in sys.modules and "
+            "sys.modules['moabb'] is not None)")
+    out = subprocess.run([sys.executable, "-c", code, str(ROOT / "src")],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split("]")[0] + "]" == str(["bcicore ssvep-cca-lr",
+                                                  "bcicore ssvep-tdcca",
+                                                  "bcicore ssvep-welch"])
+    assert out.stdout.strip().endswith("False")
 
 
 # ---- inside MOABB ---------------------------------------------------------------------------
@@ -217,6 +222,10 @@ def test_pipeline_files_run_in_moabbs_within_session_evaluation(tmp_path):
                  for p in parse_pipelines_from_directory(str(ROOT / "pipelines"))}
     assert set(pipelines) == {"bcicore SSVEP CCA-LR", "bcicore SSVEP TDCCA",
                               "bcicore SSVEP Welch"}
+    # the files and the example's moabb_pipelines() run the same detectors and windows
+    in_files = {p[-1].detector: p[-1].params for p in pipelines.values()}
+    in_code = {p[-1].detector: p[-1].params for p in moabb_pipelines().values()}
+    assert in_files == in_code
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         evaluation = WithinSessionEvaluation(

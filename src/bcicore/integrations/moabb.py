@@ -331,7 +331,9 @@ def prepare_kalunga2016(mne_data, subjects=None, path=None) -> dict[int, list]:
     codes = {0.0: 1, 13.0: 2, 21.0: 3, 17.0: 4}
     for subject in subjects:
         runs[subject] = []
-        for k, session in enumerate(load_ssvep_exo(subject, path=path), start=1):
+        sessions = load_ssvep_exo(subject, path=path)
+        for k, session in enumerate(sessions if isinstance(sessions, list) else [sessions],
+                                    start=1):
             target = folder / f"subject{subject:02d}_run{k}_raw.fif"
             runs[subject].append(target)
             if target.is_file():

@@ -363,8 +363,12 @@ class StreamingDetector(BaseEstimator):
         per_epoch = []
         for epoch in X:
             self._reset_state()
-            stream, bad = self._epoch_stream(epoch)
+            stream, bad = self._with_warmup(epoch)
             feats = [f for f, _, b in self._stream(stream, bad) if not b]
+            if not feats:  # an epoch just long enough for one window: the one predict uses
+                self._reset_state()
+                stream, bad = self._epoch_stream(epoch)
+                feats = [f for f, _, b in self._stream(stream, bad) if not b]
             if not feats:
                 raise ValidationError(
                     "X", f"epochs of at least {self._min_epoch_samples()} samples "
