@@ -125,6 +125,7 @@ except ImportError as exc:
 
 from sklearn.base import clone  # noqa: E402
 from sklearn.linear_model import LogisticRegression  # noqa: E402
+from sklearn.model_selection import StratifiedKFold  # noqa: E402
 from sklearn.pipeline import make_pipeline  # noqa: E402
 from sklearn.svm import SVC  # noqa: E402
 
@@ -198,6 +199,8 @@ def folds_by_hand(paradigm, pipelines) -> tuple[dict, dict]:
         shapes[subject] = list(X.shape)
         splitter = WithinSessionSplitter(n_folds=5, shuffle=True, random_state=42)
         folds = list(splitter.split(y, meta.reset_index(drop=True)))
+        plain = StratifiedKFold(5, shuffle=True, random_state=42).split(X, y)
+        assert all(np.array_equal(te, te2) for (_, te), (_, te2) in zip(folds, plain))
         for name, pipe in pipelines.items():
             acc = [np.mean(clone(pipe).fit(X[tr], y[tr]).predict(X[te]) == y[te])
                    for tr, te in folds]

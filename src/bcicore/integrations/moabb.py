@@ -367,7 +367,7 @@ def local_kalunga2016(mne_data, subjects=None):
     os.environ["MNE_DATA"] = str(mne_data)
     os.environ["MNE_DATASETS_SSVEPEXO_PATH"] = str(mne_data)
 
-    class LocalKalunga2016(Kalunga2016):
+    class Local(Kalunga2016):
         __doc__ = Kalunga2016.__doc__
         nemar_id = None  # MOABB would otherwise try to fetch the NEMAR copy first
 
@@ -380,6 +380,8 @@ def local_kalunga2016(mne_data, subjects=None):
             return [str(f) for f in files]
 
     present = sorted({int(f.name[7:9]) for f in folder.glob("subject*_run*_raw.fif")})
-    dataset = LocalKalunga2016()
+    # MOABB wants a dataset's class name to abbreviate its code: keep MOABB's name
+    Local.__name__ = Local.__qualname__ = "Kalunga2016"
+    dataset = Local()
     dataset.subject_list = list(present if subjects is None else subjects)
     return dataset
