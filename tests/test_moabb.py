@@ -218,8 +218,12 @@ def test_pipeline_files_run_in_moabbs_within_session_evaluation(tmp_path):
     from moabb.paradigms import SSVEP
     from moabb.pipelines.utils import parse_pipelines_from_directory
 
+    files = tmp_path / "pipelines"  # MOABB's parser leaves .lock files beside the YAML
+    files.mkdir()
+    for path in (ROOT / "pipelines").glob("*.yml"):
+        (files / path.name).write_text(path.read_text())
     pipelines = {p["name"]: p["pipeline"]
-                 for p in parse_pipelines_from_directory(str(ROOT / "pipelines"))}
+                 for p in parse_pipelines_from_directory(str(files))}
     assert set(pipelines) == {"bcicore SSVEP CCA-LR", "bcicore SSVEP TDCCA",
                               "bcicore SSVEP Welch"}
     # the files and the example's moabb_pipelines() run the same detectors and windows
