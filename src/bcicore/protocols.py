@@ -4,10 +4,17 @@ They are ``typing.Protocol`` classes: anything with the right methods fits, no
 inheritance needed. Two value types flow along the signal path::
 
     Source.read() -> (chunk, timestamps) -> StreamDetector.update(chunk, events)
-        -> Decision -> selection policy -> Selection -> menu
+        -> Decision -> SelectionPolicy.update(decisions) -> Choice -> menu
 
 Every field has one meaning for every implementation; the docstrings below are the
-contract the tests hold each built-in to.
+contract :mod:`bcicore.testing` holds every registered plugin to.
+
+Rest is encoded once: ``None``. A decision at rest (or of a bad window) carries
+``label=None``; a detector that scores rest as a class of its own lists ``None`` in its
+``classes_`` at the position of that score. (Offline labels ``y`` keep the users'
+convention: SSVEP ``fit(X, y)`` takes target frequencies in Hz and 0.0 for rest.)
+Policies and menus key on the *position* of a label in ``classes_``, never on its value,
+so a label may be any hashable (a frequency, a P300 command, ``"attending"``).
 """
 
 from __future__ import annotations
@@ -18,12 +25,22 @@ from typing import Any, NamedTuple, Protocol, Self, runtime_checkable
 
 import numpy as np
 
+#: What ``Decision.scores`` mean, declared by a detector's ``scores_kind``:
+#: ``"probability"`` (class posteriors: non-negative, summing to 1 over ``classes_``; what
+#: :class:`~bcicore.stream.policies.EvidencePolicy` needs) or ``"score"`` (larger =
+#: likelier, on the detector's own scale; the default).
+SCORES_KINDS = ("probability", "score")
+
 __all__ = [
+    "SCORES_KINDS",
     "Decision",
+    "Choice",
     "StreamEvent",
     "Selection",
     "StreamDetector",
     "Source",
+    "ReconnectingSource",
+    "SelectionPolicy",
     "Selector",
     "Regressor",
     "TrajectoryModel",
@@ -40,10 +57,13 @@ class Decision:
     label : hashable or None
         One of the detector's ``classes_`` (SSVEP: the target frequency in Hz; P300: the
         command of the selected cell; rest detector: its own classes), or ``None`` when
-        the detector decides "no command": the user is at rest, or the window held bad
-        samples (then ``confident`` is False and ``scores`` is NaN).
+        the detector decides "no command": the user is at rest (``None`` is then in
+        ``classes_`` when the detector scores rest), or the window held bad samples (then
+        ``confident`` is False and every score is NaN). Otherwise it is the class with
+        the largest score.
     scores : ndarray
-        One score per class, in ``classes_`` order (larger = likelier).
+        One score per class, in ``classes_`` order (larger = likelier); their meaning is
+        the detector's ``scores_kind`` (see :data:`SCORES_KINDS`).
     time : float
         Stream time in seconds of the newest sample used: sample ``n`` (counted from 0,
         the first sample after ``reset``) is at ``n / sfreq``.
@@ -56,6 +76,28 @@ class Decision:
     scores: np.ndarray = field(repr=False)
     time: float
     confident: bool
+
+
+@dataclass(frozen=True)
+class Choice:
+    """A selection made by a :class:`SelectionPolicy` out of a stream of decisions.
+
+    Attributes
+    ----------
+    label : hashable
+        The selected class: one of the detector's ``classes_``, never rest (None).
+    time : float
+        Stream time of the decision that completed the selection, in seconds.
+    decision : Decision
+        That detector decision.
+    evidence : ndarray or None
+        The policy's evidence per class at that time (EvidencePolicy: the posterior).
+    """
+
+    label: Hashable
+    time: float
+    decision: Decision = field(repr=False)
+    evidence: np.ndarray | None = field(default=None, repr=False)
 
 
 class StreamEvent(NamedTuple):
@@ -116,7 +158,9 @@ class StreamDetector(Protocol):
 
     @property
     def classes_(self) -> Sequence[Any]:
-        """The labels a decision can carry (besides None), in ``Decision.scores`` order."""
+        """The labels a decision can carry, in ``Decision.scores`` order (``None`` for
+        the rest class of a detector that scores rest). Optional companion attribute:
+        ``scores_kind`` (one of :data:`SCORES_KINDS`, default ``"score"``)."""
         ...
 
     def update(self, chunk: np.ndarray,
@@ -147,6 +191,38 @@ class Source(Protocol):
 
     def close(self) -> None:
         """Release the stream (idempotent)."""
+        ...
+
+
+@runtime_checkable
+class ReconnectingSource(Source, Protocol):
+    """A :class:`Source` over a link that can drop (LSL): the runner calls
+    :meth:`reconnect` when reads stall."""
+
+    def reconnect(self, timeout: float = 0.5) -> bool:
+        """Try to re-open the stream within ``timeout`` seconds; True when it is back."""
+        ...
+
+
+@runtime_checkable
+class SelectionPolicy(Protocol):
+    """When does a stream of decisions become a selection (dwell, evidence)?
+
+    Policies key on the position of ``Decision.label`` in the detector's ``classes_``
+    (never on its value), stay silent while the decisions say rest, and give the same
+    choices however the decisions are grouped into ``update`` calls.
+    """
+
+    def update(self, decisions: Sequence[Decision]) -> list[Choice]:
+        """Feed decisions in stream order; returns the selections they complete."""
+        ...
+
+    def reset(self) -> None:
+        """A new stream: forget evidence and refractory state; keep what fit learned."""
+        ...
+
+    def void(self) -> None:
+        """The options on screen changed: evidence gathered so far is void."""
         ...
 
 
@@ -187,11 +263,13 @@ class TrajectoryModel(Protocol):
     """Learns trajectories from demonstrations and reproduces mean and covariance."""
 
     def fit(self, demos: Sequence[np.ndarray]) -> Self:
-        """Learn from demonstrations, each ``(n_times, 1 + n_dims)`` (time first)."""
+        """Learn from demonstrations, each ``(n_times, n_dims)``, sampled evenly from
+        phase 0 (start) to 1 (end)."""
         ...
 
     def reproduce(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Mean ``(n, n_dims)`` and covariance ``(n, n_dims, n_dims)`` at times ``t``."""
+        """Mean ``(n, n_dims)`` and covariance ``(n, n_dims, n_dims)`` at phases ``t``
+        in [0, 1]."""
         ...
 
 

@@ -28,7 +28,6 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Hashable, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -36,34 +35,12 @@ from sklearn.base import BaseEstimator
 
 from .._validation import check_int, check_positive
 from ..errors import NotFittedError, ValidationError
-from ..protocols import Decision
+from ..protocols import Choice, Decision
 from .selfpaced import DecisionRecord, SelfPacedScore, TrialLayout, score_selections
 
-__all__ = ["Choice", "SelectionPolicy", "DwellPolicy", "EvidencePolicy"]
+__all__ = ["Choice", "BaseSelectionPolicy", "DwellPolicy", "EvidencePolicy"]
 
 _EPS_T = 1e-9  # seconds: decision times are multiples of the hop up to rounding
-
-
-@dataclass(frozen=True)
-class Choice:
-    """A selection made by a policy.
-
-    Attributes
-    ----------
-    label : hashable
-        The selected class (one of the detector's ``classes_``, never rest).
-    time : float
-        Stream time of the decision that completed the selection, in seconds.
-    decision : Decision
-        That detector decision.
-    evidence : ndarray or None
-        The policy's evidence per class at that time (EvidencePolicy: the posterior).
-    """
-
-    label: Hashable
-    time: float
-    decision: Decision = field(repr=False)
-    evidence: np.ndarray | None = field(default=None, repr=False)
 
 
 def _check_calibration(records, layouts) -> tuple[list[DecisionRecord], list[TrialLayout]]:
@@ -86,8 +63,13 @@ def _check_calibration(records, layouts) -> tuple[list[DecisionRecord], list[Tri
     return records, layouts
 
 
-class SelectionPolicy(BaseEstimator):
+class BaseSelectionPolicy(BaseEstimator):
     """Base of the selection policies: streaming, batch runs and calibration by grid.
+
+    It keeps the :class:`~bcicore.protocols.SelectionPolicy` protocol: the runners key on
+    the position of a decision's label in the detector's classes (the calibration
+    records' ``classes``, else the order in which labels first appear in the stream),
+    never on the label's value, so any hashable label works.
 
     Subclasses define ``_settings()`` (the grid fit searches, as dicts), ``_runner(settings)``
     (a vectorised state machine stepping every setting at once), ``_chosen()`` (the
@@ -160,15 +142,16 @@ class SelectionPolicy(BaseEstimator):
     def _run_settings(self, settings: list[dict], record: DecisionRecord):
         """``(times, labels)`` of the selections of every setting over ``record``."""
         runner = self._runner(settings)
-        out: list[tuple[list[float], list[float]]] = [([], []) for _ in settings]
-        times, scores, labels, conf = (record.times, record.scores, record.labels,
-                                       record.confident)
+        classes = list(np.asarray(record.classes).tolist())
+        out: list[tuple[list[float], list[Hashable]]] = [([], []) for _ in settings]
+        times, scores, conf = record.times, record.scores, record.confident
+        index = _label_indices(record.labels, classes)
         for i in range(len(record)):
-            fire, chosen = runner.step(times[i], scores[i], labels[i], conf[i])
+            fire, chosen = runner.step(times[i], scores[i], index[i], conf[i])
             if fire.any():
                 for g in np.flatnonzero(fire):
                     out[g][0].append(float(times[i]))
-                    out[g][1].append(float(runner.label_of(chosen[g])))
+                    out[g][1].append(classes[int(chosen[g])])
         return [(np.asarray(t), np.asarray(lab)) for t, lab in out]
 
     def run(self, record: DecisionRecord, **overrides) -> tuple[np.ndarray, np.ndarray]:
@@ -195,13 +178,18 @@ class SelectionPolicy(BaseEstimator):
         stream: Any = getattr(self, "_stream", None)
         if stream is None:
             stream = self._stream = self._runner([self._chosen()])
+            fitted = getattr(self, "classes_", None)
+            # the class positions: the fitted classes, else the order labels appear in
+            self._positions = _Positions(None if fitted is None else list(fitted))
         out = []
         for d in decisions:
-            label = np.nan if d.label is None else float(d.label)  # type: ignore[arg-type]
-            fire, chosen = stream.step(float(d.time), np.asarray(d.scores, float), label,
+            if not isinstance(d, Decision):
+                raise ValidationError("decisions", "Decision objects", type(d).__name__)
+            index = self._positions.index(d.label)
+            fire, chosen = stream.step(float(d.time), np.asarray(d.scores, float), index,
                                        bool(d.confident))
             if fire[0]:
-                out.append(Choice(stream.label_of(chosen[0]), float(d.time), d,
+                out.append(Choice(self._positions.label(int(chosen[0])), float(d.time), d,
                                   stream.evidence()))
         return out
 
@@ -234,6 +222,47 @@ class SelectionPolicy(BaseEstimator):
         raise NotImplementedError
 
 
+class _Positions:
+    """Position of each label among the detector's classes (None = rest: NaN)."""
+
+    def __init__(self, classes: list | None):
+        self.fixed = classes is not None
+        self.classes: list = [] if classes is None else classes
+        self._of = {_key(c): i for i, c in enumerate(self.classes)}
+
+    def index(self, label: Hashable | None) -> float:
+        if label is None:
+            return math.nan
+        try:
+            i = self._of.get(_key(label))
+        except TypeError:
+            raise ValidationError("decisions", "hashable labels", label) from None
+        if i is None:
+            if self.fixed:
+                raise ValidationError("decisions", f"labels among the classes "
+                                      f"{self.classes} seen in fit", label)
+            i = self._of[_key(label)] = len(self.classes)
+            self.classes.append(label)
+        return float(i)
+
+    def label(self, i: int) -> Hashable:
+        return self.classes[i]
+
+
+def _key(label: Hashable) -> Hashable:
+    """Dictionary key of a class: NaN (a record's rest) and None are the same class."""
+    if label is None or (isinstance(label, float | np.floating) and math.isnan(label)):
+        return None
+    return label
+
+
+def _label_indices(labels: np.ndarray, classes: list) -> np.ndarray:
+    """Position in ``classes`` of each of a record's labels (NaN = rest or bad window)."""
+    positions = _Positions(classes)
+    return np.array([positions.index(_key(lab)) for lab in np.asarray(labels).tolist()],
+                    dtype=np.float64)
+
+
 # ---------------------------------------------------------------------------------------
 # dwell
 
@@ -260,10 +289,7 @@ class _DwellRunner:
             self.last[fire] = t
             self.count[fire] = 0
             self.prev[fire] = np.nan
-        return fire, np.full(self.k.size, label)
-
-    def label_of(self, chosen):
-        return float(chosen)
+        return fire, np.full(self.k.size, 0 if math.isnan(label) else int(label))
 
     def evidence(self):
         return None
@@ -273,7 +299,7 @@ class _DwellRunner:
         self.prev[:] = np.nan
 
 
-class DwellPolicy(SelectionPolicy):
+class DwellPolicy(BaseSelectionPolicy):
     """``k`` confident decisions in a row with the same label make a selection.
 
     The plain dwell (debounce) of self-paced BCIs: a label is selected when the last
@@ -380,9 +406,6 @@ class _EvidenceRunner:
             self.armed[self.rows[fire], chosen[fire]] = False
         return fire, chosen
 
-    def label_of(self, chosen):
-        return self.classes[int(chosen)]
-
     def evidence(self):
         return np.exp(self.log_b[0])
 
@@ -392,7 +415,7 @@ class _EvidenceRunner:
         self.log_b[:] = -math.log(self.log_b.shape[1])
 
 
-class EvidencePolicy(SelectionPolicy):
+class EvidencePolicy(BaseSelectionPolicy):
     """Bayesian accumulation of detector posteriors with a rest state and a threshold.
 
     The attended state :math:`s_t` (rest or one stimulus class) is a Markov chain that
@@ -427,8 +450,9 @@ class EvidencePolicy(SelectionPolicy):
         Grid of the release level :math:`\\rho \\in (0, 1)` or None (no release needed).
     refractory : float
         Seconds after a selection without selections (also the scoring grace, <= 1 s).
-    rest_label : float
-        The detector's rest class (``ssvep-cca-lr``: 0.0).
+    rest_label : hashable
+        The rest class of a detector that does not encode rest as None in its
+        ``classes_`` (older records: 0.0); a None class is rest in any case.
     false_cost, max_false_per_min : float
         Fit's utility and cap, as in :class:`DwellPolicy`.
 
@@ -460,15 +484,18 @@ class EvidencePolicy(SelectionPolicy):
         self.max_false_per_min = max_false_per_min
 
     def _prepare(self, records: list[DecisionRecord]) -> None:
-        classes = np.asarray(records[0].classes, dtype=np.float64)
+        classes = list(np.asarray(records[0].classes).tolist())
         for r in records[1:]:
-            if not np.array_equal(np.asarray(r.classes, dtype=np.float64), classes):
-                raise ValidationError("records", f"one detector's classes {classes.tolist()}",
+            if [_key(c) for c in np.asarray(r.classes).tolist()] != [_key(c) for c in classes]:
+                raise ValidationError("records", f"one detector's classes {classes}",
                                       np.asarray(r.classes).tolist())
-        if self.rest_label not in classes.tolist():
+        keys = [_key(c) for c in classes]
+        rest = keys.index(None) if None in keys else next(
+            (i for i, c in enumerate(classes) if c == self.rest_label), None)
+        if rest is None:
             raise ValidationError("records", f"decisions of a detector with a rest class "
-                                  f"{self.rest_label} and class probabilities (e.g. "
-                                  f"ssvep-cca-lr)", f"classes {classes.tolist()}")
+                                  f"(None, or rest_label={self.rest_label}) and class "
+                                  f"probabilities (e.g. ssvep-cca-lr)", f"classes {classes}")
         for r in records:
             ok = np.isfinite(r.scores).all(axis=1)
             s = r.scores[ok]
@@ -476,8 +503,8 @@ class EvidencePolicy(SelectionPolicy):
                 raise ValidationError("records", "decision scores that are class "
                                       "probabilities (non-negative, summing to 1)",
                                       f"rows summing to {s.sum(axis=1)[:3].round(3).tolist()}")
-        self.classes_ = classes
-        self.rest_index_ = int(np.flatnonzero(classes == self.rest_label)[0])
+        self.classes_ = np.asarray(records[0].classes)
+        self.rest_index_ = int(rest)
 
     def _settings(self) -> list[dict]:
         grids = {"alpha": self.alphas, "hazard": self.hazards, "threshold": self.thresholds,
