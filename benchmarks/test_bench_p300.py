@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import warnings
 
+import numpy as np
 import pytest
 from sklearn.linear_model import LogisticRegressionCV
 
@@ -90,8 +91,10 @@ def test_decision_latency_per_epoch(benchmark, runs):
     X, y, Xt, _, sfreq = runs
     clf = P300Classifier(sfreq).fit(X, y)
     one = Xt[:1]
-    benchmark(clf.decision_function, one)
+    score = benchmark(clf.decision_function, one)
     benchmark.extra_info["what"] = "one 600 ms epoch, 8 channels, raw -> score"
+    # the timed call is the real one: one epoch alone scores as within the batch
+    np.testing.assert_allclose(score, clf.decision_function(Xt[:8])[:1], rtol=1e-10)
 
 
 def test_fourier_matrix_vs_fft(compare, runs):

@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 
 import bcicore.plugins as plugins
+from bcicore.evaluation.selfpaced import nested_calibration
 from bcicore.simulate.attention import SyntheticSSVEPStream, attention_session
 from bcicore.stream.selector import StreamSelector
-from bcicore.stream.selfpaced import nested_calibration
 
 FREQS = (13.0, 17.0, 21.0)
 SIMULATED = 20.0  # seconds of session per round

@@ -107,7 +107,7 @@ def test_every_ssvep_detector_is_registered_here():
 
 @pytest.mark.parametrize("name", ["ssvep-welch", "ssvep-tdcca", "ssvep-cca-lr", "ssvep-rest"])
 def test_cost_per_decision_is_a_small_share_of_the_hop(name, benchmark):
-    from bcicore.stream.evaluation import seconds_per_decision
+    from bcicore.evaluation.trials import seconds_per_decision
 
     rng = np.random.default_rng(7)
     shares, attempts = {}, {}

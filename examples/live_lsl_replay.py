@@ -44,7 +44,7 @@ from bcicore.errors import DataNotFoundError  # noqa: E402
 from bcicore.interface.events import EventBus  # noqa: E402
 from bcicore.interface.menu import HierarchicalMenu  # noqa: E402
 from bcicore.io.datasets import EXO_FREQS, dataset_path  # noqa: E402
-from bcicore.stream.replay import load_recording  # noqa: E402
+from bcicore.replay import load_recording  # noqa: E402
 from bcicore.stream.runner import OnlineRunner  # noqa: E402
 from bcicore.stream.sources import LSLMarkerSource, LSLSource  # noqa: E402
 

@@ -36,6 +36,7 @@ import numpy as np  # noqa: E402
 import bcicore.plugins as plugins  # noqa: E402
 from bcicore.cli import parse_param  # noqa: E402
 from bcicore.errors import DataNotFoundError  # noqa: E402
+from bcicore.evaluation.selfpaced import evaluate_self_paced, summarize_subject  # noqa: E402
 from bcicore.io.datasets import EXO_FREQS, exo_subjects, load_ssvep_exo  # noqa: E402
 from bcicore.simulate.attention import (  # noqa: E402
     SyntheticSSVEPStream,
@@ -44,7 +45,6 @@ from bcicore.simulate.attention import (  # noqa: E402
     fit_accuracy_curve,
     measure_accuracy,
 )
-from bcicore.stream.selfpaced import leave_one_session_out, summarize_subject  # noqa: E402
 
 CURVES = {"evidence": (0.5, 0.7, 0.8, 0.9, 0.95, 0.98, 0.99, 0.995, 0.999),
           "dwell": (1, 2, 3, 4, 5, 6, 8, 10, 12, 16)}
@@ -215,8 +215,8 @@ def evaluate(policy_names):
     per_policy: dict = {name: {} for name in policy_names}
     for subject, sessions in data.items():
         t0 = time.perf_counter()
-        results = leave_one_session_out(make_detector, makers, sessions, n_folds=args.n_folds,
-                                        curve={n: CURVES.get(n) for n in policy_names})
+        results = evaluate_self_paced(make_detector, makers, sessions, n_folds=args.n_folds,
+                                      curve={n: CURVES.get(n) for n in policy_names})
         for name in policy_names:
             per_policy[name][subject] = results[name]
             s = summarize_subject(results[name])

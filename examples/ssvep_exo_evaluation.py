@@ -39,13 +39,13 @@ import numpy as np  # noqa: E402
 
 import bcicore.plugins as plugins  # noqa: E402
 from bcicore.errors import DataNotFoundError  # noqa: E402
-from bcicore.io.datasets import EXO_FREQS, load_ssvep_exo  # noqa: E402
-from bcicore.simulate import ssvep_session  # noqa: E402
-from bcicore.stream.evaluation import (  # noqa: E402
+from bcicore.evaluation.trials import (  # noqa: E402
     confusion_matrix,
-    leave_one_session_out,
+    evaluate_trials,
     seconds_per_decision,
 )
+from bcicore.io.datasets import EXO_FREQS, load_ssvep_exo  # noqa: E402
+from bcicore.simulate import ssvep_session  # noqa: E402
 
 SCORE_AT = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
 DETECTORS = {
@@ -147,8 +147,8 @@ def evaluate(plugin, params, fit, targets_only):
     def make():
         return plugins.create("detector", plugin, sfreq=256.0, freqs=EXO_FREQS, **params)
 
-    per_subject = [leave_one_session_out(make, sessions, fit=fit, score_at=SCORE_AT,
-                                         random_state=args.seed)
+    per_subject = [evaluate_trials(make, sessions, fit=fit, score_at=SCORE_AT,
+                                   random_state=args.seed)
                    for sessions in data.values()]
     acc = {str(t): [r.accuracy(targets_only=targets_only, at=t) for r in per_subject]
            for t in SCORE_AT}

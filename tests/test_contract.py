@@ -114,7 +114,7 @@ def _decision_stream(seed: int, t0: float = 0.0):
 
 @pytest.fixture(scope="module")
 def decision_data():
-    from bcicore.stream.selfpaced import DecisionRecord, TrialLayout
+    from bcicore.stream.records import DecisionRecord, TrialLayout
 
     decisions, cues, cued = _decision_stream(1)
     cal, ccues, ccued = _decision_stream(2)

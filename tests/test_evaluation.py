@@ -7,14 +7,14 @@ import pytest
 
 import bcicore.plugins as plugins
 from bcicore.errors import DataNotFoundError, ValidationError
-from bcicore.io.datasets import EXO_EVENT_FREQS, load_ssvep_exo
-from bcicore.simulate import ssvep_session
-from bcicore.stream.evaluation import (
+from bcicore.evaluation.trials import (
     concatenate_trials,
     confusion_matrix,
-    leave_one_session_out,
+    evaluate_trials,
     stream_session,
 )
+from bcicore.io.datasets import EXO_EVENT_FREQS, load_ssvep_exo
+from bcicore.simulate import ssvep_session
 
 FREQS = (13.0, 17.0, 21.0)
 
@@ -48,7 +48,7 @@ def test_stream_session_scores_the_last_decision_before_cue_plus_4s():
 def test_leave_one_session_out_on_synthetic_sessions():
     sessions = [ssvep_session(FREQS, n_per_class=4, snr=0.7, session=k, random_state=k)
                 for k in (1, 2)]
-    result = leave_one_session_out(
+    result = evaluate_trials(
         lambda: plugins.create("detector", "ssvep-cca-lr", sfreq=256.0, freqs=FREQS),
         sessions)
     assert len(result.trials) == 32
@@ -56,7 +56,7 @@ def test_leave_one_session_out_on_synthetic_sessions():
     cm = confusion_matrix(result.trials, (0.0, *FREQS))
     assert cm.sum() == 32 and np.trace(cm) == round(result.accuracy() * 32)
     with pytest.raises(ValidationError, match="sessions"):
-        leave_one_session_out(lambda: None, sessions[:1])
+        evaluate_trials(lambda: None, sessions[:1])
 
 
 def test_missing_data_folder_says_where_to_get_it(tmp_path):
@@ -109,7 +109,7 @@ def test_one_stream_is_scored_at_several_times():
 def test_accuracy_at_a_scoring_time():
     sessions = [ssvep_session(FREQS, n_per_class=2, snr=0.8, session=k, random_state=10 + k)
                 for k in (1, 2)]
-    result = leave_one_session_out(
+    result = evaluate_trials(
         lambda: plugins.create("detector", "ssvep-tdcca", sfreq=256.0, freqs=FREQS),
         sessions, score_at=(2.0, 4.0))
     assert result.accuracy() == result.accuracy(at=2.0)
@@ -117,7 +117,7 @@ def test_accuracy_at_a_scoring_time():
 
 
 def test_seconds_per_decision_times_one_decision_per_call():
-    from bcicore.stream.evaluation import seconds_per_decision
+    from bcicore.evaluation.trials import seconds_per_decision
 
     det = plugins.create("detector", "ssvep-tdcca", sfreq=256.0, freqs=FREQS)
     data = np.random.default_rng(0).standard_normal((8, 4 * 256))

@@ -121,11 +121,15 @@ def test_optimize_increases_marginal_likelihood():
 @settings(max_examples=25, deadline=None)
 @given(st.lists(st.floats(-50, 50), min_size=2, max_size=2),
        st.floats(0.3, 3.0), st.floats(0.2, 3.0))
-def test_std_nonnegative_and_prior_far_away(q, l_, s):
+def test_std_is_the_posterior_std_and_the_prior_far_away(q, l_, s):
     X, Y, _ = _data(n=40)
     gp = GaussianProcess(length_scale=l_, signal_std=s).fit(X, Y)
     _, sd = gp.predict(np.array(q), return_std=True)
-    assert sd[0] >= 0
+    # the posterior standard deviation of the same model in scikit-learn (fixed kernel)
+    sk = GaussianProcessRegressor(ConstantKernel(s**2, "fixed") * RBF(l_, "fixed"),
+                                  alpha=gp.noise_std_**2, optimizer=None).fit(X, Y[:, 0])
+    _, sd_sk = sk.predict(np.array([q]), return_std=True)
+    assert abs(sd[0] - sd_sk[0]) < 1e-6 * s
     _, sd_far = gp.predict(np.array([1e4, -1e4]), return_std=True)
     assert abs(sd_far[0] - s) < 1e-12
 

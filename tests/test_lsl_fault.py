@@ -16,7 +16,7 @@ pytestmark = pytest.mark.filterwarnings("ignore:.*End of file reached with an em
 from mne_lsl.lsl import local_clock  # noqa: E402
 
 from bcicore import plugins  # noqa: E402
-from bcicore.stream.replay import Replay, load_recording  # noqa: E402
+from bcicore.replay import Replay, load_recording  # noqa: E402
 from bcicore.stream.runner import OnlineRunner  # noqa: E402
 from bcicore.stream.sources import LSLSource  # noqa: E402
 

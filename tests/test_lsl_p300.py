@@ -19,7 +19,7 @@ from bcicore.p300 import P300Classifier  # noqa: E402
 from bcicore.p300.evaluation import spelling_accuracy  # noqa: E402
 from bcicore.p300.online import P300StreamDetector  # noqa: E402
 from bcicore.p300.speller import CommandGrid  # noqa: E402
-from bcicore.stream.replay import Recording, Replay  # noqa: E402
+from bcicore.replay import Recording, Replay  # noqa: E402
 from bcicore.stream.runner import OnlineRunner  # noqa: E402
 from bcicore.stream.sources import LSLMarkerSource, LSLSource  # noqa: E402
 

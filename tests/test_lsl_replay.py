@@ -19,7 +19,7 @@ from stream_helpers import Recorder  # noqa: E402
 from bcicore import plugins  # noqa: E402
 from bcicore.errors import DataNotFoundError, StreamTimeoutError, ValidationError  # noqa: E402
 from bcicore.io.datasets import dataset_path  # noqa: E402
-from bcicore.stream.replay import Recording, Replay, load_recording  # noqa: E402
+from bcicore.replay import Recording, Replay, load_recording  # noqa: E402
 from bcicore.stream.runner import OnlineRunner  # noqa: E402
 from bcicore.stream.sources import LSLMarkerSource, LSLSource  # noqa: E402
 

@@ -14,7 +14,7 @@ import bcicore.plugins as plugins
 from bcicore.errors import NotFittedError, ValidationError
 from bcicore.protocols import Decision
 from bcicore.stream.policies import DwellPolicy, EvidencePolicy
-from bcicore.stream.selfpaced import DecisionRecord, TrialLayout
+from bcicore.stream.records import DecisionRecord, TrialLayout
 
 CLASSES = np.array([0.0, 13.0, 17.0, 21.0])
 HOP = 0.25

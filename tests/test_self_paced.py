@@ -1,4 +1,5 @@
-"""Self-paced scoring and protocol (bcicore.stream.selfpaced) without the recordings."""
+"""Self-paced scoring and protocol (bcicore.stream.records, bcicore.evaluation.selfpaced)
+without the recordings."""
 
 from __future__ import annotations
 
@@ -7,16 +8,10 @@ import pytest
 
 import bcicore.plugins as plugins
 from bcicore.errors import ValidationError
+from bcicore.evaluation.selfpaced import evaluate_session, nested_calibration
 from bcicore.protocols import Decision
 from bcicore.simulate.attention import SyntheticSSVEPStream, attention_session
-from bcicore.stream.selfpaced import (
-    DecisionRecord,
-    SelfPacedScore,
-    TrialLayout,
-    evaluate_session,
-    nested_calibration,
-    score_selections,
-)
+from bcicore.stream.records import DecisionRecord, SelfPacedScore, TrialLayout, score_selections
 
 FREQS = (13.0, 17.0, 21.0)
 
@@ -109,9 +104,11 @@ def test_nested_calibration_covers_every_trial_with_out_of_fold_decisions():
     assert abs(len(rec) - span / 0.25) < 2 * len(layout.cues)
     # out-of-fold posteriors still carry the attended class inside target trials
     hits = []
+    # rest is None in classes_, 0.0 (rest_label) among the cued labels
+    cued = np.array([layout.rest_label if c is None else c for c in rec.classes])
     for cue, label in zip(layout.cues, layout.labels):
         inside = (rec.times > cue + 3.0) & (rec.times <= cue + 5.0)
-        hits += list(rec.classes[rec.scores[inside].argmax(axis=1)] == label)
+        hits += list(cued[rec.scores[inside].argmax(axis=1)] == label)
     assert np.mean(hits) > 0.8
     with pytest.raises(ValidationError, match="n_folds"):
         nested_calibration(_detector, [session], n_folds=5)  # 4 trials per class

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import bcicore.plugins as plugins
+from bcicore.evaluation.selfpaced import evaluate_self_paced, summarize_subject
 from bcicore.io.datasets import EXO_FREQS, load_ssvep_exo
-from bcicore.stream.selfpaced import leave_one_session_out, summarize_subject
 
 pytestmark = pytest.mark.data
 
@@ -51,9 +51,9 @@ def test_self_paced_evidence_policy_reaches_70_percent_at_under_2_false_per_min(
 
     per_subject = []
     for subject in range(1, 9):
-        results = leave_one_session_out(detector,
-                                        lambda: plugins.create("selection", "evidence"),
-                                        load_ssvep_exo(subject, path=ssvep_exo_path))
+        results = evaluate_self_paced(detector,
+                                      lambda: plugins.create("selection", "evidence"),
+                                      load_ssvep_exo(subject, path=ssvep_exo_path))
         assert all(r.operating_point["threshold"] < 1 for r in results)
         per_subject.append(summarize_subject(results))
     assert sum(s["n_target"] for s in per_subject) == 8 * 2 * 24  # every trial counted

@@ -278,7 +278,7 @@ def test_replay_selector_bad_input(session):
 
 def test_replay_with_the_lead_detector_on_real_data(ssvep_exo_path):
     """ssvep-exo subject 1: a user whose selections are real trials through WelchSSVEP."""
-    ssvep = pytest.importorskip("bcicore.ssvep")
+    import bcicore.ssvep as ssvep
     from bcicore.io.datasets import load_ssvep_exo
 
     train, test = load_ssvep_exo(1, path=ssvep_exo_path)

@@ -160,7 +160,7 @@ def test_crafted_store_never_imports_the_module_it_names(tmp_path, plugin):
 
 
 def test_real_learners_round_trip_and_multi_day_refit_improves(tmp_path):
-    learners = pytest.importorskip("bcicore.learners")
+    import bcicore.learners as learners
     rng = np.random.default_rng(0)
 
     def heading(P):  # a smooth heading field over a 10 m x 10 m room (radians)

@@ -300,7 +300,8 @@ def test_detectors_follow_the_scikit_learn_parameter_contract(name, epochs):
 def test_calibrated_detector_scores_are_class_posteriors(epochs):
     X, y = epochs
     det = CalibratedCCASSVEP(sfreq=SF, freqs=FREQS).fit(X, y)
-    np.testing.assert_array_equal(det.classes_, [0.0, *FREQS])
+    assert list(det.classes_) == [None, *FREQS]  # rest is None, as in Decision.label
+    assert det.scores_kind == "probability"
     out = stream(det, ssvep_eeg(13.0, 6.0, SF, 8, snr=0.6, random_state=12))
     for d in out:
         assert d.scores.shape == (4,) and np.isclose(d.scores.sum(), 1.0)

@@ -3,7 +3,7 @@
 Leave one session out within subject (subjects 01-08, subject 08 session 1 excluded),
 held-out trials cut [cue - 1.5 s, cue + 5 s] and streamed in a seeded shuffled order in
 chunks of 32 samples, each trial scored by the last decision at or before cue + t (see
-bcicore.stream.evaluation). Each detector is streamed once per held-out session and scored
+bcicore.evaluation.trials). Each detector is streamed once per held-out session and scored
 at every time from that one stream (a module-scoped cache), so the file runs each
 evaluation once. The targets are asserted as such; measured (docs/results/ssvep.json):
 88.3 % and 75.4 % (4 classes, at 4 s and 2 s), 92.7 % (3 classes): the 4-class margins are
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import bcicore.plugins as plugins
+from bcicore.evaluation.trials import evaluate_trials
 from bcicore.io.datasets import EXO_FREQS, load_ssvep_exo
-from bcicore.stream.evaluation import leave_one_session_out
 
 pytestmark = pytest.mark.data
 
@@ -30,7 +30,7 @@ def _results(name, fit, score_at=(4.0,), **params):
     if key not in _cache:
         if "sessions" not in _cache:
             _cache["sessions"] = {s: load_ssvep_exo(s) for s in SUBJECTS}
-        _cache[key] = [leave_one_session_out(
+        _cache[key] = [evaluate_trials(
             lambda: plugins.create("detector", name, sfreq=256.0, freqs=EXO_FREQS, **params),
             _cache["sessions"][s], fit=fit, score_at=score_at) for s in SUBJECTS]
     return _cache[key]

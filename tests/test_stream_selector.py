@@ -7,10 +7,10 @@ import pytest
 
 import bcicore.plugins as plugins
 from bcicore.errors import ValidationError
+from bcicore.evaluation.selfpaced import nested_calibration
 from bcicore.protocols import Selection, Selector
 from bcicore.simulate.attention import SplicedEEG, SyntheticSSVEPStream, attention_session
 from bcicore.stream.selector import AttentionSource, StreamSelector
-from bcicore.stream.selfpaced import nested_calibration
 
 FREQS = (13.0, 17.0, 21.0)
 

@@ -133,7 +133,7 @@ def calibration_epochs(recording, kind: str) -> tuple[np.ndarray, np.ndarray]:
 def build_detector(name: str, sfreq: float, freqs=None, params=None, calibrate=None):
     """The detector plugin ``name`` at ``sfreq``, fitted on ``calibrate`` when given."""
     from . import plugins
-    from .stream.replay import load_recording
+    from .replay import load_recording
 
     params = dict(params or {})
     rec = load_recording(calibrate) if calibrate is not None else None
@@ -175,7 +175,7 @@ def build_detector(name: str, sfreq: float, freqs=None, params=None, calibrate=N
 
 
 def _replay(args) -> int:
-    from .stream.replay import Replay, load_recording
+    from .replay import Replay, load_recording
 
     rec = load_recording(args.recording)
     if args.crop:

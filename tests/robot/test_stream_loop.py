@@ -272,7 +272,7 @@ def test_a_two_option_screen_flickers_at_the_stimuli_it_is_given(clear_user):
 
 def test_calibration_confusion_chooses_the_least_confused_pair():
     from bcicore.simulate.stream_users import screen_stimuli_from_confusion, stimulus_confusion
-    from bcicore.stream.selfpaced import DecisionRecord, TrialLayout
+    from bcicore.stream.records import DecisionRecord, TrialLayout
 
     # 13 Hz trials decided 13, 17, 17, 13; 17 Hz trials 13, 17; 21 Hz trials 21, 21
     times = np.arange(1.5, 30.0, 1.0)

@@ -4,7 +4,7 @@ Nothing here processes signals: a selector hands option indices to the menu, the
 turns them into commands published on the bus.
 """
 
-from .events import Event, EventBus, Subscription
+from ..events import Event, EventBus, Subscription
 from .menu import Command, HierarchicalMenu, Option, State
 from .selectors import ReplaySelector, Selection, SimulatedSelector
 from .stimuli import FlickerStimuli, check_frequencies, flicker, frequency_conflicts

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataFormatError, DataNotFoundError, ValidationError
+from .bci2000 import read_bci2000
 from .epochs import character_groups, epochs_from_events
 
 __all__ = [
@@ -354,8 +355,6 @@ def load_bci2000(path: str | os.PathLike) -> P300Session:
         ``StimulusType``, ``target_text`` from ``TextToSpell``, ``grid`` from
         ``TargetDefinitions``. The full reader output is in ``session.recording``.
     """
-    from .bci2000 import read_bci2000
-
     file = Path(path)
     if not file.is_file() and file.suffix == "" and len(file.parts) == 1:
         file = dataset_path("p300-bci2000") / f"{file.name}.dat"

@@ -37,6 +37,7 @@ from sklearn.model_selection import StratifiedKFold
 from .._validation import check_epochs, check_fitted, check_int, check_labels, is_real
 from ..errors import DataFormatError, ValidationError
 from .classifier import _BinaryEpochTags, _jsonable, _read, _write
+from .ensemble import P300EnsembleClassifier, _member_class
 
 __all__ = ["ScoreLikelihoods", "CalibratedP300", "out_of_fold_scores"]
 
@@ -165,8 +166,6 @@ class CalibratedP300(_BinaryEpochTags, ClassifierMixin, BaseEstimator):
 
     def _base(self):
         if self.estimator is None:
-            from .ensemble import P300EnsembleClassifier
-
             return P300EnsembleClassifier()
         return self.estimator
 
@@ -233,8 +232,6 @@ class CalibratedP300(_BinaryEpochTags, ClassifierMixin, BaseEstimator):
     @classmethod
     def load(cls, path):
         """Rebuild a model written by :meth:`save`."""
-        from .ensemble import _member_class
-
         meta, arrays, json_path = _read(path, cls._FORMAT)
         for key in ("grid", "llr", "bandwidths", "classes", "oof_scores", "oof_labels"):
             if key not in arrays:

@@ -76,6 +76,9 @@ class P300StreamDetector:
         Flashes of an already decided selection (onset before its decision) left out.
     """
 
+    #: ``Decision.scores`` are the posterior of every cell (see bcicore.protocols).
+    scores_kind = "probability"
+
     def __init__(self, classifier, grid: CommandGrid | None = None, sfreq: float = 250.0,
                  tmin: float = 0.0, tmax: float = 0.6, n_repetitions: int = 3,
                  threshold: float | None = None, on_bad: str = "raise"):

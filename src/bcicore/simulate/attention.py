@@ -26,8 +26,11 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.signal
 
+from .. import plugins
 from .._validation import check_positive
 from ..errors import ValidationError
+from ..evaluation.trials import evaluate_trials
+from ..io.datasets import SSVEPSession
 from ..signal.filters import sosfilt_stateful
 
 __all__ = ["SyntheticSSVEPStream", "SplicedEEG", "ACCURACY_CURVE", "accuracy_at_snr",
@@ -314,8 +317,6 @@ def attention_session(stream, n_per_class: int = 8, duration: float = 5.0,
     """
     import mne
 
-    from ..io.datasets import SSVEPSession
-
     rng = np.random.default_rng(random_state)
     labels = [float(f) for f in stream.freqs] * n_per_class + ([0.0] * n_per_class
                                                                 if rest else [])
@@ -406,13 +407,10 @@ def measure_accuracy(snr: float, n_users: int = 8, detector: str = "ssvep-cca-lr
 
     Each user (own phases and noise) records two sessions laid out like ssvep-exo
     (:func:`attention_session`); the detector is evaluated by
-    :func:`bcicore.stream.evaluation.leave_one_session_out` (fit on one session, the
+    :func:`bcicore.evaluation.trials.evaluate_trials` (fit on one session, the
     other's trials streamed in a shuffled order, each scored by the decision at cue + 4 s)
     and the accuracy over the target trials of both folds is returned per user.
     """
-    from .. import plugins
-    from ..stream.evaluation import leave_one_session_out
-
     params = {"window": 2.0} if detector_params is None else dict(detector_params)
     seeds = np.random.SeedSequence(random_state).spawn(n_users)
     out = []
@@ -425,7 +423,7 @@ def measure_accuracy(snr: float, n_users: int = 8, detector: str = "ssvep-cca-lr
         def make(sfreq: float = stream.sfreq):
             return plugins.create("detector", detector, sfreq=sfreq, freqs=freqs, **params)
 
-        result = leave_one_session_out(make, sessions, fit=True)
+        result = evaluate_trials(make, sessions, fit=True)
         out.append(result.accuracy(targets_only=True))
     return np.asarray(out)
 

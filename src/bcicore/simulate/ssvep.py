@@ -11,6 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..errors import ValidationError
+from ..io.datasets import SSVEPSession
 from .noise import _rng, alpha_rhythm, pink_noise
 
 __all__ = ["ssvep_eeg", "ssvep_session"]
@@ -99,8 +100,6 @@ def ssvep_session(
     :class:`bcicore.io.datasets.SSVEPSession` whose ``raw`` is an ``mne.io.RawArray``.
     """
     import mne
-
-    from ..io.datasets import SSVEPSession
 
     rng = _rng(random_state)
     labels = [float(f) for f in freqs] * n_per_class + ([0.0] * n_per_class if rest else [])

@@ -3,7 +3,7 @@
 Each returns a :class:`bcicore.stream.selector.StreamSelector` whose detector and selection
 policy were calibrated the way a user's would be — the detector on a calibration
 recording, the policy on out-of-fold decision streams of that same recording
-(:func:`bcicore.stream.selfpaced.nested_calibration`) — and whose EEG then comes from a
+(:func:`bcicore.evaluation.selfpaced.nested_calibration`) — and whose EEG then comes from a
 recording the calibration never saw:
 
 * :func:`synthetic_stream_selector` — a synthetic user of a given SNR
@@ -35,9 +35,17 @@ import numpy as np
 
 from .. import plugins
 from ..errors import ValidationError
+from ..evaluation.selfpaced import nested_calibration
+from ..io.datasets import load_ssvep_exo
+from ..stream.records import TrialLayout, check_rest_trials
 from ..stream.selector import StreamSelector
-from ..stream.selfpaced import TrialLayout, check_rest_trials, nested_calibration
-from .attention import ACCURACY_CURVE, SplicedEEG, SyntheticSSVEPStream, attention_session
+from .attention import (
+    ACCURACY_CURVE,
+    SplicedEEG,
+    SyntheticSSVEPStream,
+    attention_session,
+    draw_users,
+)
 
 __all__ = ["DEFAULT_DETECTOR", "DEFAULT_POLICY", "STREAM_USERS_CURVE", "calibrate",
            "calibrate_synthetic_user", "synthetic_stream_selector", "real_eeg_stream_selector",
@@ -96,7 +104,7 @@ def stimulus_confusion(records, layouts, freqs, tmin: float = 1.0) -> np.ndarray
     cue + ``tmin`` to the trial's end) that were ``freqs[j]``.
 
     ``records``/``layouts`` are the out-of-fold decision streams of the calibration
-    (:func:`bcicore.stream.selfpaced.nested_calibration`): training data only.
+    (:func:`bcicore.evaluation.selfpaced.nested_calibration`): training data only.
     """
     freqs = np.asarray(freqs, dtype=np.float64)
     counts = np.zeros((freqs.size, freqs.size))
@@ -323,8 +331,6 @@ class StreamUsers:
 
     def draw(self, seed: int) -> tuple[float, float]:
         """The drawn target-trial accuracy and the SNR of synthetic user ``seed``."""
-        from .attention import draw_users
-
         acc, snr = draw_users(1, self.mean, self.sd, curve=self.curve,
                               random_state=[int(seed), 775])
         return float(acc[0]), float(snr[0])
@@ -353,8 +359,6 @@ class StreamUsers:
         return sel
 
     def _real(self, seed: int, day: int) -> StreamSelector:
-        from ..io.datasets import load_ssvep_exo
-
         subject = int(self.subject or 0)  # checked in __init__
         key = ("real", subject)
         if key not in self._cache:

@@ -58,9 +58,10 @@ class CalibratedCCASSVEP(TDCCASSVEP):
     """Learned spatial filters + filter-bank TD-CCA features + per-window logistic
     regressions pooled over a dynamic window; rest is a class of its own.
 
-    ``Decision.scores`` are class posteriors in ``classes_`` order (0.0 = rest first);
-    ``label`` is the most probable class (None for rest); ``confident`` when its posterior
-    reaches ``min_proba``.
+    ``Decision.scores`` are class posteriors in ``classes_`` order (``scores_kind =
+    "probability"``); ``classes_`` is ``[None, *freqs]``: rest (None) first; ``label`` is
+    the most probable class (None for rest); ``confident`` when its posterior reaches
+    ``min_proba``. ``fit`` takes ``y`` in Hz with 0.0 for rest, as every SSVEP detector.
 
     Parameters
     ----------
@@ -116,6 +117,7 @@ class CalibratedCCASSVEP(TDCCASSVEP):
     """
 
     requires_fit = True
+    scores_kind = "probability"
     _default_bands = ((5.0, 45.0), (6.0, 50.0), (14.0, 50.0), (22.0, 50.0), (8.0, 12.0))
 
     def __init__(self, sfreq=256.0, freqs=(12.0, 15.0, 20.0),
@@ -312,8 +314,7 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         # the scores: calibrated posteriors (each window's temperature) of the chosen pool
         proba = self._pool(logits[pool] / self.temperatures_[pool, None])
         i = int(np.argmax(proba))
-        label = None if self.classes_[i] == 0.0 else float(self.classes_[i])
-        return Decision(label, proba, t, bool(proba[i] >= self.min_proba))
+        return Decision(self.classes_[i], proba, t, bool(proba[i] >= self.min_proba))
 
     # ---- calibration ------------------------------------------------------------------
     def fit(self, X, y):
@@ -338,7 +339,9 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         self._setup(X.shape[1])
         feats, ends, epoch_of, epoch_starts = self._stream_calibration(X)
         self._fit_windows(feats, ends, epoch_of, epoch_starts, y)
-        self.classes_ = self._model_classes
+        # rest is None in classes_ and in labels (one encoding); y keeps 0.0 for rest
+        self.classes_ = np.array([None if c == 0.0 else float(c) for c in self._model_classes],
+                                 dtype=object)
         self._reset_state()
         return self
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from sklearn.base import BaseEstimator
 
+from .. import plugins
 from .._validation import as_array
 from ..errors import NotFittedError, ValidationError
 from ..protocols import Decision
@@ -145,8 +146,6 @@ class RestStateDetector(BaseEstimator):
 
     def fit(self, X, y) -> RestStateDetector:
         """Calibrate the rest threshold on epochs ``X`` with labels ``y`` (0.0 = rest)."""
-        from .. import plugins
-
         y = as_array(y, "y", np.float64).ravel()
         if not (y == 0.0).any() or (y == 0.0).all():
             raise ValidationError("y", "both rest (0.0) and target trials", np.unique(y).tolist())

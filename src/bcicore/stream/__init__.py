@@ -1,5 +1,5 @@
-"""Streaming: sources, the base of every windowed online detector, the online runner,
-channel-quality flags, selection policies and pseudo-online evaluation.
+"""The runtime: sources, the base of every windowed online detector, the online runner,
+channel-quality flags and selection policies (offline evaluation: :mod:`bcicore.evaluation`).
 
 LSL sources import ``mne_lsl`` (the ``lsl`` extra) only when they connect.
 """

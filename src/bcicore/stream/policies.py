@@ -4,7 +4,7 @@ A detector says every hop what the last window looks like; a self-paced BCI must
 *when* the user means a selection, and must stay silent while the user rests. Two
 policies (plugins of kind ``"selection"``), both with a refractory time after every
 selection and both calibrated by :meth:`fit` on decision streams of training data only
-(:func:`bcicore.stream.selfpaced.nested_calibration`):
+(:func:`bcicore.evaluation.selfpaced.nested_calibration`):
 
 * :class:`DwellPolicy` (``"dwell"``) — the baseline: ``k`` confident decisions in a row
   with the same label select it.
@@ -13,13 +13,13 @@ selection and both calibrated by :meth:`fit` on decision streams of training dat
   with a switching ("leak") rate, a posterior threshold and a release rule.
 
 ``fit`` tries every setting of the policy's grid on the calibration streams, scores each
-with :func:`bcicore.stream.selfpaced.score_selections`, and keeps the one with the best
+with :func:`bcicore.stream.records.score_selections`, and keeps the one with the best
 ``target_success - false_cost * false_per_min`` among those with at most
 ``max_false_per_min`` false selections per minute of rest.
 
 Streaming use: ``update(decisions) -> list[Choice]``, ``reset()`` (a new stream) and
 ``void()`` (the options on screen changed: evidence void); batch use on a
-:class:`~bcicore.stream.selfpaced.DecisionRecord`: ``run(record) -> (times, labels)``,
+:class:`~bcicore.stream.records.DecisionRecord`: ``run(record) -> (times, labels)``,
 which gives exactly the choices ``update`` would.
 """
 
@@ -36,7 +36,7 @@ from sklearn.base import BaseEstimator
 from .._validation import check_int, check_positive
 from ..errors import NotFittedError, ValidationError
 from ..protocols import Choice, Decision
-from .selfpaced import DecisionRecord, SelfPacedScore, TrialLayout, score_selections
+from .records import DecisionRecord, SelfPacedScore, TrialLayout, score_selections
 
 __all__ = ["Choice", "BaseSelectionPolicy", "DwellPolicy", "EvidencePolicy"]
 

@@ -3,7 +3,7 @@
 :class:`OnlineRunner` pulls chunks from a :class:`~bcicore.protocols.Source`, feeds them
 (with the markers of a marker source mapped onto sample indices) to any
 :class:`~bcicore.protocols.StreamDetector`, and publishes every decision on an
-:class:`~bcicore.interface.events.EventBus` (topic ``"bci.decision"``, payload a
+:class:`~bcicore.events.EventBus` (topic ``"bci.decision"``, payload a
 :class:`LiveDecision`: a :class:`~bcicore.protocols.Decision` with its time stamp and
 latency), where a menu or an application subscribes (e.g. the live page:
 ``AppServer.attach(runner.bus)``).
@@ -57,7 +57,7 @@ import numpy as np
 
 from .._validation import as_array, check_positive
 from ..errors import StreamTimeoutError, ValidationError
-from ..interface.events import EventBus
+from ..events import EventBus
 from ..plugins import name_of
 from ..protocols import Decision, StreamEvent
 from .quality import QualityMonitor

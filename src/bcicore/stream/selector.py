@@ -114,11 +114,13 @@ class StreamSelector:
             raise ValidationError("option_freqs", "a non-empty sequence of frequencies in Hz",
                                   option_freqs)
         try:
-            classes = np.asarray(detector.classes_, dtype=np.float64)
+            # rest (None in classes_) reads as NaN: never a stimulus frequency
+            classes = np.asarray([np.nan if c is None else c for c in detector.classes_],
+                                 dtype=np.float64)
         except AttributeError:
             raise ValidationError("detector", "a fitted detector (classes_ set)",
                                   type(detector).__name__) from None
-        known = classes[classes != rest_label]
+        known = classes[(classes != rest_label) & np.isfinite(classes)]
         unknown = [float(f) for f in freqs if not np.isclose(known, f, atol=1e-6).any()]
         if unknown:
             raise ValidationError("option_freqs", f"stimulus frequencies the detector "
@@ -130,7 +132,8 @@ class StreamSelector:
                                   f"{rendered.tolist()}", unrendered)
         policy_classes = getattr(policy, "classes_", None)
         if policy_classes is not None and not np.array_equal(
-                np.asarray(policy_classes, dtype=np.float64), classes):
+                np.asarray([np.nan if c is None else c for c in policy_classes],
+                           dtype=np.float64), classes, equal_nan=True):
             raise ValidationError("policy", f"a policy fitted on decisions of this detector "
                                   f"(classes {classes.tolist()})",
                                   np.asarray(policy_classes).tolist())

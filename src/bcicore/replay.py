@@ -30,8 +30,11 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import check_int
-from ..errors import DataFormatError, DataNotFoundError, ValidationError
+from ._validation import check_int
+from .errors import DataFormatError, DataNotFoundError, ValidationError
+from .io.datasets import EXO_EVENT_FREQS, dataset_path, load_bci2000
+from .simulate.p300 import p300_session
+from .simulate.ssvep import ssvep_session
 
 __all__ = ["Recording", "load_recording", "Replay", "SYNTHETIC"]
 
@@ -130,32 +133,23 @@ def load_recording(recording: str | os.PathLike, random_state=0) -> Recording:
         if name == "synthetic-p300":
             import mne
 
-            from ..simulate.p300 import p300_session
-
             sim = p300_session(random_state=random_state, sfreq=256.0)
             info = mne.create_info(list(sim.ch_names), sim.sfreq, "eeg")
             raw = mne.io.RawArray(sim.data * 1e-6, info, verbose="error")
             return Recording(raw, sim.onsets.astype(np.int64),
                              sim.codes.astype(int).tolist(), "p300", name,
                              np.asarray(sim.is_target, dtype=bool))
-        from ..io.datasets import EXO_EVENT_FREQS
-        from ..simulate.ssvep import ssvep_session
-
         session = ssvep_session(random_state=random_state)
         code_of = {f: c for c, f in EXO_EVENT_FREQS.items()}
         codes = [code_of[float(f)] for f in session.freqs]
         return Recording(session.raw, session.onsets, codes, "ssvep", name)
     path = Path(name)
     if path.suffix == "" and not path.exists():
-        from ..io.datasets import dataset_path
-
         path = dataset_path("p300-bci2000") / f"{path.name}.dat"
     if not path.is_file():
         raise DataNotFoundError(f"recording: {str(path)!r} does not exist (give a .fif or "
                                 f".dat file, or one of {list(SYNTHETIC)})")
     if path.suffix.lower() == ".dat":
-        from ..io.datasets import load_bci2000
-
         s = load_bci2000(path)
         raw = s.recording.to_mne()  # type: ignore[attr-defined]
         codes = [] if s.codes is None else s.codes.astype(int).tolist()

@@ -26,9 +26,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import ValidationError
+from .split import leave_one_session_out
 
 __all__ = ["TrialResult", "SubjectResult", "concatenate_trials", "stream_session",
-           "leave_one_session_out", "confusion_matrix", "seconds_per_decision"]
+           "evaluate_trials", "confusion_matrix", "seconds_per_decision"]
 
 
 @dataclass(frozen=True)
@@ -158,11 +159,12 @@ def _epochs(sessions, tmin=0.0, tmax=5.0):
     return np.concatenate(X), np.concatenate(y)
 
 
-def leave_one_session_out(make_detector: Callable[[], Any], sessions: Sequence,
-                          fit: bool = True, chunk: int = 32,
-                          score_at: float | Sequence[float] = 4.0,
-                          random_state: int = 0) -> SubjectResult:
-    """Pseudo-online leave-one-session-out evaluation of one subject's sessions.
+def evaluate_trials(make_detector: Callable[[], Any], sessions: Sequence,
+                    fit: bool = True, chunk: int = 32,
+                    score_at: float | Sequence[float] = 4.0,
+                    random_state: int = 0) -> SubjectResult:
+    """Pseudo-online evaluation of one subject's sessions, each held out in turn
+    (:func:`~bcicore.evaluation.split.leave_one_session_out`).
 
     Parameters
     ----------
@@ -179,18 +181,19 @@ def leave_one_session_out(make_detector: Callable[[], Any], sessions: Sequence,
     random_state : int
         Seed of the trial shuffling (combined with subject and session numbers).
     """
-    if len(sessions) < 2:
-        raise ValidationError("sessions", "at least two sessions for leave-one-out",
-                              len(sessions))
-    result = SubjectResult(sessions[0].subject)
-    for k, test in enumerate(sessions):
+
+    def held_out(train: list, test) -> list[TrialResult]:
         detector = make_detector()
         if fit:
-            X, y = _epochs([s for i, s in enumerate(sessions) if i != k])
-            detector.fit(X, y)
+            detector.fit(*_epochs(train))
         seed = np.random.SeedSequence([random_state, int(test.subject), int(test.session)])
-        result.trials += stream_session(detector, test, chunk=chunk, score_at=score_at,
-                                        random_state=np.random.default_rng(seed))
+        return stream_session(detector, test, chunk=chunk, score_at=score_at,
+                              random_state=np.random.default_rng(seed))
+
+    per_session = leave_one_session_out(sessions, held_out)
+    result = SubjectResult(sessions[0].subject)
+    for trials in per_session:
+        result.trials += trials
     return result
 
 

@@ -1,0 +1,273 @@
+"""Self-paced evaluation: continuous recordings, selections scored against the cues.
+
+A self-paced (asynchronous) BCI is never told when a trial starts: the detector runs on
+the whole recording and a selection policy decides, from the decisions alone, when the
+user means a selection. The scoring (layouts, decision records,
+:func:`~bcicore.stream.records.score_selections`) lives with the policies in
+:mod:`bcicore.stream.records`; this module holds the offline protocol:
+
+* :func:`nested_calibration` — out-of-fold decision streams of the *training* sessions,
+  which is what a policy's ``fit`` chooses its parameters on;
+* :func:`evaluate_session` / :func:`evaluate_self_paced` — the protocol: every held-out
+  session streamed from its first sample to its last through a detector fitted on the
+  other sessions and a policy fitted on their nested streams.
+
+Nothing here learns from time in session: policies only see decisions, and calibration
+folds interleave the trials of every class.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..errors import ValidationError
+from ..protocols import Decision
+from ..stream.records import (
+    DecisionRecord,
+    SelfPacedScore,
+    TrialLayout,
+    check_rest_trials,
+    score_selections,
+)
+from .split import leave_one_session_out
+
+__all__ = ["record_decisions", "nested_calibration", "SessionResult", "evaluate_session",
+           "evaluate_self_paced", "summarize_subject"]
+
+
+def record_decisions(detector, data: np.ndarray, sfreq: float, chunk: int = 32,
+                     start: float = 0.0) -> DecisionRecord:
+    """Stream ``data (n_channels, n_samples)`` from a reset through ``detector``.
+
+    Parameters
+    ----------
+    detector : StreamDetector
+        A fitted streaming detector.
+    data : ndarray
+        Continuous EEG in volts.
+    sfreq : float
+        Sampling frequency of ``data`` in Hz.
+    chunk : int
+        Samples per ``update`` call, as an amplifier delivers them.
+    start : float
+        Stream time of the first sample in seconds (added to every decision time).
+    """
+    if chunk < 1:
+        raise ValidationError("chunk", "at least 1 sample", chunk)
+    detector.reset()
+    out: list[Decision] = []
+    for s in range(0, data.shape[1], chunk):
+        out += detector.update(data[:, s : s + chunk])
+    rec = DecisionRecord.from_decisions(out, detector.classes_)
+    if start:
+        rec = DecisionRecord(rec.times + start, rec.scores, rec.labels, rec.confident,
+                             rec.classes)
+    return rec
+
+
+# ---------------------------------------------------------------------------------------
+# nested calibration streams
+
+def _stratified_folds(y: np.ndarray, n_folds: int) -> np.ndarray:
+    """Fold of each trial: the trials of each class dealt round-robin in recorded order,
+    so every fold holds every class and spans the whole session."""
+    folds = np.empty(y.size, dtype=np.int64)
+    for c in np.unique(y):
+        idx = np.flatnonzero(y == c)
+        folds[idx] = np.arange(idx.size) % n_folds
+    return folds
+
+
+def _trial_spans(session, data: np.ndarray, layout: TrialLayout) -> np.ndarray:
+    """``[cue, end)`` of every trial in samples: up to the next cue (the user keeps the
+    attention of the trial until then), the last one as long as the median period."""
+    sf = float(session.sfreq)
+    onsets = np.asarray(session.onsets, dtype=np.int64)
+    n = data.shape[1]
+    period = int(np.median(np.diff(onsets))) if onsets.size > 1 else int(layout.duration * sf)
+    ends = np.append(onsets[1:], min(n, onsets[-1] + max(period, int(layout.duration * sf))))
+    return np.stack([onsets, ends], axis=1)
+
+
+def _warmup_seconds(detector) -> float:
+    # the window of the detector plus a second for its causal filters to settle
+    window = getattr(detector, "window", None)
+    return float(window) + 1.0 if isinstance(window, int | float) else 5.0
+
+
+def nested_calibration(make_detector: Callable[[], Any], sessions: Sequence,
+                       n_folds: int = 8, chunk: int = 32, tmin: float = 0.0,
+                       tmax: float = 5.0) -> list[tuple[DecisionRecord, TrialLayout]]:
+    """Out-of-fold decision streams of training sessions, for a policy's ``fit``.
+
+    The trials of ``sessions`` are split into ``n_folds`` folds (each class dealt
+    round-robin); a detector is fitted on the epochs ``[cue + tmin, cue + tmax)`` of every
+    fold but one, and streams the continuous recording of that fold's trials, each from
+    a warm-up (its window + 1 s) before the cue to the next cue. Joined in time, every
+    decision of the result comes from a detector that never saw that trial.
+
+    Returns
+    -------
+    list of (DecisionRecord, TrialLayout)
+        One per session, both in the session's stream time; decisions before the first
+        cue are absent.
+    """
+    if isinstance(n_folds, bool) or not isinstance(n_folds, int) or n_folds < 2:
+        raise ValidationError("n_folds", "an integer >= 2", n_folds)
+    layouts = [TrialLayout.from_session(s, duration=tmax - tmin) for s in sessions]
+    epochs = [s.epochs(tmin, tmax) for s in sessions]
+    X = np.concatenate([e[0] for e in epochs])
+    y = np.concatenate([e[1] for e in epochs])
+    per_class = np.unique(y, return_counts=True)[1]
+    if per_class.min() < n_folds:
+        raise ValidationError("n_folds", f"at most {per_class.min()} (the fewest trials of "
+                              "a class) for every fold to hold every class", n_folds)
+    folds = _stratified_folds(y, n_folds)
+    session_of = np.concatenate([np.full(len(e[1]), k) for k, e in enumerate(epochs)])
+    trial_of = np.concatenate([np.arange(len(e[1])) for e in epochs])
+    data = [s.data for s in sessions]  # read each recording once
+    spans = [_trial_spans(s, d, lay) for s, d, lay in zip(sessions, data, layouts)]
+    pieces: list[list[DecisionRecord]] = [[] for _ in sessions]
+    for f in range(n_folds):
+        detector = make_detector().fit(X[folds != f], y[folds != f])
+        warm = _warmup_seconds(detector)
+        for k in np.flatnonzero(folds == f):
+            j = session_of[k]
+            sf = float(sessions[j].sfreq)
+            cue, end = spans[j][trial_of[k]]
+            start = max(0, cue - int(round(warm * sf)))
+            rec = record_decisions(detector, data[j][:, start:end], sf, chunk,
+                                   start=start / sf)
+            keep = rec.times >= cue / sf
+            pieces[session_of[k]].append(DecisionRecord(
+                rec.times[keep], rec.scores[keep], rec.labels[keep], rec.confident[keep],
+                rec.classes))
+    return [(DecisionRecord.concatenate(p), layout) for p, layout in zip(pieces, layouts)]
+
+
+# ---------------------------------------------------------------------------------------
+# the protocol
+
+@dataclass
+class SessionResult:
+    """One held-out session: its score at fit's operating point and along the curve."""
+
+    subject: int
+    session: int
+    score: SelfPacedScore
+    operating_point: dict
+    curve: list[tuple[Any, SelfPacedScore]] = field(default_factory=list)
+    calibration: dict = field(default_factory=dict)
+
+
+def _grace(policy) -> float:
+    return min(float(policy.refractory), 1.0)
+
+
+def evaluate_session(make_detector: Callable[[], Any], make_policy, train: Sequence, test,
+                     n_folds: int = 8, chunk: int = 32, curve=None,
+                     subject: int | None = None):
+    """Fit on ``train`` sessions, stream ``test`` from its first sample to its last.
+
+    1. each policy is fitted on the :func:`nested_calibration` streams of ``train``;
+    2. a fresh detector is fitted on every 5 s epoch of ``train``;
+    3. the whole ``test`` recording is streamed through detector and policy in chunks of
+       ``chunk`` samples; selections are scored by :func:`score_selections` with grace =
+       the policy's refractory time (at most 1 s);
+    4. with ``curve``, the test stream is also run at each value of the policy's
+       ``curve_parameter`` (the trade-off curve; fit's other choices kept).
+
+    Parameters
+    ----------
+    make_detector : callable
+        Returns a fresh, unfitted detector.
+    make_policy : callable or mapping of name -> callable
+        Returns a fresh selection policy; with a mapping, every policy is evaluated on the
+        same detector streams and a dict of results is returned.
+    train, test : SSVEPSession
+        Training sessions and the held-out session.
+    curve : sequence, or mapping of name -> sequence, optional
+        Values of each policy's ``curve_parameter``.
+
+    Returns
+    -------
+    SessionResult, or dict of name -> SessionResult
+    """
+    single = not isinstance(make_policy, Mapping)
+    makers = {"policy": make_policy} if single else dict(make_policy)
+    curves = {"policy": curve} if single else dict(curve or {})
+    layout = TrialLayout.from_session(test)
+    check_rest_trials(layout, f"subject{int(test.subject):02d} session {test.session}")
+    for s in train:
+        check_rest_trials(TrialLayout.from_session(s),
+                          f"subject{int(s.subject):02d} session {s.session}")
+    calibration = nested_calibration(make_detector, train, n_folds, chunk)
+    X, y = zip(*(s.epochs(0.0, 5.0) for s in train))
+    detector = make_detector().fit(np.concatenate(X), np.concatenate(y))
+    record = record_decisions(detector, test.data, test.sfreq, chunk)
+    out = {}
+    for name, make in makers.items():
+        policy = make()
+        policy.fit(*zip(*calibration))
+        grace = _grace(policy)
+        times, labels = policy.run(record)
+        result = SessionResult(int(test.subject if subject is None else subject),
+                               int(test.session), score_selections(times, labels, layout, grace),
+                               policy.operating_point(), calibration=dict(policy.calibration_))
+        for value in curves.get(name) or ():
+            t, lab = policy.run(record, **{policy.curve_parameter: value})
+            result.curve.append((value, score_selections(t, lab, layout, grace)))
+        out[name] = result
+    return out["policy"] if single else out
+
+
+def evaluate_self_paced(make_detector: Callable[[], Any], make_policy, sessions: Sequence,
+                        **kwargs):
+    """:func:`evaluate_session` for every session of one subject, trained on the others
+    (:func:`~bcicore.evaluation.split.leave_one_session_out`).
+
+    Returns a list of :class:`SessionResult` (a dict of such lists when ``make_policy``
+    is a mapping of names to factories).
+    """
+    per_session = leave_one_session_out(
+        sessions, lambda train, test: evaluate_session(make_detector, make_policy, train,
+                                                       test, **kwargs))
+    if not isinstance(make_policy, Mapping):
+        return per_session
+    return {name: [r[name] for r in per_session] for name in make_policy}
+
+
+def summarize_subject(results: Sequence[SessionResult]) -> dict:
+    """One subject's held-out sessions pooled: every trial counted once.
+
+    Returns
+    -------
+    dict
+        :meth:`SelfPacedScore.as_dict` of the pooled score, plus ``operating_points``
+        and ``calibration`` (one per held-out session) and, when curves were run,
+        ``curve`` (``{"values", "target_success", "false_per_min"}`` pooled per value).
+    """
+    total = SelfPacedScore()
+    for r in results:
+        total = total + r.score
+    out = total.as_dict()
+    out["operating_points"] = [{"session": int(r.session), **r.operating_point}
+                               for r in results]
+    out["calibration"] = [{"session": r.session, **r.calibration} for r in results]
+    if results and results[0].curve:
+        values = [v for v, _ in results[0].curve]
+        pooled = []
+        for i in range(len(values)):
+            c = SelfPacedScore()
+            for r in results:
+                c = c + r.curve[i][1]
+            pooled.append(c)
+        out["curve"] = {"values": [float(v) for v in values],
+                        "target_success": [float(c.target_success) for c in pooled],
+                        "false_per_min": [float(c.false_per_min) for c in pooled],
+                        "median_latency_s": [float(c.median_latency) for c in pooled]}
+    return out

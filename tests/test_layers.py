@@ -1,0 +1,60 @@
+"""Imports of the package's own modules sit at module top: an import inside a function
+hides a dependency from import-linter's layers (``lint-imports``) and from the reader.
+
+Allowed below, one by one, are the in-function imports that remain in files other
+engineers own this round (issue 20 lists them as debt): the CLI entry points keep
+``bcicore --help`` from importing every subcommand's stack, ``app.measure -> app.cli`` is
+the app's cycle (the robot vocabulary moves to bcicore_robot next), and the skill store
+resolves plugins lazily.
+"""
+
+from __future__ import annotations
+
+import ast
+from collections import Counter
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "bcicore"
+
+#: (file relative to src/bcicore, imported module as written) -> how many times
+ALLOWED = Counter({
+    ("app/cli.py", ".."): 1, ("app/cli.py", "..errors"): 1, ("app/cli.py", ".screens"): 1,
+    ("app/cli.py", ".server"): 1, ("app/cli.py", ".measure"): 1,
+    ("app/measure.py", ".cli"): 1,
+    ("cli.py", ".app.cli"): 1, ("cli.py", ".errors"): 3, ("cli.py", ".io.datasets"): 2,
+    ("cli.py", "."): 1, ("cli.py", ".replay"): 2, ("cli.py", ".p300.speller"): 1,
+    ("cli.py", ".stream.runner"): 1, ("cli.py", ".stream.sources"): 1,
+    ("skills.py", ".plugins"): 1, ("skills.py", "."): 2,
+})
+
+
+def _in_function_imports() -> Counter:
+    found: Counter = Counter()
+    for path in sorted(SRC.rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                continue
+            for sub in node.body:
+                for inner in ast.walk(sub):
+                    if isinstance(inner, ast.ImportFrom) and (
+                            inner.level or (inner.module or "").startswith("bcicore")):
+                        name = "." * inner.level + (inner.module or "")
+                        found[(path.relative_to(SRC).as_posix(), name)] += 1
+                    elif isinstance(inner, ast.Import):
+                        for alias in inner.names:
+                            if alias.name.split(".")[0] == "bcicore":
+                                found[(path.relative_to(SRC).as_posix(), alias.name)] += 1
+    return found
+
+
+def test_no_new_in_function_import_of_our_own_modules():
+    found = _in_function_imports()
+    new = {k: v for k, v in found.items() if v > ALLOWED.get(k, 0)}
+    assert not new, f"in-function imports of bcicore modules (move them to the top): {new}"
+
+
+def test_the_allowance_shrinks_when_an_import_moves_up():
+    found = _in_function_imports()
+    stale = {k: v for k, v in ALLOWED.items() if found.get(k, 0) < v}
+    assert not stale, f"no longer in a function, drop from ALLOWED: {stale}"
