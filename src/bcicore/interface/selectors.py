@@ -18,10 +18,6 @@ from ..protocols import Decision, Selection
 __all__ = ["Selection", "SimulatedSelector", "ReplaySelector"]
 
 
-def _rng(random_state) -> np.random.Generator:
-    return np.random.default_rng(random_state)
-
-
 def _check_index(value, name: str, n: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or not 0 <= value < n:
         raise ValidationError(name, f"an option index in 0..{n - 1}", value)
@@ -78,7 +74,7 @@ class SimulatedSelector:
         self.accuracy = float(accuracy)
         self.selection_time = float(selection_time)
         self.random_state = random_state
-        self._rng = _rng(random_state)
+        self._rng = np.random.default_rng(random_state)
         self.elapsed = 0.0
         self.n_selections = 0
         self.n_errors = 0
@@ -204,7 +200,7 @@ class ReplaySelector:
         self.reset_each_trial = reset_each_trial
         self.rest_label = rest_label
         self.sfreq = float(detector.sfreq)
-        self._rng = _rng(random_state)
+        self._rng = np.random.default_rng(random_state)
         self._pools: dict[float | None, list[int]] = {}
         self._members = {float(f): np.flatnonzero(~rest & np.isclose(labels, f))
                          for f in freqs}

@@ -9,10 +9,6 @@ from ..errors import ValidationError
 __all__ = ["pink_noise", "alpha_rhythm"]
 
 
-def _rng(random_state) -> np.random.Generator:
-    return np.random.default_rng(random_state)
-
-
 def pink_noise(n_channels: int, n_samples: int, exponent: float = 1.0, random_state=None):
     """Gaussian noise with power spectral density proportional to ``1 / f**exponent``.
 
@@ -20,7 +16,7 @@ def pink_noise(n_channels: int, n_samples: int, exponent: float = 1.0, random_st
     """
     if n_samples < 2:
         raise ValidationError("n_samples", "an integer >= 2", n_samples)
-    rng = _rng(random_state)
+    rng = np.random.default_rng(random_state)
     white = rng.standard_normal((n_channels, n_samples))
     spectrum = np.fft.rfft(white, axis=1)
     f = np.fft.rfftfreq(n_samples)

@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import ValidationError
 from ..io.epochs import epochs_from_events
 from ..p300.speller import CommandGrid, FlashSchedule
-from .noise import _rng, alpha_rhythm, pink_noise
+from .noise import alpha_rhythm, pink_noise
 
 __all__ = ["p300_epochs", "SyntheticP300", "p300_session"]
 
@@ -94,7 +94,7 @@ def p300_epochs(
     n_times = int(round((tmax - tmin) * sfreq))
     if n_times < 2:
         raise ValidationError("tmax", f"at least 2 samples after tmin={tmin}", tmax)
-    rng = _rng(random_state)
+    rng = np.random.default_rng(random_state)
     n = int(n_target) + int(n_nontarget)
     y = rng.permutation(np.r_[np.ones(n_target, int), np.zeros(n_nontarget, int)])
     t = tmin + np.arange(n_times) / sfreq

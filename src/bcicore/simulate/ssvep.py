@@ -12,7 +12,7 @@ import numpy as np
 
 from ..errors import ValidationError
 from ..io.datasets import SSVEPSession
-from .noise import _rng, alpha_rhythm, pink_noise
+from .noise import alpha_rhythm, pink_noise
 
 __all__ = ["ssvep_eeg", "ssvep_session"]
 
@@ -61,7 +61,7 @@ def ssvep_eeg(
         raise ValidationError("freq", f"None or in (0, {sfreq / 2}) Hz", freq)
     if snr < 0:
         raise ValidationError("snr", "a non-negative ratio", snr)
-    rng = _rng(random_state)
+    rng = np.random.default_rng(random_state)
     background = pink_noise(n_channels, n_samples, random_state=rng)
     alpha_gain = alpha * (2.0 if freq is None else 1.0)
     background = background + alpha_gain * alpha_rhythm(n_channels, n_samples, sfreq, rng)
@@ -101,7 +101,7 @@ def ssvep_session(
     """
     import mne
 
-    rng = _rng(random_state)
+    rng = np.random.default_rng(random_state)
     labels = [float(f) for f in freqs] * n_per_class + ([0.0] * n_per_class if rest else [])
     labels = list(rng.permutation(labels))
     pieces, onsets, position = [], [], 0
