@@ -13,7 +13,7 @@ import pytest
 
 from bcicore.cli import MissingExtraError, build_detector, build_parser, main, require_extra
 from bcicore.errors import ValidationError
-from bcicore.stream.replay import load_recording
+from bcicore.replay import load_recording
 
 # a child interpreter in which the optional extras are not installed: a module set to None
 # in sys.modules is what importlib reports as absent (find_spec -> None, import fails)
@@ -106,7 +106,7 @@ def test_run_finds_the_calibration_channels_by_name_in_the_stream():
 
 def test_run_ends_when_its_stream_ends_for_good(tmp_path):
     pytest.importorskip("mne_lsl", reason="the lsl extra (mne-lsl) is not installed")
-    from bcicore.stream.replay import Replay
+    from bcicore.replay import Replay
 
     name = f"cli-end-{np.random.default_rng().integers(1 << 30)}"
     # the run connects first (its --timeout waits for the stream), then 10 s of EEG are

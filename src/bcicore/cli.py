@@ -240,7 +240,7 @@ def build_detector(name: str, sfreq: float, freqs=None, params=None, calibrate=N
     found by name in ``ch_names`` (the live stream's channel names).
     """
     from . import plugins
-    from .stream.replay import load_recording
+    from .replay import load_recording
 
     params = dict(params or {})
     rec = load_recording(calibrate) if calibrate is not None else None
@@ -288,7 +288,7 @@ def build_detector(name: str, sfreq: float, freqs=None, params=None, calibrate=N
 
 def _replay(args) -> int:
     require_extra("replay", "lsl", "mne_lsl")
-    from .stream.replay import Replay, load_recording
+    from .replay import Replay, load_recording
 
     rec = load_recording(args.recording)
     if args.crop:

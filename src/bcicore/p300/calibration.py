@@ -37,6 +37,7 @@ from sklearn.model_selection import StratifiedKFold
 from .._validation import check_epochs, check_fitted, check_int, check_labels, is_real
 from ..errors import DataFormatError, ValidationError
 from .classifier import _BinaryEpochTags, _jsonable, _read, _write
+from .ensemble import P300EnsembleClassifier, _member_class
 
 __all__ = ["ScoreLikelihoods", "CalibratedP300", "out_of_fold_scores"]
 
@@ -165,8 +166,6 @@ class CalibratedP300(_BinaryEpochTags, ClassifierMixin, BaseEstimator):
 
     def _base(self):
         if self.estimator is None:
-            from .ensemble import P300EnsembleClassifier
-
             return P300EnsembleClassifier()
         return self.estimator
 
@@ -247,8 +246,6 @@ class CalibratedP300(_BinaryEpochTags, ClassifierMixin, BaseEstimator):
     @classmethod
     def _from_state(cls, meta: dict, arrays: dict, where):
         """Rebuild from :meth:`_state` output; the wrapped model only of bcicore classes."""
-        from .ensemble import _member_class
-
         if meta.get("class", cls.__name__) != cls.__name__:
             raise DataFormatError(f"{where}: field class: expected {cls.__name__!r}, "
                                   f"got {meta.get('class')!r}")
