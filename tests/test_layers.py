@@ -18,11 +18,11 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "bcicore"
 
 #: (file relative to src/bcicore, imported module as written) -> how many times
 ALLOWED = Counter({
-    ("app/cli.py", ".."): 1, ("app/cli.py", "..errors"): 1, ("app/cli.py", ".screens"): 1,
-    ("app/cli.py", ".server"): 1, ("app/cli.py", ".measure"): 1,
-    ("app/measure.py", ".cli"): 1,
-    ("cli.py", ".app.cli"): 1, ("cli.py", ".errors"): 3, ("cli.py", ".io.datasets"): 2,
-    ("cli.py", "."): 1, ("cli.py", ".replay"): 2, ("cli.py", ".p300.speller"): 1,
+    # the app extra (aiohttp) loads only with the handler that serves
+    ("app/cli.py", ".screens"): 1, ("app/cli.py", ".probe"): 1, ("app/cli.py", ".measure"): 1,
+    ("app/cli.py", "..errors"): 1, ("app/cli.py", ".server"): 1,
+    # `bcicore --help` without extras and without seconds of numba/scikit-learn imports
+    ("cli.py", ".app.cli"): 1, ("cli.py", ".replay"): 2, ("cli.py", ".p300.speller"): 1,
     ("cli.py", ".stream.runner"): 1, ("cli.py", ".stream.sources"): 1,
     ("skills.py", ".plugins"): 1, ("skills.py", "."): 2,
 })

@@ -33,7 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from .errors import BcicoreError
+from . import plugins
+from .errors import BcicoreError, StreamTimeoutError, ValidationError
+from .io.datasets import EXO_EVENT_FREQS, load_bci2000
 
 __all__ = ["main", "build_parser", "build_detector", "calibration_epochs", "parse_param",
            "MissingExtraError", "require_extra"]
@@ -176,7 +178,6 @@ def _add_app_parser(sub: Any) -> None:
 def calibration_epochs(recording, kind: str) -> tuple[np.ndarray, np.ndarray]:
     """Training epochs of a recording: SSVEP 0-5 s after cues (Hz labels, 0 = rest) or
     P300 0-0.6 s after flashes (1 = target)."""
-    from .errors import ValidationError
 
     data, sf = recording.raw.get_data(), recording.sfreq
     if kind == "p300":
@@ -187,7 +188,6 @@ def calibration_epochs(recording, kind: str) -> tuple[np.ndarray, np.ndarray]:
         ok = recording.samples + n <= data.shape[1]
         X = np.stack([data[:, s:s + n] for s in recording.samples[ok]])
         return X, recording.targets[ok].astype(np.int64)
-    from .io.datasets import EXO_EVENT_FREQS
 
     n = int(round(5.0 * sf))
     keep = [i for i, (s, c) in enumerate(zip(recording.samples, recording.codes))
@@ -209,7 +209,6 @@ def _stream_layout(X: np.ndarray, rec_names: list[str], stream_names: list[str] 
     ``channels`` (unless the user gave it) selects them; the stream's other channels are
     never read. A stream without some of the recording's channels is refused.
     """
-    from .errors import ValidationError
 
     if stream_names is None or list(stream_names) == list(rec_names):
         return X
@@ -239,21 +238,22 @@ def build_detector(name: str, sfreq: float, freqs=None, params=None, calibrate=N
     recording's (its cue codes say which it holds) and its channels to the recording's,
     found by name in ``ch_names`` (the live stream's channel names).
     """
-    from . import plugins
-    from .replay import load_recording
 
     params = dict(params or {})
+    from .replay import load_recording  # see _replay: the simulators load with it
+
     rec = load_recording(calibrate) if calibrate is not None else None
     if rec is not None and not math.isclose(rec.sfreq, sfreq):
-        from .errors import ValidationError
 
         raise ValidationError("calibrate", f"a recording at the stream's {sfreq:g} Hz",
                               f"{rec.sfreq:g} Hz in {rec.source}")
     if name == "p300-stream":
+        # bcicore.p300 compiles numba kernels at import (seconds): only a P300 run pays it,
+        # so that `bcicore --help` and the SSVEP commands start at once
         from .p300.speller import CommandGrid
 
+
         if rec is None and "classifier" not in params:
-            from .errors import ValidationError
 
             raise ValidationError("calibrate", "a P300 recording to fit the classifier on "
                                   "(p300-stream needs a fitted classifier)", None)
@@ -265,7 +265,6 @@ def build_detector(name: str, sfreq: float, freqs=None, params=None, calibrate=N
                 warnings.simplefilter("ignore")
                 params["classifier"] = clf.fit(X, y)
             if rec.source.endswith(".dat"):
-                from .io.datasets import load_bci2000
 
                 s = load_bci2000(rec.source)
                 if s.grid is not None and s.n_rows and s.n_cols:
@@ -288,6 +287,9 @@ def build_detector(name: str, sfreq: float, freqs=None, params=None, calibrate=N
 
 def _replay(args) -> int:
     require_extra("replay", "lsl", "mne_lsl")
+
+    # bcicore.replay brings the synthetic sessions (and with them the P300 stack's numba
+    # kernels, seconds to load): imported by the commands that serve or fit recordings
     from .replay import Replay, load_recording
 
     rec = load_recording(args.recording)
@@ -314,7 +316,7 @@ def _replay(args) -> int:
 
 def _run(args) -> int:
     require_extra("run", "lsl", "mne_lsl")
-    from .errors import StreamTimeoutError
+    # the runtime (scikit-learn, numba) loads with the command that runs, not with --help
     from .stream.runner import OnlineRunner
     from .stream.sources import LSLMarkerSource, LSLSource
 

@@ -48,7 +48,13 @@ from typing import Any
 
 import numpy as np
 
-from .errors import BcicoreError, DataFormatError, DataNotFoundError, ValidationError
+from . import __version__, plugins
+from .errors import BcicoreError, DataFormatError, DataNotFoundError, PluginError, ValidationError
+from .p300.calibration import CalibratedP300
+from .p300.speller import CommandGrid
+from .ssvep.rest import RestThreshold
+from .stream.base import StreamingDetector
+from .stream.runner import _expected_channels
 
 __all__ = ["FORMAT", "SavedDecoder", "save_decoder", "load_decoder", "check_stream"]
 
@@ -138,7 +144,6 @@ def _array(value: Any, key: str, arrays: dict) -> dict:
 
 # --------------------------------------------------------------------------- state out
 def _plugin_name(detector) -> str:
-    from . import plugins
 
     found = plugins.name_of(detector, ("detector",))
     if found is None:
@@ -150,8 +155,6 @@ def _plugin_name(detector) -> str:
 
 def _learned_state(obj, prefix: str, arrays: dict) -> dict:
     """Learned attributes (trailing ``_``) of a scikit-learn style detector."""
-    from .ssvep.rest import RestThreshold
-    from .stream.base import StreamingDetector
 
     out: dict[str, dict] = {}
     items = dict(vars(obj))
@@ -201,8 +204,6 @@ def _p300_params(detector) -> dict:
 
 
 def _classifier_state(clf, prefix: str, arrays: dict) -> dict:
-    from . import plugins
-    from .p300.calibration import CalibratedP300
 
     if isinstance(clf, CalibratedP300):
         return {"wrapper": "calibrated", "state": clf._state(prefix, arrays)}
@@ -225,7 +226,6 @@ def _classes_of(detector) -> list:
 
 
 def _n_channels(detector) -> int | None:
-    from .stream.runner import _expected_channels
 
     return _expected_channels(detector)
 
@@ -253,7 +253,6 @@ def save_decoder(detector, path, *, ch_names: Sequence[str], meta: dict | None =
     """
     import sklearn
 
-    from . import __version__
 
     if isinstance(ch_names, str) or not ch_names \
             or not all(isinstance(n, str) and n for n in ch_names) \
@@ -303,8 +302,6 @@ def save_decoder(detector, path, *, ch_names: Sequence[str], meta: dict | None =
 
 # --------------------------------------------------------------------------- state in
 def _factory(kind: str, name: str, where: str):
-    from . import plugins
-    from .errors import PluginError
 
     try:
         return plugins.get_factory(kind, name)
@@ -322,7 +319,6 @@ def _get(doc: dict, key: str, kind, where: str):
 
 
 def _restore_learned(obj, learned: dict, arrays: dict, where: str) -> None:
-    from .ssvep.rest import RestThreshold
 
     for key, entry in learned.items():
         if not _ATTR.match(key) or not isinstance(entry, dict) or len(entry) != 1:
@@ -359,7 +355,6 @@ def _build(state: dict, arrays: dict, where: str):
         return from_state(state["custom"], {k: arrays[k] for k in keys})
     params = _get(state, "params", dict, where)
     if name == _P300:
-        from .p300.speller import CommandGrid
 
         clf = _build_classifier(_get(state, "classifier", dict, where), arrays, where)
         p = dict(params)
@@ -373,7 +368,6 @@ def _build(state: dict, arrays: dict, where: str):
 
 
 def _build_classifier(state: dict, arrays: dict, where: str):
-    from .p300.calibration import CalibratedP300
 
     inner = _get(state, "state", dict, where)
     if state.get("wrapper") == "calibrated":

@@ -32,6 +32,8 @@ import sys
 import threading
 from typing import Any
 
+from .plant_factory import make_plant
+
 __all__ = ["add_app_parser", "run_app", "build_parser", "main", "make_plant",
            "missing_extra", "EXIT_MISSING_EXTRA"]
 
@@ -117,28 +119,6 @@ def build_parser() -> argparse.ArgumentParser:
                                 description="Serve the bcicore live stimulus page.")
     _add_arguments(p)
     return p
-
-
-def make_plant(room: str | None = None, plant: str | None = None) -> Any:
-    """The plant of ``--room`` / ``--plant``, stopped until a command starts it."""
-    from .. import plugins
-    from ..errors import PluginError
-
-    if plant is None and room is None:
-        return None
-    name = plant or "home"
-    params = {} if room is None else {"room": room}
-    try:
-        obj = plugins.create("plant", name, **params)
-    except PluginError as exc:
-        raise SystemExit(f"--plant: {exc} (the navigation plant needs bcicore[robot])"
-                         ) from None
-    if callable(getattr(obj, "apply", None)):
-        try:
-            obj.apply("stop")  # the robot waits for the first command, as in a session
-        except Exception:  # a plant without "stop" simply starts as it is
-            pass
-    return obj
 
 
 def _gamma(value: str) -> str | float:

@@ -31,6 +31,7 @@ import numpy as np
 from ..interface.stimuli import flicker
 from ..protocols import Decision
 from .browser import Browser
+from .plant_factory import make_plant
 from .screens import P300Grid, SsvepScreens
 from .server import AppServer
 from .stimulus import encode_levels
@@ -224,7 +225,6 @@ def measure_marker_clock(browser: Browser, n_flashes: int = 48) -> dict[str, Any
 
 def screenshots(browser: Browser, images: str | Path) -> list[Path]:
     """PNGs of both modes with the robot in view (needs ``bcicore[robot]`` for the room)."""
-    from .cli import make_plant
 
     images = Path(images)
     out = []

@@ -26,6 +26,7 @@ from sklearn.utils.metaestimators import available_if
 from .. import plugins
 from .._validation import check_epochs, check_fitted, check_positive
 from ..errors import ValidationError
+from ..io.datasets import exo_subjects, load_ssvep_exo
 
 __all__ = ["SSVEPClassifier", "label_frequency", "moabb_pipelines", "prepare_kalunga2016",
            "local_kalunga2016", "kalunga2016_layout"]
@@ -322,7 +323,6 @@ def prepare_kalunga2016(mne_data, subjects=None, path=None) -> dict[int, list]:
     """
     import mne
 
-    from ..io.datasets import exo_subjects, load_ssvep_exo
 
     folder = kalunga2016_layout(mne_data)
     folder.mkdir(parents=True, exist_ok=True)

@@ -45,6 +45,7 @@ import numpy as np
 
 from .._validation import check_positive
 from ..errors import MissingDependencyError, StreamTimeoutError, ValidationError
+from .sources import _lsl
 
 __all__ = ["BrainFlowSource", "board_id", "UV_TO_V"]
 
@@ -234,7 +235,6 @@ class BrainFlowSource:
             raise ValidationError("ch_names", "distinct channel names", names)
         self.ch_names: list[str] = names
         if clock == "lsl":
-            from .sources import _lsl
 
             self._lsl_clock: Callable[[], float] | None = _lsl().local_clock
         else:

@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import __version__
 from .._validation import as_array, check_positive
 from ..errors import ValidationError
 from .recording import (
@@ -515,7 +516,6 @@ class Recorder:
     def _sidecar(self, status: str) -> dict:
         import mne
 
-        from .. import __version__
 
         names = [_segment_name(k) for k in range(self._current.index + 1)
                  if (self.folder / _segment_name(k)).exists()]
