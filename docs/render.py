@@ -951,6 +951,17 @@ def _summary_rows(r: dict) -> list[list[str]]:
                  [f"SSVEP, 3 classes, training-free (time-delay CCA), {n} subjects",
                   pct(td["acc3_mean"]), f"seed FFT {pct(seed['acc3_mean'])}",
                   "[ssvep](docs/ssvep.md)", _cmd(d)]]
+    if "moabb.json" in r:
+        d = r["moabb.json"]
+        pipes = d["classes"]["4"]["pipelines"]
+        best = max((k for k, v in pipes.items() if v["origin"] == "moabb"),
+                   key=lambda k: pipes[k]["mean"])
+        rows.append([f"SSVEP inside MOABB (Kalunga2016 / ssvep-exo, {len(d['subjects'])} "
+                     "subjects, MOABB's within-session 5-fold), 4 classes",
+                     f"{pct(pipes['bcicore ssvep-cca-lr']['mean'])} (`ssvep-cca-lr`)",
+                     f"MOABB's best {best} {pct(pipes[best]['mean'])} on the same folds "
+                     f"(results page: {pct(d['published'][best])}, 12 subjects)",
+                     "[moabb](docs/moabb.md)", _cmd(d)])
     if "self_paced.json" in r:
         d = r["self_paced.json"]
         rows.append([f"self-paced SSVEP on the continuous recordings ({d['policy']} policy, "
