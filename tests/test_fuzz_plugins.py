@@ -169,8 +169,28 @@ def _fitted(kind):
     return build
 
 
+def _calibration():
+    """A 78 s decision stream of a detector that is right while the user attends."""
+    from bcicore.stream.selfpaced import DecisionRecord, TrialLayout
+
+    classes = np.array([0.0, *FREQS])
+    cues = np.arange(12) * 6.5
+    labels = classes[np.arange(12) % 4]
+    times = np.arange(0.0, 78.0, 0.25)
+    index = np.minimum((times // 6.5).astype(int), 11)
+    attended = np.where(times - cues[index] < 5.0, labels[index], 0.0)
+    scores = np.full((times.size, 4), 0.1)
+    scores[np.arange(times.size), np.searchsorted(classes, attended)] = 0.7
+    record = DecisionRecord(times, scores, attended, attended != 0.0, classes)
+    return [record], [TrialLayout(cues, labels)]
+
+
+CALIBRATION = _calibration()
+
+
 def _policy_use(pol):
-    pol.update(_decisions(FREQS))
+    pol.fit(*CALIBRATION)
+    pol.update(_decisions((0.0, *FREQS)))
 
 
 def _classifier_use(clf):
@@ -209,9 +229,9 @@ KITS: dict[str, Kit] = {
     }),
     "selection": Kit(lambda name: {}, _policy_use, _fitted("selection"), {
         "update": (lambda p, s, t: p.update([Decision(FREQS[0], s, t, True)]),
-                   [(3,), None]),
+                   [(4,), None]),
         "update(label)": (lambda p, label: p.update(
-            [Decision(label, np.array([0.2, 0.5, 0.3]), 1.0, True)]), [None]),
+            [Decision(label, np.array([0.1, 0.2, 0.4, 0.3]), 1.0, True)]), [None]),
     }),
     "classifier": Kit(
         lambda name: {"sfreq": SF, **({"cv": 2} if name in ("p300-seed", "p300-ensemble")
@@ -297,7 +317,7 @@ def _is_never_valid(value, default) -> bool:
         return True
     if isinstance(value, complex | _Opaque):
         return True
-    return value == "not-a-valid-option"
+    return isinstance(value, str) and value == "not-a-valid-option"
 
 
 PARAM_CASES = [(kind, name, param) for kind, name in PLUGINS

@@ -7,6 +7,7 @@ scikit-learn is imported inside the few checks that use it, so that importing th
 
 from __future__ import annotations
 
+import math
 import numbers
 import warnings
 from typing import Any
@@ -15,7 +16,9 @@ import numpy as np
 
 from .errors import InputTypeError, NotFittedError, ValidationError
 
-__all__ = ["as_array", "as_list", "is_real", "check_positive", "check_int", "check_fitted",
+__all__ = ["as_array", "as_list", "is_real", "check_positive", "check_nonnegative",
+           "check_fraction", "check_number", "check_band", "check_numbers", "check_option",
+           "check_bool", "check_random_state", "check_params", "check_int", "check_fitted",
            "as_2d", "check_xy", "check_more_xy", "check_format", "array_to_list", "check_epochs",
            "check_labelled_epochs", "check_labels", "check_channels", "n_features_in"]
 
@@ -137,6 +140,144 @@ def check_fraction(value: Any, argument: str, of: str = "the thresholds") -> flo
     return float(value)
 
 
+def check_number(value: Any, argument: str, low: float = -np.inf, high: float = np.inf, *,
+                 low_open: bool = False, high_open: bool = False,
+                 allow_none: bool = False, allow_inf: bool = False) -> float | None:
+    """A real number (not a bool, string or array) in ``[low, high]`` as a float.
+
+    ``low_open`` / ``high_open`` exclude the bound; NaN is always refused, infinities
+    unless ``allow_inf``; ``None`` passes through when ``allow_none``.
+    """
+    if value is None and allow_none:
+        return None
+    lo = "(" if low_open else "["
+    hi = ")" if high_open else "]"
+    expected = ("a finite number" if not allow_inf else "a number") + (
+        f" in {lo}{low:g}, {high:g}{hi}" if np.isfinite(low) or np.isfinite(high) else "")
+    if allow_none:
+        expected += " or None"
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValidationError(argument, expected, value)
+    v = float(value)
+    if math.isnan(v) or (math.isinf(v) and not allow_inf):
+        raise ValidationError(argument, expected, value)
+    if v < low or v > high or (low_open and v == low) or (high_open and v == high):
+        raise ValidationError(argument, expected, value)
+    return v
+
+
+def check_numbers(value: Any, argument: str, low: float = -np.inf, high: float = np.inf, *,
+                  integer: bool = False, min_len: int = 1, distinct: bool = False,
+                  low_open: bool = False, allow_none_items: bool = False) -> tuple:
+    """A non-empty sequence (not a string) of numbers in range, as a tuple.
+
+    Integers (``integer=True``) come back as ints, other values as floats; items may be
+    None with ``allow_none_items``.
+    """
+    kind = "integers" if integer else "numbers"
+    bounds = "" if not (np.isfinite(low) or np.isfinite(high)) else (
+        f" in {'(' if low_open else '['}{low:g}, {high:g}]")
+    expected = f"a sequence of at least {min_len} {kind}{bounds}" + (
+        " (distinct)" if distinct else "")
+    if isinstance(value, str | bytes | dict) or not hasattr(value, "__iter__") or (
+            isinstance(value, np.ndarray) and value.ndim != 1):
+        raise ValidationError(argument, expected, value)
+    items = list(value)
+    out: list = []
+    for item in items:
+        if item is None and allow_none_items:
+            out.append(None)
+            continue
+        if integer:
+            if isinstance(item, bool) or not isinstance(item, numbers.Integral) or not (
+                    low <= int(item) <= high) or (low_open and int(item) == low):
+                raise ValidationError(argument, expected, value)
+            out.append(int(item))
+        else:
+            out.append(check_number(item, argument, low, high, low_open=low_open)
+                       if isinstance(item, numbers.Real) and not isinstance(item, bool)
+                       else _refuse(argument, expected, value))
+    if len(out) < min_len:
+        raise ValidationError(argument, expected, value)
+    if distinct and len(set(out)) != len(out):
+        raise ValidationError(argument, expected, value)
+    return tuple(out)
+
+
+def check_band(value: Any, argument: str, sfreq: float) -> tuple:
+    """A ``(low, high)`` pass band in Hz (None = open edge), ``0 < low < high < sfreq/2``."""
+    nyq = sfreq / 2
+    expected = f"a (low, high) band in Hz, 0 < low < high < Nyquist {nyq:g} (None = open)"
+    band = check_numbers(value, argument, 0.0, nyq, low_open=True, allow_none_items=True)
+    if len(band) != 2 or nyq in band or (None not in band and not band[0] < band[1]):
+        raise ValidationError(argument, expected, value)
+    return band
+
+
+def check_random_state(value: Any, argument: str = "random_state") -> Any:
+    """None, an integer seed in [0, 2**32) or a numpy Generator / RandomState."""
+    if value is None or isinstance(value, np.random.Generator | np.random.RandomState):
+        return value
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not (
+            0 <= int(value) < 2**32):
+        raise ValidationError(argument, "None, an integer seed in [0, 2**32) or a numpy "
+                              "Generator", value)
+    return int(value)
+
+
+#: Checks of the parameters shared by several plugins, by name: ``check_params`` applies
+#: the ones an estimator has (one place, so one name means one rule everywhere).
+PARAM_CHECKS: dict[str, Any] = {
+    "sfreq": lambda v, a: check_number(v, a, 0.0, 1e6, low_open=True),
+    "l_freq": lambda v, a: check_number(v, a, 0.0),
+    "h_freq": lambda v, a: check_number(v, a, 0.0, low_open=True),
+    "decim": lambda v, a: check_int(v, a, 1, 10_000),
+    "n_filters": lambda v, a: check_int(v, a, 1, 10_000),
+    "weight": lambda v, a: check_option(v, a, ("hard", "smooth")),
+    "C": lambda v, a: check_number(v, a, 0.0, low_open=True),
+    "clip": lambda v, a: check_number(v, a, 0.0, low_open=True, allow_none=True),
+    "window": lambda v, a: check_number(v, a, 0.0, low_open=True, allow_none=True),
+    "n_sd": lambda v, a: check_number(v, a, 0.0, low_open=True),
+    "alphas": lambda v, a: check_numbers(v, a, 0.0, low_open=True),
+    "eta0_factors": lambda v, a: check_numbers(v, a, 0.0, low_open=True),
+    "cv": lambda v, a: check_int(v, a, 2, 10_000),
+    "n_epochs": lambda v, a: check_int(v, a, 1, 100_000),
+    "random_state": check_random_state,
+    "weight_step": lambda v, a: check_number(v, a, 0.0, 1.0, low_open=True, allow_none=True),
+}
+
+
+def check_params(est: Any, names: Any = None) -> None:
+    """Validate ``est``'s parameters that have a rule in :data:`PARAM_CHECKS`."""
+    params = est.get_params(deep=False)
+    for name in (params if names is None else names):
+        if name in PARAM_CHECKS:
+            PARAM_CHECKS[name](params[name], name)
+
+
+def _refuse(argument: str, expected: str, value: Any):
+    raise ValidationError(argument, expected, value)
+
+
+def check_option(value: Any, argument: str, options: Any) -> Any:
+    """One of ``options`` (compared by equality; unhashable values are refused)."""
+    options = list(options)
+    try:
+        ok = any(value == o and type(value) is type(o) or value is o for o in options)
+    except Exception:  # an array compared to a string, ...
+        ok = False
+    if not ok:
+        raise ValidationError(argument, f"one of {options}", value)
+    return value
+
+
+def check_bool(value: Any, argument: str) -> bool:
+    """True or False (numpy bools too; not 0/1, strings or None)."""
+    if not isinstance(value, bool | np.bool_):
+        raise ValidationError(argument, "True or False", value)
+    return bool(value)
+
+
 def check_int(value: Any, argument: str, minimum: int = 1,
               maximum: int | None = None) -> int:
     """An integer >= ``minimum`` (and <= ``maximum`` when given)."""
@@ -189,7 +330,10 @@ def is_real(value) -> bool:
     """True for a finite real number (not a bool, string or array)."""
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
         return False
-    return bool(np.isfinite(value))
+    try:  # a Python int beyond float64 is no usable number either
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
 
 
 def check_epochs(X, name: str = "X", allow_2d: bool = False) -> np.ndarray:

@@ -45,10 +45,11 @@ from .._validation import (
     array_to_list,
     as_2d,
     as_array,
+    check_bool,
     check_fitted,
     check_format,
     check_more_xy,
-    check_positive,
+    check_number,
     check_xy,
 )
 from ..errors import ValidationError
@@ -365,9 +366,12 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
 
     # ------------------------------------------------------------------ fitting
     def _check_params(self) -> tuple[float, float, float]:
-        l_ = check_positive(self.length_scale, "length_scale")
-        s = check_positive(self.signal_std, "signal_std")
-        sn = check_positive(self.noise_std, "noise_std")
+        # validation: beyond 1e100 the squared scales overflow (and below 1e-100 underflow)
+        l_ = check_number(self.length_scale, "length_scale", 1e-100, 1e100)
+        s = check_number(self.signal_std, "signal_std", 1e-100, 1e100)
+        sn = check_number(self.noise_std, "noise_std", 1e-100, 1e100)
+        for flag in ("optimize", "optimize_noise", "normalize_mean"):
+            check_bool(getattr(self, flag), flag)
         tol = self.kernel_tol
         if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0 <= tol < 1:
             raise ValidationError("kernel_tol", "a number in [0, 1)", tol)

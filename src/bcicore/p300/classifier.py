@@ -21,6 +21,7 @@ from .._validation import (
     check_epochs,
     check_fitted,
     check_labels,
+    check_params,
     is_real,
     n_features_in,
 )
@@ -214,6 +215,7 @@ class _EpochClassifier(_Stored, ClassifierMixin, BaseEstimator):
 
     def fit(self, X, y):
         """Fit every step in order on raw epochs ``X`` and labels ``y``; returns self."""
+        check_params(self)
         Xc = check_epochs(X)
         self.classes_, y01 = check_labels(y, Xc.shape[0])
         self._fit_steps(Xc, y01)

@@ -35,7 +35,15 @@ import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.model_selection import StratifiedKFold
 
-from .._validation import check_channels, check_epochs, check_fitted, check_int, check_labels
+from .._validation import (
+    as_list,
+    check_channels,
+    check_epochs,
+    check_fitted,
+    check_int,
+    check_labels,
+    check_params,
+)
 from .._validation import n_features_in as _n_features_in
 from ..errors import DataFormatError, ValidationError
 from .classifier import (
@@ -167,6 +175,9 @@ class P300EnsembleClassifier(_Stored, ClassifierMixin, BaseEstimator):
 
     def fit(self, X, y):
         """Learn the weights by inner CV, then refit the members; returns self."""
+        check_params(self)
+        if self.estimators is not None:
+            as_list(self.estimators, "estimators", "None or a list of (name, estimator)")
         Xc = check_epochs(X)
         self.classes_, y01 = check_labels(y, Xc.shape[0])
         yi = y01.astype(int)
@@ -240,6 +251,7 @@ class P300EnsembleClassifier(_Stored, ClassifierMixin, BaseEstimator):
 
     def predict(self, X):
         """Predicted label per epoch (score > 0)."""
+        check_fitted(self, "members_")
         return self.classes_[(self.decision_function(X) > 0).astype(int)]
 
     # -- storage as plain arrays + JSON (no pickle) -----------------------------------

@@ -40,7 +40,17 @@ import scipy.signal
 from sklearn.linear_model import LogisticRegression
 from sklearn.model_selection import GroupKFold
 
-from .._validation import check_labelled_epochs
+from .._validation import (
+    as_list,
+    check_band,
+    check_bool,
+    check_int,
+    check_labelled_epochs,
+    check_nonnegative,
+    check_number,
+    check_numbers,
+    check_random_state,
+)
 from ..errors import ValidationError
 from ..protocols import Decision
 from ..signal.filters import bandpass_sos, bands_to_sos
@@ -161,7 +171,7 @@ class CalibratedCCASSVEP(TDCCASSVEP):
     # ---- parameters -------------------------------------------------------------------
     def _check_params(self) -> None:
         super()._check_params()
-        groups = tuple(self.features)
+        groups = tuple(as_list(self.features, "features", f"names among {FEATURE_GROUPS}"))
         if not groups or any(g not in FEATURE_GROUPS for g in groups) \
                 or len(set(groups)) != len(groups):
             raise ValidationError("features", f"distinct names among {FEATURE_GROUPS}",
@@ -169,7 +179,7 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         self._groups = groups
         windows = [w / self._sfreq for w in self._windows_n]
         short = ([w for w in windows if w <= 1.25 + 1e-9] if self.short is None
-                 else sorted(float(w) for w in self.short))
+                 else sorted(check_numbers(self.short, "short", 0.0, low_open=True)))
         if any(not np.isclose(windows, w).any() for w in short):
             raise ValidationError("short", f"lengths among window={windows}", self.short)
         self._short = [int(np.argmin(np.abs(np.asarray(windows) - w))) for w in short]
@@ -180,6 +190,8 @@ class CalibratedCCASSVEP(TDCCASSVEP):
                 or not -1.0 < float(self.switch_margin) < 1.0:
             raise ValidationError("switch_margin", "a probability difference in (-1, 1)",
                                   self.switch_margin)
+        if self.subspace_lags is not None:
+            check_numbers(self.subspace_lags, "subspace_lags", 0, self._max_lag, integer=True)
         sub = self._lags if self.subspace_lags is None else np.asarray(self.subspace_lags)
         if sub.ndim != 1 or sub.size < 1 or not np.issubdtype(sub.dtype, np.integer) \
                 or sub.min() < 0 or sub.max() > self._max_lag \
@@ -188,13 +200,17 @@ class CalibratedCCASSVEP(TDCCASSVEP):
                                   f"[0, max(lags)={self._max_lag}]", self.subspace_lags)
         self._subspace_lags = sub.astype(np.int64)
         for name in ("n_filters", "n_components"):
-            value = getattr(self, name)
-            if not isinstance(value, numbers.Integral) or value < 1:
-                raise ValidationError(name, "an integer >= 1", value)
-        if not (0 < self.min_proba <= 1):
-            raise ValidationError("min_proba", "a probability in (0, 1]", self.min_proba)
-        if len(self.Cs) < 1 or any(not c > 0 for c in self.Cs):
-            raise ValidationError("Cs", "positive inverse regularisation strengths", self.Cs)
+            check_int(getattr(self, name), name, 1, 10_000)
+        check_number(self.min_proba, "min_proba", 0.0, 1.0, low_open=True)
+        check_numbers(self.Cs, "Cs", 0.0, low_open=True)
+        check_band(self.filter_band, "filter_band", self._sfreq)
+        check_nonnegative(self.filter_start, "filter_start")
+        check_number(self.shrinkage, "shrinkage", 0.0, 1.0)
+        check_bool(self.calibrate, "calibrate")
+        check_bool(self.adapt, "adapt")
+        check_number(self.adapt_prior, "adapt_prior", 0.0, low_open=True)
+        check_number(self.adapt_memory, "adapt_memory", 0.0, low_open=True, allow_none=True)
+        check_random_state(self.random_state, "random_state")
 
     def _filter_bank(self):
         bands = self._default_bands if self.bands is None else self.bands

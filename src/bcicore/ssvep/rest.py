@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from sklearn.base import BaseEstimator
 
-from .._validation import as_array
+from .._validation import as_array, check_nonnegative
 from ..errors import NotFittedError, ValidationError
 from ..protocols import Decision
 
@@ -147,6 +147,10 @@ class RestStateDetector(BaseEstimator):
         """Calibrate the rest threshold on epochs ``X`` with labels ``y`` (0.0 = rest)."""
         from .. import plugins
 
+        check_nonnegative(self.margin, "margin")
+        if self.detector_params is not None and not isinstance(self.detector_params, dict):
+            raise ValidationError("detector_params", "a dict of parameters or None",
+                                  self.detector_params)
         y = as_array(y, "y", np.float64).ravel()
         if not (y == 0.0).any() or (y == 0.0).all():
             raise ValidationError("y", "both rest (0.0) and target trials", np.unique(y).tolist())

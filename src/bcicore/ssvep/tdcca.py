@@ -6,6 +6,7 @@ import numbers
 
 import numpy as np
 
+from .._validation import check_nonnegative, check_number, check_numbers
 from ..errors import ValidationError
 from ..protocols import Decision
 from ..signal.filters import bands_to_sos
@@ -118,6 +119,7 @@ class TDCCASSVEP(StreamingDetector):
 
     # ---- parameters -------------------------------------------------------------------
     def _check_params(self) -> None:
+        check_numbers(self.lags, "lags", 0, 10_000, integer=True, distinct=True)
         lags = np.asarray(self.lags)
         if lags.ndim != 1 or lags.size < 1 or not np.issubdtype(lags.dtype, np.integer) \
                 or lags.min() < 0 or np.unique(lags).size != lags.size:
@@ -129,6 +131,11 @@ class TDCCASSVEP(StreamingDetector):
             raise ValidationError("window", f"multiples of hop={self.hop} s", self.window)
         if not isinstance(self.n_harmonics, numbers.Integral) or self.n_harmonics < 1:
             raise ValidationError("n_harmonics", "an integer >= 1", self.n_harmonics)
+        check_numbers(self.neighbours, "neighbours", min_len=0)
+        check_number(self.ridge, "ridge", 0.0)
+        check_nonnegative(self.rest_margin, "rest_margin")
+        check_number(self.adapt_prior, "adapt_prior", 0.0)
+        check_number(self.adapt_memory, "adapt_memory", 0.0, low_open=True, allow_none=True)
         offsets = np.asarray(self.neighbours, dtype=np.float64).ravel()
         ref_freqs = np.concatenate([self._freqs] + [self._freqs + o for o in offsets])
         if np.any(ref_freqs <= 0) or np.any(offsets == 0):
@@ -144,7 +151,8 @@ class TDCCASSVEP(StreamingDetector):
         if not isinstance(self.adapt, bool | np.bool_):
             raise ValidationError("adapt", "True or False", self.adapt)
         if self.n_components is not None and (
-                not isinstance(self.n_components, numbers.Integral) or self.n_components < 1):
+                not isinstance(self.n_components, numbers.Integral) or self.n_components < 1
+                or isinstance(self.n_components, bool)):
             raise ValidationError("n_components", "an integer >= 1 or None", self.n_components)
 
     def _filter_bank(self):

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import numbers
-
 import numpy as np
 
+from .._validation import check_int, check_nonnegative
 from ..errors import ValidationError
 from ..protocols import Decision
 from ..signal.spectral import _ring_segment_power, dft_tables, welch_scale
@@ -83,8 +82,8 @@ class WelchSSVEP(StreamingDetector):
 
     def _check_params(self) -> None:
         super()._check_params()
-        if not isinstance(self.n_average, numbers.Integral) or self.n_average < 1:
-            raise ValidationError("n_average", "an integer >= 1", self.n_average)
+        check_int(self.n_average, "n_average", 1, 10_000)
+        check_nonnegative(self.rest_margin, "rest_margin")
         n = self._window_n
         self._bins = np.rint(self._freqs * n / self._sfreq).astype(np.int64)
         if np.unique(self._bins).size != self._bins.size:

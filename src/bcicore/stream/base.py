@@ -23,7 +23,16 @@ import scipy.signal
 from numba import njit
 from sklearn.base import BaseEstimator
 
-from .._validation import as_array, check_labelled_epochs, check_positive
+from .._validation import (
+    as_array,
+    as_list,
+    check_band,
+    check_labelled_epochs,
+    check_number,
+    check_numbers,
+    check_option,
+    check_positive,
+)
 from ..errors import NotFittedError, ValidationError
 from ..protocols import Decision
 from ..signal.buffer import RingBuffer
@@ -32,6 +41,8 @@ from ..signal.filters import bandpass_sos, sosfilt_stateful
 __all__ = ["StreamingDetector", "check_chunk", "MAX_AMPLITUDE", "MIN_CONSTANT_RUN"]
 
 _ON_BAD = ("raise", "skip")
+#: Longest window or hop in seconds a detector accepts (one hour: buffers stay small).
+MAX_SECONDS = 3600.0
 
 #: Largest magnitude a sample may have in any unit EEG is streamed in (1 V in microvolts,
 #: 1 MV in volts): anything beyond is a glitch or a unit error, never EEG.
@@ -141,7 +152,8 @@ class StreamingDetector(BaseEstimator):
     # ---- parameters -------------------------------------------------------------------
     def _check_params(self) -> None:
         sfreq = check_positive(self.sfreq, "sfreq")
-        freqs = np.atleast_1d(np.asarray(self.freqs, dtype=np.float64))
+        freqs = np.asarray(check_numbers(self.freqs, "freqs", 0.0, low_open=True,
+                                         min_len=2), dtype=np.float64)  # validation
         if freqs.ndim != 1 or freqs.size < 2:
             raise ValidationError("freqs", "at least two target frequencies in Hz", self.freqs)
         if not np.all(np.isfinite(freqs)) or np.any(freqs <= 0) or np.any(freqs >= sfreq / 2):
@@ -150,9 +162,25 @@ class StreamingDetector(BaseEstimator):
         if np.unique(freqs).size != freqs.size:
             raise ValidationError("freqs", "distinct frequencies", freqs.tolist())
         windows = self._check_windows()
-        hop = check_positive(self.hop, "hop")
-        if self.on_bad not in _ON_BAD:
-            raise ValidationError("on_bad", f"one of {_ON_BAD}", self.on_bad)
+        hop = check_number(self.hop, "hop", 0.0, MAX_SECONDS, low_open=True)
+        if max(windows) > MAX_SECONDS:  # validation: a window must fit in memory
+            raise ValidationError("window", f"lengths of at most {MAX_SECONDS:g} s", self.window)
+        check_option(self.on_bad, "on_bad", _ON_BAD)
+        if self.channels is not None:  # validation: indices, checked against n_in at setup
+            check_numbers(self.channels, "channels", 0, integer=True)
+        if self.bipolar is not None:
+            for pair in as_list(self.bipolar, "bipolar", "a sequence of (a, b) index pairs"):
+                check_numbers(pair, "bipolar", 0, integer=True, min_len=2)
+                if len(pair) != 2:
+                    raise ValidationError("bipolar", "(a, b) index pairs", self.bipolar)
+        if getattr(self, "band", None) is not None:
+            check_band(self.band, "band", sfreq)
+        for band in getattr(self, "bands", None) or ():
+            check_band(band, "bands", sfreq)
+        if getattr(self, "bands", None) is not None:
+            as_list(self.bands, "bands", "a sequence of (low, high) bands")
+        check_number(self.notch, "notch", 0.0, sfreq / 2, low_open=True, high_open=True,
+                     allow_none=True)
         self._hop_n = int(round(hop * sfreq))
         self._windows_n = [int(round(w * sfreq)) for w in windows]
         self._window_n = max(self._windows_n)

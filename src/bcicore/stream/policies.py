@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import numbers
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -34,7 +35,7 @@ from typing import Any
 import numpy as np
 from sklearn.base import BaseEstimator
 
-from .._validation import check_int, check_positive
+from .._validation import check_int, check_number, check_numbers, check_positive
 from ..errors import NotFittedError, ValidationError
 from ..protocols import Decision
 from .selfpaced import DecisionRecord, SelfPacedScore, TrialLayout, score_selections
@@ -86,6 +87,14 @@ def _check_calibration(records, layouts) -> tuple[list[DecisionRecord], list[Tri
     return records, layouts
 
 
+def _label_value(label: Any) -> float:
+    """A decision's label as the number the runners compare (validation)."""
+    if isinstance(label, bool) or not isinstance(label, numbers.Real):
+        raise ValidationError("decisions", "labels that are numbers (a detector's classes_) "
+                              "or None", label)
+    return float(label)
+
+
 class SelectionPolicy(BaseEstimator):
     """Base of the selection policies: streaming, batch runs and calibration by grid.
 
@@ -99,6 +108,8 @@ class SelectionPolicy(BaseEstimator):
 
     # ---- calibration --------------------------------------------------------------
     def _check_fit_params(self) -> None:
+        for name, rule in self._grid_checks().items():  # validation: the candidate grids
+            rule(getattr(self, name), name)
         check_positive(self.refractory, "refractory")
         if not (isinstance(self.false_cost, int | float) and self.false_cost >= 0):
             raise ValidationError("false_cost", "a non-negative number (success points per "
@@ -197,7 +208,7 @@ class SelectionPolicy(BaseEstimator):
             stream = self._stream = self._runner([self._chosen()])
         out = []
         for d in decisions:
-            label = np.nan if d.label is None else float(d.label)  # type: ignore[arg-type]
+            label = np.nan if d.label is None else _label_value(d.label)
             fire, chosen = stream.step(float(d.time), np.asarray(d.scores, float), label,
                                        bool(d.confident))
             if fire[0]:
@@ -218,6 +229,10 @@ class SelectionPolicy(BaseEstimator):
             stream.void()
 
     # ---- hooks --------------------------------------------------------------------
+    def _grid_checks(self) -> dict:
+        """Parameter name -> ``rule(value, name)`` checked before fit (validation)."""
+        return {}
+
     def _prepare(self, records: list[DecisionRecord]) -> None:
         """Learn what the records tell about the detector (classes)."""
 
@@ -248,7 +263,8 @@ class _DwellRunner:
         self.last = np.full(ks.size, -np.inf)
 
     def step(self, t, scores, label, confident):
-        valid = bool(confident) and not math.isnan(label)
+        # a decision whose scores are not finite comes from a bad window: never evidence
+        valid = bool(confident) and not math.isnan(label) and bool(np.isfinite(scores).all())
         if valid:
             self.count = np.where(self.prev == label, self.count + 1, 1)
             self.prev[:] = label
@@ -311,6 +327,11 @@ class DwellPolicy(SelectionPolicy):
         self.refractory = refractory
         self.false_cost = false_cost
         self.max_false_per_min = max_false_per_min
+
+    def _grid_checks(self) -> dict:
+        return {"k": lambda v, a: check_int(v, a, 1, 100_000),
+                "ks": lambda v, a: None if v is None else check_numbers(
+                    v, a, 1, 100_000, integer=True)}
 
     def _settings(self) -> list[dict]:
         ks = [self.k] if self.ks is None else list(self.ks)
@@ -478,6 +499,14 @@ class EvidencePolicy(SelectionPolicy):
                                       f"rows summing to {s.sum(axis=1)[:3].round(3).tolist()}")
         self.classes_ = classes
         self.rest_index_ = int(np.flatnonzero(classes == self.rest_label)[0])
+
+    def _grid_checks(self) -> dict:
+        return {"alphas": lambda v, a: check_numbers(v, a, 0.0, 1.0, low_open=True),
+                "hazards": lambda v, a: check_numbers(v, a, 0.0, 1.0, low_open=True),
+                "thresholds": lambda v, a: check_numbers(v, a, 0.0, 1.0, low_open=True),
+                "releases": lambda v, a: check_numbers(v, a, 0.0, 1.0, low_open=True,
+                                                       allow_none_items=True),
+                "rest_label": lambda v, a: check_number(v, a)}
 
     def _settings(self) -> list[dict]:
         grids = {"alpha": self.alphas, "hazard": self.hazards, "threshold": self.thresholds,
