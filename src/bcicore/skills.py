@@ -37,9 +37,11 @@ from typing import Any
 
 import numpy as np
 
+from ._validation import check_int
 from .errors import PluginError, SkillStoreError, ValidationError
 
-__all__ = ["SkillStore", "Demonstration", "ModelRecord", "SCHEMA_VERSION", "APPLICATION_ID"]
+__all__ = ["SkillStore", "Demonstration", "ModelRecord", "SCHEMA_VERSION", "APPLICATION_ID",
+           "MAX_STATE_BYTES", "MAX_LOAD_BYTES"]
 
 #: SQLite ``application_id`` of a bcicore skill store: the ASCII bytes "BCIS".
 APPLICATION_ID = 0x42434953
@@ -137,8 +139,18 @@ def _json_default(obj: Any) -> Any:
 
 def _json_hook(obj: dict) -> Any:
     if "__ndarray__" in obj and set(obj) == {"__ndarray__", "dtype", "shape"}:
-        raw = base64.b64decode(obj["__ndarray__"])
-        return np.frombuffer(raw, dtype=np.dtype(obj["dtype"])).reshape(obj["shape"]).copy()
+        dtype = np.dtype(obj["dtype"])
+        if dtype.kind not in "biuf" or not isinstance(obj["shape"], list) or not all(
+                isinstance(n, int) and not isinstance(n, bool) and 0 <= n for n in obj["shape"]):
+            raise ValueError(f"array of dtype {obj['dtype']!r} and shape {obj['shape']!r}")
+        text = obj["__ndarray__"]
+        # the declared size must match the payload before anything is decoded or shaped
+        declared = math.prod(obj["shape"]) * dtype.itemsize
+        if not isinstance(text, str) or declared != len(text) // 4 * 3 - text[-2:].count("="):
+            raise ValueError(f"array payload does not match its declared shape "
+                             f"{obj['shape']} x {dtype.itemsize} bytes")
+        raw = base64.b64decode(text, validate=True)
+        return np.frombuffer(raw, dtype=dtype).reshape(obj["shape"]).copy()
     return obj
 
 
@@ -150,8 +162,28 @@ def _dumps(obj: Any, argument: str) -> str:
                               "dicts, numeric arrays)", str(exc)) from None
 
 
-def _loads(text: str) -> Any:
-    return json.loads(text, object_hook=_json_hook)
+def _loads(text: str, what: str = "JSON") -> Any:
+    """Stored JSON back as Python values; anything malformed is a :class:`SkillStoreError`
+    (bad JSON, nesting deeper than the parser's stack, a bad array payload)."""
+    try:
+        return json.loads(text, object_hook=_json_hook)
+    except (ValueError, TypeError, RecursionError, OverflowError, MemoryError) as exc:
+        raise SkillStoreError(f"corrupt {what}: {type(exc).__name__}: {str(exc)[:200]}"
+                              ) from None
+
+
+def _demo_ids(text: str) -> tuple[int, ...]:
+    ids = _loads(text, "demonstration ids")
+    if not isinstance(ids, list) or not all(
+            isinstance(i, int) and not isinstance(i, bool) for i in ids):
+        raise SkillStoreError(f"corrupt demonstration ids: {str(ids)[:100]}")
+    return tuple(ids)
+
+
+#: Largest model state (JSON text) a store saves or reads, in bytes (64 MiB).
+MAX_STATE_BYTES = 64 * 2**20
+#: Largest memory a model's rebuild may declare it needs (``load_nbytes``), in bytes.
+MAX_LOAD_BYTES = 512 * 2**20
 
 
 def _as_array(value: Any, argument: str) -> np.ndarray:
@@ -242,6 +274,13 @@ class SkillStore:
         gives a private in-memory store (tests).
     timeout : float
         Seconds to wait for another process's write transaction before giving up.
+    max_state_bytes : int
+        Largest model state (JSON) saved or read, in bytes; a larger stored state is
+        refused from its size alone, before it is read.
+    max_load_bytes : int
+        Largest memory a model's rebuild may need, as its plugin's ``load_nbytes(state)``
+        declares it from the state's sizes (a GP of n points needs about 32 n^2 bytes); a
+        crafted small state that would allocate more is refused before allocating.
 
     Raises
     ------
@@ -260,7 +299,8 @@ class SkillStore:
     ([1], ['door'])
     """
 
-    def __init__(self, path: str | os.PathLike, timeout: float = 30.0):
+    def __init__(self, path: str | os.PathLike, timeout: float = 30.0, *,
+                 max_state_bytes: int = MAX_STATE_BYTES, max_load_bytes: int = MAX_LOAD_BYTES):
         self.path = str(path)
         self._memory = self.path == ":memory:"
         if not self._memory:
@@ -277,6 +317,10 @@ class SkillStore:
                         f"{self.path}: not a bcicore skill store (not an SQLite database; "
                         f"starts with {head[:8]!r})"
                     )
+            if p.exists() and p.stat().st_size > 0:
+                self._identify_read_only(p)
+        self.max_state_bytes = int(check_int(max_state_bytes, "max_state_bytes", 1))
+        self.max_load_bytes = int(check_int(max_load_bytes, "max_load_bytes", 1))
         self._lock = threading.RLock()
         try:
             self._conn = sqlite3.connect(self.path, timeout=timeout, isolation_level=None,
@@ -290,6 +334,36 @@ class SkillStore:
             raise
 
     # ------------------------------------------------------------------ opening
+    def _identify_read_only(self, p: Path) -> None:
+        """Refuse a foreign or newer SQLite file through a read-only connection.
+
+        Switching to WAL (which the store needs) rewrites the file header, so the file's
+        identity is checked first without writing anything: a refused file stays
+        byte-identical.
+        """
+        try:
+            ro = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True)
+        except sqlite3.Error as exc:
+            raise self._fail("cannot open read-only to identify it", exc) from exc
+        try:
+            app_id = int(ro.execute("PRAGMA application_id").fetchone()[0])
+            version = int(ro.execute("PRAGMA user_version").fetchone()[0])
+            tables = {r[0] for r in ro.execute(
+                "SELECT name FROM sqlite_master WHERE type='table' AND name NOT LIKE "
+                "'sqlite_%'")}
+        except sqlite3.DatabaseError as exc:
+            raise self._fail("not a readable bcicore skill store", exc) from exc
+        finally:
+            ro.close()
+        if app_id != APPLICATION_ID and not (app_id == 0 and not tables):
+            raise self._fail(
+                f"not a bcicore skill store: an SQLite database of another application "
+                f"(application_id {app_id:#x}, tables {sorted(tables)}); left unchanged")
+        if app_id == APPLICATION_ID and version > SCHEMA_VERSION:
+            raise self._fail(
+                f"written by a newer bcicore (schema version {version}; this release reads "
+                f"up to {SCHEMA_VERSION}): upgrade bcicore to open it; left unchanged")
+
     def _fail(self, what: str, exc: Exception | None = None) -> SkillStoreError:
         return SkillStoreError(f"{self.path}: {what}" + (f" ({exc})" if exc else ""))
 
@@ -510,10 +584,14 @@ class SkillStore:
         try:
             X = np.frombuffer(xb, dtype=np.dtype(xd)).reshape(json.loads(xs)).copy()
             Y = np.frombuffer(yb, dtype=np.dtype(yd)).reshape(json.loads(ys)).copy()
-        except (ValueError, TypeError) as exc:
+        except (ValueError, TypeError, RecursionError) as exc:
             raise self._fail(f"demonstration {demo_id} of skill {skill!r} is corrupt",
                              exc) from exc
-        return Demonstration(int(demo_id), skill, X, Y, _loads(meta), float(created))
+        try:
+            meta_dict = _loads(meta, "metadata")
+        except SkillStoreError as exc:
+            raise self._fail(f"demonstration {demo_id} of skill {skill!r}: {exc}") from None
+        return Demonstration(int(demo_id), skill, X, Y, meta_dict, float(created))
 
     def delete_demonstration(self, demo_id: int) -> None:
         """Delete one demonstration (e.g. a demonstration saved by mistake)."""
@@ -567,6 +645,9 @@ class SkillStore:
                 f"of the kinds {list(MODEL_KINDS)} (plugins.register(kind, name, cls))",
                 class_path)
         state = _dumps(to_dict(), "model.to_dict()")
+        if len(state) > self.max_state_bytes:
+            raise ValidationError("model", f"a state of at most max_state_bytes="
+                                  f"{self.max_state_bytes} bytes", f"{len(state)} bytes")
         meta_json = _dumps(meta, "meta")
         with self._write() as conn:
             now = _time.time()
@@ -599,8 +680,11 @@ class SkillStore:
         rows = self._query(
             "SELECT version, created, class_path, plugin, demo_ids, meta FROM models "
             "WHERE skill = ? ORDER BY version", (skill,))
-        return [ModelRecord(skill, int(v), float(c), cp, pl, tuple(json.loads(d)), _loads(m))
-                for v, c, cp, pl, d, m in rows]
+        try:
+            return [ModelRecord(skill, int(v), float(c), cp, pl, _demo_ids(d),
+                                _loads(m, "model metadata")) for v, c, cp, pl, d, m in rows]
+        except SkillStoreError as exc:
+            raise self._fail(f"skill {skill!r}: {exc}") from None
 
     def load_model(self, skill: str, version: int | None = None) -> Any:
         """Rebuild the newest (or the given ``version`` of the) model of ``skill``.
@@ -616,19 +700,23 @@ class SkillStore:
         """
         skill = self._known(skill)
         if version is None:
-            rows = self._query("SELECT version, class_path, plugin, state FROM models "
-                               "WHERE skill = ? ORDER BY version DESC LIMIT 1", (skill,))
+            rows = self._query("SELECT version, class_path, plugin, length(state) FROM "
+                               "models WHERE skill = ? ORDER BY version DESC LIMIT 1", (skill,))
         else:
-            rows = self._query("SELECT version, class_path, plugin, state FROM models "
-                               "WHERE skill = ? AND version = ?", (skill, int(version)))
+            version = check_int(version, "version", 1)
+            rows = self._query("SELECT version, class_path, plugin, length(state) FROM "
+                               "models WHERE skill = ? AND version = ?", (skill, version))
         if not rows:
             versions = [m.version for m in self.models(skill)]
             raise SkillStoreError(
                 f"{self.path}: skill {skill!r} has no saved model"
                 + (f" version {version} (versions {versions})" if version is not None else "")
             )
-        v, class_path, plugin, state = rows[0]
+        v, class_path, plugin, size = rows[0]
         where = f"{self.path}: model version {v} of skill {skill!r}"
+        if size is None or int(size) > self.max_state_bytes:
+            raise SkillStoreError(f"{where}: state of {size} bytes exceeds max_state_bytes="
+                                  f"{self.max_state_bytes} (not read)")
         kind, sep, name = (plugin or "").partition(":")
         if not sep or kind not in MODEL_KINDS:
             raise SkillStoreError(f"{where} names no plugin of kind {list(MODEL_KINDS)} "
@@ -644,7 +732,24 @@ class SkillStore:
         from_dict = getattr(factory, "from_dict", None)
         if not callable(from_dict):
             raise SkillStoreError(f"{where}: plugin {plugin!r} has no from_dict()")
-        data = _loads(state)
+        state = self._query("SELECT state FROM models WHERE skill = ? AND version = ?",
+                            (skill, v))[0][0]
+        try:
+            data = _loads(state, "model state")
+        except SkillStoreError as exc:
+            raise SkillStoreError(f"{where}: {exc}") from None
+        need = getattr(factory, "load_nbytes", None)
+        if callable(need):  # what the rebuild will allocate, from the declared sizes
+            try:
+                nbytes = int(need(data))
+            except Exception as exc:
+                raise SkillStoreError(f"{where}: malformed state for plugin {plugin!r}: "
+                                      f"{type(exc).__name__}: {exc}") from exc
+            if nbytes > self.max_load_bytes:
+                raise SkillStoreError(
+                    f"{where}: rebuilding it needs about {nbytes / 2**20:.0f} MiB, more than "
+                    f"max_load_bytes={self.max_load_bytes / 2**20:.0f} MiB (raise the cap "
+                    "for a store you trust)")
         try:
             return from_dict(data)
         except Exception as exc:

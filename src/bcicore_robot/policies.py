@@ -259,8 +259,15 @@ class HeadingPolicy(BaseEstimator):
             if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)
                                   or not np.isfinite(v) or v <= 0):
                 raise ValidationError(name, "a positive number or None", v)
-        if not isinstance(self.min_weight, int | float) or not self.min_weight >= 0:
-            raise ValidationError("min_weight", "a non-negative number", self.min_weight)
+        if isinstance(self.min_weight, bool) or not isinstance(self.min_weight, int | float) \
+                or not 0 <= self.min_weight < np.inf:
+            raise ValidationError("min_weight", "a finite non-negative number", self.min_weight)
+        if not isinstance(self.ask_when_stuck, bool | np.bool_):
+            raise ValidationError("ask_when_stuck", "True or False", self.ask_when_stuck)
+        if self.regressor is not None and not (callable(getattr(self.regressor, "fit", None))
+                                               and hasattr(self.regressor, "get_params")):
+            raise ValidationError("regressor", "None or a scikit-learn style regressor",
+                                  type(self.regressor).__name__)
 
     def _stack(self, demonstrations: Any, argument: str = "demonstrations") -> np.ndarray:
         if isinstance(demonstrations, np.ndarray) and demonstrations.ndim == 2:
@@ -444,6 +451,17 @@ class HeadingPolicy(BaseEstimator):
                 "regressor_plugin": plugin, "regressor": reg.to_dict(),
                 "X": self.X_.tolist(), "U": self.U_.tolist(),
                 "n_demonstrations": int(self.n_demonstrations_)}
+
+    @classmethod
+    def load_nbytes(cls, data: dict[str, Any]) -> int:
+        """Memory :meth:`from_dict` will allocate: its regressor's (if it declares it)
+        plus the demonstrated points, from the declared sizes (a skill store's cap)."""
+        if not isinstance(data, dict) or data.get("format") != _FORMAT:
+            raise ValidationError("data", f"a dict with format {_FORMAT!r}", type(data))
+        factory = plugins.get_factory("regressor", data["regressor_plugin"])
+        need = getattr(factory, "load_nbytes", None)
+        inner = int(need(data["regressor"])) if callable(need) else 0
+        return inner + 64 * len(data["X"])
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> HeadingPolicy:

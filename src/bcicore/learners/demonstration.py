@@ -26,6 +26,10 @@ from .._validation import (
     check_format,
     check_int,
     check_nonnegative,
+    check_number,
+    check_numbers,
+    check_option,
+    check_random_state,
 )
 from ..errors import ValidationError
 from .dtw import _check_demos, align_demonstrations
@@ -152,9 +156,23 @@ class DemonstrationModel(BaseEstimator):
 
     def fit(self, demos, y=None):
         """Learn from ``demos``: a list of ``(T_i, D)`` arrays (T_i >= 2) or ``(n, T, D)``."""
+        # validation of the parameters before any work
+        check_option(self.align, "align", ("dtw", None))
+        if not (self.reference == "medoid" if isinstance(self.reference, str) else
+                isinstance(self.reference, int) and not isinstance(self.reference, bool)
+                and self.reference >= 0):
+            raise ValidationError("reference", "'medoid' or the index of a demonstration",
+                                  self.reference)
+        check_numbers(self.quaternion_dims, "quaternion_dims", 0, 10_000, integer=True,
+                      min_len=0, distinct=True)
+        check_number(self.window, "window", 1, 10**9, allow_none=True)
+        check_int(self.max_iter, "max_iter", 1, 10**6)
+        check_int(self.n_init, "n_init", 1, 10_000)
+        check_number(self.tol, "tol", 0.0, 1e6)
+        check_number(self.reg_covar, "reg_covar", 0.0, 1e6)
+        check_number(self.reg_time, "reg_time", 0.0, 1e6)
+        check_random_state(self.random_state)
         ds = self._prepare(_check_demos(demos))
-        if self.align not in ("dtw", None):
-            raise ValidationError("align", "'dtw' or None", self.align)
         if self.align == "dtw":
             aligned, self.reference_index_ = align_demonstrations(ds, self.reference,
                                                                    self.window)

@@ -639,6 +639,15 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
         }
 
     @classmethod
+    def load_nbytes(cls, data: dict[str, Any]) -> int:
+        """Memory :meth:`from_dict` will allocate for ``data``, from its declared size
+        (about four n x n float64 matrices: kernel, factor and work copies), so that a
+        store can refuse a small crafted state that asks for gigabytes."""
+        check_format(data, _FORMAT)
+        n = len(data["X"])
+        return 4 * 8 * n * n + 64 * n
+
+    @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GaussianProcess:
         """Rebuild a fitted model from :meth:`to_dict` (refactorises, O(n^3))."""
         check_format(data, _FORMAT)

@@ -27,7 +27,7 @@ import logging
 
 import numpy as np
 
-from .._validation import as_list, check_fitted, is_real
+from .._validation import as_list, check_fitted, check_int, check_number, check_option, is_real
 from ..errors import ValidationError
 from ..protocols import Decision
 from ..stream.base import check_chunk
@@ -84,11 +84,13 @@ class P300StreamDetector:
             raise ValidationError("sfreq", "a positive sampling rate in Hz", sfreq)
         if not (is_real(tmin) and is_real(tmax)) or not tmax > tmin:
             raise ValidationError("tmax", f"a time greater than tmin={tmin}", tmax)
-        if isinstance(n_repetitions, bool) or int(n_repetitions) != n_repetitions \
-                or n_repetitions < 1:
-            raise ValidationError("n_repetitions", "an integer >= 1", n_repetitions)
-        if on_bad not in _ON_BAD:
-            raise ValidationError("on_bad", f"one of {_ON_BAD}", on_bad)
+        check_number(sfreq, "sfreq", 0.0, 1e6, low_open=True)  # validation
+        check_number(tmax - tmin, "tmax", 0.0, 60.0, low_open=True)
+        check_int(n_repetitions, "n_repetitions", 1, 10_000)
+        check_option(on_bad, "on_bad", _ON_BAD)
+        check_number(threshold, "threshold", 0.0, 1.0, low_open=True, allow_none=True)
+        if grid is not None and not isinstance(grid, CommandGrid):
+            raise ValidationError("grid", "a CommandGrid or None", type(grid).__name__)
         self.classifier = classifier
         self.grid = CommandGrid() if grid is None else grid
         self.sfreq = float(sfreq)

@@ -148,6 +148,8 @@ class RestStateDetector(BaseEstimator):
         from .. import plugins
 
         check_nonnegative(self.margin, "margin")
+        if not isinstance(self.detector, str):
+            raise ValidationError("detector", "the plugin name of a detector", self.detector)
         if self.detector_params is not None and not isinstance(self.detector_params, dict):
             raise ValidationError("detector_params", "a dict of parameters or None",
                                   self.detector_params)

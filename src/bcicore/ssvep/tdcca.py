@@ -133,7 +133,7 @@ class TDCCASSVEP(StreamingDetector):
             raise ValidationError("n_harmonics", "an integer >= 1", self.n_harmonics)
         check_numbers(self.neighbours, "neighbours", min_len=0)
         check_number(self.ridge, "ridge", 0.0)
-        check_nonnegative(self.rest_margin, "rest_margin")
+        check_nonnegative(getattr(self, "rest_margin", 0.0), "rest_margin")
         check_number(self.adapt_prior, "adapt_prior", 0.0)
         check_number(self.adapt_memory, "adapt_memory", 0.0, low_open=True, allow_none=True)
         offsets = np.asarray(self.neighbours, dtype=np.float64).ravel()

@@ -151,7 +151,7 @@ class StreamingDetector(BaseEstimator):
 
     # ---- parameters -------------------------------------------------------------------
     def _check_params(self) -> None:
-        sfreq = check_positive(self.sfreq, "sfreq")
+        sfreq = check_number(self.sfreq, "sfreq", 0.0, 1e6, low_open=True)
         freqs = np.asarray(check_numbers(self.freqs, "freqs", 0.0, low_open=True,
                                          min_len=2), dtype=np.float64)  # validation
         if freqs.ndim != 1 or freqs.size < 2:
@@ -175,10 +175,9 @@ class StreamingDetector(BaseEstimator):
                     raise ValidationError("bipolar", "(a, b) index pairs", self.bipolar)
         if getattr(self, "band", None) is not None:
             check_band(self.band, "band", sfreq)
-        for band in getattr(self, "bands", None) or ():
-            check_band(band, "bands", sfreq)
         if getattr(self, "bands", None) is not None:
-            as_list(self.bands, "bands", "a sequence of (low, high) bands")
+            for band in as_list(self.bands, "bands", "a sequence of (low, high) bands"):
+                check_band(band, "bands", sfreq)
         check_number(self.notch, "notch", 0.0, sfreq / 2, low_open=True, high_open=True,
                      allow_none=True)
         self._hop_n = int(round(hop * sfreq))

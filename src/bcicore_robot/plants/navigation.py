@@ -41,10 +41,12 @@ for bit, however :meth:`HomePlant.step` is chunked.
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 import numpy as np
 
+from bcicore._validation import check_random_state
 from bcicore.errors import PlantError
 
 from ._rooms import Room
@@ -99,10 +101,16 @@ def _wrap(a: float) -> float:
     return w - 2.0 * math.pi if w >= math.pi else w  # rounding can land on +pi
 
 
+#: Longest time one ``step`` call may advance (s): 1 h is 216,000 physics steps.
+MAX_STEP_S = 3600.0
+
+
 def _positive(value: Any, argument: str, allow_zero: bool = False) -> float:
+    if isinstance(value, str | bytes | bool) or not isinstance(value, numbers.Real):
+        raise _err(argument, "a finite number", value)  # "1" or True is no duration
     try:
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise _err(argument, "a finite number", value) from None
     if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
         raise _err(argument, "a non-negative finite number" if allow_zero
@@ -191,11 +199,15 @@ class HomePlant:
         self.heading_noise = _positive(heading_noise, "heading_noise", allow_zero=True)
         self.gps_noise = _positive(gps_noise, "gps_noise", allow_zero=True)
         self.lookahead = _positive(lookahead, "lookahead")
+        for flag, value in (("avoidance", avoidance), ("guard", guard),
+                            ("fast_free_space", fast_free_space), ("compass", compass)):
+            if not isinstance(value, bool | np.bool_):  # validation
+                raise _err(flag, "True or False", value)
         self.avoidance = bool(avoidance)
         self.guard = bool(guard)
         self.fast_free_space = bool(fast_free_space)
         self.compass = bool(compass)
-        self.random_state = random_state
+        self.random_state = check_random_state(random_state)
         self._max_pen: float = 0.0
         self._collisions: int = 0
         self._rng = np.random.default_rng(random_state)
@@ -357,12 +369,9 @@ class HomePlant:
         Requested time accumulates, so many small calls add up exactly (the plant runs
         ``round(total_requested * 60)`` steps in all).
         """
-        try:
-            d = float(dt)
-        except (TypeError, ValueError):
-            raise _err("dt", "a non-negative finite duration (s)", dt) from None
-        if not math.isfinite(d) or d < 0:
-            raise _err("dt", "a non-negative finite duration (s)", dt)
+        d = _positive(dt, "dt", allow_zero=True)
+        if d > MAX_STEP_S:  # one call must not run the physics for days
+            raise _err("dt", f"a duration of at most {MAX_STEP_S:g} s per call", dt)
         self._t_req += d
         n_target = int(round(self._t_req / PHYSICS_DT))
         for _ in range(n_target - self._n):
