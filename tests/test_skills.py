@@ -595,3 +595,98 @@ def test_concurrent_creation_and_open_during_a_write(tmp_path):
     writer.close()
     for s in stores + [reader]:
         s.close()
+
+
+# ---- safety: foreign files untouched, corrupt rows and crafted states refused (issue 19)
+
+def test_foreign_sqlite_file_is_left_byte_identical(tmp_path):
+    path = tmp_path / "other_app.sqlite"
+    conn = sqlite3.connect(path)
+    conn.execute("CREATE TABLE users (id INTEGER, name TEXT)")
+    conn.execute("INSERT INTO users VALUES (1, 'ada')")
+    conn.commit()
+    conn.close()
+    before = path.read_bytes()
+    with pytest.raises(SkillStoreError, match="another application.*left unchanged"):
+        SkillStore(path)
+    assert path.read_bytes() == before  # not switched to WAL (header bytes 18-19 kept)
+    assert not Path(str(path) + "-wal").exists()
+
+
+def test_newer_store_is_refused_before_any_write(tmp_path):
+    path = tmp_path / "newer.db"
+    SkillStore(path).close()
+    conn = sqlite3.connect(path)
+    conn.execute("PRAGMA journal_mode=DELETE")
+    conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 1}")
+    conn.commit()
+    conn.close()
+    before = path.read_bytes()
+    with pytest.raises(SkillStoreError, match="newer bcicore"):
+        SkillStore(path)
+    assert path.read_bytes() == before
+
+
+def _store_with_model(path):
+    store = SkillStore(path)
+    store.add_demonstration("door", *make(0, n=20))
+    store.save_model("door", GRNN().fit(*make(0, n=20)))
+    return store
+
+
+@pytest.mark.parametrize(("column", "value"), [
+    ("state", "{not json"), ("state", "[" * 100_000 + "]" * 100_000),
+    ("state", '{"__ndarray__": "AAAA", "dtype": "<f8", "shape": [1000000]}'),
+    ("state", '{"__ndarray__": "!!!!", "dtype": "<f8", "shape": [3]}'),
+    ("state", '{"__ndarray__": "AAAA", "dtype": "|O", "shape": [1]}'),
+    ("meta", "{broken"), ("demo_ids", "[1, 2"), ("demo_ids", '["a"]'),
+    ("demo_ids", "[" * 100_000 + "]" * 100_000),
+])
+def test_corrupt_model_rows_raise_skill_store_errors(tmp_path, column, value):
+    store = _store_with_model(tmp_path / "s.db")
+    store._conn.execute(f"UPDATE models SET {column} = ?", (value,))
+    with pytest.raises(SkillStoreError, match="s.db"):
+        store.models("door") if column != "state" else store.load_model("door")
+    store.close()
+
+
+def test_corrupt_demonstration_metadata_raises_skill_store_error(tmp_path):
+    store = _store_with_model(tmp_path / "s.db")
+    store._conn.execute("UPDATE demonstrations SET meta = ?", ("[" * 100_000,))
+    with pytest.raises(SkillStoreError, match="demonstration 1 of skill 'door'.*metadata"):
+        store.demonstrations("door")
+    store.close()
+
+
+def test_crafted_small_gp_state_is_refused_before_allocating(tmp_path):
+    """0.1 MB of state declaring n = 3000 points would need about 290 MB to rebuild."""
+    from bcicore.learners import GaussianProcess
+
+    store = SkillStore(tmp_path / "s.db")
+    gp = GaussianProcess().fit(*make(0, n=20))
+    store.save_model("door", gp)
+    state = gp.to_dict()
+    state["X"] = [[0, 0]] * 3000
+    state["Y"] = [0] * 3000
+    text = json.dumps(state)
+    assert len(text) < 150_000
+    store._conn.execute("UPDATE models SET state = ?", (text,))
+    with pytest.raises(SkillStoreError, match="MiB.*max_load_bytes"):
+        store.load_model("door")
+    assert GaussianProcess.load_nbytes(state) > store.max_load_bytes / 2
+    store.close()
+    # a store told to trust bigger models rebuilds it (the cap is a policy, not a bug)
+    with SkillStore(tmp_path / "s.db", max_load_bytes=2**30) as trusting:
+        assert trusting.load_model("door").X_train_.shape == (3000, 2)
+
+
+def test_state_larger_than_the_cap_is_refused_unread(tmp_path):
+    with SkillStore(tmp_path / "s.db", max_state_bytes=100) as store:
+        store.add_demonstration("door", *make(0, n=20))
+        with pytest.raises(ValidationError, match="max_state_bytes"):
+            store.save_model("door", GRNN().fit(*make(0, n=20)))
+    with SkillStore(tmp_path / "s.db") as store:
+        store.save_model("door", GRNN().fit(*make(0, n=20)))
+    with SkillStore(tmp_path / "s.db", max_state_bytes=100) as store:
+        with pytest.raises(SkillStoreError, match="exceeds max_state_bytes=100"):
+            store.load_model("door")

@@ -182,8 +182,9 @@ def _demo_ids(text: str) -> tuple[int, ...]:
 
 #: Largest model state (JSON text) a store saves or reads, in bytes (64 MiB).
 MAX_STATE_BYTES = 64 * 2**20
-#: Largest memory a model's rebuild may declare it needs (``load_nbytes``), in bytes.
-MAX_LOAD_BYTES = 512 * 2**20
+#: Largest memory a model's rebuild may declare it needs (``load_nbytes``), in bytes
+#: (128 MiB: a GP of about 2000 points; a store of larger trusted models raises it).
+MAX_LOAD_BYTES = 128 * 2**20
 
 
 def _as_array(value: Any, argument: str) -> np.ndarray:
