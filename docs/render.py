@@ -1037,6 +1037,33 @@ def _summary(r: dict):
             _summary_rows(r))
 
 
+@view("fuzz.json", "plugins")
+def _fuzz_plugins(d: dict):
+    """Per plugin: calls made by the fuzz suite and how they ended."""
+    header = ["plugin", "calls", "constructor", "inputs", "clear errors", "results",
+              "raw errors", "invalid accepted"]
+    rows = []
+    for key, c in d["plugins"].items():
+        clear = sum(v for k, v in c.items() if k.startswith("clear:"))
+        raw = sum(v for k, v in c.items() if k.startswith("raw:"))
+        rows.append([f"`{key}`", c.get("calls", 0), c.get("constructor", 0),
+                     c.get("input", 0), clear, c.get("ok", 0), raw,
+                     c.get("accepted-invalid", 0)])
+    return header, rows
+
+
+@view("fuzz.json", "errors")
+def _fuzz_errors(d: dict):
+    """Per kind: outcomes by exception type."""
+    header = ["kind", "calls", "outcome", "count"]
+    rows = []
+    for kind, c in d["kinds"].items():
+        for k, v in sorted(c.items()):
+            if k.startswith(("clear:", "raw:")) or k in ("ok", "accepted-invalid"):
+                rows.append([kind, c.get("calls", 0), k, v])
+    return header, rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true",

@@ -304,8 +304,15 @@ PROBES = [-1, 0, -1.5, math.inf, -math.inf, 1e300, 2**70, True, None, (), [[1.0]
           (math.nan,), (-1.0,), ("x",), np.array([1.0, 2.0])]
 
 
-def _bad_values(default):
-    values = list(NEVER_VALID) + list(PROBES)
+#: probes per parameter at the default scale (a deterministic rotation through PROBES, so
+#: the parameters of a plugin share all probes between them); every probe from scale 2
+N_PROBES = len(PROBES) if SCALE >= 2 else 6
+
+
+def _bad_values(default, index=0):
+    start = (index * N_PROBES) % len(PROBES)
+    probes = (PROBES[start:] + PROBES[:start])[:N_PROBES]
+    values = list(NEVER_VALID) + probes
     if isinstance(default, str):
         values.remove("not-a-valid-option")
         values.append("not-a-valid-option")  # unknown option of a string parameter
@@ -328,9 +335,10 @@ PARAM_CASES = [(kind, name, param) for kind, name in PLUGINS
                          ids=[f"{k}:{n}:{p}" for k, n, p in PARAM_CASES])
 def test_bad_constructor_parameter_is_refused_clearly(kind, name, param):
     kit = KITS[kind]
-    default = _parameters(kind, name)[param]
+    params_of = _parameters(kind, name)
+    default = params_of[param]
     raw, accepted = [], []
-    for value in _bad_values(default):
+    for value in _bad_values(default, list(params_of).index(param)):
         params = {**kit.base(name), param: value}
 
         def build_and_use(params=params):

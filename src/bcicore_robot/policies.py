@@ -41,7 +41,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, clone
 
 from bcicore import plugins
-from bcicore._validation import check_fraction
+from bcicore._validation import check_fraction, check_number
 from bcicore.errors import NotFittedError, ValidationError
 from bcicore.learners import GaussianProcess
 
@@ -255,10 +255,8 @@ class HeadingPolicy(BaseEstimator):
     def _check_params(self) -> None:
         for name in ("std_threshold", "max_disagreement", "disagreement_radius",
                      "loop_radius"):
-            v = getattr(self, name)
-            if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)
-                                  or not np.isfinite(v) or v <= 0):
-                raise ValidationError(name, "a positive number or None", v)
+            v = getattr(self, name)  # validation: 1e100 m is beyond any room's scale
+            check_number(v, name, 0.0, 1e100, low_open=True, allow_none=True)
         if isinstance(self.min_weight, bool) or not isinstance(self.min_weight, int | float) \
                 or not 0 <= self.min_weight < np.inf:
             raise ValidationError("min_weight", "a finite non-negative number", self.min_weight)

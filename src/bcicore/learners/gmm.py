@@ -365,7 +365,7 @@ class GaussianMixture(BaseEstimator):
         K = check_int(self.n_components, "n_components", 1)
         if K > n:
             raise ValidationError("n_components", f"at most n_samples = {n}", K)
-        if self.init not in _INITS:
+        if not isinstance(self.init, str) or self.init not in _INITS:  # validation
             raise ValidationError("init", f"one of {_INITS}", self.init)
         check_int(self.max_iter, "max_iter", 1)
         check_positive(self.tol, "tol")
