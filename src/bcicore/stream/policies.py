@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 from sklearn.base import BaseEstimator
 
-from .._validation import check_int, check_number, check_numbers, check_positive
+from .._validation import as_array, check_int, check_number, check_numbers, check_positive
 from ..errors import NotFittedError, ValidationError
 from ..protocols import Decision
 from .selfpaced import DecisionRecord, SelfPacedScore, TrialLayout, score_selections
@@ -209,8 +209,9 @@ class SelectionPolicy(BaseEstimator):
         out = []
         for d in decisions:
             label = np.nan if d.label is None else _label_value(d.label)
-            fire, chosen = stream.step(float(d.time), np.asarray(d.scores, float), label,
-                                       bool(d.confident))
+            t = check_number(d.time, "decisions", allow_inf=False)  # validation
+            scores = as_array(d.scores, "decisions", np.float64)
+            fire, chosen = stream.step(t, scores, label, bool(d.confident))
             if fire[0]:
                 out.append(Choice(stream.label_of(chosen[0]), float(d.time), d,
                                   stream.evidence()))
