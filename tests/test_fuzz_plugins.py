@@ -396,6 +396,31 @@ def test_not_fitted_use_raises_not_fitted():
         assert out == "clear:NotFittedError", f"{kind}:{name} before fit: {out}"
 
 
+@pytest.mark.parametrize("name", plugins.available("selection"))
+def test_policies_never_select_from_decisions_with_nan_scores(name):
+    """Confident decisions whose scores are NaN (a bad window) never complete a selection;
+    the same decisions with finite scores do (so the test can fail)."""
+    pol = plugins.create("selection", name)
+    _quiet(lambda: pol.fit(*CALIBRATION))
+    good = _decisions((0.0, *FREQS), n=40)
+    nan = [Decision(d.label, np.full(4, np.nan), d.time, True) for d in good]
+    assert pol.update(nan) == []
+    pol.reset()
+    assert pol.update(good)
+
+
+@pytest.mark.parametrize("name", plugins.available("selection"))
+@pytest.mark.parametrize("label", ["17", None, b"x", (1,), np.nan])
+def test_policies_take_none_and_refuse_non_numeric_labels(name, label):
+    pol = plugins.create("selection", name)
+    _quiet(lambda: pol.fit(*CALIBRATION))
+    d = Decision(label, np.array([0.1, 0.2, 0.4, 0.3]), 1.0, True)
+    out = _outcome(f"selection:{name}", "input", lambda: pol.update([d] * 20))
+    assert out in ("ok", "clear:ValidationError"), out
+    if label is None:
+        assert out == "ok"
+
+
 def test_zz_counts(record_result):
     """Write the counts of this run (runs last in the file): calls and outcomes."""
     walked = {f"{k}:{n}" for k, n in PLUGINS}

@@ -41,7 +41,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, clone
 
 from bcicore import plugins
-from bcicore._validation import check_fraction, check_number
+from bcicore._validation import as_array, check_fraction, check_number
 from bcicore.errors import NotFittedError, ValidationError
 from bcicore.learners import GaussianProcess
 
@@ -347,7 +347,7 @@ class HeadingPolicy(BaseEstimator):
     # --------------------------------------------------------------- prediction
     def disagreement(self, position: Any) -> tuple[float, float]:
         """``(1 - R, sum of weights)`` of the demonstrated headings around ``position``."""
-        d = self.X_ - np.asarray(position, dtype=np.float64)[:2]
+        d = self.X_ - as_array(position, "position", np.float64).reshape(-1)[:2]
         w = np.exp(-(d[:, 0] ** 2 + d[:, 1] ** 2) * self._inv2r2)
         total = float(w.sum())
         if total <= 0.0:
@@ -362,7 +362,7 @@ class HeadingPolicy(BaseEstimator):
     def _evaluate(self, position: Any) -> tuple[PolicyOutput, float]:
         """:meth:`query` and the agreement weight near ``position``."""
         self._check_fitted()
-        x = np.asarray(position, dtype=np.float64).reshape(-1)[:2]
+        x = as_array(position, "position", np.float64).reshape(-1)[:2]  # validation
         if x.shape != (2,) or not np.isfinite(x).all():
             raise ValidationError("position", "a finite (x, y)", np.asarray(position).tolist())
         if self._is_gp:
@@ -401,13 +401,13 @@ class HeadingPolicy(BaseEstimator):
     def predict(self, X: Any) -> np.ndarray:
         """Headings (radians) at positions ``X`` (n, 2), batch."""
         self._check_fitted()
-        m = np.asarray(self.regressor_.predict(np.asarray(X, dtype=np.float64)))
+        m = np.asarray(self.regressor_.predict(as_array(X, "X", np.float64)))
         return np.arctan2(m[:, 1], m[:, 0])
 
     def predict_std(self, X: Any) -> np.ndarray:
         """Latent posterior std at positions ``X`` (n, 2); NaN without a GP."""
         self._check_fitted()
-        X = np.asarray(X, dtype=np.float64)
+        X = as_array(X, "X", np.float64)
         if not self._is_gp:
             return np.full(X.shape[0], np.nan)
         return self.regressor_.predict(X, return_std=True)[1]

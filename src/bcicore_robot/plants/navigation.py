@@ -325,6 +325,8 @@ class HomePlant:
         PlantError
             For an unknown command or a light this room does not have.
         """
+        if not isinstance(command, str):  # validation: an array or a number is no command
+            raise _err("command", f"one of {list(COMMANDS)}", command)
         if command == "left" or command == "right":
             base = self._target if not self._steering else self._heading
             target = base + (self.turn_angle if command == "left" else -self.turn_angle)
