@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import numbers
 import warnings
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -138,6 +138,18 @@ def check_fraction(value: Any, argument: str, of: str = "the thresholds") -> flo
             0 < float(value) <= 1):
         raise ValidationError(argument, f"a fraction of {of} in (0, 1]", value)
     return float(value)
+
+
+@overload
+def check_number(value: Any, argument: str, low: float = ..., high: float = ..., *,
+                 low_open: bool = ..., high_open: bool = ...,
+                 allow_none: Literal[False] = ..., allow_inf: bool = ...) -> float: ...
+
+
+@overload
+def check_number(value: Any, argument: str, low: float = ..., high: float = ..., *,
+                 low_open: bool = ..., high_open: bool = ...,
+                 allow_none: bool = ..., allow_inf: bool = ...) -> float | None: ...
 
 
 def check_number(value: Any, argument: str, low: float = -np.inf, high: float = np.inf, *,
