@@ -414,6 +414,9 @@ def check_labels(y, n: int, name: str = "y", multiclass: bool = False):
     from sklearn.utils.multiclass import type_of_target
 
     arr = as_array(y, name)
+    if np.iscomplexobj(arr):
+        raise ValidationError(name, "real class labels (complex data not supported)",
+                              str(arr.dtype))
     if arr.ndim == 2 and arr.shape[1] == 1:
         warnings.warn("A column-vector y was passed when a 1d array was expected; it is "
                       "ravelled.", DataConversionWarning, stacklevel=3)
@@ -426,7 +429,11 @@ def check_labels(y, n: int, name: str = "y", multiclass: bool = False):
         raise ValidationError(name, "finite labels (no NaN or inf)", "NaN/inf")
     if arr.dtype.kind in "fc" and type_of_target(arr) == "continuous":
         raise ValidationError(name, "class labels", "Unknown label type: continuous")
-    classes, index = np.unique(arr, return_inverse=True)
+    try:
+        classes, index = np.unique(arr, return_inverse=True)
+    except TypeError:  # an object array mixing types that do not compare (1, "x", None)
+        raise ValidationError(name, "class labels of one type (numbers or strings)",
+                              "labels of mixed types") from None
     if classes.size < 2:
         raise ValidationError(name, "two classes (target and non-target)",
                               f"one class only: {classes.tolist()}")
