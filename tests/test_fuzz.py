@@ -45,7 +45,7 @@ from bcicore.stream.sources import ArrayMarkerSource, ArraySource, parse_marker
 
 # BCICORE_FUZZ_SCALE=20 runs twenty times more examples (the default run stays near 45 s)
 SCALE = float(os.environ.get("BCICORE_FUZZ_SCALE", "1"))
-JUNK = settings(max_examples=int(1500 * SCALE), deadline=None, database=None,
+JUNK = settings(max_examples=int(1500 * SCALE), deadline=None, database=None, derandomize=True,
                 suppress_health_check=list(HealthCheck))
 PROFILE = settings(JUNK, max_examples=int(60 * SCALE))
 

@@ -421,6 +421,35 @@ def test_policies_take_none_and_refuse_non_numeric_labels(name, label):
         assert out == "ok"
 
 
+@pytest.mark.parametrize(("kind", "name", "params", "argument"), [
+    ("detector", "ssvep-tdcca", {"channels": -1}, "channels"),
+    ("detector", "ssvep-tdcca", {"ridge": math.nan}, "ridge"),
+    ("detector", "ssvep-tdcca", {"rest_margin": math.nan}, "rest_margin"),
+    ("detector", "ssvep-welch", {"rest_margin": math.nan}, "rest_margin"),
+    ("detector", "ssvep-tdcca", {"adapt_prior": math.inf}, "adapt_prior"),
+    ("detector", "ssvep-cca-lr", {"adapt_prior": math.inf}, "adapt_prior"),
+    ("regressor", "gp", {"optimize": "x"}, "optimize"),
+    ("classifier", "p300-seed", {"n_epochs": 2**70}, "n_epochs"),
+])
+def test_the_reported_parameters_name_themselves(kind, name, params, argument):
+    """The cases of issue 19, each refused with a ValidationError naming the argument."""
+    from bcicore.errors import ValidationError
+
+    obj = plugins.create(kind, name, **{**KITS[kind].base(name), **params})
+    with pytest.raises(ValidationError, match=f"^{argument}: expected"):
+        _quiet(lambda: KITS[kind].use(obj))
+
+
+def test_plant_step_refuses_a_string_duration():
+    from bcicore.errors import PlantError
+
+    plant = plugins.create("plant", "home")
+    for dt in ("1", True, math.nan, -1.0, 1e9):
+        with pytest.raises(PlantError, match="^dt: expected"):
+            plant.step(dt)
+    assert plant.time == 0.0  # nothing ran
+
+
 def test_zz_counts(record_result):
     """Write the counts of this run (runs last in the file): calls and outcomes."""
     walked = {f"{k}:{n}" for k, n in PLUGINS}
