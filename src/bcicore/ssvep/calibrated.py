@@ -179,7 +179,7 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         self._groups = groups
         windows = [w / self._sfreq for w in self._windows_n]
         short = ([w for w in windows if w <= 1.25 + 1e-9] if self.short is None
-                 else sorted(check_numbers(self.short, "short", 0.0, low_open=True)))
+                 else sorted(check_numbers(self.short, "short", 0.0, low_open=True, min_len=0)))
         if any(not np.isclose(windows, w).any() for w in short):
             raise ValidationError("short", f"lengths among window={windows}", self.short)
         self._short = [int(np.argmin(np.abs(np.asarray(windows) - w))) for w in short]
