@@ -169,8 +169,6 @@ class DemonstrationModel(BaseEstimator):
         check_int(self.max_iter, "max_iter", 1, 10**6)
         check_int(self.n_init, "n_init", 1, 10_000)
         check_number(self.tol, "tol", 0.0, 1e6)
-        check_number(self.reg_covar, "reg_covar", 0.0, 1e6)
-        check_number(self.reg_time, "reg_time", 0.0, 1e6)
         check_random_state(self.random_state)
         ds = self._prepare(_check_demos(demos))
         if self.align == "dtw":
