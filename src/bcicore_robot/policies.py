@@ -41,7 +41,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, clone
 
 from bcicore import plugins
-from bcicore._validation import check_fraction
+from bcicore._validation import as_array, check_fraction, check_number
 from bcicore.errors import NotFittedError, ValidationError
 from bcicore.learners import GaussianProcess
 
@@ -255,12 +255,17 @@ class HeadingPolicy(BaseEstimator):
     def _check_params(self) -> None:
         for name in ("std_threshold", "max_disagreement", "disagreement_radius",
                      "loop_radius"):
-            v = getattr(self, name)
-            if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)
-                                  or not np.isfinite(v) or v <= 0):
-                raise ValidationError(name, "a positive number or None", v)
-        if not isinstance(self.min_weight, int | float) or not self.min_weight >= 0:
-            raise ValidationError("min_weight", "a non-negative number", self.min_weight)
+            v = getattr(self, name)  # validation: 1e100 m is beyond any room's scale
+            check_number(v, name, 0.0, 1e100, low_open=True, allow_none=True)
+        if isinstance(self.min_weight, bool) or not isinstance(self.min_weight, int | float) \
+                or not 0 <= self.min_weight < np.inf:
+            raise ValidationError("min_weight", "a finite non-negative number", self.min_weight)
+        if not isinstance(self.ask_when_stuck, bool | np.bool_):
+            raise ValidationError("ask_when_stuck", "True or False", self.ask_when_stuck)
+        if self.regressor is not None and not (callable(getattr(self.regressor, "fit", None))
+                                               and hasattr(self.regressor, "get_params")):
+            raise ValidationError("regressor", "None or a scikit-learn style regressor",
+                                  type(self.regressor).__name__)
 
     def _stack(self, demonstrations: Any, argument: str = "demonstrations") -> np.ndarray:
         if isinstance(demonstrations, np.ndarray) and demonstrations.ndim == 2:
@@ -342,7 +347,7 @@ class HeadingPolicy(BaseEstimator):
     # --------------------------------------------------------------- prediction
     def disagreement(self, position: Any) -> tuple[float, float]:
         """``(1 - R, sum of weights)`` of the demonstrated headings around ``position``."""
-        d = self.X_ - np.asarray(position, dtype=np.float64)[:2]
+        d = self.X_ - as_array(position, "position", np.float64).reshape(-1)[:2]
         w = np.exp(-(d[:, 0] ** 2 + d[:, 1] ** 2) * self._inv2r2)
         total = float(w.sum())
         if total <= 0.0:
@@ -357,7 +362,7 @@ class HeadingPolicy(BaseEstimator):
     def _evaluate(self, position: Any) -> tuple[PolicyOutput, float]:
         """:meth:`query` and the agreement weight near ``position``."""
         self._check_fitted()
-        x = np.asarray(position, dtype=np.float64).reshape(-1)[:2]
+        x = as_array(position, "position", np.float64).reshape(-1)[:2]  # validation
         if x.shape != (2,) or not np.isfinite(x).all():
             raise ValidationError("position", "a finite (x, y)", np.asarray(position).tolist())
         if self._is_gp:
@@ -396,13 +401,13 @@ class HeadingPolicy(BaseEstimator):
     def predict(self, X: Any) -> np.ndarray:
         """Headings (radians) at positions ``X`` (n, 2), batch."""
         self._check_fitted()
-        m = np.asarray(self.regressor_.predict(np.asarray(X, dtype=np.float64)))
+        m = np.asarray(self.regressor_.predict(as_array(X, "X", np.float64)))
         return np.arctan2(m[:, 1], m[:, 0])
 
     def predict_std(self, X: Any) -> np.ndarray:
         """Latent posterior std at positions ``X`` (n, 2); NaN without a GP."""
         self._check_fitted()
-        X = np.asarray(X, dtype=np.float64)
+        X = as_array(X, "X", np.float64)
         if not self._is_gp:
             return np.full(X.shape[0], np.nan)
         return self.regressor_.predict(X, return_std=True)[1]
@@ -444,6 +449,17 @@ class HeadingPolicy(BaseEstimator):
                 "regressor_plugin": plugin, "regressor": reg.to_dict(),
                 "X": self.X_.tolist(), "U": self.U_.tolist(),
                 "n_demonstrations": int(self.n_demonstrations_)}
+
+    @classmethod
+    def load_nbytes(cls, data: dict[str, Any]) -> int:
+        """Memory :meth:`from_dict` will allocate: its regressor's (if it declares it)
+        plus the demonstrated points, from the declared sizes (a skill store's cap)."""
+        if not isinstance(data, dict) or data.get("format") != _FORMAT:
+            raise ValidationError("data", f"a dict with format {_FORMAT!r}", type(data))
+        factory = plugins.get_factory("regressor", data["regressor_plugin"])
+        need = getattr(factory, "load_nbytes", None)
+        inner = int(need(data["regressor"])) if callable(need) else 0
+        return inner + 64 * len(data["X"])
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> HeadingPolicy:

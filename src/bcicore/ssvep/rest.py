@@ -14,7 +14,7 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from .. import plugins
-from .._validation import as_array
+from .._validation import as_array, check_nonnegative
 from ..errors import NotFittedError, ValidationError
 from ..protocols import Decision
 
@@ -146,6 +146,12 @@ class RestStateDetector(BaseEstimator):
 
     def fit(self, X, y) -> RestStateDetector:
         """Calibrate the rest threshold on epochs ``X`` with labels ``y`` (0.0 = rest)."""
+        check_nonnegative(self.margin, "margin")
+        if not isinstance(self.detector, str):
+            raise ValidationError("detector", "the plugin name of a detector", self.detector)
+        if self.detector_params is not None and not isinstance(self.detector_params, dict):
+            raise ValidationError("detector_params", "a dict of parameters or None",
+                                  self.detector_params)
         y = as_array(y, "y", np.float64).ravel()
         if not (y == 0.0).any() or (y == 0.0).all():
             raise ValidationError("y", "both rest (0.0) and target trials", np.unique(y).tolist())

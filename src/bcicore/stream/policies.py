@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from sklearn.base import BaseEstimator
 
-from .._validation import check_int, check_positive
+from .._validation import as_array, check_int, check_number, check_numbers, check_positive
 from ..errors import NotFittedError, ValidationError
 from ..protocols import Choice, Decision
 from .records import DecisionRecord, SelfPacedScore, TrialLayout, score_selections
@@ -81,6 +81,8 @@ class BaseSelectionPolicy(BaseEstimator):
 
     # ---- calibration --------------------------------------------------------------
     def _check_fit_params(self) -> None:
+        for name, rule in self._grid_checks().items():  # validation: the candidate grids
+            rule(getattr(self, name), name)
         check_positive(self.refractory, "refractory")
         if not (isinstance(self.false_cost, int | float) and self.false_cost >= 0):
             raise ValidationError("false_cost", "a non-negative number (success points per "
@@ -186,8 +188,9 @@ class BaseSelectionPolicy(BaseEstimator):
             if not isinstance(d, Decision):
                 raise ValidationError("decisions", "Decision objects", type(d).__name__)
             index = self._positions.index(d.label)
-            fire, chosen = stream.step(float(d.time), np.asarray(d.scores, float), index,
-                                       bool(d.confident))
+            t = check_number(d.time, "decisions", allow_inf=False)  # validation
+            scores = as_array(d.scores, "decisions", np.float64)
+            fire, chosen = stream.step(t, scores, index, bool(d.confident))
             if fire[0]:
                 out.append(Choice(self._positions.label(int(chosen[0])), float(d.time), d,
                                   stream.evidence()))
@@ -206,6 +209,10 @@ class BaseSelectionPolicy(BaseEstimator):
             stream.void()
 
     # ---- hooks --------------------------------------------------------------------
+    def _grid_checks(self) -> dict:
+        """Parameter name -> ``rule(value, name)`` checked before fit (validation)."""
+        return {}
+
     def _prepare(self, records: list[DecisionRecord]) -> None:
         """Learn what the records tell about the detector (classes)."""
 
@@ -277,7 +284,8 @@ class _DwellRunner:
         self.last = np.full(ks.size, -np.inf)
 
     def step(self, t, scores, label, confident):
-        valid = bool(confident) and not math.isnan(label)
+        # a decision whose scores are not finite comes from a bad window: never evidence
+        valid = bool(confident) and not math.isnan(label) and bool(np.isfinite(scores).all())
         if valid:
             self.count = np.where(self.prev == label, self.count + 1, 1)
             self.prev[:] = label
@@ -337,6 +345,11 @@ class DwellPolicy(BaseSelectionPolicy):
         self.refractory = refractory
         self.false_cost = false_cost
         self.max_false_per_min = max_false_per_min
+
+    def _grid_checks(self) -> dict:
+        return {"k": lambda v, a: check_int(v, a, 1, 100_000),
+                "ks": lambda v, a: None if v is None else check_numbers(
+                    v, a, 1, 100_000, integer=True)}
 
     def _settings(self) -> list[dict]:
         ks = [self.k] if self.ks is None else list(self.ks)
@@ -505,6 +518,14 @@ class EvidencePolicy(BaseSelectionPolicy):
                                       f"rows summing to {s.sum(axis=1)[:3].round(3).tolist()}")
         self.classes_ = np.asarray(records[0].classes)
         self.rest_index_ = int(rest)
+
+    def _grid_checks(self) -> dict:
+        return {"alphas": lambda v, a: check_numbers(v, a, 0.0, 1.0, low_open=True),
+                "hazards": lambda v, a: check_numbers(v, a, 0.0, 1.0, low_open=True),
+                "thresholds": lambda v, a: check_numbers(v, a, 0.0, 1.0, low_open=True),
+                "releases": lambda v, a: check_numbers(v, a, 0.0, 1.0, low_open=True,
+                                                       allow_none_items=True),
+                "rest_label": lambda v, a: check_number(v, a)}
 
     def _settings(self) -> list[dict]:
         grids = {"alpha": self.alphas, "hazard": self.hazards, "threshold": self.thresholds,
