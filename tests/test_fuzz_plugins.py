@@ -171,7 +171,7 @@ def _fitted(kind):
 
 def _calibration():
     """A 78 s decision stream of a detector that is right while the user attends."""
-    from bcicore.stream.selfpaced import DecisionRecord, TrialLayout
+    from bcicore.stream.records import DecisionRecord, TrialLayout
 
     classes = np.array([0.0, *FREQS])
     cues = np.arange(12) * 6.5

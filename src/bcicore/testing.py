@@ -159,7 +159,7 @@ def check_stream_detector(detector: Any, X: np.ndarray | None = None,
     Raises
     ------
     AssertionError
-        Naming the broken promise: protocol members, classes_ and labels, scores
+        Naming the broken promise: protocol members, ``classes_`` and labels, scores
         meaning, rest, decision times, chunk-size invariance, reset semantics,
         deterministic calibration, bad input errors, not-fitted error.
     """
@@ -304,7 +304,7 @@ def check_selection_policy(policy: Any, decisions: Sequence[Decision],
     Raises
     ------
     AssertionError
-        Naming the broken promise: choices among classes_ (never rest), choice fields,
+        Naming the broken promise: choices among ``classes_`` (never rest), choice fields,
         grouping invariance, reset semantics, keyed on the class index (not on the label's
         value), rest is silent, bad input errors, not-fitted error.
     """
