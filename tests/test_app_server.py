@@ -193,14 +193,15 @@ def test_decisions_from_another_thread_and_the_bus_reach_the_page_with_latencies
                                    > up["seq"])
                 assert up2["state"] == "navigate"
                 await asyncio.sleep(0.2)
-                return t0, t1, t_applied
-        t0, t1, t_applied = _run(scenario())
+                # read while the tab is connected: once it closes it is no client any more
+                return t0, t1, t_applied, server.clients()[0]["rtt_ms"]
+        t0, t1, t_applied, rtt_ms = _run(scenario())
         assert bus.join(2.0)
         assert commands == ["new_task", "start_demonstration", "walk"]
         [row] = list(server.latencies)
         # the latency is the interval from the call to the page's update, on the server's
         # clock through the sync (error <= half its round trip)
-        err = server.clients()[0]["rtt_ms"] / 2 + 1e-6
+        err = rtt_ms / 2 + 1e-6
         assert row["source"] == "decision"
         assert 1000 * (t_applied - t1) - err <= row["applied_ms"] <= 1000 * (t_applied - t0) + err
         assert row["painted_ms"] == row["applied_ms"] and row["server_ms"] >= 0

@@ -144,7 +144,6 @@ def _array(value: Any, key: str, arrays: dict) -> dict:
 
 # --------------------------------------------------------------------------- state out
 def _plugin_name(detector) -> str:
-
     found = plugins.name_of(detector, ("detector",))
     if found is None:
         raise ValidationError("detector", "an instance of a class registered in "
@@ -164,7 +163,10 @@ def _learned_state(obj, prefix: str, arrays: dict) -> dict:
         if key.startswith("_") or not key.endswith("_"):
             continue
         where = f"{type(obj).__name__}.{key}"
-        if isinstance(value, np.ndarray):
+        if isinstance(value, np.ndarray) and value.dtype.kind == "O" and value.ndim == 1:
+            # labels with rest as None (bcicore.protocols): plain JSON values, not npz
+            out[key] = {"objects": _plain(value.tolist(), where)}
+        elif isinstance(value, np.ndarray):
             out[key] = _array(value, prefix + key, arrays)
         elif isinstance(value, RestThreshold):
             out[key] = {"rest": _plain(value.to_dict(), where)}
@@ -204,7 +206,6 @@ def _p300_params(detector) -> dict:
 
 
 def _classifier_state(clf, prefix: str, arrays: dict) -> dict:
-
     if isinstance(clf, CalibratedP300):
         return {"wrapper": "calibrated", "state": clf._state(prefix, arrays)}
     found = plugins.name_of(clf, ("classifier",))
@@ -226,7 +227,6 @@ def _classes_of(detector) -> list:
 
 
 def _n_channels(detector) -> int | None:
-
     return _expected_channels(detector)
 
 
@@ -302,7 +302,6 @@ def save_decoder(detector, path, *, ch_names: Sequence[str], meta: dict | None =
 
 # --------------------------------------------------------------------------- state in
 def _factory(kind: str, name: str, where: str):
-
     try:
         return plugins.get_factory(kind, name)
     except PluginError as exc:
@@ -319,7 +318,6 @@ def _get(doc: dict, key: str, kind, where: str):
 
 
 def _restore_learned(obj, learned: dict, arrays: dict, where: str) -> None:
-
     for key, entry in learned.items():
         if not _ATTR.match(key) or not isinstance(entry, dict) or len(entry) != 1:
             raise DataFormatError(f"{where}: learned attribute {key!r} is not a stored "
@@ -335,6 +333,10 @@ def _restore_learned(obj, learned: dict, arrays: dict, where: str) -> None:
             value = _build(value, arrays, f"{where}.{key}")
         elif kind == "value":
             value = _tuples(value) if key == "classes_" else value
+        elif kind == "objects":
+            if not isinstance(value, list):
+                raise DataFormatError(f"{where}: learned attribute {key!r}: expected a list")
+            value = np.array(_tuples(value), dtype=object)
         else:
             raise DataFormatError(f"{where}: learned attribute {key!r} of unknown kind "
                                   f"{kind!r}")
@@ -368,7 +370,6 @@ def _build(state: dict, arrays: dict, where: str):
 
 
 def _build_classifier(state: dict, arrays: dict, where: str):
-
     inner = _get(state, "state", dict, where)
     if state.get("wrapper") == "calibrated":
         return CalibratedP300._from_state(inner, arrays, where)

@@ -245,9 +245,9 @@ class SSVEPClassifier(ClassifierMixin, BaseEstimator):
         detector's posteriors of each epoch's last window)."""
         X = self._check_X(X)
         proba = self.detector_.predict_proba(X)
-        columns = np.searchsorted(np.asarray(self.detector_.classes_, dtype=np.float64),
-                                  self.freqs_)
-        return proba[:, columns]
+        # the detector's classes: rest is None (bcicore.protocols), the others in Hz
+        hz = [0.0 if c is None else float(c) for c in self.detector_.classes_]
+        return proba[:, [hz.index(float(f)) for f in self.freqs_]]
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
