@@ -11,6 +11,8 @@ import base64
 import hashlib
 import json
 import math
+import sqlite3
+import time as _time
 from typing import Any
 
 import numpy as np
@@ -101,3 +103,17 @@ def _as_array(value: Any, argument: str) -> np.ndarray:
 
 def _checksum(x: bytes, y: bytes) -> str:
     return hashlib.blake2b(x + b"|" + y, digest_size=16).hexdigest()
+
+
+def _retry_locked(fn, attempts: int = 40, pause: float = 0.025):
+    """``fn()``, again while SQLite says "database is locked" (for up to a second): the
+    switch to WAL and a read-only look at a store another connection is creating can
+    meet a lock the busy timeout does not wait for."""
+    for attempt in range(attempts):
+        try:
+            return fn()
+        except sqlite3.OperationalError as exc:
+            if "locked" not in str(exc) or attempt == attempts - 1:
+                raise
+            _time.sleep(pause)
+    raise AssertionError("unreachable")  # pragma: no cover

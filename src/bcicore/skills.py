@@ -43,6 +43,7 @@ from ._skill_json import (
     _demo_ids,
     _dumps,
     _loads,
+    _retry_locked,
 )
 from ._validation import check_int
 from .errors import PluginError, SkillStoreError, ValidationError
@@ -186,6 +187,7 @@ def _plugin_of(model: Any) -> str | None:
     return None if found is None else f"{found[0]}:{found[1]}"
 
 
+
 class SkillStore:
     """Skills, their demonstrations and fitted models in one SQLite file.
 
@@ -267,12 +269,19 @@ class SkillStore:
             ro = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True)
         except sqlite3.Error as exc:
             raise self._fail("cannot open read-only to identify it", exc) from exc
+        def read() -> tuple[int, int, set[str]]:
+            ro.execute("BEGIN")  # one snapshot: a store being created is seen whole or not
+            try:
+                return (int(ro.execute("PRAGMA application_id").fetchone()[0]),
+                        int(ro.execute("PRAGMA user_version").fetchone()[0]),
+                        {r[0] for r in ro.execute("SELECT name FROM sqlite_master WHERE "
+                                                  "type='table' AND name NOT LIKE 'sqlite_%'")})
+            finally:
+                ro.execute("COMMIT")
+
         try:
-            app_id = int(ro.execute("PRAGMA application_id").fetchone()[0])
-            version = int(ro.execute("PRAGMA user_version").fetchone()[0])
-            tables = {r[0] for r in ro.execute(
-                "SELECT name FROM sqlite_master WHERE type='table' AND name NOT LIKE "
-                "'sqlite_%'")}
+            ro.isolation_level = None
+            app_id, version, tables = _retry_locked(read)
         except sqlite3.DatabaseError as exc:
             raise self._fail("not a readable bcicore skill store", exc) from exc
         finally:
@@ -293,7 +302,8 @@ class SkillStore:
         conn = self._conn
         try:
             if not self._memory:
-                mode = conn.execute("PRAGMA journal_mode=WAL").fetchone()[0]
+                mode = _retry_locked(lambda: conn.execute("PRAGMA journal_mode=WAL")
+                                     .fetchone()[0])
                 if str(mode).lower() != "wal":
                     raise self._fail(f"cannot switch to WAL journal mode (got {mode!r})")
             conn.execute("PRAGMA synchronous=FULL")  # a committed demo survives power loss
@@ -338,10 +348,20 @@ class SkillStore:
         return False
 
     def _header(self) -> tuple[int, int, set[str]]:
-        app_id = int(self._conn.execute("PRAGMA application_id").fetchone()[0])
-        version = int(self._conn.execute("PRAGMA user_version").fetchone()[0])
-        tables = {r[0] for r in self._conn.execute(
-            "SELECT name FROM sqlite_master WHERE type='table' AND name NOT LIKE 'sqlite_%'")}
+        # three reads in one snapshot (outside a write they would be three autocommit
+        # reads, and a store created in between looks like tables without a tag)
+        own = not self._conn.in_transaction
+        if own:
+            self._conn.execute("BEGIN")
+        try:
+            app_id = int(self._conn.execute("PRAGMA application_id").fetchone()[0])
+            version = int(self._conn.execute("PRAGMA user_version").fetchone()[0])
+            tables = {r[0] for r in self._conn.execute(
+                "SELECT name FROM sqlite_master WHERE type='table' AND name NOT LIKE "
+                "'sqlite_%'")}
+        finally:
+            if own:
+                self._conn.execute("COMMIT")
         return app_id, version, tables
 
     def _create(self) -> None:
