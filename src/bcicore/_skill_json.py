@@ -117,3 +117,20 @@ def _retry_locked(fn, attempts: int = 40, pause: float = 0.025):
                 raise
             _time.sleep(pause)
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+def read_header(conn: sqlite3.Connection) -> tuple[int, int, set[str]]:
+    """``(application_id, user_version, tables)`` of an SQLite file in one read snapshot
+    (three autocommit reads can see a store being created as tables without its tag);
+    ``conn`` in autocommit mode (``isolation_level=None``)."""
+    own = not conn.in_transaction
+    if own:
+        conn.execute("BEGIN")
+    try:
+        return (int(conn.execute("PRAGMA application_id").fetchone()[0]),
+                int(conn.execute("PRAGMA user_version").fetchone()[0]),
+                {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE "
+                                            "type='table' AND name NOT LIKE 'sqlite_%'")})
+    finally:
+        if own:
+            conn.execute("COMMIT")

@@ -44,6 +44,7 @@ from ._skill_json import (
     _dumps,
     _loads,
     _retry_locked,
+    read_header,
 )
 from ._validation import check_int
 from .errors import PluginError, SkillStoreError, ValidationError
@@ -259,29 +260,15 @@ class SkillStore:
 
     # ------------------------------------------------------------------ opening
     def _identify_read_only(self, p: Path) -> None:
-        """Refuse a foreign or newer SQLite file through a read-only connection.
-
-        Switching to WAL (which the store needs) rewrites the file header, so the file's
-        identity is checked first without writing anything: a refused file stays
-        byte-identical.
-        """
+        """Refuse a foreign or newer SQLite file through a read-only connection: the
+        switch to WAL rewrites the header, so a refused file stays byte-identical."""
         try:
             ro = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True)
         except sqlite3.Error as exc:
             raise self._fail("cannot open read-only to identify it", exc) from exc
-        def read() -> tuple[int, int, set[str]]:
-            ro.execute("BEGIN")  # one snapshot: a store being created is seen whole or not
-            try:
-                return (int(ro.execute("PRAGMA application_id").fetchone()[0]),
-                        int(ro.execute("PRAGMA user_version").fetchone()[0]),
-                        {r[0] for r in ro.execute("SELECT name FROM sqlite_master WHERE "
-                                                  "type='table' AND name NOT LIKE 'sqlite_%'")})
-            finally:
-                ro.execute("COMMIT")
-
         try:
             ro.isolation_level = None
-            app_id, version, tables = _retry_locked(read)
+            app_id, version, tables = _retry_locked(lambda: read_header(ro))
         except sqlite3.DatabaseError as exc:
             raise self._fail("not a readable bcicore skill store", exc) from exc
         finally:
@@ -348,21 +335,7 @@ class SkillStore:
         return False
 
     def _header(self) -> tuple[int, int, set[str]]:
-        # three reads in one snapshot (outside a write they would be three autocommit
-        # reads, and a store created in between looks like tables without a tag)
-        own = not self._conn.in_transaction
-        if own:
-            self._conn.execute("BEGIN")
-        try:
-            app_id = int(self._conn.execute("PRAGMA application_id").fetchone()[0])
-            version = int(self._conn.execute("PRAGMA user_version").fetchone()[0])
-            tables = {r[0] for r in self._conn.execute(
-                "SELECT name FROM sqlite_master WHERE type='table' AND name NOT LIKE "
-                "'sqlite_%'")}
-        finally:
-            if own:
-                self._conn.execute("COMMIT")
-        return app_id, version, tables
+        return read_header(self._conn)
 
     def _create(self) -> None:
         for statement in SCHEMA.split(";"):
