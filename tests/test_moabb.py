@@ -17,7 +17,12 @@ from sklearn.pipeline import make_pipeline
 from sklearn.utils import estimator_checks as checks
 
 from bcicore.errors import NotFittedError, ValidationError
-from bcicore.integrations.moabb import SSVEPClassifier, label_frequency, moabb_pipelines
+from bcicore.integrations.moabb import (
+    SSVEPClassifier,
+    label_frequency,
+    moabb_pipelines,
+    with_cue_channel,
+)
 from bcicore.simulate import ssvep_eeg
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -179,12 +184,9 @@ def test_the_adapter_imports_without_moabb():
 
 def _synthetic_dataset():
     """A MOABB dataset of synthetic ssvep-exo-like sessions (no file, no download)."""
-    import mne
     from moabb.datasets.base import BaseDataset
 
     from bcicore.simulate import ssvep_session
-
-    codes = {0.0: 1, 13.0: 2, 21.0: 3, 17.0: 4}
 
     class SyntheticExo(BaseDataset):
         def __init__(self):
@@ -196,13 +198,7 @@ def _synthetic_dataset():
             runs = {}
             for k in (1, 2):
                 s = ssvep_session(FREQS, n_per_class=5, snr=0.4, session=k, random_state=k)
-                raw = s.raw.copy().load_data()
-                stim = np.zeros((1, raw.n_times))
-                stim[0, s.onsets] = [codes[float(f)] for f in s.freqs]
-                info = mne.create_info(["STI 014"], raw.info["sfreq"], ["stim"])
-                raw.add_channels([mne.io.RawArray(stim, info, verbose="error")],
-                                 force_update_info=True)
-                runs[str(k - 1)] = raw
+                runs[str(k - 1)] = with_cue_channel(s)
             return {"0": runs}
 
         def data_path(self, subject, path=None, force_update=False, update_path=None,

@@ -26,9 +26,10 @@ from sklearn.utils.metaestimators import available_if
 from .. import plugins
 from .._validation import check_epochs, check_fitted, check_positive
 from ..errors import ValidationError
-from ..io.datasets import exo_subjects, load_ssvep_exo
+from ..io.datasets import EXO_EVENT_FREQS, exo_subjects, load_ssvep_exo
 
 __all__ = ["SSVEPClassifier", "label_frequency", "moabb_pipelines", "prepare_kalunga2016",
+           "with_cue_channel",
            "local_kalunga2016", "kalunga2016_layout"]
 
 #: Label that means rest (no target attended) when labels are read as frequencies.
@@ -298,6 +299,21 @@ def kalunga2016_layout(mne_data) -> Path:
     return Path(mne_data) / "MNE-ssvepexo-data" / "zenodo" / KALUNGA_RECORD
 
 
+def with_cue_channel(session):
+    """A copy of an ssvep-exo-style session's ``raw`` with a ``STI 014`` stim channel
+    holding its cue codes at their onsets (1 rest, 2 13 Hz, 3 21 Hz, 4 17 Hz: the
+    recordings' codes, which MOABB's Kalunga2016 reads as its ``events``)."""
+    import mne
+
+    code_of = {hz: code for code, hz in EXO_EVENT_FREQS.items()}
+    raw = session.raw.copy().load_data()
+    stim = np.zeros((1, raw.n_times))
+    stim[0, session.onsets] = [code_of[float(f)] for f in session.freqs]
+    info = mne.create_info(["STI 014"], raw.info["sfreq"], ["stim"])
+    raw.add_channels([mne.io.RawArray(stim, info, verbose="error")], force_update_info=True)
+    return raw
+
+
 def prepare_kalunga2016(mne_data, subjects=None, path=None) -> dict[int, list]:
     """Lay ssvep-exo out under ``mne_data`` as MOABB's Kalunga2016 files; no download.
 
@@ -321,14 +337,12 @@ def prepare_kalunga2016(mne_data, subjects=None, path=None) -> dict[int, list]:
     dict of int -> list of Path
         The run files of each subject.
     """
-    import mne
 
 
     folder = kalunga2016_layout(mne_data)
     folder.mkdir(parents=True, exist_ok=True)
     subjects = list(exo_subjects(path) if subjects is None else subjects)
     runs: dict[int, list] = {}
-    codes = {0.0: 1, 13.0: 2, 21.0: 3, 17.0: 4}
     for subject in subjects:
         runs[subject] = []
         sessions = load_ssvep_exo(subject, path=path)
@@ -338,12 +352,7 @@ def prepare_kalunga2016(mne_data, subjects=None, path=None) -> dict[int, list]:
             runs[subject].append(target)
             if target.is_file():
                 continue
-            raw = session.raw.copy().load_data()
-            stim = np.zeros((1, raw.n_times))
-            stim[0, session.onsets] = [codes[float(f)] for f in session.freqs]
-            info = mne.create_info(["STI 014"], raw.info["sfreq"], ["stim"])
-            raw.add_channels([mne.io.RawArray(stim, info, verbose="error")],
-                             force_update_info=True)
+            raw = with_cue_channel(session)
             tmp = target.with_name(target.stem + ".part_raw.fif")
             raw.save(tmp, overwrite=True, verbose="error")
             tmp.replace(target)
