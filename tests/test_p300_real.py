@@ -90,7 +90,7 @@ def test_bci2000_calibrated_dynamic_stopping(p300_bci2000_path):
     Xt, _ = test.epochs()
     llr = cal.log_likelihood_ratio(Xt)
     res = dynamic_stopping(llr, test.codes, test.groups, grid, threshold)
-    assert "".join(r["selected"] for r in res) == test.target_text == "6MK?"
+    assert [r["selected"] for r in res] == test.target_text == list("6MK?")
     assert np.mean([r["repetitions"] for r in res]) <= 3.0  # measured 2.5-2.75
     # the fixed, conservative threshold is right too, later (measured 6, 3, 4, 3)
     safe = dynamic_stopping(llr, test.codes, test.groups, grid, 0.99)
@@ -101,7 +101,7 @@ def test_bci2000_calibrated_dynamic_stopping(p300_bci2000_path):
 def test_bci2000_spelling_within_three_repetitions(p300_bci2000_path):
     train = load_bci2000(p300_bci2000_path / "eeg3_1.dat")
     test = load_bci2000(p300_bci2000_path / "eeg3_2.dat")
-    assert train.target_text == "T3OF" and test.target_text == "6MK?"
+    assert train.target_text == list("T3OF") and test.target_text == list("6MK?")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         acc, picks = spelling_accuracy(P300Classifier(train.sfreq), train, test, 15)

@@ -13,7 +13,7 @@ from bcicore.simulate.p300_stream import (
     SyntheticP300Stream,
     measure_selection_accuracy,
     record_calibration,
-    snr_for_accuracy,
+    snr_for_selection_accuracy,
 )
 
 GRID = CommandGrid()
@@ -159,19 +159,19 @@ def test_replay_bad_input():
         ReplayP300Stream(data, sfreq, onsets, is_target, GRID, start=10, stop=5)
 
 
-def test_snr_for_accuracy_inverts_the_table():
+def test_snr_for_selection_accuracy_inverts_the_table():
     for snr, acc, _ in SNR_ACCURACY_TABLE:
-        assert snr_for_accuracy(acc) == pytest.approx(snr)
-    assert 0.9 < snr_for_accuracy(0.78) < 1.0
+        assert snr_for_selection_accuracy(acc) == pytest.approx(snr)
+    assert 0.9 < snr_for_selection_accuracy(0.78) < 1.0
     for bad in (0.1, 0.99, float("nan"), True):  # outside the measured 16-94 %
         with pytest.raises(ValidationError, match="accuracy"):
-            snr_for_accuracy(bad)
+            snr_for_selection_accuracy(bad)
 
 
 def test_snr_for_078_gives_about_78_percent():
     """The SNR of 78 % measured afresh (other users than the table's): 240 selections,
     binomial SE 2.7 points; the margin is 3 SE."""
-    r = measure_selection_accuracy(snr_for_accuracy(0.78), n_users=12, n_trials=20,
+    r = measure_selection_accuracy(snr_for_selection_accuracy(0.78), n_users=12, n_trials=20,
                                    random_state=2024)
     assert r["n"] == 240
     assert 0.70 <= r["accuracy"] <= 0.86

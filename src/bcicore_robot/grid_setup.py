@@ -32,7 +32,7 @@ from bcicore.simulate.p300_stream import (
     ReplayP300Stream,
     SyntheticP300Stream,
     record_calibration,
-    snr_for_accuracy,
+    snr_for_selection_accuracy,
     train_detector,
 )
 from bcicore.skills import SkillStore
@@ -85,15 +85,17 @@ def synthetic_bci(grid: CommandGrid, snr: float | None = None, accuracy: float |
                   ) -> tuple[SyntheticP300Stream, P300StreamDetector, float]:
     """A synthetic user's stream and a detector calibrated on them; returns the SNR used.
 
-    Give ``snr`` or ``accuracy`` (then :func:`~bcicore.simulate.p300_stream.snr_for_accuracy`
-    picks the SNR whose measured selection accuracy it is). ``settings`` override
+    Give ``snr`` or ``accuracy`` (then
+    :func:`~bcicore.simulate.p300_stream.snr_for_selection_accuracy` picks the SNR whose
+    measured selection accuracy it is). ``settings`` override
     :data:`~bcicore.simulate.p300_stream.CALIBRATION_SETTINGS` (the accuracy map holds
     for the defaults only).
     """
     if (snr is None) == (accuracy is None):
         raise ValidationError("snr/accuracy", "exactly one of them", (snr, accuracy))
     cfg = {**CALIBRATION_SETTINGS, **settings}
-    value = float(snr) if snr is not None else snr_for_accuracy(float(accuracy or 0.0))
+    value = float(snr) if snr is not None else snr_for_selection_accuracy(
+        float(accuracy or 0.0))
     seeds = np.random.SeedSequence(random_state).spawn(3)
     calibration = SyntheticP300Stream(value, grid, random_state=np.random.default_rng(seeds[0]))
     X, y = record_calibration(calibration, cfg["n_calibration"],

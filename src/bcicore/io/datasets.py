@@ -257,12 +257,17 @@ class P300Session:
         Character (selection) index of each flash.
     codes : ndarray of int, shape (n_flashes,) or None
         Stimulus code (BCI2000: 1-6 rows, 7-12 columns); None when not recorded.
-    target_text : str or None
-        The copy-spelled text, when the file says.
-    grid : list of str or None
-        Row-major labels of the speller matrix, when the file says.
+    target_text : list of str or None
+        The label of every copy-spelled selection, in order (a BCI2000 run's
+        ``TextToSpell`` one character per entry; a simulated session's grid labels),
+        when known.
+    grid : CommandGrid, list of str or None
+        The speller matrix: a :class:`~bcicore.p300.speller.CommandGrid` for simulated
+        sessions (:func:`bcicore.simulate.p300.p300_session`); for recordings the file's
+        row-major labels (BCI2000 ``TargetDefinitions``, which need not be unique), to
+        be laid out as ``n_rows x n_cols``; None when the file does not say.
     n_rows, n_cols : int or None
-        Speller matrix size, when the file says.
+        Speller matrix size, when known.
     recording : BCI2000Recording or None
         The full reader output for BCI2000 runs.
     """
@@ -274,8 +279,8 @@ class P300Session:
     is_target: np.ndarray
     groups: np.ndarray
     codes: np.ndarray | None = None
-    target_text: str | None = None
-    grid: list | None = None
+    target_text: list[str] | None = None
+    grid: Any = None
     n_rows: int | None = None
     n_cols: int | None = None
     recording: object | None = None
@@ -380,7 +385,8 @@ def load_bci2000(path: str | os.PathLike) -> P300Session:
     session = P300Session(
         data=rec.signal, sfreq=rec.sfreq, ch_names=rec.ch_names, onsets=onsets,
         is_target=is_target, groups=character_groups(onsets, rec.sfreq),
-        codes=code[onsets].astype(np.int64), target_text=text or None, grid=grid,
+        codes=code[onsets].astype(np.int64), target_text=list(text) if text else None,
+        grid=grid,
         n_rows=n_rows, n_cols=n_cols, recording=rec,
     )
     return session

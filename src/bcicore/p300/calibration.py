@@ -37,7 +37,7 @@ from sklearn.model_selection import StratifiedKFold
 from .._validation import check_epochs, check_fitted, check_int, check_labels, is_real
 from ..errors import DataFormatError, ValidationError
 from .classifier import _BinaryEpochTags, _jsonable, _read, _write
-from .ensemble import P300EnsembleClassifier, _member_class
+from .ensemble import P300EnsembleClassifier, stored_model_class
 
 __all__ = ["ScoreLikelihoods", "CalibratedP300", "out_of_fold_scores"]
 
@@ -255,7 +255,7 @@ class CalibratedP300(_BinaryEpochTags, ClassifierMixin, BaseEstimator):
             if not isinstance(keys, dict) or keys.get(key) not in arrays:
                 raise DataFormatError(f"{where}: array {key!r} missing from .npz")
             got[key] = arrays[keys[key]]
-        base = _member_class(meta["estimator"], where)._from_state(
+        base = stored_model_class(meta["estimator"], where)._from_state(
             meta["estimator"], arrays, where)
         est = cls(clone(base), **meta["params"])
         lik = ScoreLikelihoods(est.pseudo_count)

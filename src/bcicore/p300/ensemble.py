@@ -59,7 +59,8 @@ from .classifier import (
 )
 from .sgd import roc_auc
 
-__all__ = ["P300EnsembleClassifier", "default_members", "simplex_grid", "one_se_choice"]
+__all__ = ["P300EnsembleClassifier", "default_members", "simplex_grid", "one_se_choice",
+           "stored_model_class"]
 
 #: Classes a stored ensemble may name for its members (nothing else is ever built).
 _MEMBER_CLASSES = {c.__name__: c for c in (P300Classifier, SpatioTemporalLDAClassifier,
@@ -279,7 +280,7 @@ class P300EnsembleClassifier(_Stored, ClassifierMixin, BaseEstimator):
                                   f"got {meta.get('class')!r}")
         specs = meta.get("estimators")
         estimators = None if specs is None else [
-            (spec["name"], _member_class(spec, where)(
+            (spec["name"], stored_model_class(spec, where)(
                 **{k: tuple(v) if isinstance(v, list) else v
                    for k, v in spec["params"].items()}))
             for spec in specs]
@@ -287,7 +288,7 @@ class P300EnsembleClassifier(_Stored, ClassifierMixin, BaseEstimator):
         _restore(est, meta["attrs"], arrays, where)
         est.members_ = _share_fitted_steps(
             [None if stored is None else
-             _member_class(stored, where)._from_state(stored, arrays, where)
+             stored_model_class(stored, where)._from_state(stored, arrays, where)
              for stored in meta["members"]])
         return est
 
@@ -331,8 +332,15 @@ def _share_fitted_steps(members: list) -> list:
     return members
 
 
-def _member_class(stored: dict, where):
-    """The bcicore class a stored model names (a fixed table: nothing is imported)."""
+def stored_model_class(stored: dict, where):
+    """The bcicore classifier class a stored model's JSON names.
+
+    The one way a stored P300 model (an ensemble's member, the model wrapped by
+    :class:`~bcicore.p300.CalibratedP300`) becomes a class: looked up by
+    ``stored["class"]`` in a fixed table of bcicore classifiers (nothing is imported or
+    unpickled); any other name raises :class:`~bcicore.errors.DataFormatError` naming
+    ``where`` (the file being read).
+    """
     classes = {**_MEMBER_CLASSES, P300EnsembleClassifier.__name__: P300EnsembleClassifier}
     member_cls = classes.get(stored.get("class"))
     if member_cls is None:

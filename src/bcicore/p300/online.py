@@ -130,19 +130,16 @@ class P300StreamDetector:
             sample, code = event
         except (TypeError, ValueError):
             raise ValidationError("events", "(sample, code) pairs", event) from None
-        if isinstance(sample, bool) or not isinstance(sample, int | np.integer):
-            raise ValidationError("events", "an integer sample index per event", sample)
-        if isinstance(code, bool) or not isinstance(code, int | np.integer) \
-                or not 1 <= code <= self.grid.n_codes:
+        # the sample index (since reset) of a flash whose epoch start is still buffered
+        check_int(sample, "events", minimum=self._buf_start - self.start)
+        try:
+            check_int(code, "code", 1, self.grid.n_codes)
+        except ValidationError:
             logger.warning("P300StreamDetector: marker code %r is not a stimulus code "
                            "1..%d of the grid; ignored", code, self.grid.n_codes)
             self.n_ignored_events += 1
             return
-        first = int(sample) + self.start
-        if first < self._buf_start:
-            raise ValidationError("events", f"a sample still buffered (>= "
-                                  f"{self._buf_start - self.start})", int(sample))
-        self._pending.append((first, int(code)))
+        self._pending.append((int(sample) + self.start, int(code)))
 
     def update(self, chunk, events=None) -> list[Decision]:
         """Append ``chunk`` ``(n_channels, n_samples)`` and its flash markers.

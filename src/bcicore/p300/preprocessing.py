@@ -12,7 +12,14 @@ import numpy as np
 from scipy import signal as sps
 from sklearn.base import BaseEstimator, TransformerMixin
 
-from .._validation import check_channels, check_epochs, check_fitted, is_real, n_features_in
+from .._validation import (
+    check_channels,
+    check_epochs,
+    check_fitted,
+    check_int,
+    is_real,
+    n_features_in,
+)
 from ..errors import ValidationError
 
 __all__ = [
@@ -304,8 +311,7 @@ class FourierBandpass(_EpochTransformer):
         sfreq = self.sfreq
         if not (is_real(sfreq) and sfreq > 0):
             raise ValidationError("sfreq", "a positive sampling rate in Hz", sfreq)
-        if isinstance(self.decim, bool) or int(self.decim) != self.decim or self.decim < 1:
-            raise ValidationError("decim", "an integer >= 1", self.decim)
+        check_int(self.decim, "decim")
         nyq = sfreq / 2.0
         if not (is_real(self.h_freq) and self.h_freq < nyq):
             raise ValidationError("h_freq", f"below the Nyquist frequency {nyq} Hz "

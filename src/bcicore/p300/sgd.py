@@ -26,7 +26,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.model_selection import StratifiedKFold
 from sklearn.utils.validation import check_array
 
-from .._validation import check_fitted, check_labels, is_real
+from .._validation import check_fitted, check_int, check_labels, is_real
 from ..errors import ValidationError
 
 __all__ = [
@@ -175,9 +175,7 @@ class _LinearBinary(ClassifierMixin, BaseEstimator):
         return w, b
 
     def _check_common(self):
-        if isinstance(self.n_epochs, bool) or int(self.n_epochs) != self.n_epochs \
-                or self.n_epochs < 1:
-            raise ValidationError("n_epochs", "an integer >= 1", self.n_epochs)
+        check_int(self.n_epochs, "n_epochs")
 
 
 class SGDLogisticRegression(_LinearBinary):

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .._validation import is_real
+from .._validation import check_int, is_real
 from ..errors import ValidationError
 
 __all__ = ["ROBOT_COMMANDS", "BCI2000_LETTERS", "CommandGrid", "FlashSchedule",
@@ -156,9 +156,7 @@ class FlashSchedule:
         grid = CommandGrid() if grid is None else grid
         if not isinstance(grid, CommandGrid):
             raise ValidationError("grid", "a CommandGrid", type(grid).__name__)
-        if isinstance(n_repetitions, bool) or int(n_repetitions) != n_repetitions \
-                or n_repetitions < 1:
-            raise ValidationError("n_repetitions", "an integer >= 1", n_repetitions)
+        check_int(n_repetitions, "n_repetitions")
         for name, v in (("flash_duration", flash_duration), ("isi", isi)):
             if not (is_real(v) and v > 0):
                 raise ValidationError(name, "a positive duration in seconds", v)

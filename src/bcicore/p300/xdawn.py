@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import linalg
 
-from .._validation import check_channels, check_epochs, check_fitted, check_labels
+from .._validation import check_channels, check_epochs, check_fitted, check_int, check_labels
 from ..errors import ValidationError
 from .preprocessing import _EpochTransformer
 from .symeig import eigh_small
@@ -48,9 +48,7 @@ def _xdawn(X, mask, n_filters, reg=1e-9, Cx=None):
 
 
 def _check_n_filters(n_filters):
-    if isinstance(n_filters, bool) or int(n_filters) != n_filters or n_filters < 1:
-        raise ValidationError("n_filters", "an integer >= 1", n_filters)
-    return int(n_filters)
+    return check_int(n_filters, "n_filters")
 
 
 class _SupervisedEpochTransformer(_EpochTransformer):

@@ -7,9 +7,9 @@ recording replayed for an attended grid cell).
 """
 
 from .noise import pink_noise
-from .p300 import SyntheticP300, p300_epochs, p300_session
-from .p300_stream import ReplayP300Stream, SyntheticP300Stream, snr_for_accuracy
+from .p300 import p300_epochs, p300_session
+from .p300_stream import ReplayP300Stream, SyntheticP300Stream, snr_for_selection_accuracy
 from .ssvep import ssvep_eeg, ssvep_session
 
-__all__ = ["pink_noise", "ssvep_eeg", "ssvep_session", "p300_epochs", "SyntheticP300",
-           "p300_session", "SyntheticP300Stream", "ReplayP300Stream", "snr_for_accuracy"]
+__all__ = ["pink_noise", "ssvep_eeg", "ssvep_session", "p300_epochs", "p300_session",
+           "SyntheticP300Stream", "ReplayP300Stream", "snr_for_selection_accuracy"]

@@ -7,16 +7,14 @@ centro-parietal spatial pattern, and after every flash a smaller visual N1-like 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..errors import ValidationError
-from ..io.epochs import epochs_from_events
+from ..io.datasets import P300Session
 from ..p300.speller import CommandGrid, FlashSchedule
 from .noise import alpha_rhythm, pink_noise
 
-__all__ = ["p300_epochs", "SyntheticP300", "p300_session"]
+__all__ = ["p300_epochs", "p300_session"]
 
 
 def _p300_topography(n_channels: int) -> tuple[np.ndarray, np.ndarray]:
@@ -118,30 +116,10 @@ def p300_epochs(
     return noise_std * background + p300_amplitude * erp, y
 
 
-@dataclass
-class SyntheticP300:
-    """A simulated speller session (same fields as ``datasets.P300Session``)."""
-
-    data: np.ndarray
-    sfreq: float
-    ch_names: list
-    onsets: np.ndarray
-    is_target: np.ndarray
-    groups: np.ndarray
-    codes: np.ndarray
-    target_text: list
-    grid: CommandGrid
-
-    def epochs(self, tmin: float = 0.0, tmax: float = 0.6, data=None):
-        X = epochs_from_events(self.data if data is None else data, self.sfreq, self.onsets,
-                               tmin, tmax)
-        return X, self.is_target.astype(np.int64)
-
-
 def p300_session(n_characters: int = 5, grid: CommandGrid | None = None,
                  n_repetitions: int = 5, sfreq: float = 250.0, n_channels: int = 8,
                  amplitude: float = 0.5, latency: float = 0.3, width: float = 0.08,
-                 pause: float = 3.0, random_state=None) -> SyntheticP300:
+                 pause: float = 3.0, random_state=None) -> P300Session:
     """Simulate a copy-spelling session on ``grid`` (default: the seed's robot grid).
 
     Parameters
@@ -191,8 +169,9 @@ def p300_session(n_characters: int = 5, grid: CommandGrid | None = None,
         data[:, seg] += 0.3 * amplitude * n1[:m] * pattern[::-1, None]
         if tgt:
             data[:, seg] += amplitude * p300[:m] * pattern[:, None]
-    return SyntheticP300(
+    return P300Session(
         data=data, sfreq=float(sfreq), ch_names=[f"EEG{i + 1}" for i in range(n_channels)],
         onsets=onsets, is_target=is_target, groups=np.concatenate(groups),
-        codes=np.concatenate(codes), target_text=text, grid=grid,
+        codes=np.concatenate(codes), target_text=text, grid=grid, n_rows=grid.n_rows,
+        n_cols=grid.n_cols,
     )

@@ -44,7 +44,7 @@ from .p300 import _bump, _p300_topography
 __all__ = ["FlashRecord", "P300StreamSimulator", "SyntheticP300Stream", "ReplayP300Stream",
            "record_calibration", "CALIBRATION_SETTINGS", "train_detector",
            "measure_selection_accuracy",
-           "SNR_ACCURACY_TABLE", "snr_for_accuracy"]
+           "SNR_ACCURACY_TABLE", "snr_for_selection_accuracy"]
 
 #: Pink-noise filter (poles and zeros interlaced along the unit interval so that the
 #: response falls 3 dB per octave over about three decades of the normalised band;
@@ -514,7 +514,7 @@ def record_calibration(stream: P300StreamSimulator, n_selections: int = 5,
 
 
 #: Detector settings the SNR-to-accuracy table was measured with (and that
-#: :func:`snr_for_accuracy` therefore assumes): classifier plugin (wrapped in
+#: :func:`snr_for_selection_accuracy` therefore assumes): classifier plugin (wrapped in
 #: :class:`~bcicore.p300.calibration.CalibratedP300`, so the detector sums calibrated
 #: log-likelihood ratios), calibration size (the seed's 5 selections x 3 repetitions),
 #: maximum repetitions, dynamic-stopping threshold (``"itr-optimal"``: chosen per user
@@ -628,7 +628,7 @@ SNR_ACCURACY_TABLE: tuple[tuple[float, float, float], ...] = (
 )
 
 
-def snr_for_accuracy(accuracy: float) -> float:
+def snr_for_selection_accuracy(accuracy: float) -> float:
     """The per-user SNR whose measured selection accuracy is ``accuracy``.
 
     Linear interpolation of :data:`SNR_ACCURACY_TABLE` (accuracy increases with SNR);
