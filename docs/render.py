@@ -165,13 +165,58 @@ def _app_security(d: dict):
 # -- p300.json (examples/p300_evaluation.py) ------------------------------------------
 
 
+def _auc_ci(c: dict) -> str:
+    """An AUC with its 95 % interval."""
+    return f"{c['auc']:.4f} ({c['ci95'][0]:.3f}-{c['ci95'][1]:.3f})"
+
+
 @view("p300.json", "auc")
 def _p300_auc(d: dict):
-    header = ["classifier", "S1", "S2", "S3", "mean"]
+    loso = d["loso"]
+    extra = [s for s in loso["subjects"] if not s.startswith("S")]
+    n_unicorn = len(loso["subjects"]) - len(extra)
+    header = ["classifier", *[f"S{k + 1}" for k in range(n_unicorn)], "mean", *extra,
+              f"mean of {len(loso['subjects'])}", "chosen LOSO for"]
     order = sorted(d["auc"], key=lambda n: -d["auc_mean"][n])
-    return header, [[f"`{n}`", *[fmt(v, 4) for v in d["auc"][n]],
+    rows = []
+    for n in order:
+        folds = loso["fold_auc"].get(n) or {s: f for s, f in
+                                            loso["anchor_fold_auc"].items()}
+        mean_all = math.fsum(math.fsum(folds[s]) / len(folds[s])
+                             for s in loso["subjects"]) / len(loso["subjects"])
+        chosen = [s for s in loso["subjects"] if loso["choice"][s] == n]
+        rows.append([f"`{n}`", *[fmt(v, 4) for v in d["auc"][n]],
                      f"**{fmt(d['auc_mean'][n], 4)}**" if n == "p300-ensemble"
-                     else fmt(d["auc_mean"][n], 4)] for n in order]
+                     else fmt(d["auc_mean"][n], 4),
+                     *[fmt(math.fsum(folds[s]) / len(folds[s]), 4) for s in extra],
+                     fmt(mean_all, 4), ", ".join(chosen) or "—"])
+    pick = [loso["loso"][s]["auc"] for s in loso["subjects"]]
+    rows.append(["**design chosen leave-one-subject-out**",
+                 *[fmt(v, 4) for v in pick[:n_unicorn]],
+                 f"**{fmt(loso['mean_unicorn']['loso']['auc'], 4)}**",
+                 *[fmt(v, 4) for v in pick[n_unicorn:]],
+                 f"**{fmt(loso['mean']['loso']['auc'], 4)}**",
+                 "(each subject: the design best on the others)"])
+    return header, rows
+
+
+@view("p300.json", "loso")
+def _p300_loso(d: dict):
+    loso = d["loso"]
+    header = ["subject", "per subject: design chosen on all dev subjects", "AUC (95 % CI)",
+              "LOSO: design chosen on the other subjects", "AUC (95 % CI)",
+              "anchor AUC (95 % CI)"]
+    rows = [[s, f"`{loso['per_subject'][s]['design']}`", _auc_ci(loso["per_subject"][s]),
+             f"`{loso['loso'][s]['design']}`", _auc_ci(loso["loso"][s]),
+             _auc_ci(loso["anchor"][s])]
+            for s in loso["subjects"]]
+    for key in ("mean_unicorn", "mean"):
+        m = loso[key]
+        if key == "mean_unicorn" and m["subjects"] == loso["mean"]["subjects"]:
+            continue  # no subject besides p300-unicorn's
+        rows.append([f"**mean {', '.join(m['subjects'])}**", "", _auc_ci(m["per_subject"]),
+                     "", f"**{_auc_ci(m['loso'])}**", _auc_ci(m["anchor"])])
+    return header, rows
 
 
 @view("p300.json", "bci2000-stopping")

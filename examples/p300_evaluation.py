@@ -17,6 +17,14 @@
 #   column, the other 14 the other rows and columns).
 # * Wolpaw ITR with the time per flash and the pause between selections of each
 #   recording; calibration time of the seed pipeline vs scikit-learn.
+# * Leave-one-subject-out design choice over the development subjects (p300-unicorn
+#   S1-S3 and the BCI2000 sample subject, runs eeg3_1 + eeg3_2 as one subject of 8
+#   characters): every candidate design is measured on every subject with the same
+#   character-grouped 5-fold protocol; the design a subject gets is the one with the best
+#   mean over the *other* subjects, and its figure on the left-out subject is what a new
+#   user can expect. Beside it the per-subject figure (the design chosen on all dev
+#   subjects) and the anchor, each with a 95 % bootstrap interval over the held-out
+#   characters (folds).
 #
 # Data: set ``BCICORE_DATA`` to the folder holding ``p300-unicorn/`` (g.tec Unicorn
 # BR41N.IO hackathon recordings, e.g. repository tomarp/P300-Speller, folder data/) and
@@ -53,15 +61,19 @@ from bcicore.p300 import (  # noqa: E402
     FourierBandpass,
     P300Classifier,
     P300EnsembleClassifier,
+    ToeplitzLDAClassifier,
     itr_bits_per_minute,
     itr_optimal_threshold,
     make_seed_pipeline,
 )
+from bcicore.p300.ensemble import default_members  # noqa: E402
 from bcicore.p300.evaluation import (  # noqa: E402
     anchor_epochs,
     anchor_pipeline,
     dynamic_stopping,
+    fold_bootstrap_ci,
     grouped_cv_auc,
+    leave_one_subject_out_choice,
     spelling_accuracy,
     virtual_codes,
 )
@@ -74,6 +86,20 @@ ENSEMBLE = "p300-ensemble"
 ANCHOR = "anchor (pyriemann, causal filter)"
 LRCV = "seed features + LogisticRegressionCV"
 SAFE_THRESHOLD = 0.99
+TLDA = "st-tlda (block-Toeplitz LDA, 0.5-20 Hz at ~125 Hz)"
+ENSEMBLE_TLDA = "p300-ensemble + st-tlda"
+
+
+def extra_designs(sfreq: float) -> dict:
+    """Candidate designs that are not registered plugins (measured, chosen LOSO)."""
+    decim = max(1, int(round(sfreq / 125.0)))
+    return {
+        TLDA: ToeplitzLDAClassifier(sfreq, decim=decim),
+        ENSEMBLE_TLDA: P300EnsembleClassifier(sfreq, estimators=[
+            *default_members(sfreq), ("st-tlda", ToeplitzLDAClassifier(sfreq, decim=decim))]),
+    }
+
+
 VIRTUAL_GRID = CommandGrid([[f"r{r}c{c}" for c in range(8)] for r in range(8)])
 
 
@@ -156,19 +182,22 @@ def ensemble_cv(session, n_mappings: int, seed: int):
                      "seconds_per_selection": t_sel}
     stop["itr"]["thresholds"] = thresholds
     stop["safe"]["threshold"] = SAFE_THRESHOLD
-    return float(np.mean(aucs)), stop, {"seconds_per_flash": soa, "pause_s": pause,
-                                         "max_repetitions": max_rep}
+    return aucs, stop, {"seconds_per_flash": soa, "pause_s": pause,
+                        "max_repetitions": max_rep}
 
 
 def evaluate_unicorn(subjects, n_mappings: int, seed: int):
     names = [n for n in plugins.available("classifier") if n != ENSEMBLE]
-    auc: dict[str, list[float]] = {n: [] for n in [ENSEMBLE, *names, LRCV, ANCHOR]}
+    extras = list(extra_designs(250.0))
+    auc: dict[str, list[float]] = {n: [] for n in [ENSEMBLE, *names, *extras, LRCV, ANCHOR]}
+    folds: dict[str, list[list[float]]] = {n: [] for n in auc}
     stopping: list[dict] = []
     for k, s in enumerate(subjects, start=1):
         X, y = s.epochs(0.0, 0.6)
         t0 = time.perf_counter()
-        ens_auc, stop, tm = ensemble_cv(s, n_mappings, seed + k)
-        auc[ENSEMBLE].append(ens_auc)
+        ens_folds, stop, tm = ensemble_cv(s, n_mappings, seed + k)
+        folds[ENSEMBLE].append(ens_folds)
+        ens_auc = float(np.mean(ens_folds))
         stopping.append({"subject": k, **tm, **{f"{key}_{f}": v for key, d in stop.items()
                                                 for f, v in d.items()}})
         print(f"subject {k}: ensemble AUC {ens_auc:.4f} ({time.perf_counter() - t0:.0f} s);"
@@ -178,19 +207,90 @@ def evaluate_unicorn(subjects, n_mappings: int, seed: int):
               f"{stop['itr']['thresholds']}: acc {stop['itr']['accuracy']:.3f}, reps "
               f"{stop['itr']['repetitions_mean']:.2f}, ITR "
               f"{stop['itr']['itr_bits_per_min']:.1f} bits/min")
-        for n in names:
-            est = plugins.create("classifier", n, sfreq=s.sfreq)
-            auc[n].append(float(grouped_cv_auc(est, X, y, s.groups).mean()))
-        auc[LRCV].append(float(grouped_cv_auc(lrcv_equivalent(s.sfreq, int(len(y) * 0.8)),
-                                              X, y, s.groups).mean()))
-        try:
-            Xa, _ = anchor_epochs(s)
-            auc[ANCHOR].append(float(grouped_cv_auc(anchor_pipeline(), Xa, y,
-                                                    s.groups).mean()))
-        except ImportError:
-            auc[ANCHOR].append(float("nan"))
+        for n, v in candidate_fold_aucs(s.sfreq, X, y, s.groups, names).items():
+            folds[n].append(v)
+        folds[LRCV].append(grouped_cv_auc(lrcv_equivalent(s.sfreq, int(len(y) * 0.8)),
+                                          X, y, s.groups).tolist())
+        folds[ANCHOR].append(anchor_fold_aucs([s], X, y, s.groups))
+        for n, v in folds.items():
+            auc[n].append(float(np.mean(v[-1])))
         print("   " + ", ".join(f"{n} {v[-1]:.4f}" for n, v in auc.items()))
-    return auc, stopping
+    return auc, folds, stopping
+
+
+def candidate_fold_aucs(sfreq, X, y, groups, names) -> dict:
+    """Fold AUCs of the registered classifiers ``names`` and of :func:`extra_designs`."""
+    ests = {n: plugins.create("classifier", n, sfreq=sfreq) for n in names}
+    ests.update(extra_designs(sfreq))
+    return {n: grouped_cv_auc(est, X, y, groups).tolist() for n, est in ests.items()}
+
+
+def anchor_fold_aucs(sessions, X, y, groups) -> list[float]:
+    """The anchor's fold AUCs on the causally filtered epochs of ``sessions`` (NaN
+    without pyriemann)."""
+    try:
+        Xa = np.concatenate([anchor_epochs(s)[0] for s in sessions])
+    except ImportError:
+        return [float("nan")] * 5
+    return grouped_cv_auc(anchor_pipeline(), Xa, y, groups).tolist()
+
+
+def evaluate_loso(unicorn_folds: dict, runs, real_bci: bool) -> dict:
+    """Leave-one-subject-out design choice over the development subjects.
+
+    ``unicorn_folds``: ``{design: [fold AUCs of S1, S2, ...]}`` from
+    :func:`evaluate_unicorn`; the BCI2000 runs (when real) add the subject ``eeg3``
+    (both runs, 8 characters, the same 5-fold protocol). The anchor is no candidate (it
+    reads causally filtered continuous data); it is measured beside.
+    """
+    n_sub = len(unicorn_folds[ENSEMBLE])
+    subjects = [f"S{k}" for k in range(1, n_sub + 1)]
+    fold_auc = {n: dict(zip(subjects, v, strict=True)) for n, v in unicorn_folds.items()}
+    if real_bci:
+        X = np.concatenate([r.epochs()[0] for r in runs])
+        y = np.concatenate([r.epochs()[1] for r in runs])
+        offsets = np.cumsum([0] + [int(np.max(r.groups)) + 1 for r in runs[:-1]])
+        groups = np.concatenate([np.asarray(r.groups) + o for r, o in zip(runs, offsets,
+                                                                           strict=True)])
+        names = [n for n in plugins.available("classifier")]
+        extra = candidate_fold_aucs(runs[0].sfreq, X, y, groups, names)
+        extra[LRCV] = grouped_cv_auc(lrcv_equivalent(runs[0].sfreq, int(len(y) * 0.8)),
+                                     X, y, groups).tolist()
+        extra[ANCHOR] = anchor_fold_aucs(runs, X, y, groups)
+        for n in fold_auc:
+            fold_auc[n]["eeg3"] = extra[n]
+        subjects.append("eeg3")
+        print("eeg3 (eeg3_1 + eeg3_2): " + ", ".join(
+            f"{n} {np.mean(v):.4f}" for n, v in extra.items()))
+    anchor = fold_auc.pop(ANCHOR)
+    choice = leave_one_subject_out_choice(fold_auc)
+
+    def cell(design_of, subs):
+        picked = [fold_auc[design_of[s]][s] if design_of is not None else anchor[s]
+                  for s in subs]
+        lo, hi = fold_bootstrap_ci(picked)
+        return {"auc": float(np.mean([np.mean(f) for f in picked])), "ci95": [lo, hi]}
+
+    everyone = {s: choice["all"] for s in subjects}
+    out = {"subjects": subjects, "designs": list(fold_auc), "fold_auc": fold_auc,
+           "anchor_fold_auc": anchor, "choice": choice, "per_subject": {}, "loso": {},
+           "anchor": {}}
+    for s in subjects:
+        out["per_subject"][s] = {"design": choice["all"], **cell(everyone, [s])}
+        out["loso"][s] = {"design": choice[s], **cell(choice, [s])}
+        out["anchor"][s] = cell(None, [s])
+    groups_of = {"mean": subjects, "mean_unicorn": [s for s in subjects if s != "eeg3"]}
+    for key, subs in groups_of.items():
+        out[key] = {"per_subject": cell(everyone, subs), "loso": cell(choice, subs),
+                    "anchor": cell(None, subs), "subjects": subs}
+    for s in subjects:
+        print(f"LOSO {s}: chosen on the others {choice[s]!r}: "
+              f"{out['loso'][s]['auc']:.4f}; per-subject ({choice['all']!r}) "
+              f"{out['per_subject'][s]['auc']:.4f}; anchor {out['anchor'][s]['auc']:.4f}")
+    m = out["mean"]
+    print(f"LOSO mean over {subjects}: {m['loso']['auc']:.4f} {np.round(m['loso']['ci95'], 4)}"
+          f", per-subject {m['per_subject']['auc']:.4f}, anchor {m['anchor']['auc']:.4f}")
+    return out
 
 
 def calibration_times(subjects):
@@ -363,10 +463,11 @@ def main(argv=None):
     subjects, real_unicorn = load_subjects()
     train, test, real_bci = load_runs()
     n_mappings = args.mappings if real_unicorn else min(args.mappings, 3)  # smoke run
-    auc, unicorn_stop = evaluate_unicorn(subjects, n_mappings, args.seed)
+    auc, unicorn_folds, unicorn_stop = evaluate_unicorn(subjects, n_mappings, args.seed)
     print("\nmean AUC over subjects:")
     for n, v in auc.items():
         print(f"  {n:40s} {np.nanmean(v):.4f}  per subject {np.round(v, 4).tolist()}")
+    loso = evaluate_loso(unicorn_folds, (train, test), real_bci)
     stop = bci2000_stopping(train, test, real_bci)
     curves = spelling(train, test, real_bci)
     cal = calibration_times(subjects)
@@ -381,6 +482,7 @@ def main(argv=None):
                     "characters, AUC = mean of fold AUCs; anchor on causally "
                     "(sosfilt) 0.5-12 Hz band-passed epochs",
         "auc": auc, "auc_mean": {n: float(np.nanmean(v)) for n, v in auc.items()},
+        "auc_folds": unicorn_folds, "loso": loso,
         "unicorn_stopping": unicorn_stop,
         "bci2000": stop, "spelling_accuracy_fixed_repetitions": curves,
         "calibration_s": cal,

@@ -12,6 +12,7 @@ from .calibration import CalibratedP300, ScoreLikelihoods
 from .classifier import (
     P300Classifier,
     SpatioTemporalLDAClassifier,
+    ToeplitzLDAClassifier,
     XdawnLDAClassifier,
     XdawnTangentSpaceClassifier,
     make_seed_pipeline,
@@ -48,6 +49,7 @@ __all__ = [
     "SpatialWhitening",
     "SpatioTemporalLDAClassifier",
     "TangentSpace",
+    "ToeplitzLDAClassifier",
     "Vectorizer",
     "WindowMeans",
     "Xdawn",

@@ -26,7 +26,7 @@ from .._validation import (
     n_features_in,
 )
 from ..errors import DataFormatError, DataNotFoundError, ValidationError
-from .lda import ShrinkageLDA
+from .lda import BlockToeplitzLDA, ShrinkageLDA
 from .preprocessing import (
     ArtifactEditor,
     ChannelMeanRemoval,
@@ -45,6 +45,7 @@ __all__ = [
     "SpatioTemporalLDAClassifier",
     "XdawnLDAClassifier",
     "XdawnTangentSpaceClassifier",
+    "ToeplitzLDAClassifier",
     "make_seed_pipeline",
 ]
 
@@ -509,4 +510,44 @@ class XdawnLDAClassifier(_EpochClassifier):
             ("xdawn", Xdawn(self.n_filters)),
             ("vector", Vectorizer()),
             ("clf", ShrinkageLDA()),
+        ]
+
+
+class ToeplitzLDAClassifier(_EpochClassifier):
+    """LDA with a block-Toeplitz covariance on robust epochs (``classifier:st-tlda``).
+
+    Mean removal -> spatial whitening -> :class:`RobustClip` (``clip``; None skips both)
+    -> Fourier band-pass ``l_freq``-``h_freq`` and decimation by ``decim`` ->
+    :class:`~bcicore.p300.lda.BlockToeplitzLDA`. The Toeplitz covariance (noise
+    stationary within the epoch) needs far fewer numbers than a full one, so the epochs
+    keep a finer time grid than ``st-lda``'s 50 Hz: default 0.5-20 Hz at
+    ``sfreq / decim`` = 125 Hz (Sosulski & Tangermann, J. Neural Eng. 19, 066001, 2022).
+
+    Parameters
+    ----------
+    sfreq : float
+        Sampling rate of the epochs in Hz.
+    l_freq, h_freq : float
+        Pass band in Hz.
+    decim : int
+        Keep every ``decim``-th band-passed sample.
+    clip : float or None
+        Robust clipping level after whitening.
+    """
+
+    def __init__(self, sfreq: float = 250.0, l_freq: float = 0.5, h_freq: float = 20.0,
+                 decim: int = 2, clip: float | None = 2.0):
+        self.sfreq = sfreq
+        self.l_freq = l_freq
+        self.h_freq = h_freq
+        self.decim = decim
+        self.clip = clip
+
+    def _steps(self):
+        return [
+            ("mean", ChannelMeanRemoval()),
+            *_robust_front(self.clip),
+            ("bandpass", FourierBandpass(self.l_freq, self.h_freq, self.sfreq,
+                                         decim=self.decim)),
+            ("clf", BlockToeplitzLDA()),
         ]

@@ -49,6 +49,7 @@ from ..errors import DataFormatError, ValidationError
 from .classifier import (
     P300Classifier,
     SpatioTemporalLDAClassifier,
+    ToeplitzLDAClassifier,
     XdawnLDAClassifier,
     XdawnTangentSpaceClassifier,
     _EpochClassifier,
@@ -64,7 +65,8 @@ __all__ = ["P300EnsembleClassifier", "default_members", "simplex_grid", "one_se_
 
 #: Classes a stored ensemble may name for its members (nothing else is ever built).
 _MEMBER_CLASSES = {c.__name__: c for c in (P300Classifier, SpatioTemporalLDAClassifier,
-                                           XdawnLDAClassifier, XdawnTangentSpaceClassifier)}
+                                           XdawnLDAClassifier, XdawnTangentSpaceClassifier,
+                                           ToeplitzLDAClassifier)}
 
 
 def default_members(sfreq: float = 250.0, clip: float | None = 2.0) -> list:

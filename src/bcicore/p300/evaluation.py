@@ -14,6 +14,9 @@
   as soon as it reaches a threshold (ITR: :mod:`bcicore.p300.stopping`).
 * :func:`virtual_codes`: stimulus codes for a recording that stored only target /
   non-target per flash (p300-unicorn), so its real EEG can drive a grid speller.
+* :func:`leave_one_subject_out_choice`: every design choice made on the *other*
+  development subjects, so the figure of the left-out subject is what a new user can
+  expect; :func:`fold_bootstrap_ci` gives its confidence interval.
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ from .sgd import roc_auc
 from .speller import CommandGrid, SpellerDecoder
 
 __all__ = ["grouped_cv_auc", "anchor_pipeline", "anchor_epochs", "spelling_accuracy",
-           "dynamic_stopping", "virtual_codes"]
+           "dynamic_stopping", "virtual_codes", "leave_one_subject_out_choice",
+           "fold_bootstrap_ci"]
 
 
 def grouped_cv_auc(estimator, X, y, groups, n_splits: int = 5) -> np.ndarray:
@@ -182,3 +186,61 @@ def virtual_codes(is_target, groups, grid: CommandGrid, targets, random_state=No
             codes[rep[hit]] = rng.permutation([row, col])
             codes[rep[~is_target[rep]]] = rng.permutation(others)
     return codes
+
+
+def leave_one_subject_out_choice(fold_auc: dict) -> dict:
+    """The design each subject gets when it is left out of the choice.
+
+    Parameters
+    ----------
+    fold_auc : dict
+        ``{design: {subject: per-fold AUCs}}``, every design measured on every subject
+        with the same protocol (a subject's figure is the mean of its fold AUCs).
+
+    Returns
+    -------
+    dict
+        ``{subject: design}``: the design with the highest mean over the *other*
+        subjects of their figures (ties: the first in ``fold_auc``'s order), so no
+        choice sees the subject it is measured on. With one subject only there are no
+        others and the choice is made on all (``"all"`` key: the design chosen on every
+        subject, what a new user gets).
+    """
+    designs = list(fold_auc)
+    if not designs:
+        raise ValidationError("fold_auc", "at least one design", fold_auc)
+    subjects = list(fold_auc[designs[0]])
+    for d in designs:
+        if list(fold_auc[d]) != subjects:
+            raise ValidationError("fold_auc", f"the subjects {subjects} for every design",
+                                  f"{d}: {list(fold_auc[d])}")
+    figure = {d: {s: float(np.mean(fold_auc[d][s])) for s in subjects} for d in designs}
+
+    def best(on):
+        scores = [np.mean([figure[d][s] for s in on]) for d in designs]
+        return designs[int(np.argmax(scores))]
+
+    choice = {s: best([o for o in subjects if o != s] or subjects) for s in subjects}
+    choice["all"] = best(subjects)
+    return choice
+
+
+def fold_bootstrap_ci(fold_aucs, n_boot: int = 10000, level: float = 0.95,
+                      random_state=0) -> tuple[float, float]:
+    """Percentile bootstrap interval of a mean over subjects of mean fold AUCs.
+
+    ``fold_aucs`` is one sequence of per-fold AUCs per subject (a single subject: one
+    sequence in a list). Every draw resamples each subject's folds (held-out characters)
+    with replacement, independently across subjects, and averages the subjects' means:
+    the interval says how much the figure depends on which characters were recorded.
+    """
+    folds = [np.asarray(f, dtype=np.float64) for f in fold_aucs]
+    if not folds or any(f.ndim != 1 or f.size == 0 for f in folds):
+        raise ValidationError("fold_aucs", "one non-empty sequence of AUCs per subject",
+                              [np.shape(f) for f in folds])
+    rng = np.random.default_rng(random_state)
+    draws = np.mean([f[rng.integers(0, f.size, (n_boot, f.size))].mean(axis=1)
+                     for f in folds], axis=0)
+    tail = 100.0 * (1.0 - level) / 2.0
+    lo, hi = np.percentile(draws, [tail, 100.0 - tail])
+    return float(lo), float(hi)

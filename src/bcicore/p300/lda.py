@@ -25,11 +25,14 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import linalg
+from sklearn.base import BaseEstimator, ClassifierMixin
 
-from .._validation import check_labels
+from .._validation import check_epochs, check_fitted, check_labels, n_features_in
+from ..errors import ValidationError
 from .sgd import _check_X, _LinearBinary
 
-__all__ = ["ShrinkageLDA", "ledoit_wolf_shrinkage"]
+__all__ = ["ShrinkageLDA", "ledoit_wolf_shrinkage", "BlockToeplitzLDA",
+           "block_toeplitz_covariance", "block_toeplitz_reference"]
 
 
 def ledoit_wolf_shrinkage(Z: np.ndarray, gram: np.ndarray) -> float:
@@ -104,3 +107,126 @@ class ShrinkageLDA(_LinearBinary):
         self.coef_ = (sol[:, 1] - sol[:, 0])[None, :]
         self.intercept_ = np.array([intercepts[1] - intercepts[0]])
         return self
+
+
+def block_toeplitz_covariance(Z: np.ndarray) -> np.ndarray:
+    """Block-Toeplitz covariance of centred spatio-temporal epochs ``Z`` (n, C, T).
+
+    The noise of an ERP epoch is taken as stationary within the epoch: the covariance of
+    channel :math:`c` at time :math:`t` with channel :math:`d` at time :math:`s` depends
+    on the lag :math:`s - t` only (Sosulski & Tangermann, J. Neural Eng. 19, 066001,
+    2022). Each lag block is the average over the epoch of the sample cross-covariances
+    at that lag, divided by :math:`T` rather than by the number of pairs
+    :math:`T - |s - t|` (the Bartlett taper, which keeps the matrix positive
+    semi-definite and damps long lags, estimated from the fewest pairs):
+
+    .. math:: B_\\tau = \\frac{1}{T} \\sum_{t=0}^{T-1-\\tau} \\frac1n \\sum_i
+              z_{i,:,t}\\, z_{i,:,t+\\tau}^\\top,\\qquad
+              \\Sigma_{(c,t),(d,s)} = (B_{s-t})_{cd},\\quad B_{-\\tau} = B_\\tau^\\top.
+
+    Returns the :math:`CT \\times CT` matrix in the order of ``Z.reshape(n, C * T)``
+    (channel after channel).
+    """
+    n, C, T = Z.shape
+    S = np.einsum("nct,nds->ctds", Z, Z, optimize=True) / n
+    blocks = np.empty((2 * T - 1, C, C))
+    for tau in range(T):
+        # S[c, t, d, t + tau] for t = 0..T-1-tau, averaged with the Bartlett weight
+        lagged = np.diagonal(S, offset=tau, axis1=1, axis2=3).sum(axis=-1) / T
+        blocks[T - 1 + tau] = lagged
+        blocks[T - 1 - tau] = lagged.T
+    t = np.arange(T)
+    full = blocks[t[None, :] - t[:, None] + T - 1]  # [t, s, c, d] = B_{s-t}[c, d]
+    return np.ascontiguousarray(full.transpose(2, 0, 3, 1).reshape(C * T, C * T))
+
+
+def block_toeplitz_reference(Z: np.ndarray) -> np.ndarray:
+    """:func:`block_toeplitz_covariance` by explicit loops (for the tests)."""
+    n, C, T = Z.shape
+    out = np.zeros((C * T, C * T))
+    for c in range(C):
+        for d in range(C):
+            for t in range(T):
+                for s in range(T):
+                    lag = s - t
+                    acc = 0.0
+                    for u in range(T - abs(lag)):
+                        a, b = (u, u + lag) if lag >= 0 else (u - lag, u)
+                        acc += float(np.mean(Z[:, c, a] * Z[:, d, b]))
+                    out[c * T + t, d * T + s] = acc / T
+    return out
+
+
+class BlockToeplitzLDA(ClassifierMixin, BaseEstimator):
+    """Binary LDA on spatio-temporal epochs with a block-Toeplitz, shrunk covariance.
+
+    Input: epochs ``(n_epochs, n_channels, n_times)`` (after band-pass and decimation).
+    The class-centred epochs give the block-Toeplitz covariance
+    :math:`\\Sigma_T` (:func:`block_toeplitz_covariance`), shrunk towards
+    :math:`\\nu I` (:math:`\\nu = \\mathrm{tr}\\,\\Sigma_T / d`) with the Ledoit-Wolf
+    :math:`\\gamma` of the flattened centred epochs:
+    :math:`\\hat\\Sigma = (1-\\gamma)\\Sigma_T + \\gamma\\nu I`, then
+    :math:`w = \\hat\\Sigma^{-1}(\\mu_1 - \\mu_0)`,
+    :math:`b = -w^\\top(\\mu_0 + \\mu_1)/2 + \\log(\\pi_1/\\pi_0)`. The Toeplitz
+    structure estimates :math:`(2T-1)C^2` numbers instead of :math:`(CT)^2/2`, so the
+    epochs can keep a finer time grid (Sosulski & Tangermann, J. Neural Eng. 19,
+    066001, 2022).
+
+    Attributes
+    ----------
+    coef_ : ndarray, shape (1, n_channels * n_times)
+    intercept_ : ndarray, shape (1,)
+    shrinkage_ : float
+    classes_ : ndarray, shape (2,)
+    """
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.classifier_tags.multi_class = False
+        return tags
+
+    def fit(self, X, y):
+        """Class means, the shrunk block-Toeplitz covariance and the discriminant."""
+        X = check_epochs(X)
+        self.classes_, y01 = check_labels(y, X.shape[0])
+        n, C, T = X.shape
+        flat = X.reshape(n, C * T)
+        priors = np.array([np.mean(y01 == c) for c in (0, 1)])
+        means = np.array([flat[y01 == c].mean(axis=0) for c in (0, 1)])
+        Z = flat - means[y01.astype(int)]
+        cov = block_toeplitz_covariance(Z.reshape(n, C, T))
+        d = C * T
+        gamma = ledoit_wolf_shrinkage(Z, Z.T @ Z / n)
+        nu = float(np.trace(cov)) / d
+        cov *= 1.0 - gamma
+        cov.flat[:: d + 1] += gamma * nu + 1e-12 * max(nu, 1e-300)
+        diff = means[1] - means[0]
+        try:
+            w = linalg.solve(cov, diff, assume_a="pos")
+        except (linalg.LinAlgError, ValueError):  # degenerate data: least squares
+            w = linalg.lstsq(cov, diff)[0]
+        self.coef_ = w[None, :]
+        self.intercept_ = np.array([-0.5 * float(w @ (means[0] + means[1]))
+                                    + float(np.log(priors[1] / priors[0]))])
+        self.shrinkage_ = float(gamma)
+        self.n_channels_, self.n_times_ = C, T
+        self.n_features_in_ = n_features_in(X)
+        return self
+
+    def decision_function(self, X):
+        """:math:`w^\\top \\mathrm{vec}(X) + b` per epoch (positive = ``classes_[1]``)."""
+        check_fitted(self, "coef_")
+        X = check_epochs(X)
+        if X.shape[1:] != (self.n_channels_, self.n_times_):
+            raise ValidationError("X", f"epochs of {self.n_channels_} channels x "
+                                  f"{self.n_times_} samples (as at fit)", X.shape)
+        return X.reshape(X.shape[0], -1) @ self.coef_[0] + self.intercept_[0]
+
+    def predict_proba(self, X):
+        """Class probabilities :math:`\\sigma(\\pm(w^\\top x + b))`, columns = ``classes_``."""
+        p1 = 0.5 * (1.0 + np.tanh(0.5 * self.decision_function(X)))
+        return np.column_stack([1.0 - p1, p1])
+
+    def predict(self, X):
+        """The more probable class."""
+        return self.classes_[(self.decision_function(X) > 0).astype(int)]
