@@ -26,6 +26,7 @@ from bcicore.p300 import (
     SpatialWhitening,
     SpatioTemporalLDAClassifier,
     TangentSpace,
+    ToeplitzLDAClassifier,
     Vectorizer,
     WindowMeans,
     Xdawn,
@@ -34,6 +35,7 @@ from bcicore.p300 import (
     XdawnTangentSpaceClassifier,
     make_seed_pipeline,
 )
+from bcicore.p300.lda import BlockToeplitzLDA
 from bcicore.p300.sgd import roc_auc
 from bcicore.p300.xdawn import oas_covariances, riemann_mean
 from bcicore.simulate.p300 import p300_session
@@ -56,6 +58,7 @@ EPOCH_ESTIMATORS = [
     P300Classifier(cv=3, decim=1, **_SMALL), XdawnLDAClassifier(decim=1, **_SMALL),
     XdawnTangentSpaceClassifier(**_SMALL), SpatioTemporalLDAClassifier(decim=1, **_SMALL),
     P300EnsembleClassifier(10.0, estimators=_SMALL_MEMBERS, cv=2),
+    ToeplitzLDAClassifier(decim=1, **_SMALL), BlockToeplitzLDA(),
     CalibratedP300(SpatioTemporalLDAClassifier(decim=1, **_SMALL), cv=3),
 ]
 ESTIMATORS = [SGDLogisticRegression(), SGDLogisticRegressionCV(cv=3)] + [

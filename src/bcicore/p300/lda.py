@@ -182,6 +182,8 @@ class BlockToeplitzLDA(ClassifierMixin, BaseEstimator):
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
+        tags.input_tags.three_d_array = True
+        tags.input_tags.two_d_array = False
         tags.classifier_tags.multi_class = False
         return tags
 
