@@ -21,6 +21,7 @@ from bcicore.app import AppServer, P300Grid, SsvepScreens  # noqa: E402
 from bcicore.app.browser import Browser, find_chromium  # noqa: E402
 from bcicore.app.drive import feed  # noqa: E402
 from bcicore.app.measure import check_frame_log, frame_intervals  # noqa: E402
+from bcicore.app.plant import grid_actions  # noqa: E402
 from bcicore.protocols import Decision  # noqa: E402
 
 
@@ -192,7 +193,8 @@ def test_an_unrenderable_frequency_is_reported_on_the_page_and_in_the_log(browse
 def test_p300_flashes_follow_the_schedule_and_their_onsets_are_markers(browser, tmp_path):
     nav = _navigation()
     plant = nav.HomePlant(nav.Room.study2())
-    grid = P300Grid(random_state=3, n_repetitions=1, decision_timeout=30.0)
+    grid = P300Grid(random_state=3, n_repetitions=1, decision_timeout=30.0,
+                    actions=grid_actions(plant))
     with AppServer(grid, plant=plant, marker_name="bcicore-test-p300") as server:
         page = _open(browser, server, ready="window.bcicoreApp && bcicoreApp.role && "
                                             "bcicoreApp.flashLog.length > 0")
@@ -202,9 +204,9 @@ def test_p300_flashes_follow_the_schedule_and_their_onsets_are_markers(browser, 
         log = [r for r in page.evaluate("bcicoreApp.flashLog") if r[0] == 1][:n]
         time.sleep(0.2)
         h0 = plant.desired_heading
-        server.on_decision(Decision("@RGHT", np.ones(16), 0.0, True))
+        server.on_decision(Decision("@TRHT", np.ones(16), 0.0, True))
         assert page.wait_for("document.querySelector('.cell.decoded') && "
-                             "document.querySelector('.cell.decoded').textContent") == "@RGHT"
+                             "document.querySelector('.cell.decoded').textContent") == "@TRHT"
         text = page.evaluate("document.getElementById('decision').textContent")
         shot = page.screenshot(tmp_path / "p300.png")
         page.close()
@@ -228,7 +230,7 @@ def test_p300_flashes_follow_the_schedule_and_their_onsets_are_markers(browser, 
     assert frame_t.size == marker_t.size == len(codes)
     assert np.max(offset - error) <= np.min(offset + error)
     assert np.all(np.abs(np.diff(marker_t) - np.diff(frame_t)) <= error[1:] + error[:-1])
-    assert "turn right" in text
+    assert "turn right on the spot" in text  # the robot vocabulary's wording
     assert plant.desired_heading == pytest.approx(h0 - plant.turn_angle)
     assert shot.stat().st_size > 5000
 

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from bcicore.app.cli import add_app_parser, build_parser, make_plant, run_app
+from bcicore.app.plant_factory import parse_plant_params
 from bcicore.app.drive import feed
 from bcicore.errors import ValidationError
 from bcicore.protocols import Decision
@@ -115,11 +116,31 @@ def test_a_bad_option_is_said_without_a_traceback():
 
 def test_plants_come_from_the_plugin_registry():
     pytest.importorskip("pymunk", reason="the navigation plant needs the robot extra")
-    plant = make_plant(room="study2")
+    args = build_parser().parse_args(["--plant", "home", "--plant-param", "room=study2",
+                                      "--plant-param", "speed=0.3"])
+    assert parse_plant_params(args.plant_param) == {"room": "study2", "speed": 0.3}
+    plant = make_plant(args.plant, parse_plant_params(args.plant_param))
     assert plant.room.name == "study2" and plant.walking is False  # waits for a command
+    assert plant.speed == 0.3
     assert make_plant() is None
     with pytest.raises(SystemExit, match="no_such_plant"):
-        make_plant(plant="no_such_plant")
+        make_plant("no_such_plant")
+
+
+def test_a_bad_plant_parameter_names_the_option_the_expectation_and_the_value():
+    with pytest.raises(ValidationError, match=r"--plant-param: expected KEY=VALUE.*'room'"):
+        parse_plant_params(["room"])
+    with pytest.raises(ValidationError, match="given once"):
+        parse_plant_params(["room=study1", "room=study2"])
+    with pytest.raises(SystemExit, match="--plant-param: expected a plant"):
+        make_plant(None, {"room": "study1"})
+    pytest.importorskip("pymunk", reason="the navigation plant needs the robot extra")
+    with pytest.raises(SystemExit, match=r"--plant-param: room: expected .*study1.*"
+                                         r"got 'study3'"):
+        make_plant("home", {"room": "study3"})
+    with pytest.raises(SystemExit, match=r"--plant-param: expected parameters of plant "
+                                         r"'home', got \['colour'\]"):
+        make_plant("home", {"colour": "red"})
 
 
 class _Chunks:

@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bcicore.app.plant import apply_menu_command, p300_action, plant_state, room_geometry
+from bcicore.app.plant import (
+    apply_menu_command,
+    grid_actions,
+    plant_state,
+    room_geometry,
+    vocabulary_of,
+)
 from bcicore.app.screens import P300Grid, SsvepScreens
 from bcicore.errors import ValidationError
 from bcicore.interface.menu import Command, HierarchicalMenu
@@ -92,8 +98,15 @@ def test_the_grid_decodes_a_cell_and_names_the_robots_action():
     g.configure(60.0)
     up = g.decision(_d("@LEFT", n=16))
     assert up.messages[0]["cell"] == [0, 0]
-    assert up.messages[0]["action"] == "turn left"
-    assert up.commands[0].args == {"label": "@LEFT", "plant": "left", "action": "turn left"}
+    assert up.messages[0]["action"] == "@LEFT"  # no robot: a cell is its label
+    assert up.commands[0].args == {"label": "@LEFT", "plant": None, "action": "@LEFT"}
+    nav = _navigation()
+    g = P300Grid(random_state=0, actions=grid_actions(nav.HomePlant(nav.Room.study1())))
+    up = g.decision(_d("@LEFT", n=16))  # the robot's own wording, as the grid robot does
+    assert up.messages[0]["action"] == "side-step to the left"
+    assert up.commands[0].args == {"label": "@LEFT", "plant": None,
+                                   "action": "side-step to the left"}
+    assert g.decision(_d("@TRNL", n=16)).commands[0].args["plant"] == "left"
     assert g.decision(_d("NOPE", n=16)) is None and g.n_ignored == 1
     assert g.decision(_d(None, n=16)) is None
     assert g.selection(5).messages[0]["label"] == "@BACK"
@@ -131,12 +144,19 @@ def test_schedules_are_the_flash_schedules_of_the_grid():
         P300Grid(decision_timeout=float("nan"))
 
 
-def test_every_seed_command_has_an_action():
+def test_every_seed_command_has_the_robots_action_in_one_wording():
+    nav = _navigation()
+    from bcicore_robot.vocabulary import GRID_COMMANDS
+
+    plant = nav.HomePlant(nav.Room.study1())
+    actions = grid_actions(plant)
     for row in ROBOT_COMMANDS:
         for label in row:
-            cmd, action = p300_action(label)
-            assert action and (cmd is None or cmd in ("left", "right", "go", "stop"))
-    assert p300_action("custom") == (None, "custom")
+            cmd, action = actions(label)
+            assert action == GRID_COMMANDS[label].description  # the grid robot's words
+            assert cmd is None or cmd in nav.COMMANDS
+    assert actions("custom") == (None, "custom")
+    assert grid_actions(object())("@LEFT") == (None, "@LEFT")
 
 
 def test_the_navigation_plant_is_drawn_and_driven_by_menu_commands():
@@ -164,3 +184,24 @@ def test_the_navigation_plant_is_drawn_and_driven_by_menu_commands():
 def test_objects_without_plant_members_give_empty_views():
     assert room_geometry(object()) is None
     assert plant_state(object()) == {"time": None, "heading": None}
+    assert vocabulary_of(object()) is None
+
+
+class _Recorder:
+    """A plant without a vocabulary: menu commands are only published, never applied."""
+
+    time = 0.0
+
+    def __init__(self):
+        self.applied = []
+
+    def apply(self, command):
+        self.applied.append(command)
+
+    def step(self, dt):
+        self.time += dt
+
+
+def test_a_plant_without_a_vocabulary_gets_no_command():
+    plant = _Recorder()
+    assert apply_menu_command(plant, Command("walk")) is None and plant.applied == []

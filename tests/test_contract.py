@@ -152,6 +152,17 @@ def test_every_plant_keeps_its_contract(name):
     check_plant(lambda: plugins.create("plant", name), PLANT_COMMANDS[name])
 
 
+def test_the_grid_robot_keeps_the_plant_contract():
+    """The P300 session's robot is driven through the same Plant protocol (its commands
+    are the grid's labels: walks, side-steps, turns, speech, pause)."""
+    pytest.importorskip("pymunk", reason="the grid robot walks on the robot extra's plant")
+    from bcicore_robot.grid_setup import task_robot
+
+    check_plant(task_robot, ("@FWRD", "@TRNL", "@LEFT", "@BACK", "PAUSE", "@FWRD", "RESUM",
+                             "@RGHT", "@TRHT", "#HELLO", "CPOSE"), seconds=3.0)
+    assert set(task_robot().commands) >= {"@FWRD", "@LEFT", "PAUSE", "#HELLO"}
+
+
 def _regression_data():
     rng = np.random.default_rng(0)
     X = rng.uniform(-2, 2, size=(40, 2))

@@ -19,7 +19,7 @@ so a label may be any hashable (a frequency, a P300 command, ``"attending"``).
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Sequence
+from collections.abc import Collection, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Protocol, Self, runtime_checkable
 
@@ -45,6 +45,9 @@ __all__ = [
     "Regressor",
     "TrajectoryModel",
     "Plant",
+    "Vocabulary",
+    "CommandedPlant",
+    "Persistent",
 ]
 
 
@@ -292,4 +295,58 @@ class Plant(Protocol):
 
     def step(self, dt: float) -> None:
         """Advance the plant by ``dt`` seconds."""
+        ...
+
+
+@runtime_checkable
+class Vocabulary(Protocol):
+    """What the commands of the menu and of the P300 grid mean to one kind of plant.
+
+    The core's menus and pages speak in menu commands
+    (:class:`~bcicore.interface.menu.Command` names such as ``"walk"``) and grid labels
+    (``"@LEFT"``); a plant speaks in its own command names (:meth:`Plant.apply`). The
+    translation belongs to the plant's package (``bcicore_robot.vocabulary``), which the
+    core reaches only through a plant built by the plugin registry (kind ``"plant"``).
+    """
+
+    def menu_action(self, name: str, args: Mapping[str, Any],
+                    lights: Collection[str] = ()) -> str | None:
+        """The plant command of menu command ``name`` (with its ``args``), or None when
+        the command is not the plant's (demonstrations, skills: a session's business).
+        ``lights``: the names of the plant's lights (a light it lacks gives None)."""
+        ...
+
+    def grid_action(self, label: str) -> tuple[str | None, str]:
+        """``(plant command or None, what the robot does)`` of a grid cell's label; an
+        unknown label gives ``(None, label)``."""
+        ...
+
+
+@runtime_checkable
+class CommandedPlant(Plant, Protocol):
+    """A :class:`Plant` that carries its :class:`Vocabulary` (what the page drives)."""
+
+    @property
+    def vocabulary(self) -> Vocabulary:
+        """How menu commands and grid labels become this plant's commands."""
+        ...
+
+
+@runtime_checkable
+class Persistent(Protocol):
+    """An object a user stores: plain JSON-ready data, never a pickle.
+
+    ``to_dict()`` returns builtins and lists only (what ``json.dumps`` writes, arrays as
+    nested lists); ``type(obj).from_dict(obj.to_dict())`` rebuilds an object that behaves
+    the same (:func:`bcicore.testing.check_round_trip`). Files of earlier versions keep
+    loading: ``from_dict`` accepts every format a release wrote.
+    """
+
+    def to_dict(self) -> dict[str, Any]:
+        """The object's parameters and learned state as JSON-ready data."""
+        ...
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Self:
+        """The object :meth:`to_dict` described."""
         ...

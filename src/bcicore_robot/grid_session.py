@@ -36,13 +36,13 @@ import numpy as np
 
 from bcicore.errors import BcicoreError, ValidationError
 from bcicore.interface.events import Event, EventBus
-from bcicore.p300.speller import _informative_codes
 from bcicore.p300.stopping import wolpaw_bits
 from bcicore.protocols import StreamEvent
 
-from .grid_user import GRID_COMMANDS, SESSION_GRID, GridTask, GridUser, check_command
+from .grid_user import SESSION_GRID, GridTask, GridUser
 from .plants.navigation import PHYSICS_DT, HomePlant
 from .speech import UTTERANCES, Speaker
+from .vocabulary import GRID_COMMANDS, GRID_VOCABULARY, check_command
 
 __all__ = ["SimulatedClock", "SessionError", "ExecutedCommand", "GridRobot", "GridSelection",
            "GridSessionResult", "GridSession", "reference_poses"]
@@ -186,6 +186,12 @@ class GridRobot:
     walk). Turns are relative to the *desired* heading, so that turns undone by their
     opposites restore the heading exactly.
 
+    It is a :class:`bcicore.protocols.CommandedPlant` whose commands are the grid's
+    labels (:data:`bcicore_robot.vocabulary.GRID_COMMANDS`): :meth:`apply` carries a
+    command out at once (its moves simulated to their end, as :meth:`execute` does for
+    the session), :attr:`time` is the caller's clock, and :meth:`step` advances it,
+    the plant catching up once the moves it ran ahead with are over.
+
     Parameters
     ----------
     plant : HomePlant
@@ -222,6 +228,48 @@ class GridRobot:
         plant.apply("stop")
         self.path: list[tuple[float, float, float, float]] = []
         self._mark()
+        self._clock = 0.0  # the Plant protocol's time (apply/step)
+        self._plant_start = plant.time
+
+    # -- the Plant protocol (bcicore.protocols.CommandedPlant)
+    #: Grid labels are its commands; the menu's walks and turns are grid commands.
+    vocabulary = GRID_VOCABULARY
+
+    @property
+    def commands(self) -> tuple[str, ...]:
+        """The grid commands it carries out without a gesture library."""
+        return tuple(c for c, spec in GRID_COMMANDS.items() if spec.kind != "gesture")
+
+    @property
+    def time(self) -> float:
+        """Seconds since construction on the caller's clock (advanced by :meth:`step`)."""
+        return self._clock
+
+    @property
+    def position(self) -> np.ndarray:
+        """Robot centre (m), shape (2,)."""
+        return self.plant.position
+
+    @property
+    def heading(self) -> float:
+        """Current heading (rad)."""
+        return self.plant.heading
+
+    def apply(self, command: str) -> None:
+        """Carry out grid command ``command`` now (:meth:`execute` at :attr:`time`)."""
+        self.execute(command, self._clock)
+
+    def step(self, dt: float) -> None:
+        """Advance :attr:`time` by ``dt`` s; the plant steps up to it unless a command's
+        moves already took it further."""
+        if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
+                or dt < 0:
+            raise ValidationError("dt", "a non-negative finite number of seconds", dt)
+        self._clock += float(dt)
+        lag = self._plant_start + self._clock - self.plant.time
+        if lag > 0:
+            self.plant.step(lag)
+            self._mark()
 
     # -- helpers
     def _mark(self) -> None:
@@ -465,7 +513,7 @@ class GridSession:
         self.events: list[Event] = []
         self.selections: list[GridSelection] = []
         self.task_poses: list[tuple[float, float]] = []
-        self._n_codes = len(_informative_codes(stream.grid))
+        self._n_codes = len(stream.grid.informative_codes)
 
     def schedule(self, time: float, callback: Callable[[GridSession], Any]) -> None:
         """Call ``callback(session)`` once session time reaches ``time`` (s), between chunks

@@ -2,9 +2,9 @@
 
 The P300 seed's 4x4 grid (seed 001: a humanoid driven by a P300 BCI, with gestures taught
 by demonstration) holds walking (``@``), speech (``#``), gesture
-(``*``) and control commands. :data:`GRID_COMMANDS` says what each does and how a
-wrong one is undone; :data:`SESSION_GRID` is the grid a session flashes (the seed's,
-with ``*KNOCK`` in the cell of ``CPOSE``, see :data:`SESSION_GRID`).
+(``*``) and control commands. :data:`GRID_COMMANDS` (of :mod:`bcicore_robot.vocabulary`)
+says what each does and how a wrong one is undone; :data:`SESSION_GRID` is the grid a
+session flashes (the seed's, with ``*KNOCK`` in the cell of ``CPOSE``).
 
 :class:`GridUser` attends the next command of a task and reacts to what the robot does,
 with the error-correction policy of :meth:`GridUser.observe`.
@@ -18,51 +18,12 @@ from dataclasses import dataclass
 from bcicore.errors import ValidationError
 from bcicore.p300.speller import ROBOT_COMMANDS
 
+# what each command does lives with the rest of the robot's vocabulary
+from .vocabulary import GRID_COMMANDS, GridCommand, check_command
+
 __all__ = ["GridCommand", "GRID_COMMANDS", "SESSION_GRID", "FIG4_TASK", "GridTask",
            "GridUser", "check_command"]
 
-
-@dataclass(frozen=True)
-class GridCommand:
-    """What one grid command does.
-
-    Attributes
-    ----------
-    name : str
-        As on the grid (``"@FWRD"``).
-    kind : {"walk", "turn", "speech", "gesture", "control"}
-    inverse : str or None
-        The command that undoes it (walks and turns), None when nothing undoes it.
-    description : str
-    """
-
-    name: str
-    kind: str
-    inverse: str | None
-    description: str
-
-
-#: Every command a grid session knows.
-GRID_COMMANDS: dict[str, GridCommand] = {c.name: c for c in (
-    GridCommand("@FWRD", "walk", "@BACK", "walk one step length forward"),
-    GridCommand("@BACK", "walk", "@FWRD", "walk one step length backward"),
-    GridCommand("@LEFT", "walk", "@RGHT", "side-step to the left"),
-    GridCommand("@RGHT", "walk", "@LEFT", "side-step to the right"),
-    GridCommand("@TRNL", "turn", "@TRHT", "turn left on the spot (the plant's turn angle)"),
-    GridCommand("@TRHT", "turn", "@TRNL", "turn right on the spot"),
-    GridCommand("#HELLO", "speech", None, "say 'Hello!' (with the #HELLO gesture if "
-                "learned)"),
-    GridCommand("#GBYE", "speech", None, "say 'Goodbye!'"),
-    GridCommand("#HWRU", "speech", None, "say 'How are you?'"),
-    GridCommand("#FINE", "speech", None, "say 'I am fine, thank you.'"),
-    GridCommand("*WAVE", "gesture", None, "wave (learned gesture)"),
-    GridCommand("*CLAP", "gesture", None, "clap (learned gesture)"),
-    GridCommand("*SHAKE", "gesture", None, "offer a handshake (learned gesture)"),
-    GridCommand("*KNOCK", "gesture", None, "knock on the trash bin (learned gesture)"),
-    GridCommand("PAUSE", "control", "RESUM", "pause: ignore every command but RESUM"),
-    GridCommand("RESUM", "control", None, "resume after PAUSE"),
-    GridCommand("CPOSE", "control", None, "arm back to its rest posture"),
-)}
 
 #: The grid a session flashes: the seed's grid (:data:`bcicore.p300.speller.ROBOT_COMMANDS`)
 #: with ``*KNOCK`` in the cell of ``CPOSE``. The seed's Fig. 4 task knocks the trash,
@@ -71,15 +32,6 @@ GRID_COMMANDS: dict[str, GridCommand] = {c.name: c for c in (
 #: needs. ``GridSession(layout=ROBOT_COMMANDS)`` flashes the seed's grid unchanged.
 SESSION_GRID: tuple[tuple[str, ...], ...] = tuple(
     tuple("*KNOCK" if c == "CPOSE" else c for c in row) for row in ROBOT_COMMANDS)
-
-
-def check_command(name: str) -> GridCommand:
-    """The :class:`GridCommand` called ``name``; ValidationError for an unknown one."""
-    try:
-        return GRID_COMMANDS[name]
-    except (KeyError, TypeError):
-        raise ValidationError("command", f"one of the grid commands {sorted(GRID_COMMANDS)}",
-                              name) from None
 
 
 @dataclass(frozen=True)

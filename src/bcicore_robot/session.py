@@ -44,6 +44,7 @@ from .plants._rooms import Room
 from .plants.base import NavigationPlant
 from .policies import HeadingPolicy, SkillExecution, demonstration_from_gps, erase_loops
 from .user import RoutePlanner, SimulatedUser, planner_for
+from .vocabulary import menu_action
 
 __all__ = ["TrialResult", "Session"]
 
@@ -273,13 +274,12 @@ class Session:
     def _execute(self, c: Command) -> None:
         plant, r = self.plant, self._r
         name = c.name
+        action = menu_action(name, c.args, plant.lights_state)  # the robot's vocabulary
+        if action is not None:
+            plant.apply(action)
         if name == "walk":
             self._handback_cut = None  # a declined offer: the guidance goes on
-            plant.apply("go")
-        elif name in ("turn_left", "turn_right"):
-            plant.apply(name[5:])
         elif name == "stop":
-            plant.apply("stop")
             if plant.at_goal and self._r_end is None:
                 self._r_end = plant.time
         elif name == "start_demonstration":
@@ -301,11 +301,7 @@ class Session:
                 self.max_auto_time, trace=self._trace is not None)
         elif name == "stop_skill":
             self._end_execution()
-            plant.apply("stop")
         elif name == "light":
-            side = c.args["side"]
-            if side in plant.lights_state:
-                plant.apply(f"light_{side}_{'on' if c.args['on'] else 'off'}")
             if self._execution is not None:
                 r["lights_autonomous"] += 1
         elif name == "skill_done" and self._r_end is None:

@@ -15,10 +15,12 @@ keyboard of the controlling tab drives the page; a stream drives it through
 :func:`bcicore.app.drive.feed`).
 
 The robot's top view needs a plant, built through the plugin registry (kind
-``"plant"``): ``--room study1|study2`` builds plugin ``plant:home`` (the navigation plant
-that ``bcicore_robot`` registers through its entry point, installed with the ``robot``
-extra) in that room, ``--plant NAME`` any other registered plant. bcicore never imports
-``bcicore_robot`` by name.
+``"plant"``): ``--plant home --plant-param room=study1`` builds plugin ``plant:home``
+(the navigation plant that ``bcicore_robot`` registers through its entry point,
+installed with the ``robot`` extra) in that room; ``--plant NAME`` any other registered
+plant, with its own ``--plant-param KEY=VALUE``. What a selection does to the robot is
+the plant's vocabulary (``plant.vocabulary``). bcicore never imports ``bcicore_robot``
+by name.
 """
 
 from __future__ import annotations
@@ -32,7 +34,9 @@ import sys
 import threading
 from typing import Any
 
-from .plant_factory import make_plant
+from ..errors import ValidationError
+from .plant import grid_actions
+from .plant_factory import make_plant, parse_plant_params
 
 __all__ = ["add_app_parser", "run_app", "build_parser", "main", "make_plant",
            "missing_extra", "EXIT_MISSING_EXTRA"]
@@ -75,11 +79,12 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
                    help="P300: row/column repetitions per selection (default 3)")
     p.add_argument("--seed", type=int, default=None,
                    help="P300: random seed of the flash orders (default: fresh)")
-    p.add_argument("--room", choices=("study1", "study2"), default=None,
-                   help="show the navigation robot in this room (needs bcicore[robot])")
     p.add_argument("--plant", default=None, metavar="NAME",
-                   help="show the registered plant plugin NAME (kind 'plant'; default "
-                        "'home' with --room); any plant with position/heading")
+                   help="show and drive the registered plant plugin NAME (kind 'plant'), "
+                        "e.g. 'home': the navigation robot of bcicore[robot]")
+    p.add_argument("--plant-param", action="append", default=[], metavar="KEY=VALUE",
+                   help="a parameter of the plant (repeatable; JSON values), e.g. "
+                        "room=study1 or room=study2 for plant 'home'")
     p.add_argument("--no-markers", action="store_true",
                    help="do not publish stimulus onsets as LSL markers")
     p.add_argument("--marker-name", default="bcicore-app",
@@ -125,7 +130,7 @@ def _gamma(value: str) -> str | float:
     return value if value == "srgb" else float(value)
 
 
-def _screens(args: argparse.Namespace):
+def _screens(args: argparse.Namespace, plant: Any = None):
     from .screens import P300Grid, SsvepScreens
 
     if args.paradigm == "ssvep":
@@ -133,7 +138,17 @@ def _screens(args: argparse.Namespace):
         return SsvepScreens(freqs=args.freqs, method=args.method, gamma=_gamma(args.gamma),
                             **kw)
     kw = {} if args.feedback is None else {"feedback": args.feedback}
-    return P300Grid(n_repetitions=args.repetitions, random_state=args.seed, **kw)
+    return P300Grid(n_repetitions=args.repetitions, random_state=args.seed,
+                    actions=grid_actions(plant), **kw)
+
+
+def _plant(args: argparse.Namespace) -> Any:
+    """The plant of ``--plant`` / ``--plant-param`` (SystemExit naming a bad one)."""
+    try:
+        params = parse_plant_params(args.plant_param)
+    except ValidationError as exc:
+        raise SystemExit(str(exc)) from None
+    return make_plant(args.plant, params)
 
 
 def missing_extra() -> str | None:
@@ -174,8 +189,9 @@ def run_app(args: argparse.Namespace) -> int:
     from ..errors import BcicoreError
     from .server import AppServer
 
+    plant = _plant(args)
     try:
-        server = AppServer(_screens(args), plant=make_plant(args.room, args.plant),
+        server = AppServer(_screens(args, plant), plant=plant,
                            host=args.host, port=args.port, refresh_rate=args.refresh_rate,
                            markers=not args.no_markers, marker_name=args.marker_name,
                            max_clients=args.max_clients,

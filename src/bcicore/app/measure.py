@@ -31,6 +31,7 @@ import numpy as np
 from ..interface.stimuli import flicker
 from ..protocols import Decision
 from .browser import Browser
+from .plant import grid_actions
 from .plant_factory import make_plant
 from .screens import P300Grid, SsvepScreens
 from .server import AppServer
@@ -229,7 +230,8 @@ def screenshots(browser: Browser, images: str | Path) -> list[Path]:
     images = Path(images)
     out = []
     screens = SsvepScreens(feedback=0.0)
-    with AppServer(screens, plant=make_plant("study1"), markers=False) as server:
+    plant = make_plant("home", {"room": "study1"})
+    with AppServer(screens, plant=plant, markers=False) as server:
         page = _open(browser, server)
         for _ in range(2):  # Train, New: the robot walks; the steering screen flickers
             server.on_selection(0)
@@ -244,8 +246,9 @@ def screenshots(browser: Browser, images: str | Path) -> list[Path]:
         out.append(viewer.screenshot(images / "app_ssvep_viewer.png"))
         viewer.close()
         page.close()
-    grid = P300Grid(random_state=0, decision_timeout=30.0)
-    with AppServer(grid, plant=make_plant("study2"), markers=False) as server:
+    plant = make_plant("home", {"room": "study2"})
+    grid = P300Grid(random_state=0, decision_timeout=30.0, actions=grid_actions(plant))
+    with AppServer(grid, plant=plant, markers=False) as server:
         page = _open(browser, server)
         page.wait_for("bcicoreApp.flashLog.length > 30")
         server.on_selection("@LEFT")

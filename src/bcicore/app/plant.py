@@ -2,7 +2,10 @@
 
 ``bcicore`` never imports ``bcicore_robot``: a plant is read through the members of the
 navigation plant (``position``, ``heading``, ``walking``, ``lights_state``, ``time``,
-``room.to_dict()``), each optional, so any object with some of them can be drawn.
+``room.to_dict()``), each optional, so any object with some of them can be drawn. What a
+menu command or a grid cell means to the robot is the plant's own vocabulary
+(:class:`bcicore.protocols.CommandedPlant`: ``bcicore_robot.vocabulary`` for the robot
+package's plants), never restated here.
 """
 
 from __future__ import annotations
@@ -15,39 +18,33 @@ from typing import Any
 import numpy as np
 
 from ..interface.menu import Command
+from ..protocols import CommandedPlant, Vocabulary
 
-__all__ = ["plant_state", "room_geometry", "apply_menu_command", "P300_ACTIONS",
-           "p300_action", "PlantCommand"]
+__all__ = ["plant_state", "room_geometry", "apply_menu_command", "vocabulary_of",
+           "grid_actions", "GridActions"]
 
 logger = logging.getLogger("bcicore.app")
 
-#: ``command(plant, name)``: how a named robot command reaches a plant.
-PlantCommand = Callable[[Any, str], None]
-
-#: The seed's P300 grid commands: label -> (plant command or None, what the robot does).
-P300_ACTIONS: dict[str, tuple[str | None, str]] = {
-    "@LEFT": ("left", "turn left"),
-    "@FWRD": ("go", "walk forward"),
-    "@RGHT": ("right", "turn right"),
-    "@TRNL": ("left", "turn left on the spot"),
-    "@BACK": (None, "step back"),
-    "@TRHT": ("right", "turn right on the spot"),
-    "PAUSE": ("stop", "pause"),
-    "CPOSE": (None, "change pose"),
-    "RESUM": ("go", "resume"),
-    "#HELLO": (None, "say \u201chello\u201d"),
-    "#GBYE": (None, "say \u201cgoodbye\u201d"),
-    "#HWRU": (None, "say \u201chow are you?\u201d"),
-    "#FINE": (None, "say \u201cI am fine\u201d"),
-    "*WAVE": (None, "wave"),
-    "*CLAP": (None, "clap"),
-    "*SHAKE": (None, "shake hands"),
-}
+#: ``actions(label) -> (plant command or None, what the robot does)`` of a grid cell.
+GridActions = Callable[[str], tuple[str | None, str]]
 
 
-def p300_action(label: str) -> tuple[str | None, str]:
-    """(plant command or None, description) of a grid cell's label."""
-    return P300_ACTIONS.get(label, (None, label))
+def vocabulary_of(plant: Any) -> Vocabulary | None:
+    """The plant's :class:`~bcicore.protocols.Vocabulary`, or None for a plant without."""
+    if isinstance(plant, CommandedPlant) and isinstance(plant.vocabulary, Vocabulary):
+        return plant.vocabulary
+    return None
+
+
+def _no_action(label: str) -> tuple[str | None, str]:
+    return None, str(label)
+
+
+def grid_actions(plant: Any) -> GridActions:
+    """What the grid's cells do on ``plant`` (its vocabulary's ``grid_action``); without a
+    plant vocabulary a cell does nothing and is named by its label."""
+    vocabulary = vocabulary_of(plant)
+    return _no_action if vocabulary is None else vocabulary.grid_action
 
 
 def _finite(value: Any) -> float | None:
@@ -96,24 +93,17 @@ def room_geometry(plant: Any) -> dict[str, Any] | None:
 def apply_menu_command(plant: Any, command: Command) -> str | None:
     """Carry out a :class:`~bcicore.interface.menu.Command` of the menu on ``plant``.
 
-    The mapping the navigation session uses: ``walk`` -> ``go``, ``turn_left``/
-    ``turn_right`` -> ``left``/``right``, ``stop``/``stop_skill`` -> ``stop``, ``light`` ->
-    ``light_<side>_on/off``. Other commands (demonstrations, skills) belong to a session
-    and are only published. Returns the plant command applied, or None.
+    The plant's vocabulary (:func:`vocabulary_of`) says which plant command it is; other
+    commands (demonstrations, skills), and every command for a plant without a
+    vocabulary, belong to a session and are only published. Returns the plant command
+    applied, or None.
     """
-    name = command.name
-    plant_cmd: str | None = None
-    if name == "walk":
-        plant_cmd = "go"
-    elif name in ("turn_left", "turn_right"):
-        plant_cmd = name[5:]
-    elif name in ("stop", "stop_skill", "pause_skill"):
-        plant_cmd = "stop"
-    elif name == "light":
-        side = command.args.get("side")
-        lights = getattr(plant, "lights_state", {})
-        if isinstance(lights, dict) and side in lights:
-            plant_cmd = f"light_{side}_{'on' if command.args.get('on') else 'off'}"
+    vocabulary = vocabulary_of(plant)
+    if vocabulary is None:
+        return None
+    lights = getattr(plant, "lights_state", None)
+    plant_cmd = vocabulary.menu_action(command.name, command.args,
+                                       tuple(lights) if isinstance(lights, dict) else ())
     if plant_cmd is not None:
         plant.apply(plant_cmd)
     return plant_cmd

@@ -22,7 +22,7 @@ from ..interface.menu import Command, HierarchicalMenu
 from ..interface.stimuli import METHODS, check_frequencies
 from ..p300.speller import CommandGrid, FlashSchedule
 from ..protocols import Decision, Selection
-from .plant import p300_action
+from .plant import GridActions, grid_actions
 from .stimulus import encode_levels, plan_flashes, plan_tiles
 
 __all__ = ["Update", "SsvepScreens", "P300Grid", "PARADIGMS"]
@@ -219,6 +219,10 @@ class P300Grid:
         Seconds the decoded cell is shown before the next schedule starts.
     decision_timeout : float
         Seconds after the last flash to wait for a decision before flashing again.
+    actions : callable, optional
+        ``actions(label) -> (plant command or None, what the robot does)``: the plant's
+        vocabulary (:func:`bcicore.app.plant.grid_actions`); default: no robot, a cell
+        is named by its label.
     """
 
     paradigm = "p300"
@@ -226,8 +230,9 @@ class P300Grid:
     def __init__(self, grid: CommandGrid | None = None, n_repetitions: int = 3,
                  flash_duration: float = 0.1, isi: float = 0.1, min_gap: float = 0.6,
                  random_state: Any = None, feedback: float = 1.0,
-                 decision_timeout: float = 2.0):
+                 decision_timeout: float = 2.0, actions: GridActions | None = None):
         self.grid = CommandGrid() if grid is None else grid
+        self.actions = grid_actions(None) if actions is None else actions
         self._schedule_args: dict[str, Any] = dict(
             n_repetitions=n_repetitions, flash_duration=flash_duration, isi=isi,
             min_gap=min_gap)
@@ -276,7 +281,7 @@ class P300Grid:
 
     def _choose(self, label: str, source: str) -> Update:
         r, c = self.grid.position(label)
-        plant_cmd, action = p300_action(label)
+        plant_cmd, action = self.actions(label)
         self.last = {"label": label, "cell": [r, c], "action": action, "source": source}
         msg = {"type": "decision", **self.last}
         return Update([msg], [Command("robot", {"label": label, "plant": plant_cmd,

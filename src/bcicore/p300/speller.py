@@ -111,6 +111,11 @@ class CommandGrid:
             return [(code - 1, j) for j in range(self.n_cols)]
         return [(i, code - self.n_rows - 1) for i in range(self.n_rows)]
 
+    @property
+    def informative_codes(self) -> list[int]:
+        """Codes worth flashing: rows when there are >= 2 rows, columns when >= 2."""
+        return _informative_codes(self)
+
     def __repr__(self) -> str:
         return f"CommandGrid({self.n_rows}x{self.n_cols})"
 

@@ -49,6 +49,7 @@ import numpy as np
 from bcicore._validation import check_random_state
 from bcicore.errors import PlantError
 
+from ..vocabulary import NAVIGATION_VOCABULARY, room_named
 from ._rooms import Room
 
 try:
@@ -167,6 +168,9 @@ class HomePlant:
         For an unknown start name, a start inside a wall/obstacle or outside the room, or
         a non-positive parameter.
     """
+
+    #: What menu commands and grid labels mean to it (bcicore.protocols.CommandedPlant).
+    vocabulary = NAVIGATION_VOCABULARY
 
     def __init__(
         self,
@@ -684,11 +688,6 @@ class HomePlant:
 
 
 def home_plant(room: str | Room = "study1", **params: Any) -> HomePlant:
-    """Plugin ``plant:home``: a :class:`HomePlant` in ``room`` (a Room or a room name)."""
-    if isinstance(room, str):
-        factory = getattr(Room, room, None)
-        if room.startswith("_") or not callable(factory):
-            raise _err("room", "a Room or the name of a built-in room ('study1', "
-                       "'study2')", room)
-        return HomePlant(factory(), **params)
-    return HomePlant(room, **params)
+    """Plugin ``plant:home``: a :class:`HomePlant` in ``room`` (a Room or the name of a
+    built-in room, :data:`bcicore_robot.vocabulary.ROOMS`)."""
+    return HomePlant(room_named(room), **params)
