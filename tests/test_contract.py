@@ -22,6 +22,7 @@ from bcicore.stream.sources import ArraySource
 from bcicore.testing import (
     CHUNKINGS,
     check_plant,
+    check_round_trip,
     check_regressor,
     check_selection_policy,
     check_source,
@@ -435,3 +436,66 @@ def test_testing_module_needs_neither_pytest_nor_the_robot_package():
             "if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+# ---------------------------------------------------------------------------------------
+# persistence: one protocol (to_dict / from_dict) for every storable object
+
+def _storables():
+    """Every stored object kind: learners (skill store), skill policies, rest thresholds."""
+    from bcicore.ssvep.rest import RestThreshold
+
+    X, y = _regression_data()
+    out = {f"regressor:{n}": plugins.create("regressor", n).fit(X, y)
+           for n in plugins.available("regressor")}
+    for n in plugins.available("trajectory"):
+        model = plugins.create("trajectory", n)
+        if "random_state" in model.get_params():
+            model.set_params(random_state=0)
+        out[f"trajectory:{n}"] = model.fit(_demos())
+    rng = np.random.default_rng(0)
+    out["rest-threshold"] = RestThreshold().fit(
+        np.r_[rng.normal(0, 1, 30), rng.normal(3, 1, 30)], np.r_[[True] * 30, [False] * 30])
+    return out
+
+
+def _skill_policy(name):
+    t = np.linspace(0, 1, 30)
+    demo = np.column_stack([3 * t, t, np.full(t.size, 0.3)])
+    return plugins.create("skill", name).fit([demo]), demo[:, :2]
+
+
+@pytest.mark.parametrize("name", sorted(_storables()))
+def test_every_storable_object_round_trips_through_json(name):
+    obj = _storables()[name]
+    back = check_round_trip(obj)
+    if hasattr(obj, "predict"):
+        X = _regression_data()[0]
+        assert np.allclose(back.predict(X), obj.predict(X), rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", plugins.available("skill"))
+def test_every_skill_policy_round_trips_through_json(name):
+    policy, X = _skill_policy(name)
+    check_round_trip(policy, lambda a, b: np.allclose(a.predict(X), b.predict(X)))
+
+
+class _LossyThreshold:
+    """Forgets its threshold on the way through JSON."""
+
+    def __init__(self, threshold=1.0):
+        self.threshold = threshold
+
+    def to_dict(self):
+        return {"threshold": self.threshold}
+
+    @classmethod
+    def from_dict(cls, data):
+        return cls()
+
+
+@pytest.mark.parametrize("obj, promise", [(_LossyThreshold(2.0), "persistence round trip"),
+                                          (object(), "persistence protocol")])
+def test_check_round_trip_fails_on_a_broken_storable(obj, promise):
+    with pytest.raises(AssertionError, match=f"promise '{promise}' broken"):
+        check_round_trip(obj)

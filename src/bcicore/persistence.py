@@ -52,9 +52,9 @@ from . import __version__, plugins
 from .errors import BcicoreError, DataFormatError, DataNotFoundError, PluginError, ValidationError
 from .p300.calibration import CalibratedP300
 from .p300.speller import CommandGrid
+from .protocols import expected_channels
 from .ssvep.rest import RestThreshold
 from .stream.base import StreamingDetector
-from .stream.runner import _expected_channels
 
 __all__ = ["FORMAT", "SavedDecoder", "save_decoder", "load_decoder", "check_stream"]
 
@@ -227,7 +227,7 @@ def _classes_of(detector) -> list:
 
 
 def _n_channels(detector) -> int | None:
-    return _expected_channels(detector)
+    return expected_channels(detector)
 
 
 def save_decoder(detector, path, *, ch_names: Sequence[str], meta: dict | None = None

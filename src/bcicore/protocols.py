@@ -48,6 +48,8 @@ __all__ = [
     "Vocabulary",
     "CommandedPlant",
     "Persistent",
+    "input_channels",
+    "expected_channels",
 ]
 
 
@@ -163,7 +165,8 @@ class StreamDetector(Protocol):
     def classes_(self) -> Sequence[Any]:
         """The labels a decision can carry, in ``Decision.scores`` order (``None`` for
         the rest class of a detector that scores rest). Optional companion attribute:
-        ``scores_kind`` (one of :data:`SCORES_KINDS`, default ``"score"``)."""
+        ``scores_kind`` (one of :data:`SCORES_KINDS`, default ``"score"``); the
+        optional channel members are those of :func:`input_channels`."""
         ...
 
     def update(self, chunk: np.ndarray,
@@ -179,6 +182,40 @@ class StreamDetector(Protocol):
     def reset(self) -> None:
         """Forget the stream (filter state, buffers, pending events); keep what was learned."""
         ...
+
+
+def input_channels(detector: Any) -> list[int] | None:
+    """Input channels ``detector`` reads (None: all of them), from its declared members.
+
+    A :class:`StreamDetector` may declare, as optional companion members: ``channels``
+    (indices of the input channels it reads), ``bipolar`` (pairs of indices it
+    subtracts), ``n_channels_in_`` (the channel count it was fitted on) and
+    ``detector_`` (the detector it wraps, whose channels these are). The runner checks a
+    stream against them (:func:`bcicore.stream.runner.check_compatible`), and the saved
+    decoders against the montage; nothing else of a detector is read.
+    """
+    inner = getattr(detector, "detector_", None)
+    if inner is not None and inner is not detector:
+        return input_channels(inner)
+    used: set[int] = set()
+    for idx in getattr(detector, "channels", None) or ():
+        used.add(int(idx))
+    for pair in getattr(detector, "bipolar", None) or ():
+        used.update(int(i) for i in pair)
+    return sorted(used) if used else None
+
+
+def expected_channels(detector: Any) -> int | None:
+    """The channel count ``detector`` was fitted on (``n_channels_in_``, else the
+    ``n_channels`` parameter, else its wrapped ``detector_``'s), or None when any fits."""
+    for attr in ("n_channels_in_", "n_channels"):
+        value = getattr(detector, attr, None)
+        if isinstance(value, int | np.integer) and not isinstance(value, bool):
+            return int(value)
+    inner = getattr(detector, "detector_", None)
+    if inner is not None and inner is not detector:
+        return expected_channels(inner)
+    return None
 
 
 @runtime_checkable

@@ -27,6 +27,7 @@ from .errors import BcicoreError, NotFittedError
 from .protocols import (
     SCORES_KINDS,
     Decision,
+    Persistent,
     Plant,
     ReconnectingSource,
     Regressor,
@@ -38,7 +39,7 @@ from .protocols import (
 )
 
 __all__ = ["check_stream_detector", "check_selection_policy", "check_source", "check_plant",
-           "check_regressor", "check_trajectory_model"]
+           "check_regressor", "check_trajectory_model", "check_round_trip"]
 
 #: Chunk lengths (samples, cycled) the same stream is cut into: every cut must decide
 #: the same as the first.
@@ -507,9 +508,45 @@ def check_plant(make_plant: Callable[[], Any], commands: Sequence[str] | None = 
 
 def _round_trip(c: _Checker, model: Any) -> Any:
     """``from_dict(to_dict())`` through JSON (nothing a user stores is pickled)."""
+    c.expect(isinstance(model, Persistent), "persistence protocol",
+             "needs to_dict() and the classmethod from_dict(data)")
     with c.keeping("persistence round trip"):
         data = json.loads(json.dumps(model.to_dict()))
         return type(model).from_dict(data)
+
+
+def check_round_trip(obj: Any, same: Callable[[Any, Any], bool] | None = None) -> Any:
+    """Check the :class:`~bcicore.protocols.Persistent` promises of a storable object.
+
+    ``to_dict()`` must be plain JSON (``json.dumps`` without pickling, NaN or custom
+    encoders), ``type(obj).from_dict`` of it must rebuild an object of the same type
+    whose ``to_dict()`` is the same data, and ``same(obj, rebuilt)`` (when given) must
+    hold: e.g. equal predictions.
+
+    Returns
+    -------
+    rebuilt : object
+        The object rebuilt from its JSON.
+
+    Raises
+    ------
+    AssertionError
+        Naming the broken promise: persistence protocol, persistence round trip.
+    """
+    c = _Checker(obj)
+    back = _round_trip(c, obj)
+    c.expect(type(back) is type(obj), "persistence round trip",
+             f"from_dict built a {type(back).__name__}")
+    with c.keeping("persistence round trip"):
+        again = json.loads(json.dumps(back.to_dict()))
+        first = json.loads(json.dumps(obj.to_dict()))
+    c.expect(again == first, "persistence round trip",
+             "to_dict() of the rebuilt object differs from the original's")
+    if same is not None:
+        with c.keeping("persistence round trip"):
+            ok = bool(same(obj, back))
+        c.expect(ok, "persistence round trip", "the rebuilt object behaves differently")
+    return back
 
 
 def check_regressor(regressor: Any, X: np.ndarray, y: np.ndarray) -> None:

@@ -156,7 +156,7 @@ class RestStateDetector(BaseEstimator):
         if not (y == 0.0).any() or (y == 0.0).all():
             raise ValidationError("y", "both rest (0.0) and target trials", np.unique(y).tolist())
         factory = plugins.get_factory("detector", self.detector)
-        if not hasattr(factory, "_activation_of") or getattr(factory, "requires_fit", True):
+        if not hasattr(factory, "rest_activation") or getattr(factory, "requires_fit", True):
             raise ValidationError("detector", "a training-free SSVEP detector with a rest "
                                   "threshold (ssvep-welch, ssvep-tdcca)", self.detector)
         params = dict(self.detector_params or {})
@@ -195,7 +195,7 @@ class RestStateDetector(BaseEstimator):
             if np.isnan(d.scores).any():
                 out.append(Decision(None, np.array([np.nan]), d.time, False))
                 continue
-            a = self.detector_._activation_of(d.scores)
+            a = self.detector_.rest_activation(d.scores)
             out.append(Decision(None if d.label is None else ATTENDING,
                                 np.array([a - self.rest_.threshold_]), d.time, d.confident))
         return out

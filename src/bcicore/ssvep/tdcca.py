@@ -282,7 +282,7 @@ class TDCCASSVEP(StreamingDetector):
         rho = features[: n_w * n_b * n_f].reshape(n_w, n_b, n_f)[..., : len(self._freqs)]
         return np.einsum("b,wbk->k", self._band_weights(), rho**2)
 
-    def _activation_of(self, scores: np.ndarray) -> float:
+    def rest_activation(self, scores: np.ndarray) -> float:
         """Rest-model activation from a decision's raw scores: the best target score."""
         return float(np.max(scores))
 

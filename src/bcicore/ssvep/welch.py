@@ -123,7 +123,7 @@ class WelchSSVEP(StreamingDetector):
     def _activation(self, power: np.ndarray) -> float:
         return float(np.log(np.sum(power) + 1e-300))
 
-    def _activation_of(self, scores: np.ndarray) -> float:
+    def rest_activation(self, scores: np.ndarray) -> float:
         """Rest-model activation from a decision's scores (the target powers)."""
         return self._activation(scores)
 

@@ -59,7 +59,8 @@ from .._validation import as_array, check_positive
 from ..errors import StreamTimeoutError, ValidationError
 from ..events import EventBus
 from ..plugins import name_of
-from ..protocols import Decision, StreamEvent
+from ..protocols import Decision, ReconnectingSource, StreamEvent, expected_channels
+from ..protocols import input_channels as detector_channels
 from .quality import QualityMonitor
 from .sources import Marker
 
@@ -171,30 +172,6 @@ class RunStats:
         return out
 
 
-def detector_channels(detector) -> list[int] | None:
-    """Input channels a detector reads (None: all of them), from its parameters."""
-    inner = getattr(detector, "detector_", None)
-    if inner is not None and inner is not detector:
-        return detector_channels(inner)
-    used: set[int] = set()
-    for idx in getattr(detector, "channels", None) or ():
-        used.add(int(idx))
-    for pair in getattr(detector, "bipolar", None) or ():
-        used.update(int(i) for i in pair)
-    return sorted(used) if used else None
-
-
-def _expected_channels(detector) -> int | None:
-    for attr in ("n_channels_in_", "n_channels"):
-        value = getattr(detector, attr, None)
-        if isinstance(value, int | np.integer) and not isinstance(value, bool):
-            return int(value)
-    inner = getattr(detector, "detector_", None)
-    if inner is not None and inner is not detector:
-        return _expected_channels(inner)
-    return None
-
-
 def _name(obj) -> str:
     found = name_of(obj, ("detector",))
     return f"{found[1]!r}" if found else type(obj).__name__
@@ -213,7 +190,7 @@ def check_compatible(source, detector) -> None:
             "source", f"a stream at {float(d_sfreq):g} Hz, the sampling rate of detector "
             f"{_name(detector)}", f"{s_sfreq:g} Hz from stream {src}")
     n = len(source.ch_names)
-    expected = _expected_channels(detector)
+    expected = expected_channels(detector)
     if expected is not None and n != expected:
         raise ValidationError(
             "source", f"a stream of {expected} channels, as detector {_name(detector)} "
@@ -403,7 +380,7 @@ class OnlineRunner:
         self._markers_back = False
         logger.warning("OnlineRunner: %s", exc)
         self.bus.publish("bci.stalled", str(exc))
-        if not self.reconnect or not hasattr(self.source, "reconnect"):
+        if not self.reconnect or not isinstance(self.source, ReconnectingSource):
             raise exc
         t0 = time.monotonic()
         while not self._stop.is_set():
