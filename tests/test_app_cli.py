@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 from bcicore.app.cli import add_app_parser, build_parser, make_plant, run_app
-from bcicore.app.plant_factory import parse_plant_params
 from bcicore.app.drive import feed
+from bcicore.app.plant_factory import parse_plant_params
 from bcicore.errors import ValidationError
 from bcicore.protocols import Decision
 

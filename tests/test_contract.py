@@ -22,8 +22,8 @@ from bcicore.stream.sources import ArraySource
 from bcicore.testing import (
     CHUNKINGS,
     check_plant,
-    check_round_trip,
     check_regressor,
+    check_round_trip,
     check_selection_policy,
     check_source,
     check_stream_detector,
