@@ -122,7 +122,8 @@ def test_seconds_per_decision_times_one_decision_per_call():
     det = plugins.create("detector", "ssvep-tdcca", sfreq=256.0, freqs=FREQS)
     data = np.random.default_rng(0).standard_normal((8, 4 * 256))
     seconds = seconds_per_decision(det, data, repeat=3, number=2)
-    assert 0.0 < seconds < 1.0
+    # a wall time: positive and finite here; how small it is is benchmarks/' claim
+    assert seconds > 0.0 and np.isfinite(seconds)
     with pytest.raises(ValidationError, match="^data"):
         seconds_per_decision(det, data[:, :100])
     with pytest.raises(ValidationError, match="^data"):  # too short to fill the windows
