@@ -499,3 +499,22 @@ class _LossyThreshold:
 def test_check_round_trip_fails_on_a_broken_storable(obj, promise):
     with pytest.raises(AssertionError, match=f"promise '{promise}' broken"):
         check_round_trip(obj)
+
+
+@pytest.mark.parametrize("name", plugins.available("classifier"))
+def test_every_classifier_round_trips_through_json(name):
+    from bcicore.simulate.p300 import p300_session
+
+    train = p300_session(3, n_repetitions=3, amplitude=0.8, random_state=1)
+    X, y = train.epochs()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        clf = plugins.create("classifier", name)
+        if "sfreq" in clf.get_params():
+            clf.set_params(sfreq=train.sfreq)
+        if "cv" in clf.get_params():
+            clf.set_params(cv=3)
+        clf.fit(X, y)
+    check_round_trip(clf, lambda a, b: np.allclose(a.decision_function(X),
+                                                   b.decision_function(X), rtol=1e-12,
+                                                   atol=1e-12))

@@ -171,6 +171,35 @@ class _Stored(_BinaryEpochTags):
         meta, arrays, json_path = _read(path, cls._FORMAT)
         return cls._from_state(meta, arrays, json_path)  # type: ignore[attr-defined]
 
+    def to_dict(self) -> dict:
+        """The fitted model as plain JSON (:class:`bcicore.protocols.Persistent`): what
+        :meth:`save` writes, its arrays inline (``inline_arrays``: dtype, shape, values)."""
+        check_fitted(self, self._FITTED)
+        arrays: dict[str, np.ndarray] = {}
+        meta = {"format": self._FORMAT, **self._state("", arrays)}  # type: ignore[attr-defined]
+        meta["inline_arrays"] = {k: {"dtype": np.asarray(a).dtype.str,
+                                     "shape": list(np.shape(a)),
+                                     "values": np.asarray(a).ravel().tolist()}
+                                 for k, a in arrays.items()}
+        return meta
+
+    @classmethod
+    def from_dict(cls, data: dict):
+        """Rebuild a model from :meth:`to_dict` (same class)."""
+        where = f"{cls.__name__}.from_dict"
+        if not isinstance(data, dict) or data.get("format") != cls._FORMAT:
+            got = data.get("format") if isinstance(data, dict) else type(data).__name__
+            raise DataFormatError(f"{where}: field format: expected {cls._FORMAT!r}, "
+                                  f"got {got!r}")
+        meta = dict(data)
+        try:
+            arrays = {k: np.asarray(v["values"], dtype=np.dtype(v["dtype"])).reshape(
+                v["shape"]) for k, v in meta.pop("inline_arrays", {}).items()}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise DataFormatError(f"{where}: field inline_arrays: expected "
+                                  f"{{key: {{dtype, shape, values}}}} ({exc})") from None
+        return cls._from_state(meta, arrays, where)  # type: ignore[attr-defined]
+
 
 def _step_key(step) -> tuple:
     """What makes two unfitted steps fit alike on the same data: class and parameters."""
