@@ -205,3 +205,27 @@ class _Recorder:
 def test_a_plant_without_a_vocabulary_gets_no_command():
     plant = _Recorder()
     assert apply_menu_command(plant, Command("walk")) is None and plant.applied == []
+
+
+def test_the_grid_robot_is_driven_by_the_page_in_its_own_words():
+    """The P300 session's robot as the page's plant: a decoded cell is the grid command
+    itself (``@LEFT`` side-steps, the wording of bcicore_robot.vocabulary)."""
+    _navigation()
+    import bcicore.plugins as plugins
+    from bcicore.app.plant_factory import make_plant
+    from bcicore_robot.grid_setup import task_robot
+
+    plugins.register("plant", "grid", task_robot)  # what the entry point plant:grid names
+    robot = make_plant("grid")
+    g = P300Grid(random_state=0, actions=grid_actions(robot))
+    up = g.decision(_d("@LEFT", n=16))
+    assert up.commands[0].args == {"label": "@LEFT", "plant": "@LEFT",
+                                   "action": "side-step to the left"}
+    (x0, y0), h0 = robot.position.copy(), robot.heading
+    robot.apply(up.commands[0].args["plant"])
+    x1, y1 = robot.position
+    # 0.3 m to the left of the heading, facing the same way again
+    assert np.hypot(x1 - x0, y1 - y0) > 0.2 and robot.heading == pytest.approx(h0, abs=1e-6)
+    assert np.cos(h0) * (y1 - y0) - np.sin(h0) * (x1 - x0) > 0.2  # to the left
+    assert apply_menu_command(robot, Command("walk")) == "@FWRD"
+    assert room_geometry(robot)["name"] == "fig4" and plant_state(robot)["time"] == 0.0

@@ -143,7 +143,10 @@ def test_every_source_keeps_its_contract(name):
     check_source(SOURCES[name])
 
 
-PLANT_COMMANDS = {"home": ("go", "left", "right", "stop")}
+PLANT_COMMANDS = {"home": ("go", "left", "right", "stop"),
+                  # the P300 session's robot: its commands are the grid's labels
+                  "grid": ("@FWRD", "@TRNL", "@LEFT", "@BACK", "PAUSE", "@FWRD", "RESUM",
+                           "@RGHT", "@TRHT", "#HELLO", "CPOSE")}
 
 
 @pytest.mark.parametrize("name", plugins.available("plant"))
@@ -159,8 +162,7 @@ def test_the_grid_robot_keeps_the_plant_contract():
     pytest.importorskip("pymunk", reason="the grid robot walks on the robot extra's plant")
     from bcicore_robot.grid_setup import task_robot
 
-    check_plant(task_robot, ("@FWRD", "@TRNL", "@LEFT", "@BACK", "PAUSE", "@FWRD", "RESUM",
-                             "@RGHT", "@TRHT", "#HELLO", "CPOSE"), seconds=3.0)
+    check_plant(task_robot, PLANT_COMMANDS["grid"], seconds=3.0)
     assert set(task_robot().commands) >= {"@FWRD", "@LEFT", "PAUSE", "#HELLO"}
 
 

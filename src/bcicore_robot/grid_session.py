@@ -251,6 +251,11 @@ class GridRobot:
         return self.plant.position
 
     @property
+    def room(self) -> Any:
+        """The plant's room (what the page's top view draws)."""
+        return self.plant.room
+
+    @property
     def heading(self) -> float:
         """Current heading (rad)."""
         return self.plant.heading
