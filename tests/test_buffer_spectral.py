@@ -82,7 +82,7 @@ def test_lagged_moments_match_the_explicit_embedding(n_ch, lags, n, n_ref):
 
 
 def test_ring_segment_power_matches_the_reference_across_the_wrap():
-    from bcicore.signal.spectral import _ring_segment_power
+    from bcicore.signal.spectral import ring_segment_power
 
     rng = np.random.default_rng(11)
     n, cap, bins = 256, 300, np.array([5, 13, 17, 21])
@@ -94,7 +94,7 @@ def test_ring_segment_power_matches_the_reference_across_the_wrap():
     for start in (0, 44, 200, 299):
         ring = rng.random((3, 4, len(bins)))
         mean = np.empty(len(bins))
-        _ring_segment_power(data, start, n, cos_t, sin_t, tsum, scale, ring, 1, mean)
+        ring_segment_power(data, start, n, cos_t, sin_t, tsum, scale, ring, 1, mean)
         segment = data[:, (start + np.arange(n)) % cap]
         ref = segment_power_reference(segment, taper, bins, scale)
         np.testing.assert_allclose(ring[1], ref, rtol=1e-10, atol=1e-12)

@@ -32,7 +32,7 @@ from .._validation import (
     check_random_state,
 )
 from ..errors import ValidationError
-from .dtw import _check_demos, align_demonstrations
+from .dtw import align_demonstrations, check_demos
 from .gmm import GaussianMixture, per_feature_ridge
 from .gmr import GMR
 
@@ -170,7 +170,7 @@ class DemonstrationModel(BaseEstimator):
         check_int(self.n_init, "n_init", 1, 10_000)
         check_number(self.tol, "tol", 0.0, 1e6)
         check_random_state(self.random_state)
-        ds = self._prepare(_check_demos(demos))
+        ds = self._prepare(check_demos(demos))
         if self.align == "dtw":
             aligned, self.reference_index_ = align_demonstrations(ds, self.reference,
                                                                    self.window)

@@ -21,7 +21,7 @@ from numba import njit
 from .._validation import as_2d, check_int
 from ..errors import ValidationError
 
-__all__ = ["dtw_path", "dtw_path_numpy", "align_demonstrations"]
+__all__ = ["dtw_path", "dtw_path_numpy", "align_demonstrations", "check_demos"]
 
 _METRICS = ("euclidean", "sqeuclidean")
 
@@ -162,7 +162,9 @@ def dtw_path_numpy(a, b, window: int | None = None, metric: str = "euclidean"):
     return float(D[n - 1, m - 1]), np.array(path[::-1], dtype=np.int64)
 
 
-def _check_demos(demos) -> list[np.ndarray]:
+def check_demos(demos) -> list[np.ndarray]:
+    """Demonstrations as a list of finite float64 ``(T_i, D)`` arrays of one ``D``;
+    ValidationError naming what is wrong otherwise (the learners' shared input check)."""
     if isinstance(demos, np.ndarray) and demos.ndim == 3:
         demos = list(demos)
     if not isinstance(demos, Sequence) or isinstance(demos, str) or len(demos) == 0:
@@ -196,7 +198,7 @@ def align_demonstrations(demos, reference="medoid", window: int | None = None):
     aligned : ndarray (n_demos, T_ref, D)
     ref_index : int
     """
-    ds = _check_demos(demos)
+    ds = check_demos(demos)
     n = len(ds)
     if isinstance(reference, str) and reference == "medoid":
         costs = np.zeros((n, n))

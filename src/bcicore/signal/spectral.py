@@ -6,7 +6,7 @@ Spectral kernels, each with a plain-numpy reference that the tests hold it to (1
   bins, scaled exactly like one segment of :func:`scipy.signal.welch` (``scaling="density"``).
   A streaming Welch estimate is then a running mean of these, one new segment per hop,
   instead of recomputing every segment of the window at every hop;
-  :func:`_ring_segment_power` does that hop in one call, reading the ring buffer in place.
+  :func:`ring_segment_power` does that hop in one call, reading the ring buffer in place.
 * :func:`lagged_moments_reference` — second moments of a time-delay embedded window
   against a set of reference signals, explicitly: the reference that
   :func:`bcicore.signal.moments.lagged_moments_blas` (what the CCA detectors use) is held to.
@@ -19,6 +19,7 @@ from numba import njit
 
 __all__ = [
     "dft_tables",
+    "ring_segment_power",
     "segment_power",
     "segment_power_reference",
     "lagged_moments_reference",
@@ -52,7 +53,7 @@ def _segment_power(segment, cos_t, sin_t, scale, out):
 
 
 @njit(cache=True, fastmath={"reassoc", "contract"})
-def _ring_segment_power(data, start, n, cos_t, sin_t, tsum, scale, ring, slot, mean_out):
+def ring_segment_power(data, start, n, cos_t, sin_t, tsum, scale, ring, slot, mean_out):
     """One Welch hop on a ring buffer: segment power into ``ring[slot]``, then the mean.
 
     ``data`` is the ring buffer ``(n_ch, capacity)``; the segment is the ``n`` samples

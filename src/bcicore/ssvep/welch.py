@@ -7,7 +7,7 @@ import numpy as np
 from .._validation import check_int, check_nonnegative
 from ..errors import ValidationError
 from ..protocols import Decision
-from ..signal.spectral import _ring_segment_power, dft_tables, welch_scale
+from ..signal.spectral import dft_tables, ring_segment_power, welch_scale
 from ..stream.base import StreamingDetector
 from .rest import fit_rest
 
@@ -112,7 +112,7 @@ class WelchSSVEP(StreamingDetector):
         buf = self._buffer
         start, _ = buf._span(self._window_n, None)
         self._mean = np.empty(len(self._bins))
-        _ring_segment_power(buf.data, start, self._window_n, self._cos, self._sin,
+        ring_segment_power(buf.data, start, self._window_n, self._cos, self._sin,
                             self._tsum, self._scale, self._ring, self._slot, self._mean)
         self._slot = (self._slot + 1) % len(self._ring)
         return self._slot
