@@ -52,6 +52,17 @@ COST: dict[str, str] = {
     "study2_stream": "long", "study_stream_snr": "long",
 }
 
+#: Differences found by a rerun and where they come from (2026-12-23, branch contract).
+KNOWN: dict[str, str] = {
+    "menu": "before 2026-12-23 (regenerated then): replay rows (real EEG through "
+            "ssvep-tdcca) changed with 41895f4 (tdcca's learned filters and windows, "
+            "2026-12-15, after the file was written); the simulated-user tables reproduced "
+            "exactly",
+    "fuzz": "policies keyed on the class index (issue 20) accept labels they refused "
+            "(selection ok 28 -> 40); 10 of 295 plant cases now raise ValidationError "
+            "instead of PlantError (both bcicore errors, as the suite asks)",
+}
+
 #: Keys whose values describe the run, not the method's figures.
 IGNORED_KEYS = {"command", "date", "tests", "numpy", "scipy", "sklearn", "machine", "cpus",
                 "python", "platform", "versions", "elapsed_s", "wall_s", "seconds",
@@ -150,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     if not names:
         for name, cmd in table.items():
             print(f"{name:28s} {COST.get(name, '?'):6s} {cmd}")
+            if name in KNOWN:
+                print(f"{'':35s}known difference: {KNOWN[name]}")
         return 0
     unknown = [n for n in names if n not in table]
     if unknown:
