@@ -58,6 +58,10 @@ KNOWN: dict[str, str] = {
             "ssvep-tdcca) changed with 41895f4 (tdcca's learned filters and windows, "
             "2026-12-15, after the file was written); the simulated-user tables reproduced "
             "exactly",
+    "study2_accuracy_model": "this machine gives other day-2 figures than the file "
+                             "even at the commit that wrote it (b56b279): the closed loop is "
+                             "chaotic across CPUs (docs/robot.md); main and this branch give "
+                             "the same figures as b56b279 does here",
     "fuzz": "policies keyed on the class index (issue 20) accept labels they refused "
             "(selection ok 28 -> 40); 10 of 295 plant cases now raise ValidationError "
             "instead of PlantError (both bcicore errors, as the suite asks)",
