@@ -62,6 +62,8 @@ KNOWN: dict[str, str] = {
                              "even at the commit that wrote it (b56b279): the closed loop is "
                              "chaotic across CPUs (docs/robot.md); main and this branch give "
                              "the same figures as b56b279 does here",
+    "nao_gestures": "one IK error differs by 3e-9 relative (1.5e-12 rad): floating-point "
+                    "noise of the iterative solver; equal at --rtol 1e-8",
     "fuzz": "policies keyed on the class index (issue 20) accept labels they refused "
             "(selection ok 28 -> 40); 10 of 295 plant cases now raise ValidationError "
             "instead of PlantError (both bcicore errors, as the suite asks)",
@@ -72,7 +74,8 @@ IGNORED_KEYS = {"command", "date", "tests", "numpy", "scipy", "sklearn", "machin
                 "python", "platform", "versions", "elapsed_s", "wall_s", "seconds",
                 "time_s_wall", "duration_s"}
 #: Keys that hold wall-clock measurements inside otherwise comparable files.
-TIMING = re.compile(r"(^|_)(ms|us|wall|elapsed|latency|cost|per_s|fit_s|runtime)($|_)")
+TIMING = re.compile(r"(^|_)(ms|us|wall|elapsed|latency|cost|per_s|fit_s|seconds|runtime)"
+                    r"($|_)")
 
 
 def entries() -> list[tuple[str, str]]:
@@ -130,7 +133,7 @@ def compare(old: Any, new: Any, rtol: float = 1e-9) -> list[str]:
     return diffs
 
 
-def rerun(name: str, command: str) -> dict[str, Any]:
+def rerun(name: str, command: str, rtol: float = 1e-9) -> dict[str, Any]:
     """Run ``command`` into a scratch folder; the comparison with the committed file."""
     with tempfile.TemporaryDirectory(prefix=f"rerun-{name}-") as tmp:
         scratch = Path(tmp)
@@ -148,7 +151,7 @@ def rerun(name: str, command: str) -> dict[str, Any]:
             return {"name": name, "status": "failed", "returncode": done.returncode,
                     "seconds": seconds, "stderr": done.stderr[-2000:]}
         old = json.loads((HERE / f"{name}.json").read_text())
-        diffs = compare(old, json.loads(new_path.read_text()))
+        diffs = compare(old, json.loads(new_path.read_text()), rtol)
         return {"name": name, "status": "equal" if not diffs else "different",
                 "seconds": round(seconds, 1), "differences": diffs}
 
@@ -158,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("names", nargs="*", help="files (without .json) to rerun and compare")
     p.add_argument("--cheap", action="store_true", help="rerun every file marked cheap")
     p.add_argument("--json", default=None, help="write the comparisons to this file")
+    p.add_argument("--rtol", type=float, default=1e-9,
+                   help="relative tolerance of numbers (default 1e-9)")
     args = p.parse_args(argv)
     table = dict(entries())
     names = list(args.names) + ([n for n in table if COST.get(n) == "cheap"]
@@ -176,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
         if COST.get(name) == "wall":
             results.append({"name": name, "status": "not compared (wall-clock timings)"})
         else:
-            results.append(rerun(name, table[name]))
+            results.append(rerun(name, table[name], args.rtol))
         r = results[-1]
         print(f"{name}: {r['status']}" + (f" ({r['seconds']} s)" if "seconds" in r else ""),
               flush=True)
