@@ -136,9 +136,9 @@ def load_recording(recording: str | os.PathLike, random_state=0) -> Recording:
             sim = p300_session(random_state=random_state, sfreq=256.0)
             info = mne.create_info(list(sim.ch_names), sim.sfreq, "eeg")
             raw = mne.io.RawArray(sim.data * 1e-6, info, verbose="error")
-            codes = np.asarray(sim.codes, dtype=int)  # simulated sessions carry codes
+            sim_codes = np.asarray(sim.codes, dtype=int)  # simulated sessions carry codes
             return Recording(raw, sim.onsets.astype(np.int64),
-                             codes.tolist(), "p300", name,
+                             sim_codes.tolist(), "p300", name,
                              np.asarray(sim.is_target, dtype=bool))
         session = ssvep_session(random_state=random_state)
         code_of = {f: c for c, f in EXO_EVENT_FREQS.items()}
