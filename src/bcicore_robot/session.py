@@ -468,6 +468,10 @@ class Session:
                 break
             attended = user.attend(menu, plant)
             state_before, mode_before = menu.state, menu.mode
+            if hasattr(sel, "autonomous"):
+                # the stretch the system knows the user watches: a stream selector holds
+                # its choices for confirmation (StreamSelector.hold)
+                sel.autonomous = self._execution is not None
             s = sel.step(attended, len(menu.options), dt)
             interrupted = self._advance(dt)
             if task_end is None:

@@ -404,6 +404,20 @@ class SimulatedUser:
     memory, min_experience : int
     step : float
         Resolution (s) of the expected selection time (the session's step).
+    max_selection_time : float or None
+        Longest selection time the user plans with (s; None: no bound). Beyond it a
+        command lands more than a room's corner past where it was meant (speed x time:
+        1 m at 4 s) and a Stop planned for it is due nowhere in the room, so the user
+        plans as if commands landed this late and relies on re-planning (below) for
+        those that land later: the bound on the wait of the anticipation. Default 4 s
+        (the seed's selection time, at which the Study-I room is crossed in 7
+        selections).
+    replan : bool
+        A steering command that has not landed one expected selection time after the
+        user began attending it is re-planned from where the robot is: if the command
+        the user would start now differs (a turn no longer due, the other turn, the
+        Stop), the user attends that one (or watches) instead of waiting on a command
+        that would land in the wrong place.
 
     Notes
     -----
@@ -416,7 +430,8 @@ class SimulatedUser:
     def __init__(self, goal: str = "low_level", task: str | None = None, save: bool = True,
                  lights: Mapping[str, bool] | None = None, selection_time: float = 4.0,
                  stop_margin: float = 0.1, latencies: list | None = None, memory: int = 9,
-                 min_experience: int = 3, step: float = 0.25):
+                 min_experience: int = 3, step: float = 0.25,
+                 max_selection_time: float | None = 4.0, replan: bool = True):
         if goal not in ("low_level", "hierarchical"):
             raise ValidationError("goal", "'low_level' or 'hierarchical'", goal)
         self.goal = goal
@@ -430,6 +445,11 @@ class SimulatedUser:
         self.memory = int(memory)
         self.min_experience = int(min_experience)
         self.step = check_positive(step, "step")
+        self.max_selection_time = (None if max_selection_time is None else check_positive(
+            max_selection_time, "max_selection_time"))
+        if not isinstance(replan, bool | np.bool_):
+            raise ValidationError("replan", "True or False", replan)
+        self.replan = bool(replan)
         self._expect()
         self._planner: RoutePlanner | None = None
         self._planner_key: tuple[int, float] | None = None
@@ -442,6 +462,7 @@ class SimulatedUser:
 
         self.last_label: str | None = None  # what the user last attended (for confirms)
         self._since: float | None = None  # when it began a command while watching
+        self._begun: float | None = None  # when it began attending the current option
         self._watching = False
 
     def _expect(self) -> None:
@@ -451,6 +472,8 @@ class SimulatedUser:
             self.selection_time = max(self.step, math.ceil(t / self.step - 1e-9) * self.step)
         else:
             self.selection_time = self.prior_selection_time
+        if self.max_selection_time is not None:
+            self.selection_time = min(self.selection_time, self.max_selection_time)
 
     def selected(self, time: float | None = None) -> None:
         """The session delivered a selection (at plant ``time``): the user looks again at
@@ -460,6 +483,7 @@ class SimulatedUser:
             self._expect()
         self._attending = None
         self._since = None
+        self._begun = None
 
     # ------------------------------------------------------------------ steering
     def _landing(self, plant: Any, T: float) -> np.ndarray:
@@ -579,9 +603,24 @@ class SimulatedUser:
                 label = "Stop"
                 self._attending = (key, label)
                 self._since = None  # not begun from watching: no latency to learn from
+            elif self._overdue(menu, plant, label):
+                now = self._want(menu, plant)
+                if now != label:  # the turn would land in the wrong place: re-plan
+                    return self._begin(menu, plant, key, now)
             self.last_label = label
             return opts.index(label)
-        wanted = self._want(menu, plant)
+        return self._begin(menu, plant, key, self._want(menu, plant))
+
+    def _overdue(self, menu: HierarchicalMenu, plant: Any, label: str) -> bool:
+        """A turn attended longer than the expected selection time while walking."""
+        return (self.replan and menu.state == "navigate" and label in ("Left", "Right")
+                and plant.walking and self._begun is not None
+                and plant.time - self._begun >= self.selection_time - 1e-9)
+
+    def _begin(self, menu: HierarchicalMenu, plant: Any, key: tuple, wanted: str | None
+               ) -> int | None:
+        """Start attending ``wanted`` (None: watch the robot)."""
+        opts = menu.options
         self.last_label = wanted
         if wanted is None:
             self._attending = None
@@ -590,6 +629,7 @@ class SimulatedUser:
         # a command begun while watching the walking robot: its latency is what the user
         # anticipates when it steers
         self._since = plant.time if self._watching else None
+        self._begun = plant.time
         self._watching = False
         self._attending = (key, wanted)
         return opts.index(wanted)

@@ -65,6 +65,21 @@ def _as_set(freqs: np.ndarray) -> frozenset:
     return frozenset(float(f) for f in freqs)
 
 
+def _rest_response(value, n: int) -> np.ndarray:
+    """``rest_response`` as ``n`` envelope targets in [0, 1] (validation)."""
+    expected = f"a number or {n} numbers in [0, 1] (response envelopes at rest)"
+    if isinstance(value, bool | str):
+        raise ValidationError("rest_response", expected, value)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValidationError("rest_response", expected, value) from None
+    if arr.ndim > 1 or arr.size not in (1, n) or not (
+            np.isfinite(arr).all() and (arr >= 0).all() and (arr <= 1).all()):
+        raise ValidationError("rest_response", expected, value)
+    return np.broadcast_to(arr.reshape(-1), (n,)).copy()
+
+
 # ---------------------------------------------------------------------------------------
 # synthetic
 
@@ -136,6 +151,17 @@ class SyntheticSSVEPStream:
     noise_state : int, Generator or None
         Seeds the noise separately: the same user (``random_state``) in another
         recording (e.g. calibration, then use).
+    rest_response : float or sequence of float
+        Envelope target (0-1) of each stimulus's response while the user attends none
+        (stimuli flickering in peripheral vision while the user watches the robot):
+        0 (default) is a rest without SSVEP; a user whose rest a detector calibrated
+        without it reads late or never as rest has e.g. ``(0.5, 0, 0)``.
+    lapse_rate, lapse_duration : float
+        Attention lapses per second of stream and their mean duration (s; both
+        exponential): during a lapse the user's response is that of rest although it
+        attends a stimulus (a weak or intermittent SSVEP the detector reads as rest).
+        ``lapse_rate=0`` (default): none. Lapses are drawn from their own generator
+        (seeded from the noise's), so a stream without lapses is unchanged.
     """
 
     def __init__(self, freqs=(13.0, 17.0, 21.0), snr: float = 0.3, sfreq: float = 256.0,
@@ -143,7 +169,8 @@ class SyntheticSSVEPStream:
                  alpha: float = 0.5, rest_alpha: float = 2.0, latency: float = 0.15,
                  rise: float = 0.3, fall: float = 0.2, amplitude_jitter: float = 0.2,
                  noise_std: float = 10e-6, block: float = 2.0, random_state=None,
-                 noise_state=None):
+                 noise_state=None, rest_response: float | Sequence[float] = 0.0,
+                 lapse_rate: float = 0.0, lapse_duration: float = 1.0):
         self.sfreq = check_positive(sfreq, "sfreq")
         self._block_seconds = check_positive(block, "block")
         self.freqs = np.atleast_1d(np.asarray(freqs, dtype=np.float64))
@@ -171,6 +198,12 @@ class SyntheticSSVEPStream:
         self.fall = check_positive(fall, "fall")
         self.amplitude_jitter = float(amplitude_jitter)
         self.noise_std = check_positive(noise_std, "noise_std")
+        self.rest_response = _rest_response(rest_response, self.freqs.size)
+        if not (isinstance(lapse_rate, int | float) and not isinstance(lapse_rate, bool)
+                and math.isfinite(lapse_rate) and lapse_rate >= 0):
+            raise ValidationError("lapse_rate", "non-negative lapses per second", lapse_rate)
+        self.lapse_rate = float(lapse_rate)
+        self.lapse_duration = check_positive(lapse_duration, "lapse_duration")
         self._rng = np.random.default_rng(random_state)
         self._pink = _pink_sos(self.sfreq)
         self._pink_gain = _unit_gain(self._pink, self.sfreq)
@@ -193,6 +226,8 @@ class SyntheticSSVEPStream:
         self._n_harm = len(self.harmonics)
         if noise_state is not None:
             self._rng = np.random.default_rng(noise_state)
+        self._lapse_rng = (np.random.default_rng(self._rng.integers(2**63))
+                           if self.lapse_rate > 0 else None)
         self.reset()
 
     def reset(self) -> None:
@@ -216,6 +251,15 @@ class SyntheticSSVEPStream:
         self._state: float | None = None  # attention in effect (after the latency)
         self._pending: list[tuple[int, float | None]] = []  # (sample, new attention)
         self._requested: float | None = None
+        self._lapse = False  # in a lapse (the response is rest's whatever is attended)
+        self._lapse_next = self._lapse_draw(0)  # sample of the next lapse start or end
+
+    def _lapse_draw(self, sample: int) -> int | None:
+        """Sample after ``sample`` where the lapse process toggles next (None: never)."""
+        if self._lapse_rng is None:
+            return None
+        mean = self.lapse_duration if self._lapse else 1.0 / self.lapse_rate
+        return sample + max(1, int(round(self._lapse_rng.exponential(mean) * self.sfreq)))
 
     def _noise_block(self) -> None:
         """Generate the next block of unit 1/f noise, unit alpha and amplitude jitter."""
@@ -250,9 +294,16 @@ class SyntheticSSVEPStream:
             # switches due at or before this sample take effect
             while self._pending and self._pending[0][0] <= self._n + start:
                 self._state = self._pending.pop(0)[1]
+            while self._lapse_next is not None and self._lapse_next <= self._n + start:
+                self._lapse = not self._lapse
+                self._lapse_next = self._lapse_draw(self._lapse_next)
             stop = n if not self._pending else min(n, self._pending[0][0] - self._n)
-            targets = (self.freqs == self._state).astype(np.float64)
-            a_target = self.rest_alpha if self._state is None else 1.0
+            if self._lapse_next is not None:
+                stop = min(stop, self._lapse_next - self._n)
+            state = None if self._lapse else self._state
+            targets = (self.rest_response if state is None
+                       else (self.freqs == state).astype(np.float64))
+            a_target = self.rest_alpha if state is None else 1.0
             settled = (np.abs(self._envelope - targets).max() < 1e-12
                        and abs(self._alpha_level - a_target) < 1e-12)
             if settled:  # nothing moves: no exponentials to evaluate

@@ -13,6 +13,7 @@ the signal; nothing is drawn from an assumed accuracy.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -77,6 +78,25 @@ class StreamSelector:
         the last stimulus (the pair the user's calibration confuses least, see
         :func:`bcicore.simulate.stream_users.screen_stimuli_from_confusion`). Screens not
         listed use the first ``n`` stimuli.
+    max_wait : float or None
+        The timeout of the wait for a selection: after this many seconds of flickering
+        stimuli without a selection the policy is reset (its evidence, refractory time
+        and disarmed classes forgotten), and again every ``max_wait`` seconds. Without
+        it a policy state can outlast the user's attention: a class disarmed until its
+        evidence falls below the release level is never selected by a user who keeps
+        looking at it (the same stimulus wanted on the next screen, without a pause),
+        and rest evidence accumulated over minutes of watching must be overturned before
+        the first command. With it a user who attends gets a selection at most
+        ``max_wait`` seconds plus the policy's latency from a fresh start after the
+        detector shows the attended stimulus. None: no timeout.
+    hold : float
+        Seconds a choice of the policy must be confirmed while the robot drives itself
+        (:attr:`autonomous` True, set by the session): the choice becomes a selection
+        only if every decision of the next ``hold`` seconds names the same stimulus (a
+        confident or unconfident decision of it); otherwise it is dropped and counted in
+        :attr:`n_held_back`. The user watches the robot then, so a short burst of
+        stimulus-like EEG is more likely rest than a command (the light switches and
+        the Stop of the autonomous screen wait ``hold`` seconds longer). 0: no hold.
 
     Attributes
     ----------
@@ -90,6 +110,13 @@ class StreamSelector:
         Every selection returned.
     blank_time : float
         Seconds of EEG streamed while the stimuli paused after a selection.
+    n_timeouts : int
+        Policy resets by the ``max_wait`` timeout.
+    n_held_back : int
+        Choices dropped by the ``hold`` confirmation.
+    autonomous : bool
+        The robot drives itself (set by the session every step): choices are held
+        ``hold`` seconds for confirmation.
     expected_selection_time : float or None
         The median latency (s) of the policy's selections on its calibration streams
         (from the onset of attention; ``policy.calibration_``), what a user who calibrated
@@ -101,7 +128,8 @@ class StreamSelector:
 
     def __init__(self, source, detector, policy, option_freqs, block: int | None = None,
                  rest_label: float = 0.0, blank: float | str | None = None,
-                 max_blank: float = 3.0, screen_stimuli=None):
+                 max_blank: float = 3.0, screen_stimuli=None, max_wait: float | None = 10.0,
+                 hold: float = 0.0):
         for name, obj, methods in (("source", source, ("read",)),
                                    ("detector", detector, ("update", "reset")),
                                    ("policy", policy, ("update", "reset", "void"))):
@@ -151,6 +179,12 @@ class StreamSelector:
             raise ValidationError("blank", 'None, non-negative seconds or "rest"', blank)
         self.blank = blank
         self.max_blank = check_positive(max_blank, "max_blank")
+        self.max_wait = None if max_wait is None else check_positive(max_wait, "max_wait")
+        if not (isinstance(hold, int | float) and not isinstance(hold, bool)
+                and math.isfinite(hold) and hold >= 0):
+            raise ValidationError("hold", "non-negative seconds", hold)
+        self.hold = float(hold)
+        self.autonomous = False
         calibration = getattr(policy, "calibration_", None) or {}
         latency = calibration.get("median_latency_s")
         self.expected_selection_time = (float(latency) if isinstance(latency, int | float)
@@ -192,6 +226,9 @@ class StreamSelector:
         self.blank_time = 0.0
         self._blank_until: int | None = -1  # sample where the pause ends (None: at rest)
         self._blank_cap = 0
+        self.n_timeouts = self.n_held_back = 0
+        self._fresh = 0  # sample of the last selection, pause end or timeout reset
+        self._held: tuple | None = None  # (choice, selection, sample where hold ends)
 
     def restart(self) -> None:
         """A new stream from time 0 (the detector and policy are reset, stats cleared)."""
@@ -202,6 +239,7 @@ class StreamSelector:
         void; the EEG stream (and the detector's window) goes on."""
         self.policy.void()
         self._pending.clear()
+        self._held = None
         self._since = self._samples / self.sfreq
 
     def _option_of(self, label) -> int | None:
@@ -239,7 +277,16 @@ class StreamSelector:
                 self._blank_until = self._samples  # the detector sees rest: flicker again
             if not self._blanking():
                 self.policy.reset()  # selection starts afresh, as after a calibration cue
+                self._fresh = self._samples
             return
+        if self._held is not None and self._confirm(decisions):
+            return  # the held choice became a selection: the pause began
+        if self.max_wait is not None and (
+                self._samples - self._fresh >= self.max_wait * self.sfreq - 1e-6):
+            self.policy.reset()  # the timeout: no policy state outlasts max_wait
+            self._fresh = self._samples
+            self._held = None
+            self.n_timeouts += 1
         for choice in self.policy.update(decisions):
             stimulus = self._option_of(choice.label)
             index = None if stimulus is None or stimulus not in self._screen \
@@ -247,13 +294,41 @@ class StreamSelector:
             if index is None:
                 self.n_offscreen += 1  # a stimulus that is not on this screen
                 continue
-            self._pending.append(Selection(index, attended,
-                                           max(0.0, choice.time - self._since),
-                                           choice.decision))
-            self._since = choice.time
+            sel = Selection(index, attended, max(0.0, choice.time - self._since),
+                            choice.decision)
+            if self.autonomous and self.hold > 0:
+                if self._held is None:  # confirmed by the decisions of the next blocks
+                    self._held = (choice.label, sel,
+                                  self._samples + int(round(self.hold * self.sfreq)))
+                continue
+            self._deliver(sel, choice.time)
             if self.blank is not None:
-                self._pause()
                 return  # the rest of this block's decisions fall in the pause
+
+    def _deliver(self, sel: Selection, time: float) -> None:
+        self._pending.append(sel)
+        self._since = time
+        self._fresh = self._samples
+        if self.blank is not None:
+            self._pause()
+
+    def _confirm(self, decisions) -> bool:
+        """Check the held choice against new decisions; True if it was delivered."""
+        assert self._held is not None
+        label, sel, until = self._held
+        if any(d.label is None or float(d.label) != float(label) for d in decisions):
+            self._held = None
+            self.n_held_back += 1
+            # re-armed: a user who does attend that stimulus gets it from a fresh start
+            self.policy.reset()
+            self._fresh = self._samples
+            return False
+        if self._samples < until:
+            return False
+        self._held = None
+        # the selection is the user's if it attends that option now (not at the choice)
+        self._deliver(replace(sel, intended=self._attended), self._samples / self.sfreq)
+        return self.blank is not None
 
     def _pause(self) -> None:
         """The stimuli stop flickering after a selection (see ``blank``)."""
