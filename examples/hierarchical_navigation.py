@@ -129,6 +129,28 @@ class ReplayFactory:
 # ## The table: every trial, mean / median / std / bootstrap CI, paired differences
 
 # %%
+def false_rate(results: list[dict], mode: str, groups: list | None = None) -> dict:
+    """False selections per minute of watching in ``mode``'s trials, with a bootstrap CI.
+
+    The rate is pooled (false selections / minutes watched); the CI resamples users (or
+    whole groups, e.g. real-EEG subjects) and recomputes the pooled ratio.
+    """
+    f = np.array([sum(t["false_selections"] for t in r[mode]) for r in results], float)
+    w = np.array([sum(t["watch_time"] for t in r[mode]) for r in results], float) / 60.0
+    rate = float(f.sum() / w.sum()) if w.sum() > 0 else 0.0
+    rng = np.random.default_rng(0)
+    members = ([np.array([i]) for i in range(len(results))] if groups is None else
+               [np.flatnonzero(np.asarray(groups) == u) for u in np.unique(groups)])
+    boot = []
+    for _ in range(2000):
+        pick = np.concatenate([members[j] for j in rng.integers(0, len(members),
+                                                                 len(members))])
+        boot.append(f[pick].sum() / w[pick].sum() if w[pick].sum() > 0 else 0.0)
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    return {"per_min": rate, "ci95": [float(lo), float(hi)], "false": int(f.sum()),
+            "minutes": float(w.sum())}
+
+
 def table(results: list[dict], groups: list | None = None) -> dict:
     """Per mode: the summary of every trial; plus the paired differences of the means.
 
@@ -143,6 +165,7 @@ def table(results: list[dict], groups: list | None = None) -> dict:
                                          for _ in r[mode]]
         s = summarize(trials, METRICS, timeout=TIMEOUT, groups=g)
         s["interrupts_per_trial"] = float(np.mean([t["interrupts"] for t in trials]))
+        s["false_per_min_watching"] = false_rate(results, mode, groups)
         ok = [t for t in trials if t["success"] and t["shortest_path"] > 0]
         s["path_ratio_median"] = float(np.median(
             [t["path_length"] / t["shortest_path"] for t in ok])) if ok else float("nan")
@@ -233,7 +256,9 @@ def closed_loop(results: list[dict]) -> dict:
         "blank_share": float(sum(s["blank_time"] for s in stats)
                              / sum(s["time"] for s in stats)),
         "stream_hours": float(sum(s["time"] for s in stats) / 3600.0),
-        "offscreen": int(sum(s["offscreen"] for s in stats))})
+        "offscreen": int(sum(s["offscreen"] for s in stats)),
+        "timeouts": int(sum(s.get("timeouts", 0) for s in stats)),
+        "held_back": int(sum(s.get("held_back", 0) for s in stats))})
     drawn = [s["user"]["accuracy"] for s in stats if "accuracy" in s.get("user", {})]
     if drawn:
         out["drawn_accuracy_mean"] = float(np.mean(drawn))
@@ -563,6 +588,9 @@ def main(argv=None) -> dict:
         "eeg": args.eeg, "accuracy": args.accuracy, "selection_time": args.selection_time,
         "detector": args.detector, "detector_params": parse_params(args.detector_param),
         "policy": args.policy, "trials": args.trials, "seed": args.seed,
+        "stream_selector": ({"hold": 1.0, "max_wait": 10.0, "blank": "rest", "max_blank": 3.0}
+                            if args.eeg != "none" else None),
+        "user_model": {"max_selection_time": 4.0, "replan": True},
         "n_jobs": args.n_jobs, "timeout_s": TIMEOUT, "date": time.strftime("%Y-%m-%d"),
         "subjects": args.subjects if args.eeg == "real" else None,
         "per_subject": per_subject or None,

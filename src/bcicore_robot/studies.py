@@ -210,7 +210,9 @@ def selector_stats(selector: Any) -> dict[str, Any]:
         return {}
     out = {"time": float(selector.time), "blank_time": float(getattr(selector, "blank_time", 0.0)),
            "selections": int(selector.n_selections), "errors": int(selector.n_errors),
-           "false": int(selector.n_false), "offscreen": int(getattr(selector, "n_offscreen", 0))}
+           "false": int(selector.n_false), "offscreen": int(getattr(selector, "n_offscreen", 0)),
+           "timeouts": int(getattr(selector, "n_timeouts", 0)),
+           "held_back": int(getattr(selector, "n_held_back", 0))}
     if getattr(selector, "expected_selection_time", None) is not None:
         out["expected_selection_time"] = float(selector.expected_selection_time)
     user = getattr(selector, "user", None)

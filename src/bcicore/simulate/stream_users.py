@@ -290,12 +290,19 @@ class StreamUsers:
         finds it).
     step : float
         The session's step (s), to which the expected selection time is rounded up.
+    hold : float
+        :class:`~bcicore.stream.selector.StreamSelector` ``hold``: seconds a choice must be
+        confirmed while the robot drives itself (default 1.0 s, chosen leave one subject
+        out on ssvep-exo subjects 1-8: docs/robot.md §5.4).
+    max_wait : float or None
+        :class:`~bcicore.stream.selector.StreamSelector` ``max_wait`` (default 10 s).
     """
 
     def __init__(self, eeg: str = "synthetic", subject: int | None = None,
                  mean: float = 0.775, sd: float = 0.10, detector=DEFAULT_DETECTOR,
                  policy=DEFAULT_POLICY, blank="rest", data_path=None, step: float = 0.25,
-                 curve: dict | None = None, screens: str = "calibrated"):
+                 curve: dict | None = None, screens: str = "calibrated", hold: float = 1.0,
+                 max_wait: float | None = 10.0):
         if eeg not in ("synthetic", "real"):
             raise ValidationError("eeg", "'synthetic' or 'real'", eeg)
         if eeg == "real" and (isinstance(subject, bool) or not isinstance(subject, int)
@@ -305,6 +312,15 @@ class StreamUsers:
         if screens not in ("calibrated", "first"):
             raise ValidationError("screens", "'calibrated' or 'first'", screens)
         self.screens = screens
+        if not (isinstance(hold, int | float) and not isinstance(hold, bool)
+                and math.isfinite(hold) and hold >= 0):
+            raise ValidationError("hold", "non-negative seconds", hold)
+        if max_wait is not None and not (isinstance(max_wait, int | float)
+                                         and not isinstance(max_wait, bool)
+                                         and math.isfinite(max_wait) and max_wait > 0):
+            raise ValidationError("max_wait", "positive seconds or None", max_wait)
+        self.hold = float(hold)
+        self.max_wait = None if max_wait is None else float(max_wait)
         self.eeg = eeg
         self.subject = subject
         self.mean = mean
@@ -327,7 +343,7 @@ class StreamUsers:
                else f"accuracy ~ Beta(mean {self.mean}, sd {self.sd})")
         return (f"StreamUsers({self.eeg} EEG, {who}, {self.detector[0]} "
                 f"{self.detector[1]}, {self.policy[0]}, blank={self.blank!r}, "
-                f"screens={self.screens!r})")
+                f"screens={self.screens!r}, hold={self.hold!r}, max_wait={self.max_wait!r})")
 
     def draw(self, seed: int) -> tuple[float, float]:
         """The drawn target-trial accuracy and the SNR of synthetic user ``seed``."""
@@ -384,6 +400,7 @@ class StreamUsers:
     def __call__(self, seed: int, day: int = 1) -> StreamSelector:
         """The selector of user ``seed`` on ``day`` (1, 2, ...)."""
         sel = self._synthetic(seed, day) if self.eeg == "synthetic" else self._real(seed, day)
+        sel.hold, sel.max_wait = self.hold, self.max_wait
         sel.user = {**(sel.user or {}), "screen_stimuli": {
             str(n): list(v) for n, v in sel.screen_stimuli.items()}}
         sel.expected_selection_time = _ready_at(self.step, sel.expected_selection_time)
