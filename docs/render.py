@@ -364,6 +364,13 @@ def _study1_details(d: dict):
         ["false selections per minute watching (test trials)",
          f"{lo['false_selections_per_min_watching']:.2f}",
          f"{hi['false_selections_per_min_watching']:.2f}"],
+        *([["false selections per minute watching [95 % CI] (false / minutes)",
+             *(f"{m['false_per_min_watching']['per_min']:.2f} "
+               f"[{m['false_per_min_watching']['ci95'][0]:.2f}, "
+               f"{m['false_per_min_watching']['ci95'][1]:.2f}] "
+               f"({m['false_per_min_watching']['false']} / "
+               f"{m['false_per_min_watching']['minutes']:.1f})" for m in (lo, hi))]]
+          if "false_per_min_watching" in hi else []),
         ["path / shortest route, median of successful trials (100 % accuracy)",
          f"{lo['path_ratio_median']:.2f} ({per['low_level_path_ratio']:.3f})",
          f"{hi['path_ratio_median']:.2f}"],
@@ -387,6 +394,10 @@ def _study1_details(d: dict):
             ["stimuli paused after selections (share of the EEG streamed)",
              f"{cl['blank_share']:.3f}", ""],
         ]
+        if "timeouts" in cl:
+            rows.append(["stream selector: max_wait timeouts / choices held back while the "
+                         "robot drove itself (every trial)", f"{cl['timeouts']} / "
+                         f"{cl['held_back']}", ""])
         if "drawn_accuracy_mean" in cl:
             rows.append(["users' drawn target-trial accuracy, mean (SD)",
                          f"{cl['drawn_accuracy_mean']:.3f} ({cl['drawn_accuracy_sd']:.3f})",
@@ -446,6 +457,28 @@ def _study1_real_subjects(d: dict):
             f"{cl.get('selection_accuracy_mean', float('nan')):.3f}",
             f"{cl['false_selections_per_min_watching']:.2f}",
             f"{cl['selection_time_mean']:.2f}"])
+    return header, rows
+
+
+@view("study1_hold_loso.json", "loso")
+def _study1_hold_loso(d: dict):
+    """StreamSelector.hold per ssvep-exo subject and its leave-one-subject-out choice."""
+    holds = [str(h) for h in d["holds"]]
+    header = ["subject", *(f"hold {h} s: false / min, median latency s" for h in holds),
+              "LOSO: chosen hold (s) -> false / min"]
+    rows = []
+    for subject in sorted(d["grid"], key=int):
+        g = d["grid"][subject]
+        loso = d["loso"][subject]
+        rows.append([subject, *(f"{g[h]['false_per_min']:.2f}, {g[h]['median_latency']:.2f}"
+                                for h in holds),
+                     f"{loso['hold']:.1f} -> {loso['false_per_min']:.2f}"])
+    p = d["pooled"]
+    rows.append(["pooled [95 % CI]", *(f"{p[h]['per_min']:.2f} [{p[h]['ci95'][0]:.2f}, "
+                                       f"{p[h]['ci95'][1]:.2f}], "
+                                       f"{d['median_latency_by_hold'][h]:.2f}" for h in holds),
+                 f"{d['pooled_loso']['per_min']:.2f} [{d['pooled_loso']['ci95'][0]:.2f}, "
+                 f"{d['pooled_loso']['ci95'][1]:.2f}] (all 8: {d['chosen_all_subjects']:.1f} s)"])
     return header, rows
 
 

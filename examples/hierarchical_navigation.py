@@ -464,6 +464,89 @@ def replay(subjects, seed: int, n_jobs: int) -> list[dict]:
     return rows
 
 
+def hold_attempts(sel, rest_min: float = 4.0, attempts: int = 8) -> dict:
+    """False selections while watching and selection latency of one stream selector.
+
+    ``rest_min`` minutes of watching (rest EEG) with ``sel.autonomous`` set (the robot
+    drives itself), then ``attempts`` attempts per stimulus, each after 4 s of watching and
+    at most 20 s long (a miss counts 20 s).
+    """
+    sel.autonomous = True
+    false = sum(sel.step(None, 3, 0.25) is not None for _ in range(int(rest_min * 240)))
+    lat, right, miss = [], 0, 0
+    for k in range(attempts * 3):
+        i = k % 3
+        for _ in range(16):
+            sel.step(None, 3, 0.25)
+        t, got = 0.0, None
+        while t < 20.0 and got is None:
+            got = sel.step(i, 3, 0.25)
+            t += 0.25
+        sel.reset()
+        miss += got is None
+        right += got is not None and got.index == i
+        lat.append(t if got is not None else 20.0)
+    return {"false_per_min": false / rest_min, "false": int(false), "rest_min": rest_min,
+            "median_latency": float(np.median(lat)), "mean_latency": float(np.mean(lat)),
+            "right": right / (attempts * 3), "miss": miss, "held_back": sel.n_held_back}
+
+
+def hold_grid(args) -> dict:
+    """``StreamSelector.hold`` per ssvep-exo subject (``--hold-grid``): the grid the
+    studies' default was chosen on, leave one subject out (docs/robot.md §5.4)."""
+    from bcicore.simulate.stream_users import StreamUsers
+
+    grid: dict = {}
+    for subject in args.subjects:
+        make = StreamUsers("real", subject=subject, data_path=exo_folder(args.data))
+        grid[str(subject)] = {}
+        for hold in args.hold_grid:
+            sel = make(100, day=1)
+            sel.hold = float(hold)
+            grid[str(subject)][str(float(hold))] = hold_attempts(sel)
+            print(subject, hold, grid[str(subject)][str(float(hold))])
+    return grid
+
+
+def hold_loso(grid: dict, bound: float = 0.5) -> dict:
+    """The hold a new subject gets, chosen leave one subject out on ``grid``.
+
+    Rule (fixed before the choice, in the spirit of a bounded false rate): the smallest
+    hold whose worst training subject has at most ``bound`` false selections per minute
+    of watching, else the one with the lowest worst case. Pooled rates get an exact
+    Poisson 95 % CI.
+    """
+    from scipy.stats import chi2
+
+    subjects = sorted(grid, key=int)
+    holds = sorted(grid[subjects[0]], key=float)
+
+    def worst(train, h):
+        return max(grid[s][h]["false_per_min"] for s in train)
+
+    def choose(train):
+        ok = [h for h in holds if worst(train, h) <= bound + 1e-12]
+        return ok[0] if ok else min(holds, key=lambda h: worst(train, h))
+
+    def pooled(rows):
+        f, m = sum(r["false"] for r in rows), sum(r["rest_min"] for r in rows)
+        lo = chi2.ppf(0.025, 2 * f) / 2 if f else 0.0
+        return {"per_min": f / m, "false": f, "minutes": m,
+                "ci95": [float(lo / m), float(chi2.ppf(0.975, 2 * f + 2) / 2 / m)]}
+
+    loso = {s: {"hold": float(h), **grid[s][h]}
+            for s in subjects for h in [choose([t for t in subjects if t != s])]}
+    return {"rule": f"smallest hold whose worst training subject has <= {bound} false "
+                    "selections per minute of watching", "bound_per_min": bound,
+            "holds": [float(h) for h in holds], "loso": loso,
+            "chosen_all_subjects": float(choose(subjects)),
+            "pooled": {h: pooled([grid[s][h] for s in subjects]) for h in holds},
+            "pooled_loso": pooled(list(loso.values())),
+            "median_latency_by_hold": {h: float(np.mean([grid[s][h]["median_latency"]
+                                                          for s in subjects]))
+                                       for h in holds}}
+
+
 def study(args, seeds, make, desc: str) -> dict:
     """Study I for ``seeds`` with one selector factory: results and their summaries."""
     res = run_batch(study1_user, seeds, n_jobs=args.n_jobs, desc=desc,
@@ -544,7 +627,19 @@ def main(argv=None) -> dict:
                              "many of the users' SNRs (pseudo-online, ~10 s each) against "
                              "the accuracy they were drawn for (default 0: skip)")
     parser.add_argument("--no-figures", action="store_true", help="skip the figures")
+    parser.add_argument("--hold-grid", type=float, nargs="*", default=None,
+                        help="only measure false selections while watching and latency per "
+                             "--subjects for these StreamSelector.hold values (s) and write "
+                             "the grid to --json (the leave-one-subject-out choice of hold)")
     args = parser.parse_args(argv)
+    if args.hold_grid:
+        measured = hold_grid(args)
+        grid = {"grid": measured, **hold_loso(measured), "date": time.strftime("%Y-%m-%d"),
+                "command": "python examples/hierarchical_navigation.py " + " ".join(
+                    argv if argv is not None else __import__("sys").argv[1:])}
+        if args.json:
+            Path(args.json).write_text(json.dumps(grid, indent=1))
+        return grid
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

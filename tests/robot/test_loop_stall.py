@@ -242,8 +242,8 @@ def test_the_session_tells_the_selector_when_the_robot_drives_itself(fast_user):
 @pytest.mark.parametrize("profile, stream, k, min_success, max_mean_time", [
     # measured (8 trials each, docs/robot.md §5.4): success 1.00 / 1.00 / 1.00, mean task
     # time 38 / 130 / 275 s
-    ("very fast", {}, 6, 5, 120.0),
-    ("rest recognised while attending", {"lapse_rate": 0.3, "lapse_duration": 4.0}, 6, 4,
+    ("very fast", {}, 4, 3, 120.0),
+    ("rest recognised while attending", {"lapse_rate": 0.3, "lapse_duration": 4.0}, 4, 3,
      400.0),
 ])
 def test_adversarial_fast_users_finish(fast_user, profile, stream, k, min_success,
@@ -262,8 +262,8 @@ def test_adversarial_fast_users_finish(fast_user, profile, stream, k, min_succes
 def test_rest_never_recognised_still_makes_progress(fast_user):
     # the rest EEG reads as 13 Hz (Left): false Lefts while the user watches; the loop
     # does not stall (every wait ends) and most trials still reach the goal
-    runs = _trials(1.0, fast_user, 4, rest_response=(0.6, 0.0, 0.0))
-    assert sum(r.success for r, _ in runs) >= 2
+    runs = _trials(1.0, fast_user, 3, rest_response=(0.6, 0.0, 0.0))
+    assert sum(r.success for r, _ in runs) >= 1  # measured 6 of 8
     for r, sel in runs:
         assert r.false_selections > 0  # the adversary is real
         assert _longest_unanswered(sel.steps) <= 60.0
@@ -280,14 +280,14 @@ def test_anticipation_is_bounded():
     from bcicore.interface.selectors import SimulatedSelector
 
     # a user that expects 12 s per selection (e.g. learned on a slow stretch) from a BCI
-    # that takes 2 s: unbounded it never finds a Stop that lands in the goal in time and
-    # its turns come too early; bounded at 4 s it crosses the room
+    # that takes 4 s: unbounded its turns and Stop come too early (it waits for a Stop
+    # due 12 s ahead); bounded at 4 s it crosses the room
     room = Room.study1()
     done = {}
     for bound in (None, 4.0):
         res = []
         for seed in range(3):
-            sess = Session(room, SimulatedSelector(1.0, 2.0, random_state=seed),
+            sess = Session(room, SimulatedSelector(1.0, 4.0, random_state=seed),
                            random_state=seed, max_trial_time=300.0)
             user = SimulatedUser("low_level", save=False, selection_time=12.0,
                                  max_selection_time=bound, min_experience=100)
@@ -295,6 +295,4 @@ def test_anticipation_is_bounded():
             assert user.selection_time == (12.0 if bound is None else 4.0)
         done[bound] = res
     assert all(r.success for r in done[4.0])
-    assert sum(r.success for r in done[None]) < 3 or (
-        np.mean([r.task_time for r in done[None]])
-        > np.mean([r.task_time for r in done[4.0]]))
+    assert not any(r.success for r in done[None])

@@ -61,7 +61,9 @@ def _select(sel, attended, timeout=15.0, dt=0.25):
 def test_without_a_pause_the_same_option_twice_needs_the_user_to_look_away(clear_user):
     # the evidence policy selects once per onset of attention: a user who keeps looking
     # at the option it just selected does not select it again (what deadlocked menus)
+    # (without the selector's max_wait timeout: tests/robot/test_loop_stall.py)
     sel = synthetic_stream_selector(0.4, calibrated=clear_user, random_state=1)
+    sel.max_wait = None
     first, _ = _select(sel, 1)
     assert first is not None and first.index == 1
     again, t = _select(sel, 1, timeout=10.0)
