@@ -146,7 +146,10 @@ def test_user_learns_how_long_its_steering_commands_take():
     assert SimulatedUser(selection_time=4.0, latencies=[2.3, 2.2]).selection_time == 4.0
     memory = [2.3, 2.2, 2.4]
     assert SimulatedUser(selection_time=4.0, latencies=memory).selection_time == 2.5
-    assert SimulatedUser(latencies=memory + [9.0] * 20).selection_time == 9.0  # the last 9
+    assert SimulatedUser(latencies=memory + [9.0] * 20,
+                         max_selection_time=None).selection_time == 9.0  # the last 9
+    # bounded (the default 4 s): the anticipation never outgrows the room
+    assert SimulatedUser(latencies=memory + [9.0] * 20).selection_time == 4.0
     # in a closed loop with a selector that always takes 3 s, the user measures 3 s for
     # every command it began while watching, and then expects 3 s
     from bcicore.interface.selectors import SimulatedSelector
