@@ -129,6 +129,28 @@ class ReplayFactory:
 # ## The table: every trial, mean / median / std / bootstrap CI, paired differences
 
 # %%
+def false_rate(results: list[dict], mode: str, groups: list | None = None) -> dict:
+    """False selections per minute of watching in ``mode``'s trials, with a bootstrap CI.
+
+    The rate is pooled (false selections / minutes watched); the CI resamples users (or
+    whole groups, e.g. real-EEG subjects) and recomputes the pooled ratio.
+    """
+    f = np.array([sum(t["false_selections"] for t in r[mode]) for r in results], float)
+    w = np.array([sum(t["watch_time"] for t in r[mode]) for r in results], float) / 60.0
+    rate = float(f.sum() / w.sum()) if w.sum() > 0 else 0.0
+    rng = np.random.default_rng(0)
+    members = ([np.array([i]) for i in range(len(results))] if groups is None else
+               [np.flatnonzero(np.asarray(groups) == u) for u in np.unique(groups)])
+    boot = []
+    for _ in range(2000):
+        pick = np.concatenate([members[j] for j in rng.integers(0, len(members),
+                                                                 len(members))])
+        boot.append(f[pick].sum() / w[pick].sum() if w[pick].sum() > 0 else 0.0)
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    return {"per_min": rate, "ci95": [float(lo), float(hi)], "false": int(f.sum()),
+            "minutes": float(w.sum())}
+
+
 def table(results: list[dict], groups: list | None = None) -> dict:
     """Per mode: the summary of every trial; plus the paired differences of the means.
 
@@ -143,6 +165,7 @@ def table(results: list[dict], groups: list | None = None) -> dict:
                                          for _ in r[mode]]
         s = summarize(trials, METRICS, timeout=TIMEOUT, groups=g)
         s["interrupts_per_trial"] = float(np.mean([t["interrupts"] for t in trials]))
+        s["false_per_min_watching"] = false_rate(results, mode, groups)
         ok = [t for t in trials if t["success"] and t["shortest_path"] > 0]
         s["path_ratio_median"] = float(np.median(
             [t["path_length"] / t["shortest_path"] for t in ok])) if ok else float("nan")
@@ -233,7 +256,9 @@ def closed_loop(results: list[dict]) -> dict:
         "blank_share": float(sum(s["blank_time"] for s in stats)
                              / sum(s["time"] for s in stats)),
         "stream_hours": float(sum(s["time"] for s in stats) / 3600.0),
-        "offscreen": int(sum(s["offscreen"] for s in stats))})
+        "offscreen": int(sum(s["offscreen"] for s in stats)),
+        "timeouts": int(sum(s.get("timeouts", 0) for s in stats)),
+        "held_back": int(sum(s.get("held_back", 0) for s in stats))})
     drawn = [s["user"]["accuracy"] for s in stats if "accuracy" in s.get("user", {})]
     if drawn:
         out["drawn_accuracy_mean"] = float(np.mean(drawn))
@@ -439,6 +464,89 @@ def replay(subjects, seed: int, n_jobs: int) -> list[dict]:
     return rows
 
 
+def hold_attempts(sel, rest_min: float = 4.0, attempts: int = 8) -> dict:
+    """False selections while watching and selection latency of one stream selector.
+
+    ``rest_min`` minutes of watching (rest EEG) with ``sel.autonomous`` set (the robot
+    drives itself), then ``attempts`` attempts per stimulus, each after 4 s of watching and
+    at most 20 s long (a miss counts 20 s).
+    """
+    sel.autonomous = True
+    false = sum(sel.step(None, 3, 0.25) is not None for _ in range(int(rest_min * 240)))
+    lat, right, miss = [], 0, 0
+    for k in range(attempts * 3):
+        i = k % 3
+        for _ in range(16):
+            sel.step(None, 3, 0.25)
+        t, got = 0.0, None
+        while t < 20.0 and got is None:
+            got = sel.step(i, 3, 0.25)
+            t += 0.25
+        sel.reset()
+        miss += got is None
+        right += got is not None and got.index == i
+        lat.append(t if got is not None else 20.0)
+    return {"false_per_min": false / rest_min, "false": int(false), "rest_min": rest_min,
+            "median_latency": float(np.median(lat)), "mean_latency": float(np.mean(lat)),
+            "right": right / (attempts * 3), "miss": miss, "held_back": sel.n_held_back}
+
+
+def hold_grid(args) -> dict:
+    """``StreamSelector.hold`` per ssvep-exo subject (``--hold-grid``): the grid the
+    studies' default was chosen on, leave one subject out (docs/robot.md §5.4)."""
+    from bcicore.simulate.stream_users import StreamUsers
+
+    grid: dict = {}
+    for subject in args.subjects:
+        make = StreamUsers("real", subject=subject, data_path=exo_folder(args.data))
+        grid[str(subject)] = {}
+        for hold in args.hold_grid:
+            sel = make(100, day=1)
+            sel.hold = float(hold)
+            grid[str(subject)][str(float(hold))] = hold_attempts(sel)
+            print(subject, hold, grid[str(subject)][str(float(hold))])
+    return grid
+
+
+def hold_loso(grid: dict, bound: float = 0.5) -> dict:
+    """The hold a new subject gets, chosen leave one subject out on ``grid``.
+
+    Rule (fixed before the choice, in the spirit of a bounded false rate): the smallest
+    hold whose worst training subject has at most ``bound`` false selections per minute
+    of watching, else the one with the lowest worst case. Pooled rates get an exact
+    Poisson 95 % CI.
+    """
+    from scipy.stats import chi2
+
+    subjects = sorted(grid, key=int)
+    holds = sorted(grid[subjects[0]], key=float)
+
+    def worst(train, h):
+        return max(grid[s][h]["false_per_min"] for s in train)
+
+    def choose(train):
+        ok = [h for h in holds if worst(train, h) <= bound + 1e-12]
+        return ok[0] if ok else min(holds, key=lambda h: worst(train, h))
+
+    def pooled(rows):
+        f, m = sum(r["false"] for r in rows), sum(r["rest_min"] for r in rows)
+        lo = chi2.ppf(0.025, 2 * f) / 2 if f else 0.0
+        return {"per_min": f / m, "false": f, "minutes": m,
+                "ci95": [float(lo / m), float(chi2.ppf(0.975, 2 * f + 2) / 2 / m)]}
+
+    loso = {s: {"hold": float(h), **grid[s][h]}
+            for s in subjects for h in [choose([t for t in subjects if t != s])]}
+    return {"rule": f"smallest hold whose worst training subject has <= {bound} false "
+                    "selections per minute of watching", "bound_per_min": bound,
+            "holds": [float(h) for h in holds], "loso": loso,
+            "chosen_all_subjects": float(choose(subjects)),
+            "pooled": {h: pooled([grid[s][h] for s in subjects]) for h in holds},
+            "pooled_loso": pooled(list(loso.values())),
+            "median_latency_by_hold": {h: float(np.mean([grid[s][h]["median_latency"]
+                                                          for s in subjects]))
+                                       for h in holds}}
+
+
 def study(args, seeds, make, desc: str) -> dict:
     """Study I for ``seeds`` with one selector factory: results and their summaries."""
     res = run_batch(study1_user, seeds, n_jobs=args.n_jobs, desc=desc,
@@ -519,7 +627,19 @@ def main(argv=None) -> dict:
                              "many of the users' SNRs (pseudo-online, ~10 s each) against "
                              "the accuracy they were drawn for (default 0: skip)")
     parser.add_argument("--no-figures", action="store_true", help="skip the figures")
+    parser.add_argument("--hold-grid", type=float, nargs="*", default=None,
+                        help="only measure false selections while watching and latency per "
+                             "--subjects for these StreamSelector.hold values (s) and write "
+                             "the grid to --json (the leave-one-subject-out choice of hold)")
     args = parser.parse_args(argv)
+    if args.hold_grid:
+        measured = hold_grid(args)
+        grid = {"grid": measured, **hold_loso(measured), "date": time.strftime("%Y-%m-%d"),
+                "command": "python examples/hierarchical_navigation.py " + " ".join(
+                    argv if argv is not None else __import__("sys").argv[1:])}
+        if args.json:
+            Path(args.json).write_text(json.dumps(grid, indent=1))
+        return grid
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -563,6 +683,9 @@ def main(argv=None) -> dict:
         "eeg": args.eeg, "accuracy": args.accuracy, "selection_time": args.selection_time,
         "detector": args.detector, "detector_params": parse_params(args.detector_param),
         "policy": args.policy, "trials": args.trials, "seed": args.seed,
+        "stream_selector": ({"hold": 1.0, "max_wait": 10.0, "blank": "rest", "max_blank": 3.0}
+                            if args.eeg != "none" else None),
+        "user_model": {"max_selection_time": 4.0, "replan": True},
         "n_jobs": args.n_jobs, "timeout_s": TIMEOUT, "date": time.strftime("%Y-%m-%d"),
         "subjects": args.subjects if args.eeg == "real" else None,
         "per_subject": per_subject or None,
