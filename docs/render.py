@@ -716,21 +716,44 @@ def _ssvep_detectors(d: dict):
     header = (["detector"] + [f"S{s:02d}" for s in d["subjects"]]
               + ["**4-class @ 4 s** (95 % CI)", "4-class @ 2 s (95 % CI)",
                  "3-class @ 4 s (95 % CI)", "median delay"])
+    loso = _ssvep_loso_cell(d)
+    if loso:
+        header.append("leave-one-subject-out design (95 % CI)")
     rows = []
     for label, r in d["detectors"].items():
-        rows.append([f"{label} (`{r['plugin']}`)"] + [f"{a:.2f}" for a in r["acc4"]] + [
+        row = [f"{label} (`{r['plugin']}`)"] + [f"{a:.2f}" for a in r["acc4"]] + [
             f"{pct(r['acc4_mean'])} {_ssvep_ci(r['ci4'])}",
             f"{pct(r['acc4_mean_at']['2.0'])} {_ssvep_ci(r['ci2'])}",
             "—" if r["acc3_mean"] is None else f"{pct(r['acc3_mean'])} {_ssvep_ci(r['ci3'])}",
-            "—" if r["delay_median"] is None else f"{r['delay_median']:.2f} s"])
+            "—" if r["delay_median"] is None else f"{r['delay_median']:.2f} s"]
+        if loso:
+            row.append(loso.get(r["plugin"], "—"))
+        rows.append(row)
     return header, rows
+
+
+def _ssvep_loso_cell(d: dict) -> dict[str, str]:
+    """Per plugin, the leave-one-subject-out figure of its design choice (the calibrated
+    one: 4-class @ 4 s and @ 2 s; the training-free TD-CCA: 3-class @ 4 s)."""
+    cells = {}
+    l4, l3 = d.get("loso4"), d.get("loso3")
+    if l4 and "ci4" in l4:
+        cells["ssvep-cca-lr"] = (f"4-class @ 4 s {pct(l4['acc4_mean'])} {_ssvep_ci(l4['ci4'])}"
+                                 f", @ 2 s {pct(l4['acc2_mean'])} {_ssvep_ci(l4['ci2'])}")
+    if l3 and l4 and "ci4" in l4:
+        cells["ssvep-tdcca"] = f"3-class @ 4 s {pct(l3['acc_mean'])}"
+    return cells
 
 
 @view("ssvep.json", "timecourse")
 def _ssvep_timecourse(d: dict):
     header = ["detector"] + [f"cue + {t:g} s" for t in d["score_at"]]
-    return header, [[label] + [pct(r["acc4_mean_at"][str(t)]) for t in d["score_at"]]
-                    for label, r in d["detectors"].items()]
+    rows = [[label] + [pct(r["acc4_mean_at"][str(t)]) for t in d["score_at"]]
+            for label, r in d["detectors"].items()]
+    if "mean_at" in d.get("loso4", {}):
+        rows.append(["CCA + LR, design chosen leave-one-subject-out"]
+                    + [pct(d["loso4"]["mean_at"][str(t)]) for t in d["score_at"]])
+    return header, rows
 
 
 @view("ssvep.json", "variants4")
@@ -758,11 +781,33 @@ def _ssvep_variants3(d: dict):
 def _ssvep_loso(d: dict):
     l4, l3 = d["loso4"], d["loso3"]
     header = ["design chosen on the other 7 subjects, measured on the 8th", "value"]
-    rows = [["4-class @ 2 s (mean over subjects)", pct(l4["acc2_mean"])],
-            ["4-class @ 4 s (mean over subjects)", pct(l4["acc4_mean"])],
+    ci2 = f" {_ssvep_ci(l4['ci2'])}" if "ci2" in l4 else ""
+    ci4 = f" {_ssvep_ci(l4['ci4'])}" if "ci4" in l4 else ""
+    rows = [["4-class @ 2 s (mean over subjects)", pct(l4["acc2_mean"]) + ci2],
+            ["4-class @ 4 s (mean over subjects)", pct(l4["acc4_mean"]) + ci4],
             ["3-class @ 4 s (mean over subjects)", pct(l3["acc_mean"])]]
-    for s, c4, c3 in zip(d["subjects"], l4["chosen"], l3["chosen"]):
+    if "worse_at_4s" in l4:
+        worse = ", ".join(f"S{s:02d}" for s in l4["worse_at_4s"]) or "none"
+        rows.append(["subjects decided worse at 4 s than at 2 s", worse])
+    for i, (s, c4, c3) in enumerate(zip(d["subjects"], l4["chosen"], l3["chosen"])):
         rows.append([f"S{s:02d}: chosen designs", f"{c4}; {c3}"])
+        if "acc_at" in l4:
+            rows.append([f"S{s:02d}: 4-class @ 2 / 4 s, 3-class @ 4 s",
+                         f"{l4['acc2'][i]:.2f} / {l4['acc4'][i]:.2f}, {l3['acc'][i]:.2f}"])
+    return header, rows
+
+
+@view("ssvep.json", "adaptation")
+def _ssvep_adaptation(d: dict):
+    header = (["cross-session adaptation (with minus without, 4-class @ 2 / 4 s)",
+               "helps every subject?"] + [f"S{s:02d}" for s in d["subjects"]])
+    rows = []
+    for name, a in d.get("adaptation", {}).items():
+        verdict = ("yes" if a["helps_every_subject"] else "no: not on " + ", ".join(
+            f"S{s:02d}" for s in a["not_helped"]))
+        rows.append([f"{name} (vs {a['without']})", verdict]
+                    + [f"{100 * g2:+.1f} / {100 * g4:+.1f}"
+                       for g2, g4 in zip(a["gain2"], a["gain4"])])
     return header, rows
 
 

@@ -54,6 +54,7 @@ DETECTORS = {
     "seed FFT (8 ch)": ("ssvep-welch", {}, True),
     "TD-CCA": ("ssvep-tdcca", {}, True),
     "CCA + LR (calibrated)": ("ssvep-cca-lr", {}, False),
+    "CCA + LR, evidence since onset": ("ssvep-cca-lr", {"accumulate": True}, False),
 }
 #: Calibrated design variants (4 classes), every one through the same protocol.
 VARIANTS_4 = {
@@ -75,6 +76,24 @@ VARIANTS_4 = {
     "dynamic, 2 filters per target": {"n_filters": 2},
     "dynamic, without the Fourier shares": {"features": ["filters", "subspace"]},
     "dynamic, without the subspace": {"features": ["filters", "fourier"]},
+    # evidence accumulated since the onset of the current attention (CUSUM reset)
+    "accumulated since onset, change threshold 0.5 nats":
+        {"accumulate": True, "change_threshold": 0.5},
+    "accumulated since onset, change threshold 1 nat": {"accumulate": True},
+    "accumulated since onset, change threshold 2 nats":
+        {"accumulate": True, "change_threshold": 2.0},
+    "accumulated since onset, change threshold 4 nats":
+        {"accumulate": True, "change_threshold": 4.0},
+    "accumulated since onset (1 nat), feature re-centring on the stream":
+        {"accumulate": True, "adapt": True},
+}
+#: Cross-session adaptation, measured as pairs (without, with) on every subject.
+ADAPTATION_PAIRS = {
+    "feature re-centring, dynamic window":
+        ("dynamic window (default: margin 0.025)", "dynamic, feature re-centring on the stream"),
+    "feature re-centring, accumulated since onset":
+        ("accumulated since onset, change threshold 1 nat",
+         "accumulated since onset (1 nat), feature re-centring on the stream"),
 }
 #: Training-free variants (3 classes, unfitted).
 VARIANTS_3 = {
@@ -223,10 +242,11 @@ def loso(table, objective):
 
 
 if args.variants:
-    variants4, variants3 = {}, {}
+    variants4, variants3, trials4 = {}, {}, {}
     for label, params in VARIANTS_4.items():
         t0 = time.perf_counter()
-        _, acc = evaluate("ssvep-cca-lr", params, True, False)
+        r4v, acc = evaluate("ssvep-cca-lr", params, True, False)
+        trials4[label] = [r.trials for r in r4v]
         variants4[label] = {"params": params, "acc_at": acc,
                             "mean_at": {t: float(np.mean(a)) for t, a in acc.items()},
                             "seconds": time.perf_counter() - t0}
@@ -253,11 +273,35 @@ if args.variants:
     }
     results["loso4"].update(acc2_mean=float(np.mean(results["loso4"]["acc2"])),
                             acc4_mean=float(np.mean(results["loso4"]["acc4"])))
+    # the same figures at every scoring time, their CIs (trials of each subject's chosen
+    # design resampled within subject) and the subjects decided worse at 4 s than at 2 s
+    chosen_trials = [trials4[c][s] for s, c in enumerate(chosen4)]
+    results["loso4"].update(
+        acc_at={t: [variants4[c]["acc_at"][t][s] for s, c in enumerate(chosen4)]
+                for t in map(str, SCORE_AT)},
+        ci2=bootstrap_ci(chosen_trials, 2.0, rng), ci4=bootstrap_ci(chosen_trials, 4.0, rng),
+        worse_at_4s=[int(subj) for subj, a2, a4 in zip(data, results["loso4"]["acc2"],
+                                                        results["loso4"]["acc4"]) if a4 < a2])
+    results["loso4"]["mean_at"] = {t: float(np.mean(a))
+                                   for t, a in results["loso4"]["acc_at"].items()}
+    results["adaptation"] = {}
+    for name, (without, with_) in ADAPTATION_PAIRS.items():
+        gain = {t: (np.asarray(variants4[with_]["acc_at"][t])
+                    - np.asarray(variants4[without]["acc_at"][t])).tolist()
+                for t in ("2.0", "4.0")}
+        results["adaptation"][name] = {
+            "without": without, "with": with_, "gain2": gain["2.0"], "gain4": gain["4.0"],
+            "helps_every_subject": bool(all(g2 + g4 > 0 for g2, g4
+                                            in zip(gain["2.0"], gain["4.0"]))),
+            "not_helped": [int(subj) for subj, g2, g4 in zip(data, gain["2.0"], gain["4.0"])
+                           if g2 + g4 <= 0]}
     results["loso3"] = {
         "objective": "3-class accuracy at cue + 4 s", "chosen": chosen3,
         "acc": [variants3[c]["acc"][s] for s, c in enumerate(chosen3)],
     }
     results["loso3"]["acc_mean"] = float(np.mean(results["loso3"]["acc"]))
+    for name, a in results["adaptation"].items():
+        print(f"adaptation {name}: not helped on {a['not_helped']}")
     print("leave-one-subject-out design choice: 4-class @2 "
           f"{results['loso4']['acc2_mean']:.3f} @4 {results['loso4']['acc4_mean']:.3f}, "
           f"3-class {results['loso3']['acc_mean']:.3f}")

@@ -56,6 +56,7 @@ from ..protocols import Decision
 from ..signal.filters import bandpass_sos, bands_to_sos
 from ..signal.moments import canonical_correlations
 from ..signal.spatial import ssvep_filters, ssvep_scatter, ssvep_subspace
+from .accumulate import OnsetAccumulator
 from .adapt import FeatureRecentring
 from .tdcca import TDCCASSVEP
 
@@ -122,6 +123,14 @@ class CalibratedCCASSVEP(TDCCASSVEP):
     adapt_prior, adapt_memory : float
         Seconds of decisions the calibration statistics weigh; forgetting time constant
         in seconds (None: none).
+    accumulate : bool
+        Decide from the evidence accumulated since the onset of the current attention
+        (:class:`~bcicore.ssvep.accumulate.OnsetAccumulator`): the mean, over the hops since
+        a CUSUM test last detected a change of class, of the dynamic window's log
+        posteriors; ``Decision.scores`` are then the normalised geometric mean of those
+        posteriors. Depends, by design, on the stream since ``reset()``.
+    change_threshold : float
+        CUSUM threshold in nats of the change detection (with ``accumulate``).
     random_state : int
         Seed of the order in which calibration epochs are concatenated.
     """
@@ -137,8 +146,8 @@ class CalibratedCCASSVEP(TDCCASSVEP):
                  filter_band=(5.0, 45.0), filter_start=0.5, shrinkage=0.05, channels=None,
                  bipolar=None, notch=None, on_bad="raise", buffer_length=None, ridge=1e-6,
                  neighbours=(), Cs=(0.01,), calibrate=True, min_proba=0.6,
-                 adapt=False,
-                 adapt_prior=10.0, adapt_memory=None, random_state=0):
+                 adapt=False, adapt_prior=10.0, adapt_memory=None, accumulate=False,
+                 change_threshold=1.0, random_state=0):
         self.sfreq = sfreq
         self.freqs = freqs
         self.window = window
@@ -168,6 +177,8 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         self.adapt = adapt
         self.adapt_prior = adapt_prior
         self.adapt_memory = adapt_memory
+        self.accumulate = accumulate
+        self.change_threshold = change_threshold
         self.random_state = random_state
 
     # ---- parameters -------------------------------------------------------------------
@@ -212,6 +223,8 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         check_bool(self.adapt, "adapt")
         check_number(self.adapt_prior, "adapt_prior", 0.0, low_open=True)
         check_number(self.adapt_memory, "adapt_memory", 0.0, low_open=True, allow_none=True)
+        check_bool(self.accumulate, "accumulate")
+        check_number(self.change_threshold, "change_threshold", 0.0, low_open=True)
         check_random_state(self.random_state, "random_state")
 
     def _filter_bank(self):
@@ -263,6 +276,8 @@ class CalibratedCCASSVEP(TDCCASSVEP):
             self._feature_recentring = [
                 FeatureRecentring(mean, scale, self.adapt_prior / self.hop, memory)
                 for mean, scale in zip(self.means_, self.scales_)]
+        self._accumulator = (OnsetAccumulator(len(self.classes_), self.change_threshold)
+                             if self.accumulate and self._fitted() else None)
 
     def _group_features(self, group: int) -> tuple[np.ndarray, np.ndarray, tuple]:
         cov = self._covariances(group)
@@ -329,6 +344,11 @@ class CalibratedCCASSVEP(TDCCASSVEP):
                 pool = self._short
         # the scores: calibrated posteriors (each window's temperature) of the chosen pool
         proba = self._pool(logits[pool] / self.temperatures_[pool, None])
+        if self._accumulator is not None:
+            # the evidence of every hop since the onset of the current attention
+            mean = self._accumulator.update(np.log(np.maximum(proba, 1e-300)))
+            proba = np.exp(mean - mean.max())
+            proba /= proba.sum()
         i = int(np.argmax(proba))
         return Decision(self.classes_[i], proba, t, bool(proba[i] >= self.min_proba))
 

@@ -1,0 +1,87 @@
+"""Evidence accumulated since the onset of the current attention, reset on a change.
+
+A decision made from one window forgets what the windows before it showed: on a long
+look at one target the decision at cue + 4 s can be worse than the one at cue + 2 s,
+because a window that happens to hesitate overrides seconds of consistent evidence.
+:class:`OnsetAccumulator` sums the per-hop log posteriors since the user started
+attending the current class, and detects the start of a new attention by Page's
+cumulative-sum test (CUSUM) on the per-hop log-likelihood ratios of every other class
+against the current one:
+
+.. math:: g_k(t) = \\max\\bigl(0,\\ g_k(t-1) + \\log p_k(t) - \\log p_c(t)\\bigr),
+
+a change to :math:`k` when :math:`g_k` exceeds ``threshold`` (nats). The new run then
+starts at the hop after :math:`g_k` last was zero (the first hop of the evidence for
+:math:`k`, not the hop the test fired), so the evidence that triggered the change is not
+lost. The accumulated evidence of the run is reported as the mean log posterior over its
+hops (a normalised geometric mean: bounded however long the user looks); its argmax is
+that of the sum.
+
+Page, "Continuous inspection schemes", Biometrika 41(1/2), 1954.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validation import check_int, check_number
+
+__all__ = ["OnsetAccumulator"]
+
+
+class OnsetAccumulator:
+    """Per-hop log posteriors summed since the detected onset of the current class.
+
+    Parameters
+    ----------
+    n_classes : int
+        Classes per posterior.
+    threshold : float
+        CUSUM threshold in nats: how much summed log-likelihood ratio against the current
+        class another class needs before a new run starts (lower: follows a gaze shift
+        sooner, but a hesitant hop may cut a run short).
+    """
+
+    def __init__(self, n_classes: int, threshold: float = 1.0):
+        self.n_classes = check_int(n_classes, "n_classes", 2, 10_000)
+        self.threshold = check_number(threshold, "change_threshold", 0.0, low_open=True)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the stream: the next hop starts a run."""
+        k = self.n_classes
+        self.current: int | None = None  # the class the run is attributed to
+        self._g = np.zeros(k)  # CUSUM statistics against the current class
+        self._since = np.zeros((k, k))  # log posteriors summed since each g_k was zero
+        self._count = np.zeros(k)  # hops since each g_k was zero
+        self.total = np.zeros(k)  # log posteriors summed over the run
+        self.n_hops = 0  # hops in the run
+
+    def update(self, log_proba) -> np.ndarray:
+        """Add one hop's log posteriors ``(n_classes,)``; returns the run's mean log
+        posterior (its argmax is the accumulated decision)."""
+        lp = np.asarray(log_proba, dtype=np.float64)
+        if self.current is None:
+            self.current = int(np.argmax(lp))
+        c = self.current
+        g = self._g + lp - lp[c]
+        self._since += lp[None, :]
+        self._count += 1.0
+        zero = g <= 0.0
+        zero[c] = True
+        g[zero] = 0.0
+        self._since[zero] = 0.0
+        self._count[zero] = 0.0
+        self.total = self.total + lp
+        self.n_hops += 1
+        k = int(np.argmax(g))
+        if g[k] > self.threshold:
+            # a new run: it starts with the hops that carried the evidence for k
+            self.current = k
+            self.total = self._since[k].copy()
+            self.n_hops = int(self._count[k])
+            g[:] = 0.0
+            self._since[:] = 0.0
+            self._count[:] = 0.0
+        self._g = g
+        return self.total / self.n_hops

@@ -1,0 +1,201 @@
+"""Evidence accumulated since the onset of the current attention (CUSUM reset)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import bcicore.plugins as plugins
+from bcicore.errors import ValidationError
+from bcicore.simulate import ssvep_eeg, ssvep_session
+from bcicore.ssvep.accumulate import OnsetAccumulator
+
+FREQS = (13.0, 17.0, 21.0)
+SF = 256.0
+
+
+def _reference(lp: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Plain re-statement: CUSUM with start indices; the run's log posteriors summed by
+    slicing. Returns the mean log posterior of the run and its onset at every hop."""
+    n, k = lp.shape
+    c = int(np.argmax(lp[0]))
+    g, start, onset = np.zeros(k), np.zeros(k, dtype=int), 0
+    means, onsets = np.empty((n, k)), np.empty(n, dtype=int)
+    for i in range(n):
+        g = g + lp[i] - lp[i, c]
+        zero = g <= 0
+        zero[c] = True
+        g[zero], start[zero] = 0.0, i + 1
+        best = int(np.argmax(g))
+        if g[best] > threshold:
+            c, onset = best, int(start[best])
+            g[:], start[:] = 0.0, i + 1
+        means[i] = lp[onset : i + 1].sum(axis=0) / (i + 1 - onset)
+        onsets[i] = onset
+    return means, onsets
+
+
+def _log_posteriors(n: int, k: int, seed: int) -> np.ndarray:
+    z = np.random.default_rng(seed).normal(0.0, 2.0, (n, k))
+    return z - np.log(np.exp(z).sum(axis=1, keepdims=True))
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 120), k=st.integers(2, 5), seed=st.integers(0, 10_000),
+       threshold=st.sampled_from([0.1, 0.5, 1.0, 3.0, 10.0]))
+def test_accumulator_matches_the_plain_reference(n, k, seed, threshold):
+    lp = _log_posteriors(n, k, seed)
+    acc = OnsetAccumulator(k, threshold)
+    means, onsets = _reference(lp, threshold)
+    for i in range(n):
+        np.testing.assert_allclose(acc.update(lp[i]), means[i], rtol=0, atol=1e-10)
+        assert acc.n_hops == i + 1 - onsets[i]
+
+
+def test_a_change_restarts_the_run_at_the_first_hop_of_the_new_evidence():
+    # 20 hops favouring class 0, then class 2 by 0.4 nats per hop: CUSUM fires on the
+    # 3rd hop of class 2 (1.2 > 1.0) and the run holds exactly those 3 hops
+    a = np.log(np.array([0.5, 0.25, 0.25]))
+    b = np.log(np.array([0.25, 0.25, 0.25 * np.exp(0.4)]))
+    b -= np.log(np.exp(b).sum())
+    acc = OnsetAccumulator(3, threshold=1.0)
+    for _ in range(20):
+        mean = acc.update(a)
+    assert acc.current == 0 and acc.n_hops == 20
+    np.testing.assert_allclose(mean, a)
+    labels = [int(np.argmax(acc.update(b))) for _ in range(3)]
+    assert labels[:2] == [0, 0] and labels[2] == 2  # the accumulated 0 holds, then resets
+    assert acc.current == 2 and acc.n_hops == 3
+    acc.reset()
+    assert acc.current is None and acc.n_hops == 0
+
+
+def test_a_higher_threshold_switches_later_and_a_hesitant_hop_does_not_switch():
+    a = np.log(np.array([0.6, 0.2, 0.2]))
+    b = np.log(np.array([0.2, 0.6, 0.2]))
+    hesitant = np.log(np.array([0.3, 0.5, 0.2]))  # one hop for class 1 (0.51 nats)
+
+    def switch_hop(threshold):
+        acc = OnsetAccumulator(3, threshold)
+        for _ in range(10):
+            acc.update(a)
+        acc.update(hesitant)
+        assert acc.current == 0  # one hesitant hop does not end the run
+        return next(i for i in range(50) if np.argmax(acc.update(b)) == 1)
+
+    assert switch_hop(0.75) < switch_hop(3.0) < switch_hop(8.0)
+
+
+@pytest.mark.parametrize("kwargs, argument", [
+    ({"threshold": 0.0}, "change_threshold"), ({"threshold": -1.0}, "change_threshold"),
+    ({"threshold": float("nan")}, "change_threshold"), ({"threshold": "1"}, "change_threshold"),
+    ({"threshold": True}, "change_threshold"), ({"n_classes": 1}, "n_classes"),
+    ({"n_classes": 2.5}, "n_classes"),
+])
+def test_accumulator_bad_parameters_raise_naming_the_argument(kwargs, argument):
+    args = {"n_classes": 3, "threshold": 1.0, **kwargs}
+    with pytest.raises(ValidationError, match=f"^{argument}"):
+        OnsetAccumulator(**args)
+
+
+# ---- in the calibrated detector --------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def epochs():
+    return ssvep_session(FREQS, n_per_class=6, snr=0.6, random_state=1).epochs(0.0, 5.0)
+
+
+def make(**kw):
+    return plugins.create("detector", "ssvep-cca-lr", sfreq=SF, freqs=FREQS, **kw)
+
+
+def stream(det, data, chunk=32):
+    det.reset()
+    out = []
+    for i in range(0, data.shape[1], chunk):
+        out += det.update(data[:, i : i + chunk])
+    return out
+
+
+@pytest.fixture(scope="module")
+def fitted(epochs):
+    return make(accumulate=True).fit(*epochs)
+
+
+def test_accumulated_decisions_do_not_depend_on_chunking(fitted):
+    x = np.concatenate([ssvep_eeg(13.0, 6.0, SF, 8, snr=0.5, random_state=40),
+                        ssvep_eeg(21.0, 6.0, SF, 8, snr=0.5, random_state=41)], axis=1)
+    ref = stream(fitted, x, 32)
+    for chunk in (1, 7, 500):
+        out = stream(fitted, x, chunk)
+        assert [d.time for d in out] == [d.time for d in ref]
+        assert [d.label for d in out] == [d.label for d in ref]
+        np.testing.assert_allclose([d.scores for d in out], [d.scores for d in ref],
+                                   rtol=0, atol=1e-12)
+    for d in ref:
+        assert np.isclose(d.scores.sum(), 1.0) and d.confident == (d.scores.max() >= 0.6)
+
+
+@pytest.mark.parametrize("threshold", [0.5, 4.0])
+def test_accumulated_decisions_are_the_accumulator_of_the_dynamic_window(epochs, threshold):
+    # the detector feeds the dynamic window's posteriors of every hop to the accumulator
+    x = np.concatenate([ssvep_eeg(13.0, 8.0, SF, 8, snr=0.15, random_state=42),
+                        ssvep_eeg(21.0, 8.0, SF, 8, snr=0.15, random_state=43)], axis=1)
+    plain = stream(make().fit(*epochs), x)
+    acc = stream(make(accumulate=True, change_threshold=threshold).fit(*epochs), x)
+    reference = OnsetAccumulator(4, threshold)
+    changed = 0
+    for p, a in zip(plain, acc):
+        mean = reference.update(np.log(p.scores))
+        expected = np.exp(mean - mean.max()) / np.exp(mean - mean.max()).sum()
+        np.testing.assert_allclose(a.scores, expected, rtol=0, atol=1e-10)
+        changed += a.label != p.label
+    if threshold > 1.0:  # at this SNR accumulation past 1 nat changes some decisions
+        assert changed > 0
+
+
+def test_accumulated_decisions_follow_a_gaze_shift(epochs):
+    x = np.concatenate([ssvep_eeg(13.0, 8.0, SF, 8, snr=0.5, random_state=42),
+                        ssvep_eeg(21.0, 8.0, SF, 8, snr=0.5, random_state=43)], axis=1)
+    for threshold in (1.0, 8.0):
+        out = stream(make(accumulate=True, change_threshold=threshold).fit(*epochs), x)
+        assert np.mean([d.label == 13.0 for d in out if 3.0 < d.time < 8.0]) > 0.9
+        # the run was reset by the change, not outvoted by 5 s of 13 Hz evidence
+        assert next(d.time for d in out if d.time > 8.0 and d.label == 21.0) < 8.0 + 2.0
+        assert all(d.label == 21.0 for d in out if d.time > 8.0 + 3.0)
+
+
+def test_reset_forgets_the_run(fitted):
+    x = ssvep_eeg(17.0, 6.0, SF, 8, snr=0.5, random_state=46)
+    y = ssvep_eeg(13.0, 12.0, SF, 8, snr=0.5, random_state=47)
+    first = stream(fitted, x)
+    stream(fitted, y)
+    assert fitted._accumulator.n_hops > 0
+    fitted.reset()
+    assert fitted._accumulator.n_hops == 0 and fitted._accumulator.current is None
+    again = stream(fitted, x)
+    assert [d.label for d in first] == [d.label for d in again]
+    np.testing.assert_allclose([d.scores for d in first], [d.scores for d in again])
+
+
+def test_without_accumulation_the_decisions_are_those_of_the_dynamic_window(epochs):
+    x = ssvep_eeg(21.0, 6.0, SF, 8, snr=0.5, random_state=48)
+    a = stream(make(accumulate=False).fit(*epochs), x)
+    b = stream(make().fit(*epochs), x)
+    np.testing.assert_array_equal([d.scores for d in a], [d.scores for d in b])
+
+
+@pytest.mark.parametrize("kwargs, argument", [
+    ({"accumulate": "yes"}, "accumulate"), ({"accumulate": 1}, "accumulate"),
+    ({"change_threshold": 0.0}, "change_threshold"),
+    ({"change_threshold": -2.0}, "change_threshold"),
+    ({"change_threshold": float("inf")}, "change_threshold"),
+    ({"change_threshold": "1"}, "change_threshold"),
+])
+def test_calibrated_accumulation_bad_parameters_raise_naming_the_argument(kwargs, argument,
+                                                                          epochs):
+    with pytest.raises(ValidationError, match=f"^{argument}") as err:
+        make(**kwargs).fit(*epochs)
+    assert repr(kwargs[argument]) in str(err.value) or str(kwargs[argument]) in str(err.value)
