@@ -726,8 +726,8 @@ def _ssvep_detectors(d: dict):
             f"{pct(r['acc4_mean_at']['2.0'])} {_ssvep_ci(r['ci2'])}",
             "—" if r["acc3_mean"] is None else f"{pct(r['acc3_mean'])} {_ssvep_ci(r['ci3'])}",
             "—" if r["delay_median"] is None else f"{r['delay_median']:.2f} s"]
-        if loso:
-            row.append(loso.get(r["plugin"], "—"))
+        if loso:  # on the first row of the plugin (the choice covers all its designs)
+            row.append(loso.pop(r["plugin"], "—"))
         rows.append(row)
     return header, rows
 
@@ -840,6 +840,31 @@ def _ssvep_targets(d: dict):
         ["cost ≤ 10 % of the hop at 64 channels, ≤ 50 % at 256, every registered detector",
          f"at most {pct(worst)} at 64, {pct(worst256)} at 256",
          "yes" if worst <= 0.10 and worst256 <= 0.50 else "no"]]
+
+
+@view("ssvep.json", "targets22")
+def _ssvep_targets22(d: dict):
+    """Issue 22's 4-class targets, on the leave-one-subject-out figure of the design."""
+    l4 = d["loso4"]
+    n_trials = 64 * len(d["subjects"])
+    worse = [f"S{s:02d}" for s in l4["worse_at_4s"]]
+
+    def margin(value: float, target: float) -> str:
+        if value < target:
+            return f"no, short by {(target - value) * n_trials:.1f} trials of {n_trials}"
+        return f"yes, by {(value - target) * n_trials:.1f} trials of {n_trials}"
+
+    header = ["issue 22 target (design chosen leave-one-subject-out)", "measured", "reached?"]
+    return header, [
+        ["4-class ≥ 88 % at cue + 4 s", f"{pct(l4['acc4_mean'])} {_ssvep_ci(l4['ci4'])}",
+         margin(l4["acc4_mean"], 0.88)],
+        ["4-class ≥ 80 % at cue + 2 s", f"{pct(l4['acc2_mean'])} {_ssvep_ci(l4['ci2'])}",
+         margin(l4["acc2_mean"], 0.80)],
+        ["never worse at cue + 4 s than at cue + 2 s, on average",
+         f"{pct(l4['acc4_mean'])} vs {pct(l4['acc2_mean'])}",
+         "yes" if l4["acc4_mean"] >= l4["acc2_mean"] else "no"],
+        ["... and on every subject", "worse at 4 s: " + (", ".join(worse) or "none"),
+         "no" if worse else "yes"]]
 
 
 @view("ssvep.json", "cost")
@@ -991,7 +1016,10 @@ def _summary_rows(r: dict) -> list[list[str]]:
         n = len(d["subjects"])
         rows += [[f"SSVEP, 4 classes (rest + 3 frequencies), pseudo-online, leave one session "
                   f"out, {n} subjects", f"{pct(cca['acc4_mean'])} at cue + 4 s, "
-                  f"{pct(cca['acc4_mean_at']['2.0'])} at cue + 2 s",
+                  f"{pct(cca['acc4_mean_at']['2.0'])} at cue + 2 s"
+                  + (f" (design chosen leave-one-subject-out: {pct(d['loso4']['acc4_mean'])}"
+                     f" / {pct(d['loso4']['acc2_mean'])})" if "ci4" in d.get("loso4", {})
+                     else ""),
                   f"seed FFT {pct(seed['acc4_mean'])}", "[ssvep](docs/ssvep.md)", _cmd(d)],
                  [f"SSVEP, 3 classes, training-free (time-delay CCA), {n} subjects",
                   pct(td["acc3_mean"]), f"seed FFT {pct(seed['acc3_mean'])}",
