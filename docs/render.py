@@ -1187,7 +1187,8 @@ def _moabb_summary(d: dict):
 def _moabb_bcicore(r: dict):
     """bcicore's decoders in MOABB's protocol next to bcicore's own (docs/ssvep.md)."""
     m, own = r["moabb.json"], r["ssvep.json"]["detectors"]
-    by_plugin = {v["plugin"]: v for k, v in own.items() if k != "seed FFT (Oz)"}
+    # the registered defaults (rows without parameters), as MOABB runs them
+    by_plugin = {v["plugin"]: v for v in own.values() if not v["params"]}
     header = ["decoder", "MOABB within-session 5-fold, cue + 2-4 s: 4 / 3 classes",
               "bcicore leave-one-session-out, streamed, cue + 2 s: 4 classes",
               "same, cue + 4 s: 4 / 3 classes"]
