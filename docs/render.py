@@ -794,21 +794,44 @@ def _ssvep_detectors(d: dict):
     header = (["detector"] + [f"S{s:02d}" for s in d["subjects"]]
               + ["**4-class @ 4 s** (95 % CI)", "4-class @ 2 s (95 % CI)",
                  "3-class @ 4 s (95 % CI)", "median delay"])
+    loso = _ssvep_loso_cell(d)
+    if loso:
+        header.append("leave-one-subject-out design (95 % CI)")
     rows = []
     for label, r in d["detectors"].items():
-        rows.append([f"{label} (`{r['plugin']}`)"] + [f"{a:.2f}" for a in r["acc4"]] + [
+        row = [f"{label} (`{r['plugin']}`)"] + [f"{a:.2f}" for a in r["acc4"]] + [
             f"{pct(r['acc4_mean'])} {_ssvep_ci(r['ci4'])}",
             f"{pct(r['acc4_mean_at']['2.0'])} {_ssvep_ci(r['ci2'])}",
             "—" if r["acc3_mean"] is None else f"{pct(r['acc3_mean'])} {_ssvep_ci(r['ci3'])}",
-            "—" if r["delay_median"] is None else f"{r['delay_median']:.2f} s"])
+            "—" if r["delay_median"] is None else f"{r['delay_median']:.2f} s"]
+        if loso:  # on the first row of the plugin (the choice covers all its designs)
+            row.append(loso.pop(r["plugin"], "—"))
+        rows.append(row)
     return header, rows
+
+
+def _ssvep_loso_cell(d: dict) -> dict[str, str]:
+    """Per plugin, the leave-one-subject-out figure of its design choice (the calibrated
+    one: 4-class @ 4 s and @ 2 s; the training-free TD-CCA: 3-class @ 4 s)."""
+    cells = {}
+    l4, l3 = d.get("loso4"), d.get("loso3")
+    if l4 and "ci4" in l4:
+        cells["ssvep-cca-lr"] = (f"4-class @ 4 s {pct(l4['acc4_mean'])} {_ssvep_ci(l4['ci4'])}"
+                                 f", @ 2 s {pct(l4['acc2_mean'])} {_ssvep_ci(l4['ci2'])}")
+    if l3 and l4 and "ci4" in l4:
+        cells["ssvep-tdcca"] = f"3-class @ 4 s {pct(l3['acc_mean'])}"
+    return cells
 
 
 @view("ssvep.json", "timecourse")
 def _ssvep_timecourse(d: dict):
     header = ["detector"] + [f"cue + {t:g} s" for t in d["score_at"]]
-    return header, [[label] + [pct(r["acc4_mean_at"][str(t)]) for t in d["score_at"]]
-                    for label, r in d["detectors"].items()]
+    rows = [[label] + [pct(r["acc4_mean_at"][str(t)]) for t in d["score_at"]]
+            for label, r in d["detectors"].items()]
+    if "mean_at" in d.get("loso4", {}):
+        rows.append(["CCA + LR, design chosen leave-one-subject-out"]
+                    + [pct(d["loso4"]["mean_at"][str(t)]) for t in d["score_at"]])
+    return header, rows
 
 
 @view("ssvep.json", "variants4")
@@ -836,11 +859,33 @@ def _ssvep_variants3(d: dict):
 def _ssvep_loso(d: dict):
     l4, l3 = d["loso4"], d["loso3"]
     header = ["design chosen on the other 7 subjects, measured on the 8th", "value"]
-    rows = [["4-class @ 2 s (mean over subjects)", pct(l4["acc2_mean"])],
-            ["4-class @ 4 s (mean over subjects)", pct(l4["acc4_mean"])],
+    ci2 = f" {_ssvep_ci(l4['ci2'])}" if "ci2" in l4 else ""
+    ci4 = f" {_ssvep_ci(l4['ci4'])}" if "ci4" in l4 else ""
+    rows = [["4-class @ 2 s (mean over subjects)", pct(l4["acc2_mean"]) + ci2],
+            ["4-class @ 4 s (mean over subjects)", pct(l4["acc4_mean"]) + ci4],
             ["3-class @ 4 s (mean over subjects)", pct(l3["acc_mean"])]]
-    for s, c4, c3 in zip(d["subjects"], l4["chosen"], l3["chosen"]):
+    if "worse_at_4s" in l4:
+        worse = ", ".join(f"S{s:02d}" for s in l4["worse_at_4s"]) or "none"
+        rows.append(["subjects decided worse at 4 s than at 2 s", worse])
+    for i, (s, c4, c3) in enumerate(zip(d["subjects"], l4["chosen"], l3["chosen"])):
         rows.append([f"S{s:02d}: chosen designs", f"{c4}; {c3}"])
+        if "acc_at" in l4:
+            rows.append([f"S{s:02d}: 4-class @ 2 / 4 s, 3-class @ 4 s",
+                         f"{l4['acc2'][i]:.2f} / {l4['acc4'][i]:.2f}, {l3['acc'][i]:.2f}"])
+    return header, rows
+
+
+@view("ssvep.json", "adaptation")
+def _ssvep_adaptation(d: dict):
+    header = (["cross-session adaptation (with minus without, 4-class @ 2 / 4 s)",
+               "helps every subject?"] + [f"S{s:02d}" for s in d["subjects"]])
+    rows = []
+    for name, a in d.get("adaptation", {}).items():
+        verdict = ("yes" if a["helps_every_subject"] else "no: not on " + ", ".join(
+            f"S{s:02d}" for s in a["not_helped"]))
+        rows.append([f"{name} (vs {a['without']})", verdict]
+                    + [f"{100 * g2:+.1f} / {100 * g4:+.1f}"
+                       for g2, g4 in zip(a["gain2"], a["gain4"])])
     return header, rows
 
 
@@ -873,6 +918,31 @@ def _ssvep_targets(d: dict):
         ["cost ≤ 10 % of the hop at 64 channels, ≤ 50 % at 256, every registered detector",
          f"at most {pct(worst)} at 64, {pct(worst256)} at 256",
          "yes" if worst <= 0.10 and worst256 <= 0.50 else "no"]]
+
+
+@view("ssvep.json", "targets22")
+def _ssvep_targets22(d: dict):
+    """Issue 22's 4-class targets, on the leave-one-subject-out figure of the design."""
+    l4 = d["loso4"]
+    n_trials = 64 * len(d["subjects"])
+    worse = [f"S{s:02d}" for s in l4["worse_at_4s"]]
+
+    def margin(value: float, target: float) -> str:
+        if value < target:
+            return f"no, short by {(target - value) * n_trials:.1f} trials of {n_trials}"
+        return f"yes, by {(value - target) * n_trials:.1f} trials of {n_trials}"
+
+    header = ["issue 22 target (design chosen leave-one-subject-out)", "measured", "reached?"]
+    return header, [
+        ["4-class ≥ 88 % at cue + 4 s", f"{pct(l4['acc4_mean'])} {_ssvep_ci(l4['ci4'])}",
+         margin(l4["acc4_mean"], 0.88)],
+        ["4-class ≥ 80 % at cue + 2 s", f"{pct(l4['acc2_mean'])} {_ssvep_ci(l4['ci2'])}",
+         margin(l4["acc2_mean"], 0.80)],
+        ["never worse at cue + 4 s than at cue + 2 s, on average",
+         f"{pct(l4['acc4_mean'])} vs {pct(l4['acc2_mean'])}",
+         "yes" if l4["acc4_mean"] >= l4["acc2_mean"] else "no"],
+        ["... and on every subject", "worse at 4 s: " + (", ".join(worse) or "none"),
+         "no" if worse else "yes"]]
 
 
 @view("ssvep.json", "cost")
@@ -1024,7 +1094,10 @@ def _summary_rows(r: dict) -> list[list[str]]:
         n = len(d["subjects"])
         rows += [[f"SSVEP, 4 classes (rest + 3 frequencies), pseudo-online, leave one session "
                   f"out, {n} subjects", f"{pct(cca['acc4_mean'])} at cue + 4 s, "
-                  f"{pct(cca['acc4_mean_at']['2.0'])} at cue + 2 s",
+                  f"{pct(cca['acc4_mean_at']['2.0'])} at cue + 2 s"
+                  + (f" (design chosen leave-one-subject-out: {pct(d['loso4']['acc4_mean'])}"
+                     f" / {pct(d['loso4']['acc2_mean'])})" if "ci4" in d.get("loso4", {})
+                     else ""),
                   f"seed FFT {pct(seed['acc4_mean'])}", "[ssvep](docs/ssvep.md)", _cmd(d)],
                  [f"SSVEP, 3 classes, training-free (time-delay CCA), {n} subjects",
                   pct(td["acc3_mean"]), f"seed FFT {pct(seed['acc3_mean'])}",
@@ -1192,7 +1265,8 @@ def _moabb_summary(d: dict):
 def _moabb_bcicore(r: dict):
     """bcicore's decoders in MOABB's protocol next to bcicore's own (docs/ssvep.md)."""
     m, own = r["moabb.json"], r["ssvep.json"]["detectors"]
-    by_plugin = {v["plugin"]: v for k, v in own.items() if k != "seed FFT (Oz)"}
+    # the registered defaults (rows without parameters), as MOABB runs them
+    by_plugin = {v["plugin"]: v for v in own.values() if not v["params"]}
     header = ["decoder", "MOABB within-session 5-fold, cue + 2-4 s: 4 / 3 classes",
               "bcicore leave-one-session-out, streamed, cue + 2 s: 4 classes",
               "same, cue + 4 s: 4 / 3 classes"]
