@@ -13,6 +13,13 @@
 ``bcicore app``
     The live stimulus page (:mod:`bcicore.app.cli`, the ``app`` extra).
 
+``bcicore calibrate --out FOLDER``
+    A cued SSVEP calibration on the page, recorded, fitted and saved
+    (:mod:`bcicore.live`, the ``app`` and ``lsl`` extras).
+
+``bcicore virtual-subject --url-file PATH``
+    A simulated person and amplifier that follow the page and publish EEG on LSL.
+
 Run ``bcicore replay -h`` / ``bcicore run -h`` for the options. ``bcicore`` and every
 ``--help`` work with the core install alone; a subcommand whose optional extra is missing
 says which extra to install and exits with status 3 (no traceback). Library logs (mne,
@@ -153,6 +160,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="write the run's counters and latency percentiles here")
 
     _add_app_parser(sub)
+    from .live.commands import add_live_parsers  # argparse only: no extra needed
+
+    add_live_parsers(sub)
     return parser
 
 

@@ -56,10 +56,13 @@ from .ssvep.rest import RestThreshold
 from .stream.base import StreamingDetector
 from .stream.runner import _expected_channels
 
-__all__ = ["FORMAT", "SavedDecoder", "save_decoder", "load_decoder", "check_stream"]
+__all__ = ["FORMAT", "POLICY_FORMAT", "SavedDecoder", "save_decoder", "load_decoder",
+           "check_stream", "save_policy", "load_policy"]
 
 #: ``format`` field of a saved decoder's JSON.
 FORMAT = "bcicore.decoder/1"
+#: ``format`` field of a saved selection policy's JSON.
+POLICY_FORMAT = "bcicore.policy/1"
 
 _ATTR = re.compile(r"^[A-Za-z][A-Za-z0-9_]*_$")  # a learned attribute, never a dunder
 _P300 = "p300-stream"
@@ -535,3 +538,85 @@ def check_stream(saved: SavedDecoder, source=None, *, sfreq: float | None = None
                 actual = f"{got}{desc} (missing {missing}, not in the montage {extra})"
             raise ValidationError("source", f"the montage decoder {saved.plugin} was "
                                   f"fitted on, in this order: {saved.ch_names}", actual)
+
+
+# --------------------------------------------------------------------------- policies
+_POLICY_LEARNED = ("classes_", "rest_index_", "calibration_")
+
+
+def save_policy(policy, path, *, meta: dict | None = None) -> Path:
+    """Store a fitted selection policy (plugin kind ``"selection"``) as one JSON file.
+
+    The file holds the plugin name, its parameters, the operating point ``fit`` chose
+    (:meth:`~bcicore.stream.policies.BaseSelectionPolicy.operating_point`), the classes
+    it keys on and its calibration score; :func:`load_policy` rebuilds it through the
+    plugin registry.
+    """
+    found = plugins.name_of(policy, ("selection",))
+    if found is None or not callable(getattr(policy, "operating_point", None)):
+        raise ValidationError("policy", "a selection policy registered in bcicore.plugins",
+                              type(policy).__name__)
+    learned: dict[str, Any] = {}
+    for name in _POLICY_LEARNED:
+        if hasattr(policy, name):
+            value = getattr(policy, name)
+            learned[name] = (np.asarray(value, dtype=object).tolist()
+                             if isinstance(value, np.ndarray) else value)
+    doc = {"format": POLICY_FORMAT, "plugin": f"selection:{found[1]}",
+           "params": _plain(policy.get_params(), "policy"),
+           "operating_point": _plain(policy.operating_point(), "operating_point"),
+           "learned": _plain(learned, "learned"),
+           "created": _dt.datetime.now(_dt.UTC).isoformat(),
+           "software": {"bcicore": __version__}, "meta": _plain(dict(meta or {}), "meta")}
+    target = Path(path).with_suffix(".json")
+    tmp = target.with_name(f".{target.name}.tmp")
+    try:
+        tmp.write_text(json.dumps(doc, indent=1), encoding="utf-8")
+        os.replace(tmp, target)
+    except OSError as exc:
+        raise ValidationError("path", "a writable location",
+                              f"{target} ({type(exc).__name__}: {exc})") from None
+    return target
+
+
+def load_policy(path):
+    """A selection policy saved by :func:`save_policy`, at its chosen operating point.
+
+    Raises
+    ------
+    DataNotFoundError
+        No such file.
+    DataFormatError
+        Not a saved policy, or one whose plugin or values do not build a policy.
+    """
+    target = Path(path).with_suffix(".json")
+    where = str(target)
+    if not target.is_file():
+        raise DataNotFoundError(f"{where}: no saved selection policy there")
+    try:
+        doc = json.loads(target.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataFormatError(f"{where}: not a saved policy ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != POLICY_FORMAT:
+        raise DataFormatError(f"{where}: not a saved policy (format "
+                              f"{doc.get('format') if isinstance(doc, dict) else None!r}, "
+                              f"expected {POLICY_FORMAT!r})")
+    kind, _, name = str(doc.get("plugin", "")).partition(":")
+    params, point, learned = doc.get("params"), doc.get("operating_point"), doc.get("learned")
+    if kind != "selection" or not all(isinstance(v, dict) for v in (params, point, learned)):
+        raise DataFormatError(f"{where}: a saved policy needs plugin 'selection:NAME', "
+                              "params, operating_point and learned objects")
+    try:
+        policy = plugins.create("selection", name, **_tuples(params))
+        policy._adopt(point)
+        for key, value in learned.items():
+            if key not in _POLICY_LEARNED:
+                raise DataFormatError(f"{where}: unknown learned value {key!r}")
+            if key == "classes_":
+                value = np.asarray(value, dtype=object if None in value else None)
+            setattr(policy, key, value)
+        policy.reset()
+    except (PluginError, ValidationError, KeyError, TypeError, ValueError) as exc:
+        raise DataFormatError(f"{where}: the saved policy does not build "
+                              f"({type(exc).__name__}: {exc})") from None
+    return policy

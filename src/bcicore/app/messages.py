@@ -73,6 +73,11 @@ def _str(max_len: int) -> Check:
     return check
 
 
+def _bool(v: Any, where: str) -> None:
+    if not isinstance(v, bool):
+        raise _fail(where, "true or false", v)
+
+
 def _one_of(*values: str) -> Check:
     def check(v: Any, where: str) -> None:
         if v not in values:
@@ -127,7 +132,9 @@ _ONSETS: dict[str, dict[str, tuple[Check, bool]]] = {
 SCHEMAS: dict[str, dict[str, tuple[Check, bool]]] = {
     "hello": {"tab": (_str(64), _OPT),
               "refresh_measured": (_or_null(_num(*REFRESH_RANGE)), _OPT),
-              "user_agent": (_str(512), _OPT), "resume": (_or_null(_str(128)), _OPT)},
+              "user_agent": (_str(512), _OPT), "resume": (_or_null(_str(128)), _OPT),
+              # a program that only watches (the virtual subject): never the controller
+              "viewer": (_bool, _OPT)},
     "pong": {"id": (_int(), _REQ), "page": (_TIME, _REQ)},
     "key": {"key": (_str(32), _REQ)},
     "onset": {"kind": (_one_of(*_ONSETS), _REQ), "t": (_TIME, _REQ)},  # + the kind's
@@ -138,6 +145,8 @@ SCHEMAS: dict[str, dict[str, tuple[Check, bool]]] = {
                                  "refresh_measured": (_or_null(_num(*REFRESH_RANGE)), _OPT)}),
                         _REQ)},
     "flashes_done": {"id": (_int(), _REQ)},
+    # the controlling tab's visibility and keyboard focus (a session's safety rule)
+    "focus": {"focused": (_bool, _REQ), "visible": (_bool, _REQ)},
 }
 
 

@@ -359,7 +359,7 @@ class AppServer:
         client.tab = data.get("tab") or uuid.uuid4().hex
         client.refresh_measured = None if measured is None else float(measured)
         client.resume = data.get("resume")
-        if self.roles.may_control(client.resume):
+        if not data.get("viewer") and self.roles.may_control(client.resume):
             await self._promote(client)  # configures first: a failure leaves no controller
         else:
             self.roles.admit(client)
@@ -482,6 +482,8 @@ class AppServer:
                 logger.warning("the page dropped %d frame(s) in the last second (%d of %s "
                                "so far)", dropped - before, dropped,
                                self.frame_stats.get("frames"))
+        elif kind == "focus":
+            client.focused = bool(data["focused"] and data["visible"])
         elif kind == "flashes_done" and isinstance(self.screens, P300Grid) \
                 and data["id"] == self.screens.schedule_id:  # only the schedule playing
             self._flashes_done[data["id"]] = clock()
@@ -556,6 +558,23 @@ class AppServer:
         """Select an option: a :class:`~bcicore.protocols.Selection`, an index or a label."""
         self._post("selection", selection)
 
+    def push(self, update: Update) -> None:
+        """Show ``update`` (messages broadcast, commands carried out) from any thread: a
+        program that drives the page itself (a calibration's cues, a session's
+        interrupts)."""
+        if not isinstance(update, Update):
+            raise ValidationError("update", "a bcicore.app.screens.Update",
+                                  type(update).__name__)
+        self._post("update", update)
+
+    def controller_state(self) -> dict[str, Any]:
+        """Whether a controlling tab is connected, and whether it is visible and focused
+        (as its last ``focus`` message said; a tab that never said counts as focused)."""
+        c = self.roles.controller
+        return {"connected": c is not None,
+                "focused": c is not None and getattr(c, "focused", True),
+                "synced": c is not None and c.sync.good}
+
     def attach(self, bus: EventBus, decisions: str = "bci.decision",
                selections: str | None = "bci.selection") -> list[Subscription]:
         """Take decisions (and selections) published on ``bus`` under these topics.
@@ -577,8 +596,8 @@ class AppServer:
 
     async def _injected(self, kind: str, payload: Any, t_inject: float) -> None:
         try:
-            update = (self.screens.decision(payload) if kind == "decision"
-                      else self.screens.selection(payload))
+            update = (payload if kind == "update" else self.screens.decision(payload)
+                      if kind == "decision" else self.screens.selection(payload))
         except BcicoreError:
             logger.exception("%s %r rejected", kind, payload)
             return

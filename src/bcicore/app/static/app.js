@@ -75,7 +75,7 @@
       case "warning": warn(m.message); break;
       case "room": app.room = m.room; break;
       case "plant": plantState(m); return;
-      case "screen": screen(m); break;
+      case "screen": screen(m); cueView(m); break;
       case "grid": grid(m); break;
       case "flashes": flashes(m); break;
       case "decision": decision(m); break;
@@ -157,6 +157,15 @@
     });
     if (m.selected && !(app.role === "controller" && m.feedback > 0)) highlight(m.selected.index, true);
     ssvep.k = 0; ssvep.started = false; ssvep.paused = !!m.paused;
+  }
+  // a calibration trial: the cued tile framed, or the fixation cross for rest
+  function cueView(m) {
+    const c = m.calibration, fix = $("fixation");
+    if (!c) { fix.classList.add("hidden"); return; }
+    $("title").textContent = m.title;
+    const active = c.phase !== "done";
+    ssvep.tiles.forEach((t, i) => t.el.classList.toggle("cued", active && i === c.cue));
+    fix.classList.toggle("hidden", !(active && c.cue === null));
   }
   function highlight(index, keep) {
     ssvep.tiles.forEach((t, i) => t.el.classList.toggle("selected", i === index));
@@ -336,6 +345,16 @@
       (app.refreshRate || "?") + " Hz \u00b7 frames " + s.frames + ", dropped " + s.dropped + ", doubled " + s.doubled;
   }
   setInterval(status, 500);
+
+  // the controlling tab's focus: a session stops the robot while nobody sees the page
+  let focusNow = { focused: true, visible: true };
+  function focusSend(change) {
+    focusNow = Object.assign({}, focusNow, change);
+    send({ type: "focus", focused: focusNow.focused, visible: focusNow.visible });
+  }
+  window.addEventListener("blur", () => focusSend({ focused: false }));
+  window.addEventListener("focus", () => focusSend({ focused: true }));
+  document.addEventListener("visibilitychange", () => focusSend({ visible: document.visibilityState === "visible" }));
 
   document.addEventListener("keydown", (ev) => {
     if (ev.ctrlKey || ev.altKey || ev.metaKey) return;

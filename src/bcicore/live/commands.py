@@ -1,0 +1,263 @@
+"""``bcicore calibrate`` and ``bcicore virtual-subject``: parsers and handlers.
+
+This module imports with the core install alone (argparse only); each handler checks
+its extras first (``app``: aiohttp, ``lsl``: mne-lsl) and raises
+:class:`bcicore.cli.MissingExtraError` (exit status 3) when one is missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_live_parsers", "run_calibrate", "run_virtual_subject", "check_out_folder"]
+
+
+def _formatter() -> Any:
+    from ..cli import _Formatter
+
+    return _Formatter
+
+
+def add_live_parsers(sub: Any) -> None:
+    """Add ``calibrate`` and ``virtual-subject`` to the ``bcicore`` sub-parsers."""
+    from ..cli import parse_param
+
+    fmt = _formatter()
+    cp = sub.add_parser(
+        "calibrate", formatter_class=fmt,
+        help="run a cued SSVEP calibration on the page, record it, fit and save the "
+             "decoder and the selection policy (needs the 'app' and 'lsl' extras)",
+        description="Cued SSVEP trials on the live page (cue: which tile, or rest = look "
+        "at the cross; flicker; pause). The EEG stream and the page's markers are "
+        "recorded as they arrive to OUT/recording (FIF + JSON sidecar); then the decoder "
+        "is fitted on the recording, the selection policy's operating point chosen by "
+        "nested cross-validation, both saved (OUT/decoder.json+npz, OUT/policy.json) and "
+        "a report written (OUT/report.html). Ctrl-C or a stalled stream stops it with the "
+        "recording readable.")
+    cp.add_argument("--stream", default="bcicore-virtual",
+                    help="name of the LSL EEG stream (an amplifier, or bcicore "
+                         "virtual-subject)")
+    cp.add_argument("--out", required=True, metavar="FOLDER",
+                    help="new folder for the recording, the decoder, the policy and the "
+                         "report (created; must not hold a recording)")
+    cp.add_argument("--freqs", type=float, nargs="+", default=[13.0, 17.0, 21.0],
+                    help="one tile per frequency (Hz)")
+    cp.add_argument("--trials-per-class", type=int, default=8,
+                    help="trials of each class, rest included")
+    cp.add_argument("--no-rest", action="store_true",
+                    help="no rest trials (the selection policy then cannot be calibrated: "
+                         "rest trials measure false selections)")
+    cp.add_argument("--duration", type=float, default=5.0, help="seconds of flicker a trial")
+    cp.add_argument("--pause", type=float, default=3.0, help="seconds of pause after it")
+    cp.add_argument("--cue", type=float, default=1.0, help="seconds the cue is shown "
+                    "before the flicker")
+    cp.add_argument("--seed", type=int, default=0, help="seed of the trial order")
+    cp.add_argument("--detector", default="ssvep-cca-lr",
+                    help="detector plugin fitted on the recording")
+    cp.add_argument("--param", type=parse_param, action="append", default=[],
+                    metavar="KEY=VALUE", help="further detector parameter (JSON value), "
+                    "repeatable")
+    cp.add_argument("--policy", default="evidence", help="selection policy plugin")
+    cp.add_argument("--folds", type=int, default=4, help="folds of the nested "
+                    "cross-validation (every class needs at least this many trials)")
+    cp.add_argument("--host", default="127.0.0.1", help="address the page listens on")
+    cp.add_argument("--port", type=int, default=8765, help="port of the page (0: any free)")
+    cp.add_argument("--url-file", default=None, metavar="PATH",
+                    help="also write the page's address (with its token) here, for "
+                         "bcicore virtual-subject --url-file")
+    cp.add_argument("--marker-name", default="bcicore-app",
+                    help="prefix of the page's LSL marker streams")
+    cp.add_argument("--timeout", type=float, default=20.0,
+                    help="seconds to wait for the EEG stream to appear")
+    cp.add_argument("--stall-timeout", type=float, default=2.0,
+                    help="seconds without EEG before the calibration stops (amplifier "
+                         "unplugged)")
+    cp.add_argument("--page-timeout", type=float, default=120.0,
+                    help="seconds to wait for a browser tab to open the page")
+    cp.set_defaults(func=run_calibrate)
+
+    vp = sub.add_parser(
+        "virtual-subject", formatter_class=fmt,
+        help="a simulated person and amplifier: follows the page, publishes "
+             "attention-driven EEG on LSL (needs the 'app' and 'lsl' extras)",
+        description="Follow the live page as a read-only tab (the same state a viewer "
+        "gets), attend what a person would (the cued tile in a calibration; in a session "
+        "the option a route-planning user would choose, with the 'robot' extra), and "
+        "publish synthetic EEG of that attention on an LSL outlet at an amplifier's rate "
+        "and chunking.")
+    src = vp.add_mutually_exclusive_group(required=True)
+    src.add_argument("--url", help="the page's address with its token")
+    src.add_argument("--url-file", metavar="PATH", help="read the address from this file "
+                     "(waits for it: bcicore calibrate/session --url-file writes it)")
+    vp.add_argument("--task", choices=("calibration", "session"), default="calibration",
+                    help="what the subject does: attend cues, or use the menu to drive "
+                         "the robot to the goal")
+    vp.add_argument("--name", default="bcicore-virtual", help="LSL stream name")
+    vp.add_argument("--freqs", type=float, nargs="+", default=[13.0, 17.0, 21.0],
+                    help="frequencies (Hz) the subject responds to (the page's)")
+    vp.add_argument("--accuracy", type=float, default=0.775,
+                    help="the subject's 3-class detector accuracy (Study I's mean); sets "
+                         "its SNR")
+    vp.add_argument("--snr", type=float, default=None,
+                    help="the subject's SSVEP SNR instead of --accuracy")
+    vp.add_argument("--sfreq", type=float, default=256.0, help="sampling rate (Hz)")
+    vp.add_argument("--channels", type=int, default=8, help="EEG channels")
+    vp.add_argument("--chunk", type=int, default=8, help="samples per push")
+    vp.add_argument("--seed", type=int, default=0, help="seeds the subject and its EEG")
+    vp.add_argument("--duration", type=float, default=None,
+                    help="stop after this many seconds (default: until Ctrl-C)")
+    vp.set_defaults(func=run_virtual_subject)
+
+
+def check_out_folder(folder: Path) -> None:
+    """Refuse an output folder that cannot be written, before anything starts."""
+    from ..errors import ValidationError
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".bcicore-probe-{os.getpid()}"
+        probe.write_bytes(b"\0" * 4096)
+        probe.unlink()
+    except OSError as exc:
+        raise ValidationError("--out", "a folder that can be created and written",
+                              f"{folder} ({type(exc).__name__}: {exc})") from None
+    if (folder / "recording" / "recording.json").exists():
+        raise ValidationError("--out", "a folder without a recording", f"{folder} holds "
+                              "one already (choose a new folder)")
+
+
+def _write_url(path: str | None, url: str) -> None:
+    if path:
+        tmp = Path(path).with_name(Path(path).name + ".tmp")
+        tmp.write_text(url + "\n")
+        os.replace(tmp, path)
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    from ..cli import require_extra
+
+    require_extra("calibrate", "app", "aiohttp")
+    require_extra("calibrate", "lsl", "mne_lsl")
+    from ..app.calibration import CalibrationScreens
+    from ..app.server import AppServer
+    from ..errors import BcicoreError
+    from ..persistence import save_decoder, save_policy
+    from ..stream.recorder import Recorder
+    from ..stream.sources import LSLMarkerSource, LSLSource
+    from .calibrate import CalibrationProtocol, run_trials
+    from .fitting import fit_calibration, write_report
+
+    protocol = CalibrationProtocol(tuple(args.freqs), args.trials_per_class,
+                                   not args.no_rest, args.duration, args.pause, args.cue,
+                                   args.seed)
+    out = Path(args.out)
+    check_out_folder(out)
+    source = LSLSource(args.stream, timeout=args.timeout, stall_timeout=args.stall_timeout)
+    server = AppServer(CalibrationScreens(protocol.freqs), host=args.host, port=args.port,
+                       marker_name=args.marker_name)
+    screens = server.screens
+    markers = None
+    try:
+        url = server.start()
+        _write_url(args.url_file, url)
+        print(f"calibration page: {url}", flush=True)
+        markers = LSLMarkerSource(f"{args.marker_name}-events", timeout=10.0)
+        period = protocol.cue + protocol.duration + protocol.pause
+        with Recorder.for_source(out / "recording", source, protocol=protocol.to_dict(),
+                                 expected_duration=protocol.n_trials * period) as rec:
+            print(f"recording {source.name!r} ({len(source.ch_names)} channels at "
+                  f"{source.sfreq:g} Hz) to {rec.folder}; {protocol.n_trials} trials of "
+                  f"{period:g} s", flush=True)
+            result = run_trials(
+                server, screens, protocol, source=rec.tee(source),
+                markers=rec.tee_markers(markers), page_timeout=args.page_timeout,
+                on_trial=lambda k, n, c: print(f"trial {k}/{n}: "
+                                               f"{'rest' if c is None else protocol.freqs[c]}",
+                                               flush=True))
+    finally:
+        server.stop()
+        source.close()
+        if markers is not None:
+            markers.close()
+    from .calibrate import calibration_trials
+
+    kept = calibration_trials(out / "recording", protocol.duration)
+    print(f"{len(kept.onsets)} complete trials of {protocol.n_trials} recorded "
+          f"({kept.page_onset.sum()} with the page's onset) in {out / 'recording'}",
+          flush=True)
+    if result.stopped is not None:
+        if result.stopped == "interrupted":
+            print("calibration interrupted: the recording is closed and readable; "
+                  "nothing fitted", file=sys.stderr)
+            return 130
+        raise BcicoreError(f"calibration stopped after trial {result.n_shown}: "
+                           f"{result.stopped}; {len(kept.onsets)} complete trials kept in "
+                           f"{out / 'recording'} (run the calibration again to fit)")
+    t0 = time.monotonic()
+    fit = fit_calibration(out / "recording", protocol, args.detector, args.policy,
+                          args.folds, dict(args.param))
+    meta = {"calibration": str(out / "recording"), **fit.summary}
+    save_decoder(fit.detector, out / "decoder", ch_names=list(source.ch_names), meta=meta)
+    save_policy(fit.policy, out / "policy", meta={"calibration": str(out / "recording")})
+    write_report(out / "report.html", fit, protocol)
+    fit.summary["fit_seconds"] = time.monotonic() - t0
+    (out / "calibration.json").write_text(json.dumps(fit.summary, indent=1))
+    lo, hi = fit.summary["cv_accuracy_ci95"]
+    print(f"CV accuracy {fit.summary['cv_accuracy']:.1%} (95 % CI {lo:.1%}-{hi:.1%}); "
+          f"operating point {fit.summary['operating_point']}, expected "
+          f"{fit.summary['expected_false_per_min']:.2f} false selections/min; saved "
+          f"{out / 'decoder.json'}, {out / 'policy.json'}, {out / 'report.html'}",
+          flush=True)
+    return 0
+
+
+def _url_source(args: argparse.Namespace) -> Any:
+    """The page's address, or a callable that reads ``--url-file`` once it is there (the
+    EEG flows meanwhile: the calibration connects to the stream before serving the page,
+    and a session writes a new address file each run)."""
+    if args.url:
+        return str(args.url)
+    path = Path(args.url_file)
+
+    def read() -> str | None:
+        try:
+            return path.read_text().strip() or None
+        except OSError:
+            return None
+
+    return read
+
+
+def run_virtual_subject(args: argparse.Namespace) -> int:
+    from ..cli import require_extra
+
+    require_extra("virtual-subject", "app", "aiohttp")
+    require_extra("virtual-subject", "lsl", "mne_lsl")
+    from .virtual_subject import VirtualSubject
+
+    attention = None
+    if args.task == "session":
+        from .. import plugins
+
+        require_extra("virtual-subject --task session", "robot", "pymunk")
+        attention = plugins.create("attention", "route-planner")  # type: ignore[arg-type]
+    subject = VirtualSubject(_url_source(args), freqs=tuple(args.freqs), snr=args.snr,
+                             accuracy=args.accuracy, attention=attention, name=args.name,
+                             sfreq=args.sfreq, n_channels=args.channels, chunk=args.chunk,
+                             random_state=args.seed)
+    print(f"virtual subject: SNR {subject.snr:.3f}, publishing {args.name!r} "
+          f"({args.channels} channels at {args.sfreq:g} Hz, {args.chunk} samples a push)",
+          flush=True)
+    try:
+        subject.run(args.duration)
+    except KeyboardInterrupt:
+        pass
+    print(f"published {subject.n_samples} samples, {subject.n_switches} attention "
+          f"switches", flush=True)
+    return 0
