@@ -32,7 +32,8 @@ def _bcicore_without_extras(*argv: str) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["replay", "--help"], ["run", "--help"],
-                                  ["app", "--help"]])
+                                  ["app", "--help"], ["calibrate", "--help"],
+                                  ["session", "--help"], ["virtual-subject", "--help"]])
 def test_help_works_without_any_extra(argv):
     out = _bcicore_without_extras(*argv)
     assert out.returncode == 0, out.stderr
@@ -44,6 +45,9 @@ def test_help_works_without_any_extra(argv):
     (["replay", "synthetic"], "lsl"),
     (["run", "--detector", "ssvep-tdcca", "--stream", "nowhere"], "lsl"),
     (["app"], "app"),
+    (["calibrate", "--out", "nowhere"], "app"),
+    (["session", "--decoder", "d", "--out", "o", "--store", "s"], "app"),
+    (["virtual-subject", "--url", "http://127.0.0.1:1/?token=x"], "app"),
 ])
 def test_a_missing_extra_is_named_without_a_traceback(argv, extra):
     out = _bcicore_without_extras(*argv)

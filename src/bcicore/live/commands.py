@@ -15,7 +15,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ["add_live_parsers", "run_calibrate", "run_virtual_subject", "check_out_folder"]
+__all__ = ["add_live_parsers", "run_calibrate", "run_virtual_subject", "run_session",
+           "check_out_folder"]
+
+#: The robot side of a session and the virtual subject's user model ("module:attribute",
+#: configuration as an entry point is: bcicore never imports the robot package).
+WORLD = "bcicore_robot.live:LiveNavigation"
+ATTENTION = "bcicore_robot.live:PlannerAttention"
 
 
 def _formatter() -> Any:
@@ -112,7 +118,57 @@ def add_live_parsers(sub: Any) -> None:
     vp.add_argument("--seed", type=int, default=0, help="seeds the subject and its EEG")
     vp.add_argument("--duration", type=float, default=None,
                     help="stop after this many seconds (default: until Ctrl-C)")
+    vp.add_argument("--attention", default=ATTENTION, metavar="MODULE:ATTR",
+                    help="--task session: the user model (a callable of the page view)")
+    vp.add_argument("--selection-time", type=float, default=4.0,
+                    help="--task session: seconds the user expects a selection to take")
     vp.set_defaults(func=run_virtual_subject)
+
+    sp = sub.add_parser(
+        "session", formatter_class=fmt,
+        help="the live hierarchical session: EEG -> saved decoder -> policy -> menu -> "
+             "robot in real time, recorded (needs the 'app', 'lsl' and 'robot' extras)",
+        description="Serve the hierarchical menu and the robot on the page; the live EEG "
+        "goes through the online runner, the saved decoder (refused on a sampling-rate or "
+        "montage mismatch before anything moves) and the saved policy to the menu; "
+        "commands drive the robot in wall-clock time; demonstrations and skills go to the "
+        "skill store (day 2: the same command and store). Everything is recorded in OUT. "
+        "The robot stops (and the page says why) when the EEG stalls or its quality fails "
+        "for more than --stall/--quality s, when the controlling tab closes or loses "
+        "focus, or on Escape; it resumes on the next selection.")
+    sp.add_argument("--decoder", required=True, metavar="PATH",
+                    help="saved decoder (bcicore calibrate's OUT/decoder)")
+    sp.add_argument("--policy", default=None, metavar="PATH",
+                    help="saved selection policy (default: policy.json beside the decoder)")
+    sp.add_argument("--stream", default="bcicore-virtual", help="name of the LSL EEG stream")
+    sp.add_argument("--out", required=True, metavar="FOLDER",
+                    help="new folder for the session's recording and summary")
+    sp.add_argument("--store", required=True, metavar="PATH",
+                    help="skill store (SQLite file; the same one on day 2)")
+    sp.add_argument("--room", default="study1", help="the robot's room (study1, study2)")
+    sp.add_argument("--world", default=WORLD, metavar="MODULE:ATTR",
+                    help="the robot side of the session")
+    sp.add_argument("--trials", type=int, default=None,
+                    help="end after this many trials (default: until Ctrl-C)")
+    sp.add_argument("--duration", type=float, default=None,
+                    help="end after this many seconds (default: until Ctrl-C)")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the robot's noise")
+    sp.add_argument("--stall", type=float, default=1.0,
+                    help="seconds without a decision before the robot stops")
+    sp.add_argument("--quality", type=float, default=1.0,
+                    help="seconds of bad EEG windows before the robot stops")
+    sp.add_argument("--host", default="127.0.0.1", help="address the page listens on")
+    sp.add_argument("--port", type=int, default=8765, help="port of the page (0: any free)")
+    sp.add_argument("--url-file", default=None, metavar="PATH",
+                    help="also write the page's address (with its token) here")
+    sp.add_argument("--marker-name", default="bcicore-app",
+                    help="prefix of the page's LSL marker streams")
+    sp.add_argument("--timeout", type=float, default=20.0,
+                    help="seconds to wait for the EEG stream to appear")
+    sp.add_argument("--replay-check", action="store_true",
+                    help="at the end, replay the recording through the decoder and report "
+                         "whether it gives the live decisions")
+    sp.set_defaults(func=run_session)
 
 
 def check_out_folder(folder: Path) -> None:
@@ -243,10 +299,10 @@ def run_virtual_subject(args: argparse.Namespace) -> int:
 
     attention = None
     if args.task == "session":
-        from .. import plugins
+        from .session import load_world
 
         require_extra("virtual-subject --task session", "robot", "pymunk")
-        attention = plugins.create("attention", "route-planner")  # type: ignore[arg-type]
+        attention = load_world(args.attention, selection_time=args.selection_time)
     subject = VirtualSubject(_url_source(args), freqs=tuple(args.freqs), snr=args.snr,
                              accuracy=args.accuracy, attention=attention, name=args.name,
                              sfreq=args.sfreq, n_channels=args.channels, chunk=args.chunk,
@@ -260,4 +316,80 @@ def run_virtual_subject(args: argparse.Namespace) -> int:
         pass
     print(f"published {subject.n_samples} samples, {subject.n_switches} attention "
           f"switches", flush=True)
+    return 0
+
+
+def _percentiles(values: list[float]) -> dict[str, float | None]:
+    import numpy as np
+
+    v = np.asarray([x for x in values if x == x], dtype=float)
+    if not v.size:
+        return {"p50": None, "p99": None, "n": 0}
+    return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)),
+            "n": int(v.size)}
+
+
+def run_session(args: argparse.Namespace) -> int:
+    from ..cli import require_extra
+
+    require_extra("session", "app", "aiohttp")
+    require_extra("session", "lsl", "mne_lsl")
+    require_extra("session", "robot", "pymunk")
+    from ..persistence import load_decoder, load_policy
+    from ..stream.recorder import Recorder
+    from ..stream.sources import LSLMarkerSource, LSLSource
+    from .session import LiveSession, load_world, replay_session
+
+    out = Path(args.out)
+    check_out_folder(out)
+    policy_path = Path(args.policy) if args.policy else \
+        Path(args.decoder).with_suffix("").parent / "policy.json"
+    policy = load_policy(policy_path)  # a foreign or corrupt file: refused here
+    source = LSLSource(args.stream, timeout=args.timeout, stall_timeout=2.0)
+    live = None
+    world = None
+    try:
+        saved = load_decoder(args.decoder, source=source)  # rate/montage: before any move
+        world = load_world(args.world, room=args.room, store=args.store,
+                           random_state=args.seed)
+        protocol = {"paradigm": "ssvep", "kind": "session", "decoder": str(args.decoder),
+                    "policy": str(policy_path), "store": str(args.store), "room": args.room,
+                    "operating_point": policy.operating_point()}
+        with Recorder.for_source(out / "recording", source, protocol=protocol) as rec:
+            live = LiveSession(source, saved.detector, policy, world, recorder=rec,
+                               stall=args.stall, quality=args.quality, host=args.host,
+                               port=args.port, marker_name=args.marker_name)
+            live.markers = LSLMarkerSource(f"{args.marker_name}-events", timeout=10.0)
+            url = live.start()
+            _write_url(args.url_file, url)
+            print(f"session page: {url}", flush=True)
+            want = args.trials
+
+            def done(s: Any) -> bool:
+                return want is not None and len(s.world.trials) >= want
+
+            try:
+                live.run(args.duration, until=done)
+            except KeyboardInterrupt:
+                print("session interrupted: the robot stops; the recording is kept",
+                      file=sys.stderr)
+            finally:
+                summary = live.close()
+                if live.markers is not None:
+                    live.markers.close()
+    finally:
+        source.close()
+        if world is not None:
+            world.close()
+    summary["latency_ms"] = {"sample_to_command": _percentiles(summary["sample_to_command_ms"]),
+                             "command_to_paint": _percentiles(summary["command_to_paint_ms"])}
+    if args.replay_check:
+        summary["replay"] = replay_session(out / "recording", args.decoder)
+    (out / "session.json").write_text(json.dumps(summary, indent=1, default=str))
+    ok = sum(t["success"] for t in summary["trials"])
+    print(f"{len(summary['trials'])} trials ({ok} successful), {summary['selections']} "
+          f"selections, {summary['halts']} safety stops; sample->command p99 "
+          f"{summary['latency_ms']['sample_to_command']['p99']} ms"
+          + (f"; replay matches live: {summary['replay']['matches']}"
+             if "replay" in summary else ""), flush=True)
     return 0

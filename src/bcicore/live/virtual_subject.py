@@ -73,6 +73,7 @@ class PageView:
         self.connected = False
         self.n_messages = 0
         self.n_screens = 0
+        self.screen_time = 0.0  # time.monotonic() the current screen arrived
         self.last_message = 0.0
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -138,6 +139,8 @@ class PageView:
                                           "page": 1000.0 * time.monotonic()}))
         with self._lock:
             if kind == "screen":
+                if self.screen is None or m.get("screen") != self.screen.get("screen"):
+                    self.screen_time = time.monotonic()
                 self.screen = m
                 self.n_screens += 1
             elif kind == "plant":
@@ -249,6 +252,19 @@ class VirtualSubject:
     def _attend(self) -> float | None:
         if self.view is None:
             return None  # no page yet: the subject rests
+        screen = self.view.screen
+        if screen is not None and screen.get("selected") and time.monotonic() \
+                - self.view.screen_time < float(screen.get("feedback") or 0.0):
+            # the controller's page shows the selection without flicker this long
+            hz = None
+        else:
+            hz = self._attention()
+        if hz != self.attended:
+            self.n_switches += 1
+            self.attended = hz
+        return hz
+
+    def _attention(self) -> float | None:
         try:
             hz = self.attention(self.view)
         except Exception:  # an attention model's bug must not stop the amplifier
@@ -259,9 +275,6 @@ class VirtualSubject:
             hz = None  # a stimulus this subject was not built for: no response
         elif hz is not None:
             hz = float(self.eeg.freqs[np.argmin(np.abs(self.eeg.freqs - hz))])
-        if hz != self.attended:
-            self.n_switches += 1
-            self.attended = hz
         return hz
 
     def run(self, duration: float | None = None) -> None:

@@ -1,0 +1,72 @@
+"""The hierarchical menu of a live session: the menu's state on every screen, a safety
+stop shown on the page, the emergency key.
+
+:class:`SessionScreens` is the :class:`~bcicore.app.screens.SsvepScreens` of a live
+session. Its screen messages also carry the menu fields a person reads off the screen
+(``menu``: mode, task, notice, pending confirmation, page, known tasks, the robot's
+walking speed), which is what a read-only tab — the virtual subject — follows, and
+``halted``: why the robot stopped (None while it runs). The Escape key of the
+controlling tab is the emergency stop (:attr:`emergency` is set; the session stops the
+robot); the digits select as in the plain menu.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .screens import SsvepScreens, Update
+
+__all__ = ["SessionScreens", "EMERGENCY_KEYS"]
+
+#: Keys of the controlling tab that stop the robot at once.
+EMERGENCY_KEYS = ("Escape",)
+
+
+class SessionScreens(SsvepScreens):
+    """The session's menu screens (see the module); parameters as SsvepScreens', plus
+    ``speed``: the robot's walking speed (m/s) the screen states for its users."""
+
+    def __init__(self, *args: Any, speed: float = 0.25, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.speed = float(speed)
+        self.halted: str | None = None
+        self.emergency = False
+        #: ``on_select(index, label)`` before every selection is carried out (the
+        #: session's resume-after-a-safety-stop rule), on the server's thread
+        self.on_select: Any = None
+
+    def select(self, index: int) -> Update | None:
+        options = self.menu.options
+        label = options[int(index)] if isinstance(index, int) and not isinstance(
+            index, bool) and 0 <= index < len(options) else None
+        if label is not None and self.on_select is not None:
+            self.on_select(int(index), label)
+        return super().select(index)
+
+    def screen_message(self, selected: tuple[int, str] | None = None) -> dict[str, Any]:
+        msg = super().screen_message(selected)
+        m = self.menu
+        msg["menu"] = {"mode": m.mode, "task": m.task, "notice": m.notice,
+                       "pending": m.pending, "page": m.page, "tasks": list(m.tasks),
+                       "speed": self.speed}
+        msg["halted"] = self.halted
+        return msg
+
+    def halt(self, reason: str) -> Update:
+        """The robot stopped for ``reason``: the page says so (and the flicker goes on:
+        a selection resumes)."""
+        self.halted = reason
+        return Update([self.screen_message(), {"type": "warning",
+                                               "message": f"robot stopped: {reason}"}])
+
+    def resume(self) -> None:
+        self.halted = None
+        self.emergency = False
+
+    def key(self, key: str) -> Update | None:
+        if key in EMERGENCY_KEYS:
+            self.emergency = True
+            return None  # the session stops the robot and shows why
+        if key == " ":
+            return None  # no pause of the flicker in a session: the runner must see it
+        return super().key(key)

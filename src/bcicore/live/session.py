@@ -1,0 +1,356 @@
+"""The live session: EEG -> runner -> saved decoder -> policy -> menu -> robot, recorded.
+
+:class:`LiveSession` runs what a simulated session runs with three parts swapped: the
+user is a person (or the virtual subject), the decisions come from a live source
+through the :class:`~bcicore.stream.runner.OnlineRunner` and a saved decoder, the clock
+is the wall. The *world* — the robot, its room, demonstrations and skills — is an object
+built by name (``bcicore_robot.live:LiveNavigation`` by default; bcicore never imports
+the robot package) with ``menu``, ``plant``, ``bus``, ``execute(command)``,
+``advance(dt) -> bool``, ``halt()``, ``resume(walking)``, ``walking``, ``pose()``,
+``trials`` and ``close()``.
+
+Threads: the runner's thread delivers decisions (policy, selection posted to the page
+server); the page server's thread carries out selections and commands and steps the
+world at ``plant_rate`` Hz in wall-clock time (the page draws it), so the world is only
+ever touched from one thread.
+
+Safety (checked every world step, before the world moves): the robot stops, the page
+says why, and the world stands still while
+
+* no decision arrived for ``stall`` s (the EEG stalled: amplifier off, stream gone),
+* the decisions' windows were bad (non-finite scores, the runner's quality hold) for
+  more than ``quality`` s,
+* no controlling tab is connected, or it lost the keyboard focus or was hidden,
+* the emergency key (Escape) was pressed;
+
+it resumes only on a selection (the robot walks again if it walked before).
+
+Recorded (:class:`~bcicore.stream.recorder.Recorder`, one folder): the EEG, the page's
+markers, and the event streams ``decisions``, ``selections``, ``screens``, ``commands``,
+``poses`` (2 Hz), ``safety`` and ``trials``; :func:`replay_session` runs the recording
+through the saved decoder and compares its decisions with the live ones.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ..errors import ValidationError
+
+__all__ = ["LiveSession", "replay_session", "load_world", "DEFAULT_WORLD"]
+
+logger = logging.getLogger("bcicore.live")
+
+#: The world of a navigation session ("module:attribute", like an entry point).
+DEFAULT_WORLD = "bcicore_robot.live:LiveNavigation"
+
+
+def load_world(target: str, **params: Any) -> Any:
+    """Build the world ``"module:attribute"`` with ``params`` (the robot package's by
+    default: its name is configuration, as an entry point's, not an import of bcicore)."""
+    module, sep, attr = target.partition(":")
+    if not sep or not module or not attr:
+        raise ValidationError("world", "'module:attribute'", target)
+    try:
+        obj: Any = importlib.import_module(module)
+        for part in attr.split("."):
+            obj = getattr(obj, part)
+    except (ImportError, AttributeError) as exc:
+        raise ValidationError("world", "an importable 'module:attribute' (the robot "
+                              "extra: pip install 'bcicore[robot]')",
+                              f"{target} ({exc})") from None
+    return obj(**params)
+
+
+class _WorldPlant:
+    """What the page server steps and draws: the world's plant, stepped by the session."""
+
+    def __init__(self, session: LiveSession):
+        self._session = session
+
+    def step(self, dt: float) -> None:
+        self._session._tick(dt)
+
+    def apply(self, command: str) -> None:
+        self._session.world.plant.apply(command)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._session.world.plant, name)
+
+
+class LiveSession:
+    """A live hierarchical session (see the module).
+
+    Parameters
+    ----------
+    source : Source
+        The live EEG (its rate and montage were checked against the decoder).
+    detector : StreamDetector
+        The saved decoder's detector.
+    policy : selection policy
+        Fitted (its operating point from the calibration).
+    world : object
+        The robot side (see the module).
+    recorder : Recorder, optional
+        Everything is recorded through it.
+    markers : marker source, optional
+        The page's marker stream (recorded).
+    stall, quality : float
+        Seconds of silence / of bad windows before the robot stops.
+    host, port, marker_name, plant_rate, feedback :
+        Of the page server (:class:`~bcicore.app.server.AppServer`).
+    """
+
+    def __init__(self, source: Any, detector: Any, policy: Any, world: Any, *,
+                 recorder: Any = None, markers: Any = None, stall: float = 1.0,
+                 quality: float = 1.0, host: str = "127.0.0.1", port: int = 0,
+                 marker_name: str = "bcicore-app", plant_rate: float = 30.0,
+                 feedback: float = 0.5):
+        from ..app.server import AppServer
+        from ..app.session_screens import SessionScreens
+
+        freqs = [float(f) for f in getattr(detector, "freqs", ())]
+        if not freqs:
+            raise ValidationError("detector", "an SSVEP detector with target freqs",
+                                  type(detector).__name__)
+        self.source, self.detector, self.policy, self.world = source, detector, policy, world
+        self.recorder, self.markers = recorder, markers
+        self.stall, self.quality = float(stall), float(quality)
+        self.screens = SessionScreens(menu=world.menu, freqs=freqs, feedback=feedback,
+                                      speed=float(getattr(world.plant, "speed", 0.25)))
+        self.screens.on_select = self._on_select
+        self.server = AppServer(self.screens, plant=_WorldPlant(self), host=host, port=port,
+                                on_command=self._on_command, marker_name=marker_name,
+                                plant_rate=plant_rate)
+        if recorder is not None:
+            recorder.attach(world.bus, {"menu.*": "commands"})
+        self.halted: str | None = None
+        self._was_walking = False
+        self._last_eeg: float | None = None
+        self._bad_since: float | None = None
+        self._seen_controller = False
+        self._seen_screen = self.screens.screen
+        self._logged_screen = -1
+        self._next_pose = 0.0
+        self.n_decisions = 0
+        self.n_selections = 0
+        self.n_halts = 0
+        self.sample_to_command: list[float] = []  # s: newest sample -> selection posted
+        self.selections: list[dict[str, Any]] = []
+        self._stop = threading.Event()
+        self._runner: Any = None
+
+    # ------------------------------------------------------------------ runner thread
+    def _log(self, stream: str, payload: Any, t: float | None = None) -> None:
+        if self.recorder is not None:
+            try:
+                self.recorder.log(stream, payload, time=t)
+            except Exception:  # a closed recorder (the end): the session still stops
+                logger.debug("event %s not recorded", stream)
+
+    def _on_decision(self, live: Any) -> None:
+        from ..app.markers import clock
+
+        now = time.monotonic()
+        self._last_eeg = now
+        self.n_decisions += 1
+        scores = np.asarray(live.scores, dtype=float)
+        if np.isfinite(scores).all():
+            self._bad_since = None
+        elif self._bad_since is None:
+            self._bad_since = now
+        self._log("decisions", {"time": live.time, "label": live.label,
+                                "confident": bool(live.confident), "segment": live.segment,
+                                "timestamp": live.timestamp, "scores": scores},
+                  live.timestamp)
+        if self.screens.screen != self._seen_screen:  # the options changed: void
+            self._seen_screen = self.screens.screen
+            self.policy.void()
+        for choice in self.policy.update([live.decision]):
+            index = self.screens.index_of(choice.label)
+            if index is None or index >= len(self.screens.menu.options):
+                continue
+            latency = clock() - live.timestamp if math.isfinite(live.timestamp) else math.nan
+            self.sample_to_command.append(latency)
+            row = {"time": live.time, "label": choice.label, "index": index,
+                   "screen": self.screens.screen, "state": self.screens.menu.state,
+                   "sample_to_command_ms": 1e3 * latency}
+            self.selections.append(row)
+            self._log("selections", row, live.timestamp)
+            self.server.on_selection(index)
+
+    # ------------------------------------------------------------------ server thread
+    def _screen_row(self) -> dict[str, Any]:
+        msg = self.screens.screen_message()
+        return {k: v for k, v in msg.items() if k not in ("tiles",)}
+
+    def _on_select(self, index: int, label: str) -> None:
+        self.n_selections += 1
+        if self.halted is not None:  # a selection resumes after a safety stop
+            self._log("safety", {"event": "resumed", "after": self.halted,
+                                 "selection": label})
+            self.halted = None
+            self.screens.resume()
+            self.world.resume(self._was_walking)
+
+    def _on_command(self, command: Any) -> None:
+        self.world.execute(command)
+
+    def _after_change(self) -> None:
+        if self.screens.screen != self._logged_screen:
+            self._logged_screen = self.screens.screen
+            self._log("screens", self._screen_row())
+
+    def _halt(self, reason: str) -> None:
+        self.halted = reason
+        self.n_halts += 1
+        self._was_walking = bool(self.world.walking)
+        self.world.halt()
+        self._log("safety", {"event": "stopped", "reason": reason,
+                             "pose": self.world.pose()})
+        logger.warning("robot stopped: %s", reason)
+        self.server.push(self.screens.halt(reason))
+
+    def _safety(self) -> str | None:
+        now = time.monotonic()
+        if self.screens.emergency:
+            self.screens.emergency = False
+            return "emergency key"
+        if self._last_eeg is not None and now - self._last_eeg > self.stall:
+            return f"EEG stalled ({now - self._last_eeg:.1f} s without a decision)"
+        if self._bad_since is not None and now - self._bad_since > self.quality:
+            return f"EEG quality failed for {now - self._bad_since:.1f} s"
+        state = self.server.controller_state()
+        if state["connected"]:
+            self._seen_controller = True
+        if self._seen_controller and not state["connected"]:
+            return "the controlling tab closed"
+        if state["connected"] and not state["focused"]:
+            return "the controlling tab lost focus"
+        return None
+
+    def _tick(self, dt: float) -> None:
+        reason = self._safety()
+        if reason is not None and self.halted is None:
+            self._halt(reason)
+        if self.halted is not None:
+            return  # the world stands still until a selection
+        n_trials = len(self.world.trials)
+        if self.world.advance(dt) or len(self.world.trials) != n_trials:
+            self.screens.screen += 1  # a new screen (interrupt, next trial): the page
+            from ..app.screens import Update  # redraws it, the policy voids its evidence
+
+            self.server.push(Update([self.screens.screen_message()]))
+        self._after_change()
+        if len(self.world.trials) != n_trials:
+            self._log("trials", {**self.world.trials[-1],
+                                 "selections_total": self.n_selections})
+        now = time.monotonic()
+        if now >= self._next_pose:
+            self._next_pose = now + 0.5
+            self._log("poses", self.world.pose())
+
+    # ------------------------------------------------------------------ running
+    def start(self) -> str:
+        """Serve the page and start the runner; returns the page's address."""
+        from ..stream.runner import OnlineRunner
+
+        url = self.server.start()
+        source = self.source if self.recorder is None else self.recorder.tee(self.source)
+        markers = self.markers
+        if markers is not None and self.recorder is not None:
+            markers = self.recorder.tee_markers(markers)
+        self._runner = OnlineRunner(source, self.detector, self._on_decision,
+                                    markers=markers)
+        self._runner.start()
+        return url
+
+    def run(self, duration: float | None = None,
+            until: Callable[[LiveSession], bool] | None = None) -> None:
+        """Wait ``duration`` s (None: until :meth:`stop`) or until ``until(self)``."""
+        end = math.inf if duration is None else time.monotonic() + float(duration)
+        while not self._stop.is_set() and time.monotonic() < end:
+            if until is not None and until(self):
+                break
+            if self._runner is not None and not self._runner.running:
+                logger.warning("the runner ended (the stream is gone for good)")
+                break
+            self._stop.wait(0.1)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def close(self) -> dict[str, Any]:
+        """Stop everything; returns the session's figures."""
+        if self._runner is not None:
+            self._runner.stop()
+            try:
+                self._runner.join(5.0)
+            except Exception:
+                logger.exception("the runner ended with an error")
+        paint = [r["painted_ms"] for r in list(self.server.latencies)
+                 if r.get("source") == "selection" and "painted_ms" in r]
+        self.server.stop()
+        s2c = 1e3 * np.asarray([v for v in self.sample_to_command if math.isfinite(v)])
+        return {"decisions": self.n_decisions, "selections": self.n_selections,
+                "halts": self.n_halts, "trials": list(self.world.trials),
+                "sample_to_command_ms": s2c.tolist(), "command_to_paint_ms": paint}
+
+
+def replay_session(folder, decoder, chunk: int = 8) -> dict[str, Any]:
+    """Run a session's recording through ``decoder`` and compare with its live decisions.
+
+    The recorded samples go through an :class:`~bcicore.stream.runner.OnlineRunner`
+    (its quality hold and gap handling included) with their recorded time stamps.
+
+    Returns
+    -------
+    dict
+        ``n_live``, ``n_replay``, ``matches`` (same number, and every decision with the
+        same time, segment, label and confidence), ``first_mismatch`` (index or None).
+    """
+    from ..persistence import load_decoder
+    from ..stream.recording import read_events, read_recording, read_timestamps
+    from ..stream.runner import OnlineRunner
+
+    raw = read_recording(folder)
+    data, stamps = raw.get_data(), read_timestamps(folder)
+    saved = load_decoder(decoder, sfreq=float(raw.info["sfreq"]), ch_names=raw.ch_names)
+
+    class _Recorded:
+        sfreq = float(raw.info["sfreq"])
+        ch_names = list(raw.ch_names)
+
+        def read(self, timeout=None):  # never read: the replay calls process()
+            raise NotImplementedError
+
+        def close(self):
+            pass
+
+    got: list[Any] = []
+    runner = OnlineRunner(_Recorded(), saved.detector, got.append)
+    n = min(data.shape[1], stamps.size)
+    for a in range(0, n, chunk):
+        runner.process(data[:, a:a + chunk], stamps[a:a + chunk])
+    runner.close()
+    live = [e["payload"] for e in read_events(folder, "decisions")]
+
+    def key(time_: float, segment: int, label: Any, confident: bool) -> tuple:
+        lab = None if label is None else round(float(label), 6)
+        return (round(float(time_), 6), int(segment), lab, bool(confident))
+
+    a = [key(d["time"], d["segment"], d["label"], d["confident"]) for d in live]
+    b = [key(d.time, d.segment, d.label, d.confident) for d in got[:len(a)]]
+    mismatch = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), None)
+    if mismatch is None and len(b) < len(a):
+        mismatch = len(b)
+    return {"n_live": len(a), "n_replay": len(got), "matches": mismatch is None and
+            len(a) > 0, "first_mismatch": mismatch}

@@ -1,0 +1,242 @@
+"""The navigation session in wall-clock time, and the planning user as a page follower.
+
+Two plugins for the live experiment of ``bcicore`` (which never imports this package;
+it builds them through :mod:`bcicore.plugins`):
+
+* :class:`LiveNavigation` (kind ``"session"``, name ``"navigation"``): the world of the
+  hierarchical session (:class:`~bcicore_robot.session.Session`: the robot in Study I's or
+  II's room, demonstrations, learned skills in a skill store, hand-back) driven by a live
+  session (:class:`bcicore.live.session.LiveSession`): ``execute(command)`` carries out
+  a menu command, ``advance(dt)`` moves the world ``dt`` seconds of wall-clock time.
+* :class:`PlannerAttention` (kind ``"attention"``, name ``"route-planner"``): what the
+  simulated users of Study I attend (:class:`~bcicore_robot.user.SimulatedUser`: the
+  route planner on the room, the menu protocol), computed from what a read-only tab of
+  the page sees (:class:`bcicore.live.virtual_subject.PageView`): the screen with its
+  menu fields, the robot's state and the room.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from bcicore.interface.menu import Command
+from bcicore.skills import SkillStore
+
+from .plants._rooms import Room
+from .session import Session
+from .user import SimulatedUser
+
+__all__ = ["LiveNavigation", "PlannerAttention"]
+
+
+class LiveNavigation:
+    """The hierarchical navigation session's world, stepped by the wall clock.
+
+    Parameters
+    ----------
+    room : str or Room
+        ``"study1"`` or ``"study2"`` (or a Room).
+    store : str
+        Path of the skill store (SQLite; the same path on day 2).
+    start : str, optional
+        Start of the robot (default: the room's first).
+    random_state : int or None
+        Seed of the plant noise.
+    **session_params
+        Further :class:`~bcicore_robot.session.Session` parameters (``handback_dwell``,
+        ``control_period``, ...).
+    """
+
+    def __init__(self, room: str | Room = "study1", store: str = ":memory:",
+                 start: str | None = None, random_state: int | None = None,
+                 **session_params: Any):
+        if isinstance(room, str):
+            room = getattr(Room, room)()
+        self.store = SkillStore(store)
+        self.session = Session(room=room, store=self.store, random_state=random_state,
+                               **session_params)
+        self.menu = self.session.menu
+        self.plant = self.session.plant
+        self.bus = self.session.bus
+        self.start = start or next(iter(room.starts))
+        self.session.plant.reset(self.start)
+        self.session.plant.apply("stop")  # the robot waits for the first command
+        self.max_trial_time = float(self.session.max_trial_time)
+        self.trials: list[dict[str, Any]] = []
+        self.n_commands = 0
+        self._new_trial()
+
+    def _new_trial(self) -> None:
+        s, plant = self.session, self.session.plant
+        s._end_execution()
+        plant.reset(self.start)
+        plant.apply("stop")  # the robot waits for the first command
+        self.menu.reset()
+        s._demo, s._r_end, s._handback_cut, s._confident_for = None, None, None, 0.0
+        s._r = {"start": self.start, "guided_time": 0.0, "auto_time": 0.0, "interrupts": 0,
+                "lights_autonomous": 0, "failure": None, "saved_demo": None,
+                "mistaken_saves": 0}
+        self._t0, self._wall0 = float(plant.time), time.monotonic()
+        self._c0, self._ran_skill = self.n_commands, False
+
+    def _check_trial(self) -> None:
+        """A trial ends as the simulated one does: the task done and its demonstration
+        saved (or discarded), or a failure; the robot is then put back at the start."""
+        s = self.session
+        failure = s._r.get("failure")
+        if failure is None and s._r_end is None:
+            if self.plant.time - self._t0 < self.max_trial_time:
+                return
+            failure = "timeout"
+        if failure is None and (s._demo is not None or self.menu.state in ("save",
+                                                                            "confirm")):
+            return  # the user still saves (or discards) its demonstration
+        end = s._r_end if s._r_end is not None else float(self.plant.time)
+        self.trials.append({
+            "trial": len(self.trials) + 1,
+            "mode": "hierarchical" if self._ran_skill else "low_level",
+            "success": failure is None, "failure": failure, "task_time": end - self._t0,
+            "wall_time": time.monotonic() - self._wall0,
+            "commands": self.n_commands - self._c0, "interrupts": s._r["interrupts"],
+            "collisions": int(getattr(self.plant, "collisions", 0)),
+            "skills": list(self.store.skills(with_model=True))})
+        self._new_trial()
+
+    # ------------------------------------------------------------------ driving
+    def execute(self, command: Command) -> None:
+        """Carry out one menu command (published on the session's bus: the plant, the
+        demonstrations and the skills subscribe there)."""
+        self.n_commands += 1
+        if command.name == "run_skill":
+            self._ran_skill = True
+        self.session._publish([command])
+        self._check_trial()
+
+    def advance(self, dt: float) -> bool:
+        """Move the world ``dt`` s; True when the session changed the screen itself (the
+        skill asks for help, is done, or offers to take over again)."""
+        if dt <= 0:
+            return False
+        changed = bool(self.session._advance(float(dt)))
+        self._check_trial()
+        return changed
+
+    def halt(self) -> None:
+        """The safety stop: the robot stands (the world is not advanced meanwhile)."""
+        self.plant.apply("stop")
+
+    def resume(self, walking: bool) -> None:
+        """A selection after a safety stop: the robot walks again if it walked before."""
+        if walking:
+            self.plant.apply("go")
+
+    @property
+    def walking(self) -> bool:
+        return bool(self.plant.walking)
+
+    def pose(self) -> dict[str, Any]:
+        """The robot's pose and what a log of the session keeps of it."""
+        p = self.plant
+        x, y = (float(v) for v in p.position)
+        return {"t": float(p.time), "x": x, "y": y, "heading": float(p.heading),
+                "walking": bool(p.walking), "at_goal": bool(p.at_goal),
+                "auto": self.session._execution is not None}
+
+    def close(self) -> None:
+        self.session._end_execution()
+        self.store.close()
+
+
+class _MenuView:
+    """The menu as the screen message tells it (the fields the simulated user reads)."""
+
+    def __init__(self, screen: dict[str, Any]):
+        info = screen.get("menu") or {}
+        self.state = screen.get("state")
+        self.options = tuple(screen.get("options") or ())
+        self.page = info.get("page", 0)
+        self.tasks = tuple(info.get("tasks") or ())
+        self.task = info.get("task")
+        self.mode = info.get("mode")
+        self.notice = info.get("notice")
+        self.pending = info.get("pending")
+
+
+class _PlantView:
+    """The robot as the page draws it (pose, walking, goal) in the page's room."""
+
+    def __init__(self, state: dict[str, Any], room: Room, speed: float, radius: float):
+        self.position = np.array([state.get("x") or 0.0, state.get("y") or 0.0])
+        self.heading = float(state.get("heading") or 0.0)
+        # the commanded heading is what the robot walks (it differs only while it
+        # walks around an obstacle): the user sees where the robot goes
+        self.desired_heading = self.heading
+        self.walking = bool(state.get("walking", False))
+        self.at_goal = bool(state.get("at_goal", False))
+        self.time = float(state.get("time") or 0.0)
+        self.room, self.speed, self.robot_radius = room, speed, radius
+
+
+class PlannerAttention:
+    """Study I's simulated user (route planner + menu protocol) following the page.
+
+    Parameters
+    ----------
+    goal : {"auto", "low_level", "hierarchical"}
+        ``auto``: train a route while the store has no skill for ``task`` (the menu's
+        Test screen lists none), then run it as a skill (the day-2 user).
+    task : str or None
+        The skill's name (None: the name the menu gives a new task).
+    selection_time : float
+        Seconds the user expects a selection to take (its calibration's latency).
+    """
+
+    def __init__(self, goal: str = "auto", task: str | None = None,
+                 selection_time: float = 4.0):
+        self.goal, self.task = goal, task
+        self.selection_time = float(selection_time)
+        self._user: SimulatedUser | None = None
+        self._room: Room | None = None
+        self._room_key: Any = None
+        self._screen_key: Any = None
+
+    def _user_for(self, menu: _MenuView) -> SimulatedUser:
+        goal = self.goal
+        if goal == "auto":
+            goal = "hierarchical" if menu.tasks and (self.task is None
+                                                     or self.task in menu.tasks) else "low_level"
+        if self._user is None or self._user.goal != goal:
+            task = self.task if self.task is not None else (menu.tasks[0] if menu.tasks
+                                                            and goal == "hierarchical"
+                                                            else None)
+            self._user = SimulatedUser(goal, task=task,
+                                       selection_time=self.selection_time)
+        return self._user
+
+    def __call__(self, view: Any) -> float | None:
+        screen, state, room = view.screen, view.plant, view.room
+        # a safety stop changes nothing here: the user goes on selecting (a selection
+        # resumes), as a person would
+        if screen is None or state is None or room is None or screen.get("paused"):
+            return None
+        key = id(room)
+        if self._room_key != key:
+            self._room, self._room_key = Room.from_dict(room), key
+        menu = _MenuView(screen)
+        user = self._user_for(menu)
+        skey = (screen.get("screen"), menu.state)
+        if skey != self._screen_key:  # a selection landed: the user looks again
+            if self._screen_key is not None:
+                user.selected(float(state.get("time") or 0.0))
+            self._screen_key = skey
+        assert self._room is not None
+        plant = _PlantView(state, self._room, float(screen.get("menu", {}).get("speed", 0.25)),
+                           float(state.get("radius") or 0.15))
+        index = user.attend(menu, plant)  # type: ignore[arg-type]
+        freqs = screen.get("freqs") or []
+        if index is None or not 0 <= index < len(freqs):
+            return None
+        return float(freqs[index])

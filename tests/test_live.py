@@ -1,0 +1,187 @@
+"""The live experiment's parts without a browser: protocol, calibration screens, the
+calibration recording's trials, the fit (nested CV, report), saved policies, the world
+of a session and the planning user that follows the page."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from bcicore.app.calibration import CalibrationScreens
+from bcicore.errors import DataFormatError, DataNotFoundError, ValidationError
+from bcicore.live.calibrate import CalibrationProtocol, calibration_trials
+from bcicore.live.commands import check_out_folder
+from bcicore.live.fitting import fit_calibration, wilson_interval, write_report
+from bcicore.live.virtual_subject import PageView, calibration_attention
+from bcicore.persistence import load_decoder, load_policy, save_decoder, save_policy
+from bcicore.simulate.attention import SyntheticSSVEPStream
+from bcicore.stream.recorder import Recorder
+
+
+def test_the_default_protocol_is_the_ssvep_exo_one():
+    p = CalibrationProtocol()
+    order = p.order()
+    assert p.n_trials == len(order) == 32
+    assert (p.duration, p.pause) == (5.0, 3.0)
+    counts = {c: order.count(c) for c in p.classes}
+    assert counts == {0: 8, 1: 8, 2: 8, None: 8}
+    for b in range(8):  # blocks of one trial per class
+        assert sorted(order[4 * b:4 * b + 4], key=str) == sorted(p.classes, key=str)
+    assert p.order() == order and CalibrationProtocol(random_state=1).order() != order
+
+
+@pytest.mark.parametrize("kwargs, argument", [({"n_per_class": 0}, "n_per_class"),
+                                              ({"duration": 0.0}, "duration"),
+                                              ({"pause": -1.0}, "pause"),
+                                              ({"freqs": (13.0, -1.0)}, "freqs")])
+def test_a_bad_protocol_is_refused_by_name(kwargs, argument):
+    with pytest.raises(ValidationError) as err:
+        CalibrationProtocol(**kwargs)
+    assert err.value.argument == argument
+
+
+def test_calibration_screens_cue_flicker_pause():
+    s = CalibrationScreens((13.0, 17.0, 21.0))
+    s.configure(60.0)
+    cue = s.cue(3, 12, 1).messages[0]
+    assert cue["paused"] and cue["calibration"] == {"trial": 3, "n_trials": 12,
+                                                    "phase": "cue", "cue": 1}
+    assert cue["screen"] == 3 and "17 Hz" in cue["title"]
+    flick = s.flicker().messages[0]
+    assert not flick["paused"] and flick["calibration"]["phase"] == "flicker"
+    assert flick["tiles"] and flick["freqs"] == [13.0, 17.0, 21.0]
+    assert s.pause().messages[0]["paused"]
+    rest = s.cue(4, 12, None).messages[0]
+    assert rest["calibration"]["cue"] is None and "cross" in rest["title"]
+    assert s.key("1") is None and s.select(0) is None  # nothing to select
+    with pytest.raises(ValidationError):
+        s.cue(5, 12, 3)
+
+
+class _View:
+    def __init__(self, screen):
+        self.screen = screen
+
+
+def test_the_virtual_subject_attends_the_cued_tile_only_while_it_flickers():
+    s = CalibrationScreens((13.0, 17.0, 21.0))
+    s.configure(60.0)
+    assert calibration_attention(_View(s.cue(1, 4, 2).messages[0])) is None
+    assert calibration_attention(_View(s.flicker().messages[0])) == 21.0
+    assert calibration_attention(_View(s.pause().messages[0])) is None
+    s.cue(2, 4, None)
+    assert calibration_attention(_View(s.flicker().messages[0])) is None  # rest
+    assert calibration_attention(_View(None)) is None
+
+
+def test_the_page_view_needs_the_token_address():
+    with pytest.raises(ValidationError):
+        PageView("http://127.0.0.1:8765/")
+    v = PageView("http://127.0.0.1:8765/?token=abc")
+    assert v.ws_url == "ws://127.0.0.1:8765/ws?token=abc"
+    assert v.origin == "http://127.0.0.1:8765"
+
+
+def test_wilson_interval():
+    lo, hi = wilson_interval(8, 10)
+    assert lo == pytest.approx(0.490, abs=1e-3) and hi == pytest.approx(0.943, abs=1e-3)
+    assert wilson_interval(10, 10)[1] == 1.0 and wilson_interval(0, 10)[0] == 0.0
+
+
+def test_an_unwritable_output_folder_is_refused_at_start(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(ValidationError) as err:
+        check_out_folder(blocker / "calibration")
+    assert err.value.argument == "--out"
+
+
+def _record_calibration(folder, protocol, snr=1.5, seed=0, drop_last=0):
+    """A calibration recording as the command makes it: EEG in amplifier chunks with
+    LSL-like time stamps, the driver's cue and flicker markers, the page's onsets."""
+    sf, chunk = 256.0, 8
+    eeg = SyntheticSSVEPStream(protocol.freqs, snr=snr, sfreq=sf, random_state=seed)
+    t0 = 1000.0
+    n = 0
+    with Recorder(folder, sfreq=sf, ch_names=eeg.ch_names, protocol=protocol.to_dict(),
+                  fsync=False) as rec:
+        def run(seconds, attended):
+            nonlocal n
+            for _ in range(int(round(seconds * sf / chunk))):
+                x = eeg.read(attended, chunk)
+                rec.write(x, t0 + (n + np.arange(chunk)) / sf)
+                n += chunk
+
+        run(2.0, None)
+        order = protocol.order()
+        for k, index in enumerate(order[:len(order) - drop_last], start=1):
+            freq = 0.0 if index is None else protocol.freqs[index]
+            now = t0 + n / sf
+            rec.mark([(now, json.dumps({"kind": "cue", "trial": k, "cue": index,
+                                        "freq": freq}))])
+            run(protocol.cue, None)
+            now = t0 + n / sf
+            rec.mark([(now, json.dumps({"kind": "flicker", "trial": k, "freq": freq})),
+                      (now + 0.01, json.dumps({"kind": "ssvep_start", "screen": k}))])
+            run(protocol.duration, None if index is None else freq)
+            run(protocol.pause, None)
+    return folder
+
+
+def test_a_calibration_recording_is_fitted_saved_and_reported(tmp_path):
+    protocol = CalibrationProtocol(n_per_class=4, duration=3.0, pause=1.0, cue=0.5)
+    folder = _record_calibration(tmp_path / "recording", protocol)
+    trials = calibration_trials(folder, protocol.duration)
+    assert len(trials.onsets) == trials.n_cued == 16 and trials.page_onset.all()
+    fit = fit_calibration(folder, protocol, n_folds=4)
+    s = fit.summary
+    assert s["trials_used"] == 16 and s["per_class"] == {"13": 4, "17": 4, "21": 4,
+                                                         "rest": 4}
+    # a clean synthetic subject: far above chance (4 classes), the CI holds the estimate
+    assert s["cv_accuracy"] >= 0.75
+    lo, hi = s["cv_accuracy_ci95"]
+    assert lo <= s["cv_accuracy"] <= hi
+    assert np.asarray(s["confusion"]).sum() == 16
+    assert set(s["operating_point"]) == {"alpha", "hazard", "threshold", "release"}
+    assert s["expected_false_per_min"] is not None
+    # saved, loaded, and the same decisions
+    save_decoder(fit.detector, tmp_path / "decoder", ch_names=fit.raw.ch_names)
+    save_policy(fit.policy, tmp_path / "policy")
+    saved = load_decoder(tmp_path / "decoder", sfreq=256.0, ch_names=fit.raw.ch_names)
+    policy = load_policy(tmp_path / "policy")
+    assert policy.operating_point() == fit.policy.operating_point()
+    assert list(policy.classes_) == list(fit.policy.classes_)
+    with pytest.raises(ValidationError):
+        load_decoder(tmp_path / "decoder", sfreq=250.0, ch_names=fit.raw.ch_names)
+    data = fit.raw.get_data()[:, :2048]
+    a = fit.detector.update(data)
+    b = saved.detector.update(data)
+    assert [(d.label, d.time) for d in a] == [(d.label, d.time) for d in b]
+    report = write_report(tmp_path / "report.html", fit, protocol)
+    text = report.read_text()
+    assert "Confusion matrix" in text and "Accuracy vs window length" in text
+    assert "Per-class spectra" in text and "operating point" in text
+
+
+def test_fewer_trials_than_the_fit_needs_are_refused_with_the_counts(tmp_path):
+    protocol = CalibrationProtocol(n_per_class=2, duration=3.0, pause=0.5, cue=0.5)
+    folder = _record_calibration(tmp_path / "recording", protocol, drop_last=1)
+    with pytest.raises(ValidationError) as err:
+        fit_calibration(folder, protocol, n_folds=2)
+    assert err.value.argument == "trials" and "7 complete of 7 cued" in str(err.value)
+
+
+def test_a_foreign_or_corrupt_policy_file_is_refused(tmp_path):
+    with pytest.raises(DataNotFoundError):
+        load_policy(tmp_path / "nothing")
+    (tmp_path / "p.json").write_text("{not json")
+    with pytest.raises(DataFormatError):
+        load_policy(tmp_path / "p")
+    (tmp_path / "q.json").write_text(json.dumps({"format": "bcicore.policy/1",
+                                                 "plugin": "detector:ssvep-welch",
+                                                 "params": {}, "operating_point": {},
+                                                 "learned": {}}))
+    with pytest.raises(DataFormatError):
+        load_policy(tmp_path / "q")
