@@ -65,13 +65,13 @@ class CalibrationScreens(SsvepScreens):
 
     def screen_message(self, selected: tuple[int, str] | None = None) -> dict[str, Any]:
         msg = super().screen_message(selected)
-        rest = self.cue_index is None
+        cue = self.cue_index
         if self.phase == "done":
             msg["title"] = "Calibration done: thank you"
-        elif rest:
+        elif cue is None:
             msg["title"] = "Rest: look at the cross, not at the tiles"
         else:
-            msg["title"] = f"Look at the tile {self.menu.options[self.cue_index]}"
+            msg["title"] = f"Look at the tile {self.menu.options[cue]}"
         msg["calibration"] = {"trial": self.trial, "n_trials": self.n_trials,
                               "phase": self.phase, "cue": self.cue_index}
         return msg

@@ -39,6 +39,7 @@ class Client:
     last_ping: float = 0.0
     early_onsets: list[dict[str, Any]] = field(default_factory=list)
     connected_at: float = field(default_factory=clock)
+    focused: bool = True  # visible and focused, as its last "focus" message said
 
 
 class Roles:

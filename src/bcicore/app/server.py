@@ -572,7 +572,7 @@ class AppServer:
         (as its last ``focus`` message said; a tab that never said counts as focused)."""
         c = self.roles.controller
         return {"connected": c is not None,
-                "focused": c is not None and getattr(c, "focused", True),
+                "focused": c is not None and c.focused,
                 "synced": c is not None and c.sync.good}
 
     def attach(self, bus: EventBus, decisions: str = "bci.decision",

@@ -2,12 +2,15 @@
 stop shown on the page, the emergency key.
 
 :class:`SessionScreens` is the :class:`~bcicore.app.screens.SsvepScreens` of a live
-session. Its screen messages also carry the menu fields a person reads off the screen
-(``menu``: mode, task, notice, pending confirmation, page, known tasks, the robot's
-walking speed), which is what a read-only tab — the virtual subject — follows, and
-``halted``: why the robot stopped (None while it runs). The Escape key of the
-controlling tab is the emergency stop (:attr:`emergency` is set; the session stops the
-robot); the digits select as in the plain menu.
+session. After each selection the next screen is shown without flicker (``paused``)
+until the session ends the pause (:meth:`unblank`): the gaze-shift pause of SSVEP menus
+that the simulated sessions have too (:class:`bcicore.stream.selector.StreamSelector`'s
+``blank="rest"``: until the detector says rest). Its screen messages also carry the
+menu fields a person reads off the screen (``menu``: mode, task, notice, pending
+confirmation, page, known tasks, the robot's walking speed), which is what a read-only
+tab (the virtual subject) follows, and ``halted``: why the robot stopped (None while it
+runs). The Escape key of the controlling tab is the emergency stop (:attr:`emergency` is
+set; the session stops the robot); the digits select as in the plain menu.
 """
 
 from __future__ import annotations
@@ -26,9 +29,10 @@ class SessionScreens(SsvepScreens):
     """The session's menu screens (see the module); parameters as SsvepScreens', plus
     ``speed``: the robot's walking speed (m/s) the screen states for its users."""
 
-    def __init__(self, *args: Any, speed: float = 0.25, **kwargs: Any):
+    def __init__(self, *args: Any, speed: float = 0.25, blank: bool = True, **kwargs: Any):
         super().__init__(*args, **kwargs)
         self.speed = float(speed)
+        self.blank = bool(blank)
         self.halted: str | None = None
         self.emergency = False
         #: ``on_select(index, label)`` before every selection is carried out (the
@@ -41,7 +45,14 @@ class SessionScreens(SsvepScreens):
             index, bool) and 0 <= index < len(options) else None
         if label is not None and self.on_select is not None:
             self.on_select(int(index), label)
+        if label is not None and self.blank:
+            self.paused = True  # the next screen waits, without flicker, for the gaze
         return super().select(index)
+
+    def unblank(self) -> Update:
+        """End the pause after a selection: the screen flickers (a new onset)."""
+        self.paused = False
+        return Update([self.screen_message()])
 
     def screen_message(self, selected: tuple[int, str] | None = None) -> dict[str, Any]:
         msg = super().screen_message(selected)

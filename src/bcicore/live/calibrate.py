@@ -257,9 +257,9 @@ def calibration_trials(folder, duration: float) -> Trials:
     if not rows:
         return Trials(np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64),
                       np.zeros(0, bool), len(cues))
-    s, f, k, p = zip(*rows)
-    return Trials(np.asarray(s, np.int64), np.asarray(f, float), np.asarray(k, np.int64),
-                  np.asarray(p, bool), len(cues))
+    cols = list(zip(*rows))
+    return Trials(np.asarray(cols[0], np.int64), np.asarray(cols[1], float),
+                  np.asarray(cols[2], np.int64), np.asarray(cols[3], bool), len(cues))
 
 
 def _sfreq(folder) -> float:

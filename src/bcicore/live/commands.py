@@ -118,6 +118,8 @@ def add_live_parsers(sub: Any) -> None:
     vp.add_argument("--seed", type=int, default=0, help="seeds the subject and its EEG")
     vp.add_argument("--duration", type=float, default=None,
                     help="stop after this many seconds (default: until Ctrl-C)")
+    vp.add_argument("--log", default=None, metavar="PATH",
+                    help="append every change of attention here (JSON lines: LSL time, Hz)")
     vp.add_argument("--attention", default=ATTENTION, metavar="MODULE:ATTR",
                     help="--task session: the user model (a callable of the page view)")
     vp.add_argument("--selection-time", type=float, default=4.0,
@@ -306,7 +308,7 @@ def run_virtual_subject(args: argparse.Namespace) -> int:
     subject = VirtualSubject(_url_source(args), freqs=tuple(args.freqs), snr=args.snr,
                              accuracy=args.accuracy, attention=attention, name=args.name,
                              sfreq=args.sfreq, n_channels=args.channels, chunk=args.chunk,
-                             random_state=args.seed)
+                             random_state=args.seed, log=args.log)
     print(f"virtual subject: SNR {subject.snr:.3f}, publishing {args.name!r} "
           f"({args.channels} channels at {args.sfreq:g} Hz, {args.chunk} samples a push)",
           flush=True)

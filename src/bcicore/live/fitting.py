@@ -145,8 +145,9 @@ def fit_calibration(folder, protocol: CalibrationProtocol, detector: str = DEFAU
             ok = label is not None and np.isclose(label, truth)
             acc[j] += ok
             if j == windows.size - 1:
-                col = len(classes) if label is None else index.get(
-                    next((c for c in classes if np.isclose(c, label)), None), len(classes))
+                hit = None if label is None else next(
+                    (c for c in classes if np.isclose(c, label)), None)
+                col = len(classes) if hit is None else index[hit]
                 conf[index[next(c for c in classes if np.isclose(c, truth))], col] += 1
     n = len(layout.cues)
     k = int(round(acc[-1]))
@@ -200,6 +201,7 @@ def _spectra_figure(fit: CalibrationFit, protocol: CalibrationProtocol):
 def _confusion_figure(fit: CalibrationFit):
     import matplotlib.pyplot as plt
 
+    assert fit.confusion is not None
     names = [str(c) if c != "rest" else "rest" for c in fit.summary["classes"]]
     fig, ax = plt.subplots(figsize=(4.5, 4))
     ax.imshow(fit.confusion, cmap="Blues")
@@ -215,6 +217,7 @@ def _confusion_figure(fit: CalibrationFit):
 def _window_figure(fit: CalibrationFit):
     import matplotlib.pyplot as plt
 
+    assert fit.windows is not None and fit.window_accuracy is not None
     fig, ax = plt.subplots(figsize=(5, 3.2))
     ax.plot(fit.windows, fit.window_accuracy, "o-")
     ax.axhline(fit.summary["chance"], color="grey", ls="--", label="chance")

@@ -25,6 +25,11 @@ says why, and the world stands still while
 
 it resumes only on a selection (the robot walks again if it walked before).
 
+After every selection the stimuli pause until the detector's first rest decision (at
+most ``max_blank`` s), the policy is not fed meanwhile and starts afresh after it: the
+simulated sessions' ``blank="rest"`` (:class:`~bcicore.stream.selector.StreamSelector`),
+so a user can select the option at the same position twice in a row.
+
 Recorded (:class:`~bcicore.stream.recorder.Recorder`, one folder): the EEG, the page's
 markers, and the event streams ``decisions``, ``selections``, ``screens``, ``commands``,
 ``poses`` (2 Hz), ``safety`` and ``trials``; :func:`replay_session` runs the recording
@@ -113,7 +118,7 @@ class LiveSession:
                  recorder: Any = None, markers: Any = None, stall: float = 1.0,
                  quality: float = 1.0, host: str = "127.0.0.1", port: int = 0,
                  marker_name: str = "bcicore-app", plant_rate: float = 30.0,
-                 feedback: float = 0.5):
+                 feedback: float = 0.5, max_blank: float = 3.0):
         from ..app.server import AppServer
         from ..app.session_screens import SessionScreens
 
@@ -124,6 +129,8 @@ class LiveSession:
         self.source, self.detector, self.policy, self.world = source, detector, policy, world
         self.recorder, self.markers = recorder, markers
         self.stall, self.quality = float(stall), float(quality)
+        self.max_blank = float(max_blank)
+        self._blank_since: float | None = None
         self.screens = SessionScreens(menu=world.menu, freqs=freqs, feedback=feedback,
                                       speed=float(getattr(world.plant, "speed", 0.25)))
         self.screens.on_select = self._on_select
@@ -139,6 +146,8 @@ class LiveSession:
         self._seen_controller = False
         self._seen_screen = self.screens.screen
         self._logged_screen = -1
+        self._n_trials = len(world.trials)
+        self._trial_selections = 0
         self._next_pose = 0.0
         self.n_decisions = 0
         self.n_selections = 0
@@ -171,6 +180,16 @@ class LiveSession:
                                 "confident": bool(live.confident), "segment": live.segment,
                                 "timestamp": live.timestamp, "scores": scores},
                   live.timestamp)
+        if self._blank_since is not None:  # the pause after a selection
+            if live.label is None or now - self._blank_since > self.max_blank:
+                from ..app.screens import Update
+
+                self._blank_since = None
+                self.policy.reset()  # afresh from rest, as every calibration trial
+                self._seen_screen = self.screens.screen
+                self.server.push(Update([self.screens.screen_message()])
+                                 if not self.screens.blank else self.screens.unblank())
+            return
         if self.screens.screen != self._seen_screen:  # the options changed: void
             self._seen_screen = self.screens.screen
             self.policy.void()
@@ -182,10 +201,14 @@ class LiveSession:
             self.sample_to_command.append(latency)
             row = {"time": live.time, "label": choice.label, "index": index,
                    "screen": self.screens.screen, "state": self.screens.menu.state,
-                   "sample_to_command_ms": 1e3 * latency}
+                   "sample_to_command_ms": 1e3 * latency,
+                   "decision_latency_ms": 1e3 * float(live.latency)}
             self.selections.append(row)
             self._log("selections", row, live.timestamp)
+            if self.screens.blank:
+                self._blank_since = now
             self.server.on_selection(index)
+            break  # the pause begins: later choices of this decision are void
 
     # ------------------------------------------------------------------ server thread
     def _screen_row(self) -> dict[str, Any]:
@@ -243,16 +266,20 @@ class LiveSession:
             self._halt(reason)
         if self.halted is not None:
             return  # the world stands still until a selection
-        n_trials = len(self.world.trials)
-        if self.world.advance(dt) or len(self.world.trials) != n_trials:
+        changed = self.world.advance(dt)
+        if len(self.world.trials) != self._n_trials:  # a trial ended (here or by a command)
+            self._n_trials = len(self.world.trials)
+            trial = self.world.trials[-1]
+            trial["selections"] = self.n_selections - self._trial_selections
+            self._trial_selections = self.n_selections
+            self._log("trials", trial)
+            changed = True
+        if changed:
             self.screens.screen += 1  # a new screen (interrupt, next trial): the page
             from ..app.screens import Update  # redraws it, the policy voids its evidence
 
             self.server.push(Update([self.screens.screen_message()]))
         self._after_change()
-        if len(self.world.trials) != n_trials:
-            self._log("trials", {**self.world.trials[-1],
-                                 "selections_total": self.n_selections})
         now = time.monotonic()
         if now >= self._next_pose:
             self._next_pose = now + 0.5
@@ -347,10 +374,10 @@ def replay_session(folder, decoder, chunk: int = 8) -> dict[str, Any]:
         lab = None if label is None else round(float(label), 6)
         return (round(float(time_), 6), int(segment), lab, bool(confident))
 
-    a = [key(d["time"], d["segment"], d["label"], d["confident"]) for d in live]
-    b = [key(d.time, d.segment, d.label, d.confident) for d in got[:len(a)]]
-    mismatch = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), None)
-    if mismatch is None and len(b) < len(a):
-        mismatch = len(b)
-    return {"n_live": len(a), "n_replay": len(got), "matches": mismatch is None and
-            len(a) > 0, "first_mismatch": mismatch}
+    want = [key(d["time"], d["segment"], d["label"], d["confident"]) for d in live]
+    have = [key(d.time, d.segment, d.label, d.confident) for d in got[:len(want)]]
+    mismatch = next((i for i, (x, y) in enumerate(zip(want, have)) if x != y), None)
+    if mismatch is None and len(have) < len(want):
+        mismatch = len(have)
+    return {"n_live": len(want), "n_replay": len(got), "matches": mismatch is None and
+            len(want) > 0, "first_mismatch": mismatch}

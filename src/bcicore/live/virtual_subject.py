@@ -197,12 +197,16 @@ class VirtualSubject:
         Samples per push.
     random_state : int or None
         Seeds the subject (its response phases) and its EEG.
+    log : str or Path, optional
+        Append every change of attention here (JSON lines: ``t``, the LSL time stamp of
+        the first sample streamed with it, and ``hz``, None for rest): what the subject
+        attended, to score a session's selections against.
     """
 
     def __init__(self, url: Any, freqs=(13.0, 17.0, 21.0), snr: float | None = None,
                  accuracy: float = 0.775, attention: Attention | None = None,
                  name: str = "bcicore-virtual", sfreq: float = 256.0, n_channels: int = 8,
-                 chunk: int = 8, random_state: int | None = None):
+                 chunk: int = 8, random_state: int | None = None, log: Any = None):
         from ..simulate.attention import SyntheticSSVEPStream, snr_for_accuracy
 
         if snr is None:
@@ -228,6 +232,8 @@ class VirtualSubject:
         self.n_unknown = 0
         self._stop = threading.Event()
         self._outlet: Any = None
+        self._log = None if log is None else open(log, "a", buffering=1)  # noqa: SIM115
+        self._t0 = 0.0
 
     def _open(self) -> Any:
         try:
@@ -262,9 +268,13 @@ class VirtualSubject:
         if hz != self.attended:
             self.n_switches += 1
             self.attended = hz
+            if self._log is not None:
+                t = self._t0 + self.n_samples / self.sfreq
+                self._log.write(json.dumps({"t": t, "hz": hz}) + "\n")
         return hz
 
     def _attention(self) -> float | None:
+        assert self.view is not None
         try:
             hz = self.attention(self.view)
         except Exception:  # an attention model's bug must not stop the amplifier
@@ -285,7 +295,7 @@ class VirtualSubject:
         if self.view is not None:
             self.view.start()
         period = self.chunk / self.sfreq
-        t0 = float(local_clock())
+        t0 = self._t0 = float(local_clock())
         end = math.inf if duration is None else t0 + float(duration)
         try:
             while not self._stop.is_set():
@@ -306,6 +316,8 @@ class VirtualSubject:
         finally:
             if self.view is not None:
                 self.view.stop()
+            if self._log is not None:
+                self._log.close()
             self._outlet = None
 
     def stop(self) -> None:

@@ -1,0 +1,285 @@
+"""A live experiment with virtual subjects: calibrate, then Study I live, then day 2.
+
+Every subject runs the commands a lab runs, as child processes, in wall-clock time:
+``bcicore virtual-subject`` (the person and the amplifier, its SNR drawn from the Study I
+accuracy distribution: :class:`bcicore.simulate.stream_users.StreamUsers`), ``bcicore
+calibrate`` (cued trials on the page, recorded, fitted, saved), ``bcicore session`` day 1
+(train a route by steering, then run it as a skill) and day 2 (the same store: the skill
+again), each page in headless Chromium, EEG and markers over LSL on loopback, the skill
+store in SQLite. Then the same users (seeds, SNRs) run the in-memory Study I
+(:func:`bcicore_robot.studies.study1_user` with a stream-driven selector, one training
+and one hierarchical trial) and the two are compared.
+
+Usage::
+
+    python examples/live_experiment.py --paradigm ssvep --subjects 3 --seed 0 \\
+        --json results/live_experiment.json
+
+Writes ``paradigm``, ``subjects``, ``success_rate``, ``selections`` (per trial: mean,
+median, ci95), ``false_per_min_watching``, ``calibration_accuracy``, ``online_accuracy``,
+``latency_ms`` (``sample_to_command``, ``command_to_paint``: p50, p99),
+``replay_matches_live``, ``agrees_with_simulation`` and the per-subject rows. Only
+``--paradigm ssvep`` is built (P300 exits with status 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+_MAIN = "import sys; from bcicore.cli import main; sys.exit(main(sys.argv[1:]))"
+
+
+def _bcicore(argv: list[str], log: Path) -> subprocess.Popen:
+    src = str(Path(__file__).resolve().parents[1] / "src")
+    env = dict(os.environ, OMP_NUM_THREADS="1",
+               PYTHONPATH=os.pathsep.join([src, os.environ.get("PYTHONPATH", "")]))
+    return subprocess.Popen([sys.executable, "-c", _MAIN, *argv], env=env,
+                            stdout=log.open("w"), stderr=subprocess.STDOUT)
+
+
+def _url(path: Path, proc: subprocess.Popen, timeout: float = 180.0) -> str:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if path.is_file() and path.read_text().strip():
+            return path.read_text().strip()
+        if proc.poll() is not None:
+            raise RuntimeError(f"exited with {proc.returncode} before serving the page")
+        time.sleep(0.2)
+    raise RuntimeError(f"no page address in {path} after {timeout} s")
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def _phase(browser, argv: list[str], vs_argv: list[str], folder: Path, name: str,
+           timeout: float) -> int:
+    """One command with its virtual subject and its page in the browser."""
+    url_file = folder / f"{name}.url"
+    subject = _bcicore([*vs_argv, "--url-file", str(url_file), "--log",
+                        str(folder / f"{name}-attention.jsonl")], folder / f"{name}-vs.log")
+    try:
+        proc = _bcicore([*argv, "--url-file", str(url_file), "--port", "0"],
+                        folder / f"{name}.log")
+        page = browser.new_page(_url(url_file, proc))
+        try:
+            return proc.wait(timeout)
+        finally:
+            page.close()
+            _stop(proc)
+    finally:
+        _stop(subject)
+
+
+def _attention(path: Path) -> tuple[np.ndarray, list]:
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return np.array([r["t"] for r in rows]), [r["hz"] for r in rows]
+
+
+def _score_selections(folder: Path, attention: Path, lag: float = 1.0) -> dict[str, Any]:
+    """Selections against what the subject attended ``lag`` s before the deciding sample
+    (the window's centre of mass); minutes attending nothing (watching or the pauses)."""
+    from bcicore.stream.recording import read_events
+
+    times, hz = _attention(attention)
+    sel = read_events(folder / "recording", "selections")
+    n_ok = n_false = n_target = 0
+    for e in sel:
+        t = float(e["time"]) - lag
+        i = int(np.searchsorted(times, t, side="right")) - 1
+        want = hz[i] if i >= 0 else None
+        if want is None:
+            n_false += 1
+        else:
+            n_target += 1
+            n_ok += abs(float(e["payload"]["label"]) - float(want)) < 1e-6
+    dec = read_events(folder / "recording", "decisions")
+    t0, t1 = float(dec[0]["time"]), float(dec[-1]["time"])
+    edges = np.clip(np.append(times, t1), t0, t1)
+    watch = sum(edges[k + 1] - edges[k] for k in range(len(hz)) if hz[k] is None)
+    return {"n_target": n_target, "n_correct": n_ok, "n_false": n_false,
+            "watch_min": watch / 60.0}
+
+
+def _ci(values, n_boot: int = 2000, seed: int = 0) -> list[float]:
+    v = np.asarray(values, dtype=float)
+    if v.size < 2:
+        return [float("nan"), float("nan")]
+    rng = np.random.default_rng(seed)
+    means = rng.choice(v, (n_boot, v.size)).mean(axis=1)
+    return [float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))]
+
+
+def _pct(values) -> dict[str, float | None]:
+    v = np.asarray([x for x in values if x == x], dtype=float)
+    return ({"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)),
+             "n": int(v.size)} if v.size else {"p50": None, "p99": None, "n": 0})
+
+
+def run_subject(browser, seed: int, snr: float, folder: Path, args) -> dict[str, Any]:
+    folder.mkdir(parents=True, exist_ok=True)
+    stream = f"vs-{os.getpid()}-{seed}"
+    vs = ["virtual-subject", "--snr", f"{snr:.6f}", "--seed", str(seed), "--name", stream]
+    cal = folder / "calibration"
+    rc = _phase(browser, ["calibrate", "--stream", stream, "--out", str(cal),
+                          "--trials-per-class", str(args.trials_per_class),
+                          "--duration", str(args.duration), "--pause", str(args.pause),
+                          "--folds", str(min(4, args.trials_per_class)),
+                          "--marker-name", f"{stream}-cal"],
+                vs, folder, "calibrate", 1800)
+    row: dict[str, Any] = {"seed": seed, "snr": snr, "calibrate_rc": rc}
+    if rc != 0:
+        return row
+    row["calibration"] = json.loads((cal / "calibration.json").read_text())
+    store = folder / "skills.db"
+    for day, n_trials in ((1, 2), (2, 1)):
+        out = folder / f"day{day}"
+        rc = _phase(browser, ["session", "--stream", stream, "--decoder", str(cal / "decoder"),
+                              "--out", str(out), "--store", str(store),
+                              "--trials", str(n_trials), "--duration", str(args.max_session),
+                              "--marker-name", f"{stream}-d{day}", "--replay-check",
+                              "--seed", str(seed)],
+                    [*vs, "--task", "session"], folder, f"day{day}", args.max_session + 600)
+        day_row: dict[str, Any] = {"rc": rc}
+        if rc == 0:
+            day_row["session"] = json.loads((out / "session.json").read_text())
+            day_row["scored"] = _score_selections(out, folder / f"day{day}-attention.jsonl")
+        row[f"day{day}"] = day_row
+    return row
+
+
+def simulate_subject(seed: int, snr: float) -> list[dict[str, Any]]:
+    """The same user in the in-memory Study I: one training and one skill trial."""
+    from bcicore.simulate.stream_users import synthetic_stream_selector
+    from bcicore_robot.studies import study1_user
+
+    res = study1_user(seed, n_train=1, n_test=1, make_selector=lambda s: (
+        synthetic_stream_selector(snr, blank="rest", random_state=s)))
+    return [*res["train"], *res["hierarchical"]]
+
+
+def _trials_of(row: dict[str, Any]) -> list[dict[str, Any]]:
+    return [t for day in ("day1", "day2")
+            for t in row.get(day, {}).get("session", {}).get("trials", [])]
+
+
+def summarize(rows: list[dict[str, Any]], sims: list[list[dict[str, Any]]],
+              paradigm: str) -> dict[str, Any]:
+    trials = [t for r in rows for t in _trials_of(r)]
+    success = [bool(t["success"]) for t in trials]
+    sel = [t["selections"] for t in trials if t.get("selections") is not None]
+    scored = [r[d]["scored"] for r in rows for d in ("day1", "day2")
+              if r.get(d, {}).get("scored")]
+    n_target = sum(s["n_target"] for s in scored)
+    n_false = sum(s["n_false"] for s in scored)
+    watch = sum(s["watch_min"] for s in scored)
+    s2c = [v for r in rows for d in ("day1", "day2")
+           for v in r.get(d, {}).get("session", {}).get("sample_to_command_ms", [])]
+    c2p = [v for r in rows for d in ("day1", "day2")
+           for v in r.get(d, {}).get("session", {}).get("command_to_paint_ms", [])]
+    replays = [r[d]["session"].get("replay", {}).get("matches", False) for r in rows
+               for d in ("day1", "day2") if r.get(d, {}).get("session")]
+    sim_trials = [t for s in sims for t in s]
+    sim_success = [bool(t["success"]) for t in sim_trials]
+    sim_sel = [t["selections"] for t in sim_trials]
+    live_ci, sim_ci = _ci(success), _ci(sim_success)
+    live_sel_ci, sim_sel_ci = _ci(sel), _ci(sim_sel)
+
+    def overlap(a, b) -> bool:
+        return bool(np.isfinite(a + b).all() and a[0] <= b[1] and b[0] <= a[1])
+
+    cal = [r["calibration"]["cv_accuracy"] for r in rows if "calibration" in r]
+    return {
+        "paradigm": paradigm, "subjects": len(rows),
+        "trials": len(trials),
+        "success_rate": float(np.mean(success)) if success else None,
+        "success_ci95": live_ci,
+        "selections": {"mean": float(np.mean(sel)) if sel else None,
+                       "median": float(np.median(sel)) if sel else None, "ci95": live_sel_ci},
+        "false_per_min_watching": n_false / watch if watch > 0 else None,
+        "calibration_accuracy": float(np.mean(cal)) if cal else None,
+        "online_accuracy": (sum(s["n_correct"] for s in scored) / n_target
+                            if n_target else None),
+        "latency_ms": {"sample_to_command": _pct(s2c), "command_to_paint": _pct(c2p)},
+        "replay_matches_live": bool(replays) and all(replays),
+        "simulation": {"trials": len(sim_trials),
+                       "success_rate": float(np.mean(sim_success)) if sim_success else None,
+                       "success_ci95": sim_ci,
+                       "selections_mean": float(np.mean(sim_sel)) if sim_sel else None,
+                       "selections_ci95": sim_sel_ci},
+        "agrees_with_simulation": overlap(live_ci, sim_ci) and overlap(live_sel_ci,
+                                                                       sim_sel_ci),
+        "rows": rows,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--paradigm", choices=("ssvep", "p300"), default="ssvep",
+                   help="the paradigm (only ssvep is built)")
+    p.add_argument("--subjects", type=int, default=3, help="virtual subjects")
+    p.add_argument("--seed", type=int, default=0, help="first subject's seed")
+    p.add_argument("--json", default=None, help="write the results here")
+    p.add_argument("--workdir", default=None, help="keep every subject's folders here")
+    p.add_argument("--trials-per-class", type=int, default=4,
+                   help="calibration trials per class (rest included)")
+    p.add_argument("--duration", type=float, default=4.0, help="calibration flicker (s)")
+    p.add_argument("--pause", type=float, default=2.0, help="calibration pause (s)")
+    p.add_argument("--max-session", type=float, default=900.0,
+                   help="longest session (s of wall clock)")
+    p.add_argument("--no-simulation", action="store_true",
+                   help="skip the in-memory Study I of the same users")
+    args = p.parse_args(argv)
+    if args.paradigm != "ssvep":
+        print("live_experiment: the P300 calibration and session are not built yet",
+              file=sys.stderr)
+        return 2
+    import tempfile
+
+    from bcicore.app.browser import Browser
+    from bcicore.simulate.stream_users import StreamUsers
+
+    users = StreamUsers()
+    work = Path(args.workdir or tempfile.mkdtemp(prefix="bcicore-live-"))
+    rows, sims = [], []
+    t0 = time.monotonic()
+    with Browser() as browser:
+        for k in range(args.subjects):
+            seed = args.seed + k
+            acc, snr = users.draw(seed)
+            print(f"subject {seed}: accuracy {acc:.3f}, SNR {snr:.3f}", flush=True)
+            row = run_subject(browser, seed, snr, work / f"subject-{seed:03d}", args)
+            row["accuracy_drawn"] = acc
+            rows.append(row)
+            if not args.no_simulation:
+                sims.append(simulate_subject(seed, snr))
+            print(f"subject {seed} done after {time.monotonic() - t0:.0f} s", flush=True)
+    out = summarize(rows, sims, args.paradigm)
+    out["wall_seconds"] = time.monotonic() - t0
+    out["protocol"] = {"trials_per_class": args.trials_per_class, "duration": args.duration,
+                       "pause": args.pause, "day1_trials": 2, "day2_trials": 1}
+    text = json.dumps(out, indent=1, default=str)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(text)
+    print(json.dumps({k: v for k, v in out.items() if k != "rows"}, indent=1, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
