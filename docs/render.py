@@ -1164,6 +1164,37 @@ def _fuzz_errors(d: dict):
     return header, rows
 
 
+@view("live_experiment.json", "main")
+def _live_experiment(d: dict):
+    def ci(v) -> str:
+        return "—" if v is None or any(x != x for x in v) else f"{v[0]:.2f}-{v[1]:.2f}"
+
+    lat, sim, sel = d["latency_ms"], d["simulation"], d["selections"]
+    header = ["figure", "live (wall clock)", "in-memory Study I, same users"]
+    return header, [
+        ["subjects / trials", f"{d['subjects']} / {d['trials']}",
+         f"{d['subjects']} / {sim['trials']}"],
+        ["success rate (95 % CI)", f"{pct(d['success_rate'])} ({ci(d['success_ci95'])})",
+         f"{pct(sim['success_rate'])} ({ci(sim['success_ci95'])})"],
+        ["selections per trial: mean, median (95 % CI of the mean)",
+         f"{fmt(sel['mean'], 1)}, {fmt(sel['median'], 1)} ({ci(sel['ci95'])})",
+         f"{fmt(sim['selections_mean'], 1)} ({ci(sim['selections_ci95'])})"],
+        ["calibration CV accuracy (mean)", pct(d["calibration_accuracy"]), "—"],
+        ["online accuracy of selections", pct(d["online_accuracy"]), "—"],
+        ["false selections per minute watching", fmt(d["false_per_min_watching"], 2), "—"],
+        ["sample -> command p50 / p99 (ms)",
+         f"{fmt(lat['sample_to_command']['p50'], 1)} / "
+         f"{fmt(lat['sample_to_command']['p99'], 1)}", "—"],
+        ["command -> painted frame p50 / p99 (ms)",
+         f"{fmt(lat['command_to_paint']['p50'], 1)} / "
+         f"{fmt(lat['command_to_paint']['p99'], 1)}", "—"],
+        ["replay of every session gives the live decisions", fmt(d["replay_matches_live"]),
+         "—"],
+        ["live agrees with the simulation (CIs overlap)", fmt(d["agrees_with_simulation"]),
+         "—"],
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true",

@@ -139,6 +139,7 @@ def run_subject(browser, seed: int, snr: float, folder: Path, args) -> dict[str,
                           "--trials-per-class", str(args.trials_per_class),
                           "--duration", str(args.duration), "--pause", str(args.pause),
                           "--folds", str(min(4, args.trials_per_class)),
+                          "--stall-timeout", "10",
                           "--marker-name", f"{stream}-cal"],
                 vs, folder, "calibrate", 1800)
     row: dict[str, Any] = {"seed": seed, "snr": snr, "calibrate_rc": rc}
@@ -152,7 +153,8 @@ def run_subject(browser, seed: int, snr: float, folder: Path, args) -> dict[str,
                               "--out", str(out), "--store", str(store),
                               "--trials", str(n_trials), "--duration", str(args.max_session),
                               "--marker-name", f"{stream}-d{day}", "--replay-check",
-                              "--seed", str(seed)],
+                              "--seed", str(seed),
+                              "--max-trial-time", str(args.max_trial_time)],
                     [*vs, "--task", "session"], folder, f"day{day}", args.max_session + 600)
         day_row: dict[str, Any] = {"rc": rc}
         if rc == 0:
@@ -162,13 +164,14 @@ def run_subject(browser, seed: int, snr: float, folder: Path, args) -> dict[str,
     return row
 
 
-def simulate_subject(seed: int, snr: float) -> list[dict[str, Any]]:
+def simulate_subject(seed: int, max_trial_time: float) -> list[dict[str, Any]]:
     """The same user in the in-memory Study I: one training and one skill trial."""
-    from bcicore.simulate.stream_users import synthetic_stream_selector
+    from bcicore.simulate.stream_users import StreamUsers
     from bcicore_robot.studies import study1_user
 
-    res = study1_user(seed, n_train=1, n_test=1, make_selector=lambda s: (
-        synthetic_stream_selector(snr, blank="rest", random_state=s)))
+    # the Study I stream users: user `seed` is the same draw (accuracy, SNR) as live
+    res = study1_user(seed, n_train=1, n_test=1, max_trial_time=max_trial_time,
+                      make_selector=StreamUsers())
     return [*res["train"], *res["hierarchical"]]
 
 
@@ -242,6 +245,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--pause", type=float, default=2.0, help="calibration pause (s)")
     p.add_argument("--max-session", type=float, default=900.0,
                    help="longest session (s of wall clock)")
+    p.add_argument("--max-trial-time", type=float, default=300.0,
+                   help="a trial not done after this many seconds fails")
     p.add_argument("--no-simulation", action="store_true",
                    help="skip the in-memory Study I of the same users")
     args = p.parse_args(argv)
@@ -267,9 +272,12 @@ def main(argv: list[str] | None = None) -> int:
             row["accuracy_drawn"] = acc
             rows.append(row)
             if not args.no_simulation:
-                sims.append(simulate_subject(seed, snr))
+                sims.append(simulate_subject(seed, args.max_trial_time))
             print(f"subject {seed} done after {time.monotonic() - t0:.0f} s", flush=True)
     out = summarize(rows, sims, args.paradigm)
+    out["command"] = ("python examples/live_experiment.py --paradigm ssvep --subjects "
+                      f"{args.subjects} --seed {args.seed} --json "
+                      "docs/results/live_experiment.json")
     out["wall_seconds"] = time.monotonic() - t0
     out["protocol"] = {"trials_per_class": args.trials_per_class, "duration": args.duration,
                        "pause": args.pause, "day1_trials": 2, "day2_trials": 1}

@@ -185,3 +185,151 @@ def test_a_foreign_or_corrupt_policy_file_is_refused(tmp_path):
                                                  "learned": {}}))
     with pytest.raises(DataFormatError):
         load_policy(tmp_path / "q")
+
+
+class _Plant:
+    speed = 0.25
+
+    def __init__(self):
+        self.walking, self.applied = True, []
+
+    def apply(self, command):
+        self.applied.append(command)
+        self.walking = {"stop": False, "go": True}.get(command, self.walking)
+
+
+class _World:
+    """The smallest world a live session drives (the robot package's is tested e2e)."""
+
+    def __init__(self):
+        from bcicore.interface.events import EventBus
+        from bcicore.interface.menu import HierarchicalMenu
+
+        self.menu, self.plant, self.bus = HierarchicalMenu(n_options=3), _Plant(), EventBus()
+        self.trials, self.executed, self.advanced = [], [], 0.0
+
+    def execute(self, command):
+        self.executed.append(command.name)
+
+    def advance(self, dt):
+        self.advanced += dt
+        return False
+
+    def halt(self):
+        self.plant.apply("stop")
+
+    def resume(self, walking):
+        if walking:
+            self.plant.apply("go")
+
+    @property
+    def walking(self):
+        return self.plant.walking
+
+    def pose(self):
+        return {"walking": self.plant.walking}
+
+
+def test_the_robot_stops_on_a_stall_and_the_emergency_key_and_resumes_on_a_selection():
+    pytest.importorskip("aiohttp", reason="the page server needs the app extra")
+    import time
+
+    from bcicore.live.session import LiveSession
+    from bcicore.stream.policies import DwellPolicy
+    from bcicore.stream.runner import LiveDecision
+
+    world = _World()
+    detector = type("D", (), {"freqs": (13.0, 17.0, 21.0)})()
+    live = LiveSession(None, detector, DwellPolicy(k=2), world, stall=0.5, quality=0.2)
+    live.server.markers.close()
+    live.server.start()
+    def wait(condition, timeout=30.0):
+        end = time.monotonic() + timeout  # a limit for a busy machine, not a claim
+        while not condition():
+            assert time.monotonic() < end, "timed out"
+            time.sleep(0.01)
+
+    def decide(label, scores=(0.1, 0.9)):
+        live._on_decision(LiveDecision(label, np.array(scores), 1.0, True,
+                                       timestamp=float("nan")))
+
+    try:  # the page server steps the world (and checks the rules) 30 times a second
+        decide(None)
+        wait(lambda: world.advanced > 0)
+        wait(lambda: live.halted is not None)  # no decision for longer than the limit
+        assert live.halted.startswith("EEG stalled") and world.plant.applied[-1] == "stop"
+        frozen = world.advanced
+        time.sleep(0.2)
+        assert world.advanced == frozen  # the world stands still while stopped
+        decide(None)
+        time.sleep(0.05)
+        assert live.halted is not None  # data again: stopped until a selection
+        decide(None)
+        live.screens.select(0)  # Train
+        assert live.halted is None and world.plant.applied[-1] == "go"
+        live.screens.key("Escape")
+        wait(lambda: live.halted is not None)
+        assert live.halted == "emergency key" and not world.plant.walking
+        decide(None)
+        live.screens.select(0)
+        assert live.halted is None and world.plant.walking
+        for _ in range(40):  # bad windows (non-finite scores) past the quality limit
+            decide(None, (np.nan, np.nan))
+            time.sleep(0.01)
+            if live.halted is not None:
+                break
+        assert live.halted.startswith("EEG quality failed")
+    finally:
+        live.server.stop()
+
+
+class _Page:
+    """The page server's side of a calibration driver, for the driver's own logic (the
+    real server and page run in tests/test_live_e2e.py)."""
+
+    url = "http://127.0.0.1:1/?token=x"
+
+    def __init__(self):
+        self.updates, self.events = [], []
+        page = self
+
+        class Markers:
+            def push(self, event, t):
+                page.events.append(event)
+
+        self.markers = Markers()
+
+    def controller_state(self):
+        return {"connected": True, "focused": True, "synced": True}
+
+    def push(self, update):
+        self.updates.append(update)
+
+
+def test_an_amplifier_unplugged_mid_calibration_stops_the_trials_and_says_so():
+    from bcicore.errors import StreamTimeoutError
+    from bcicore.live.calibrate import run_trials
+
+    class Unplugged:
+        """EEG for a while, then silence: what LSLSource raises after its stall timeout."""
+
+        def __init__(self):
+            self.reads = 0
+
+        def read(self, timeout=None):
+            self.reads += 1
+            if self.reads > 30:
+                raise StreamTimeoutError("sent nothing for 2.0 s (stall_timeout=2 s)")
+            import time
+            time.sleep(timeout or 0)
+            return np.zeros((1, 0)), np.zeros(0)
+
+    page = _Page()
+    protocol = CalibrationProtocol(n_per_class=4, duration=0.5, pause=0.2, cue=0.1)
+    screens = CalibrationScreens(protocol.freqs)
+    screens.configure(60.0)
+    result = run_trials(page, screens, protocol, source=Unplugged(), page_timeout=5)
+    assert result.stopped.startswith("eeg stalled") and "stall_timeout" in result.stopped
+    assert 0 < result.n_shown < protocol.n_trials  # the trials shown until then
+    assert page.updates[-1].messages[0]["calibration"]["phase"] == "done"
+    assert [e["kind"] for e in page.events[:2]] == ["cue", "flicker"]

@@ -74,6 +74,7 @@ def test_calibrate_then_a_session_with_the_virtual_subject(tmp_path):
         calib = _bcicore("calibrate", "--stream", stream, "--out", str(cal), "--port", "0",
                          "--url-file", str(url_cal), "--trials-per-class", "3",
                          "--duration", "3", "--pause", "1", "--cue", "0.5", "--folds", "3",
+                         "--stall-timeout", "10",
                          "--marker-name", f"{stream}-cal", log=tmp_path / "cal.log")
         with Browser() as browser:
             page = browser.new_page(_wait_file(url_cal, calib, 120))

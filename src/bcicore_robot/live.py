@@ -171,9 +171,10 @@ class _PlantView:
     def __init__(self, state: dict[str, Any], room: Room, speed: float, radius: float):
         self.position = np.array([state.get("x") or 0.0, state.get("y") or 0.0])
         self.heading = float(state.get("heading") or 0.0)
-        # the commanded heading is what the robot walks (it differs only while it
-        # walks around an obstacle): the user sees where the robot goes
-        self.desired_heading = self.heading
+        # the heading the user commanded (the robot walks it unless it walks around an
+        # obstacle); the page's plant state carries it
+        desired = state.get("desired_heading")
+        self.desired_heading = float(desired) if desired is not None else self.heading
         self.walking = bool(state.get("walking", False))
         self.at_goal = bool(state.get("at_goal", False))
         self.time = float(state.get("time") or 0.0)

@@ -67,6 +67,9 @@ def plant_state(plant: Any) -> dict[str, Any]:
         if xy.size >= 2:
             state["x"], state["y"] = _finite(xy[0]), _finite(xy[1])
     state["heading"] = _finite(getattr(plant, "heading", None))
+    desired = _finite(getattr(plant, "desired_heading", None))  # what the user commanded
+    if desired is not None:
+        state["desired_heading"] = desired
     for name in ("walking", "avoiding", "autonomous", "at_goal"):
         value = getattr(plant, name, None)
         if isinstance(value, bool | np.bool_):

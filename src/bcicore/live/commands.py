@@ -81,7 +81,7 @@ def add_live_parsers(sub: Any) -> None:
                     help="prefix of the page's LSL marker streams")
     cp.add_argument("--timeout", type=float, default=20.0,
                     help="seconds to wait for the EEG stream to appear")
-    cp.add_argument("--stall-timeout", type=float, default=2.0,
+    cp.add_argument("--stall-timeout", type=float, default=5.0,
                     help="seconds without EEG before the calibration stops (amplifier "
                          "unplugged)")
     cp.add_argument("--page-timeout", type=float, default=120.0,
@@ -155,6 +155,9 @@ def add_live_parsers(sub: Any) -> None:
     sp.add_argument("--duration", type=float, default=None,
                     help="end after this many seconds (default: until Ctrl-C)")
     sp.add_argument("--seed", type=int, default=0, help="seed of the robot's noise")
+    sp.add_argument("--max-trial-time", type=float, default=600.0,
+                    help="seconds after which a trial fails (timeout) and the robot is "
+                         "put back at the start")
     sp.add_argument("--stall", type=float, default=1.0,
                     help="seconds without a decision before the robot stops")
     sp.add_argument("--quality", type=float, default=1.0,
@@ -353,7 +356,7 @@ def run_session(args: argparse.Namespace) -> int:
     try:
         saved = load_decoder(args.decoder, source=source)  # rate/montage: before any move
         world = load_world(args.world, room=args.room, store=args.store,
-                           random_state=args.seed)
+                           random_state=args.seed, max_trial_time=args.max_trial_time)
         protocol = {"paradigm": "ssvep", "kind": "session", "decoder": str(args.decoder),
                     "policy": str(policy_path), "store": str(args.store), "room": args.room,
                     "operating_point": policy.operating_point()}

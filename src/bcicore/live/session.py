@@ -233,9 +233,10 @@ class LiveSession:
             self._log("screens", self._screen_row())
 
     def _halt(self, reason: str) -> None:
+        if self.halted is None:  # a new stop: what the robot did before it
+            self.n_halts += 1
+            self._was_walking = bool(self.world.walking)
         self.halted = reason
-        self.n_halts += 1
-        self._was_walking = bool(self.world.walking)
         self.world.halt()
         self._log("safety", {"event": "stopped", "reason": reason,
                              "pose": self.world.pose()})
@@ -262,8 +263,8 @@ class LiveSession:
 
     def _tick(self, dt: float) -> None:
         reason = self._safety()
-        if reason is not None and self.halted is None:
-            self._halt(reason)
+        if reason is not None and reason.split(" (")[0] != (self.halted or "").split(" (")[0]:
+            self._halt(reason)  # a new stop, or a new reason while stopped (logged)
         if self.halted is not None:
             return  # the world stands still until a selection
         changed = self.world.advance(dt)
