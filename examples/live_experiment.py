@@ -230,6 +230,14 @@ def summarize(rows: list[dict[str, Any]], sims: list[list[dict[str, Any]]],
     }
 
 
+class _Nothing:
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -249,6 +257,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="a trial not done after this many seconds fails")
     p.add_argument("--no-simulation", action="store_true",
                    help="skip the in-memory Study I of the same users")
+    p.add_argument("--merge", nargs="+", default=None, metavar="JSON",
+                   help="summarize the subjects of these earlier runs together (their "
+                        "simulations are run again) instead of running subjects")
     args = p.parse_args(argv)
     if args.paradigm != "ssvep":
         print("live_experiment: the P300 calibration and session are not built yet",
@@ -263,8 +274,16 @@ def main(argv: list[str] | None = None) -> int:
     work = Path(args.workdir or tempfile.mkdtemp(prefix="bcicore-live-"))
     rows, sims = [], []
     t0 = time.monotonic()
-    with Browser() as browser:
-        for k in range(args.subjects):
+    if args.merge:
+        runs = [json.loads(Path(f).read_text()) for f in args.merge]
+        rows = [r for run in runs for r in run["rows"]]
+        sims = [] if args.no_simulation else [
+            simulate_subject(r["seed"], args.max_trial_time) for r in rows]
+        args.subjects = len(rows)
+        args.seed = min(r["seed"] for r in rows)
+        wall = sum(run.get("wall_seconds", 0.0) for run in runs)
+    with Browser() if not args.merge else _Nothing() as browser:
+        for k in range(0 if args.merge else args.subjects):
             seed = args.seed + k
             acc, snr = users.draw(seed)
             print(f"subject {seed}: accuracy {acc:.3f}, SNR {snr:.3f}", flush=True)
@@ -275,10 +294,12 @@ def main(argv: list[str] | None = None) -> int:
                 sims.append(simulate_subject(seed, args.max_trial_time))
             print(f"subject {seed} done after {time.monotonic() - t0:.0f} s", flush=True)
     out = summarize(rows, sims, args.paradigm)
-    out["command"] = ("python examples/live_experiment.py --paradigm ssvep --subjects "
+    out["command"] = (f"python examples/live_experiment.py --paradigm ssvep --subjects "
                       f"{args.subjects} --seed {args.seed} --json "
-                      "docs/results/live_experiment.json")
-    out["wall_seconds"] = time.monotonic() - t0
+                      "docs/results/live_experiment.json"
+                      + (" (subjects run in parallel batches, joined with --merge)"
+                         if args.merge else ""))
+    out["wall_seconds"] = wall if args.merge else time.monotonic() - t0
     out["protocol"] = {"trials_per_class": args.trials_per_class, "duration": args.duration,
                        "pause": args.pause, "day1_trials": 2, "day2_trials": 1}
     text = json.dumps(out, indent=1, default=str)

@@ -25,6 +25,12 @@ ALLOWED = Counter({
     ("cli.py", ".app.cli"): 1, ("cli.py", ".replay"): 2, ("cli.py", ".p300.speller"): 1,
     ("cli.py", ".stream.runner"): 1, ("cli.py", ".stream.sources"): 1,
     ("skills.py", ".plugins"): 1, ("skills.py", "."): 2,
+    # the live commands' handlers: their parsers are part of `bcicore --help` (core only)
+    ("live/commands.py", "..app.calibration"): 1, ("live/commands.py", "..app.server"): 1,
+    ("live/commands.py", "..persistence"): 2, ("live/commands.py", "..stream.recorder"): 2,
+    ("live/commands.py", "..stream.sources"): 2, ("live/commands.py", ".calibrate"): 1,
+    ("live/commands.py", ".fitting"): 1, ("live/commands.py", ".virtual_subject"): 1,
+    ("live/commands.py", ".session"): 2,
 })
 
 

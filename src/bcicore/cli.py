@@ -41,56 +41,14 @@ from typing import Any
 import numpy as np
 
 from . import plugins
+from ._cli_common import EXIT_MISSING_EXTRA, MissingExtraError, parse_param, require_extra
+from ._cli_common import HelpFormatter as _Formatter
 from .errors import BcicoreError, StreamTimeoutError, ValidationError
 from .io.datasets import EXO_EVENT_FREQS, load_bci2000
+from .live.commands import add_live_parsers  # argparse only: no extra needed
 
 __all__ = ["main", "build_parser", "build_detector", "calibration_epochs", "parse_param",
            "MissingExtraError", "require_extra"]
-
-#: Exit status of a subcommand whose optional extra is not installed.
-EXIT_MISSING_EXTRA = 3
-
-
-class MissingExtraError(BcicoreError):
-    """A subcommand needs an optional extra that is not installed."""
-
-    def __init__(self, command: str, extra: str, module: str):
-        self.command, self.extra, self.module = command, extra, module
-        super().__init__(f"bcicore {command} needs the {extra!r} extra ({module} is not "
-                         f"installed): pip install 'bcicore[{extra}]'")
-
-
-def require_extra(command: str, extra: str, *modules: str) -> None:
-    """Raise :class:`MissingExtraError` unless every module of ``modules`` is importable."""
-    for module in modules:
-        if importlib.util.find_spec(module) is None:
-            raise MissingExtraError(command, extra, module)
-
-
-class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Shows every option's default (``--help``), once: help texts that already say
-    ``(default: ...)`` are left as they are, and empty defaults (None, False, []) are not
-    shown."""
-
-    def _get_help_string(self, action: argparse.Action) -> str:
-        text = action.help or ""
-        if "%(default)" in text or "default" in text.lower() \
-                or action.default in (None, False, [], argparse.SUPPRESS):
-            return text
-        return super()._get_help_string(action) or text
-
-
-def parse_param(text: str) -> tuple[str, Any]:
-    """``"KEY=VALUE"`` -> ``(KEY, VALUE)``, the value parsed as JSON where it is JSON (a bare
-    string otherwise): the ``--param``-style options of the command and the examples."""
-    key, sep, value = text.partition("=")
-    if not sep or not key:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    try:
-        return key, json.loads(value)
-    except json.JSONDecodeError:
-        return key, value  # a bare string
-
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``bcicore`` (sub-commands ``replay`` and ``run``)."""
@@ -160,8 +118,6 @@ def build_parser() -> argparse.ArgumentParser:
                     help="write the run's counters and latency percentiles here")
 
     _add_app_parser(sub)
-    from .live.commands import add_live_parsers  # argparse only: no extra needed
-
     add_live_parsers(sub)
     return parser
 

@@ -30,7 +30,9 @@ from typing import Any
 import numpy as np
 
 from .._validation import check_int, check_positive
+from ..app.markers import clock as server_clock
 from ..errors import StreamTimeoutError, ValidationError
+from ..stream.recording import read_markers, read_timestamps
 
 __all__ = ["CalibrationProtocol", "CalibrationResult", "run_trials", "calibration_trials",
            "Trials"]
@@ -131,8 +133,6 @@ def run_trials(server: Any, screens: Any, protocol: CalibrationProtocol, *,
     on_trial : callable, optional
         ``on_trial(trial, n_trials, cue)`` as each trial starts (progress).
     """
-    from ..app.markers import clock as server_clock
-
     now = clock or server_clock
     result = CalibrationResult()
     stop = threading.Event()
@@ -228,8 +228,6 @@ def _code(marker: dict) -> dict | None:
 
 def calibration_trials(folder, duration: float) -> Trials:
     """The complete trials (``duration`` s of EEG after the onset) of a recording."""
-    from ..stream.recording import read_markers, read_timestamps
-
     stamps = read_timestamps(folder)
     cues: dict[int, float] = {}
     driver: dict[int, float] = {}

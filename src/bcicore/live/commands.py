@@ -15,6 +15,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .._cli_common import HelpFormatter, parse_param, require_extra
+from ..errors import BcicoreError, ValidationError
+
 __all__ = ["add_live_parsers", "run_calibrate", "run_virtual_subject", "run_session",
            "check_out_folder"]
 
@@ -25,15 +28,11 @@ ATTENTION = "bcicore_robot.live:PlannerAttention"
 
 
 def _formatter() -> Any:
-    from ..cli import _Formatter
-
-    return _Formatter
+    return HelpFormatter
 
 
 def add_live_parsers(sub: Any) -> None:
     """Add ``calibrate`` and ``virtual-subject`` to the ``bcicore`` sub-parsers."""
-    from ..cli import parse_param
-
     fmt = _formatter()
     cp = sub.add_parser(
         "calibrate", formatter_class=fmt,
@@ -178,8 +177,6 @@ def add_live_parsers(sub: Any) -> None:
 
 def check_out_folder(folder: Path) -> None:
     """Refuse an output folder that cannot be written, before anything starts."""
-    from ..errors import ValidationError
-
     try:
         folder.mkdir(parents=True, exist_ok=True)
         probe = folder / f".bcicore-probe-{os.getpid()}"
@@ -201,17 +198,14 @@ def _write_url(path: str | None, url: str) -> None:
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
-    from ..cli import require_extra
-
     require_extra("calibrate", "app", "aiohttp")
     require_extra("calibrate", "lsl", "mne_lsl")
     from ..app.calibration import CalibrationScreens
     from ..app.server import AppServer
-    from ..errors import BcicoreError
     from ..persistence import save_decoder, save_policy
     from ..stream.recorder import Recorder
     from ..stream.sources import LSLMarkerSource, LSLSource
-    from .calibrate import CalibrationProtocol, run_trials
+    from .calibrate import CalibrationProtocol, calibration_trials, run_trials
     from .fitting import fit_calibration, write_report
 
     protocol = CalibrationProtocol(tuple(args.freqs), args.trials_per_class,
@@ -246,8 +240,6 @@ def run_calibrate(args: argparse.Namespace) -> int:
         source.close()
         if markers is not None:
             markers.close()
-    from .calibrate import calibration_trials
-
     kept = calibration_trials(out / "recording", protocol.duration)
     print(f"{len(kept.onsets)} complete trials of {protocol.n_trials} recorded "
           f"({kept.page_onset.sum()} with the page's onset) in {out / 'recording'}",
@@ -296,8 +288,6 @@ def _url_source(args: argparse.Namespace) -> Any:
 
 
 def run_virtual_subject(args: argparse.Namespace) -> int:
-    from ..cli import require_extra
-
     require_extra("virtual-subject", "app", "aiohttp")
     require_extra("virtual-subject", "lsl", "mne_lsl")
     from .virtual_subject import VirtualSubject
@@ -335,8 +325,6 @@ def _percentiles(values: list[float]) -> dict[str, float | None]:
 
 
 def run_session(args: argparse.Namespace) -> int:
-    from ..cli import require_extra
-
     require_extra("session", "app", "aiohttp")
     require_extra("session", "lsl", "mne_lsl")
     require_extra("session", "robot", "pymunk")

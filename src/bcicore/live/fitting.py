@@ -24,6 +24,8 @@ import numpy as np
 
 from .. import plugins
 from ..errors import ValidationError
+from ..evaluation.selfpaced import nested_calibration
+from ..stream.recording import read_recording
 from .calibrate import CalibrationProtocol, Trials, calibration_trials
 
 __all__ = ["CalibrationFit", "fit_calibration", "wilson_interval", "write_report",
@@ -105,9 +107,6 @@ def fit_calibration(folder, protocol: CalibrationProtocol, detector: str = DEFAU
         in every fold), or no rest trials for the policy (false selections are measured
         on rest).
     """
-    from ..evaluation.selfpaced import nested_calibration
-    from ..stream.recording import read_recording
-
     trials = calibration_trials(folder, protocol.duration)
     raw = read_recording(folder)
     sf = float(raw.info["sfreq"])

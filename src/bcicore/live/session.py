@@ -48,7 +48,14 @@ from typing import Any
 
 import numpy as np
 
+from ..app.markers import clock
+from ..app.screens import Update
+from ..app.server import AppServer
+from ..app.session_screens import SessionScreens
 from ..errors import ValidationError
+from ..persistence import load_decoder
+from ..stream.recording import read_events, read_recording, read_timestamps
+from ..stream.runner import OnlineRunner
 
 __all__ = ["LiveSession", "replay_session", "load_world", "DEFAULT_WORLD"]
 
@@ -119,9 +126,6 @@ class LiveSession:
                  quality: float = 1.0, host: str = "127.0.0.1", port: int = 0,
                  marker_name: str = "bcicore-app", plant_rate: float = 30.0,
                  feedback: float = 0.5, max_blank: float = 3.0):
-        from ..app.server import AppServer
-        from ..app.session_screens import SessionScreens
-
         freqs = [float(f) for f in getattr(detector, "freqs", ())]
         if not freqs:
             raise ValidationError("detector", "an SSVEP detector with target freqs",
@@ -166,8 +170,6 @@ class LiveSession:
                 logger.debug("event %s not recorded", stream)
 
     def _on_decision(self, live: Any) -> None:
-        from ..app.markers import clock
-
         now = time.monotonic()
         self._last_eeg = now
         self.n_decisions += 1
@@ -182,8 +184,6 @@ class LiveSession:
                   live.timestamp)
         if self._blank_since is not None:  # the pause after a selection
             if live.label is None or now - self._blank_since > self.max_blank:
-                from ..app.screens import Update
-
                 self._blank_since = None
                 self.policy.reset()  # afresh from rest, as every calibration trial
                 self._seen_screen = self.screens.screen
@@ -277,8 +277,7 @@ class LiveSession:
             changed = True
         if changed:
             self.screens.screen += 1  # a new screen (interrupt, next trial): the page
-            from ..app.screens import Update  # redraws it, the policy voids its evidence
-
+            # redraws it, the policy voids its evidence
             self.server.push(Update([self.screens.screen_message()]))
         self._after_change()
         now = time.monotonic()
@@ -289,8 +288,6 @@ class LiveSession:
     # ------------------------------------------------------------------ running
     def start(self) -> str:
         """Serve the page and start the runner; returns the page's address."""
-        from ..stream.runner import OnlineRunner
-
         url = self.server.start()
         source = self.source if self.recorder is None else self.recorder.tee(self.source)
         markers = self.markers
@@ -345,10 +342,6 @@ def replay_session(folder, decoder, chunk: int = 8) -> dict[str, Any]:
         ``n_live``, ``n_replay``, ``matches`` (same number, and every decision with the
         same time, segment, label and confidence), ``first_mismatch`` (index or None).
     """
-    from ..persistence import load_decoder
-    from ..stream.recording import read_events, read_recording, read_timestamps
-    from ..stream.runner import OnlineRunner
-
     raw = read_recording(folder)
     data, stamps = raw.get_data(), read_timestamps(folder)
     saved = load_decoder(decoder, sfreq=float(raw.info["sfreq"]), ch_names=raw.ch_names)

@@ -37,6 +37,7 @@ import numpy as np
 
 from .._validation import check_int, check_positive
 from ..errors import MissingDependencyError, StreamTimeoutError, ValidationError
+from ..simulate.attention import SyntheticSSVEPStream, snr_for_accuracy
 
 __all__ = ["PageView", "VirtualSubject", "calibration_attention", "tile_attention"]
 
@@ -207,8 +208,6 @@ class VirtualSubject:
                  accuracy: float = 0.775, attention: Attention | None = None,
                  name: str = "bcicore-virtual", sfreq: float = 256.0, n_channels: int = 8,
                  chunk: int = 8, random_state: int | None = None, log: Any = None):
-        from ..simulate.attention import SyntheticSSVEPStream, snr_for_accuracy
-
         if snr is None:
             if not (isinstance(accuracy, int | float) and 0 < accuracy < 1):
                 raise ValidationError("accuracy", "a fraction in (0, 1)", accuracy)
