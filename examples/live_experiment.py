@@ -164,6 +164,22 @@ def run_subject(browser, seed: int, snr: float, folder: Path, args) -> dict[str,
     return row
 
 
+def collect_subject(folder: Path, seed: int, snr: float) -> dict[str, Any]:
+    """The row of a subject from its folders (a run cut short keeps its finished days)."""
+    row: dict[str, Any] = {"seed": seed, "snr": snr}
+    cal = folder / "calibration" / "calibration.json"
+    if not cal.is_file():
+        return row
+    row["calibration"] = json.loads(cal.read_text())
+    for day in ("day1", "day2"):
+        out = folder / day / "session.json"
+        if out.is_file():
+            row[day] = {"rc": 0, "session": json.loads(out.read_text()),
+                        "scored": _score_selections(folder / day,
+                                                    folder / f"{day}-attention.jsonl")}
+    return row
+
+
 def simulate_subject(seed: int, max_trial_time: float) -> list[dict[str, Any]]:
     """The same user in the in-memory Study I: one training and one skill trial."""
     from bcicore.simulate.stream_users import StreamUsers
@@ -257,6 +273,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="a trial not done after this many seconds fails")
     p.add_argument("--no-simulation", action="store_true",
                    help="skip the in-memory Study I of the same users")
+    p.add_argument("--collect", nargs="+", default=None, metavar="DIR",
+                   help="summarize the subject-SEED folders under these work folders "
+                        "(runs cut short: finished days count) instead of running subjects")
     p.add_argument("--merge", nargs="+", default=None, metavar="JSON",
                    help="summarize the subjects of these earlier runs together (their "
                         "simulations are run again) instead of running subjects")
@@ -274,7 +293,21 @@ def main(argv: list[str] | None = None) -> int:
     work = Path(args.workdir or tempfile.mkdtemp(prefix="bcicore-live-"))
     rows, sims = [], []
     t0 = time.monotonic()
-    if args.merge:
+    if args.collect:
+        rows = []
+        for top in args.collect:
+            for sub in sorted(Path(top).glob("subject-*")):
+                seed = int(sub.name.split("-")[1])
+                row = collect_subject(sub, seed, users.draw(seed)[1])
+                if "day1" in row:
+                    row["accuracy_drawn"] = users.draw(seed)[0]
+                    rows.append(row)
+        args.merge = [str(top) for top in args.collect]
+        sims = [] if args.no_simulation else [
+            simulate_subject(r["seed"], args.max_trial_time) for r in rows]
+        args.subjects, args.seed = len(rows), min(r["seed"] for r in rows)
+        wall = float("nan")
+    elif args.merge:
         runs = [json.loads(Path(f).read_text()) for f in args.merge]
         rows = [r for run in runs for r in run["rows"]]
         sims = [] if args.no_simulation else [
