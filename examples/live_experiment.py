@@ -306,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
         sims = [] if args.no_simulation else [
             simulate_subject(r["seed"], args.max_trial_time) for r in rows]
         args.subjects, args.seed = len(rows), min(r["seed"] for r in rows)
-        wall = float("nan")
+        wall = None
     elif args.merge:
         runs = [json.loads(Path(f).read_text()) for f in args.merge]
         rows = [r for run in runs for r in run["rows"]]
