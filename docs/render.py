@@ -1167,7 +1167,7 @@ def _fuzz_errors(d: dict):
 @view("live_experiment.json", "main")
 def _live_experiment(d: dict):
     def ci(v) -> str:
-        return "—" if v is None or any(x != x for x in v) else f"{v[0]:.2f}-{v[1]:.2f}"
+        return "—" if not v or v[0] is None else f"{v[0]:.2f}-{v[1]:.2f}"
 
     lat, sim, sel = d["latency_ms"], d["simulation"], d["selections"]
     header = ["figure", "live (wall clock)", "in-memory Study I, same users"]

@@ -115,10 +115,11 @@ def _score_selections(folder: Path, attention: Path, lag: float = 1.0) -> dict[s
             "watch_min": watch / 60.0}
 
 
-def _ci(values, n_boot: int = 2000, seed: int = 0) -> list[float]:
+def _ci(values, n_boot: int = 2000, seed: int = 0) -> list[float] | None:
+    """Bootstrap 95 % interval of the mean (None for fewer than two values)."""
     v = np.asarray(values, dtype=float)
     if v.size < 2:
-        return [float("nan"), float("nan")]
+        return None
     rng = np.random.default_rng(seed)
     means = rng.choice(v, (n_boot, v.size)).mean(axis=1)
     return [float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))]
@@ -219,7 +220,7 @@ def summarize(rows: list[dict[str, Any]], sims: list[list[dict[str, Any]]],
     live_sel_ci, sim_sel_ci = _ci(sel), _ci(sim_sel)
 
     def overlap(a, b) -> bool:
-        return bool(np.isfinite(a + b).all() and a[0] <= b[1] and b[0] <= a[1])
+        return a is not None and b is not None and a[0] <= b[1] and b[0] <= a[1]
 
     cal = [r["calibration"]["cv_accuracy"] for r in rows if "calibration" in r]
     return {
