@@ -17,6 +17,7 @@ it builds them through :mod:`bcicore.plugins`):
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -236,7 +237,18 @@ class PlannerAttention:
         assert self._room is not None
         plant = _PlantView(state, self._room, float(screen.get("menu", {}).get("speed", 0.25)),
                            float(state.get("radius") or 0.15))
+        halted = bool(screen.get("halted")) and menu.state == "navigate"
+        if halted:
+            plant.walking = True  # the user wants the robot going on, as before the stop
         index = user.attend(menu, plant)  # type: ignore[arg-type]
+        if halted and index is None and "Left" in menu.options:
+            # a safety stop resumes only on a selection: the user picks the turn that
+            # costs its route least (no turn would be due on its own)
+            planner = user.planner(plant)
+            h, step = plant.desired_heading, math.pi / 4
+            left = planner.lattice_cost(plant.position, h + step)
+            right = planner.lattice_cost(plant.position, h - step)
+            index = menu.options.index("Left" if left <= right else "Right")
         freqs = screen.get("freqs") or []
         if index is None or not 0 <= index < len(freqs):
             return None
