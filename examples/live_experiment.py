@@ -331,8 +331,8 @@ def main(argv: list[str] | None = None) -> int:
     out["command"] = (f"python examples/live_experiment.py --paradigm ssvep --subjects "
                       f"{args.subjects} --seed {args.seed} --json "
                       "docs/results/live_experiment.json"
-                      + (" (subjects run in parallel batches, joined with --merge)"
-                         if args.merge else ""))
+                      + (f" (subjects of {' '.join(args.merge)}, joined with --collect or "
+                         "--merge)" if args.merge else ""))
     out["wall_seconds"] = wall if args.merge else time.monotonic() - t0
     out["protocol"] = {"trials_per_class": args.trials_per_class, "duration": args.duration,
                        "pause": args.pause, "day1_trials": 2, "day2_trials": 1}
