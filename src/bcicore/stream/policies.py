@@ -14,8 +14,14 @@ selection and both calibrated by :meth:`fit` on decision streams of training dat
 
 ``fit`` tries every setting of the policy's grid on the calibration streams, scores each
 with :func:`bcicore.stream.records.score_selections`, and keeps the one with the best
-``target_success - false_cost * false_per_min`` among those with at most
-``max_false_per_min`` false selections per minute of rest.
+``target_success - false_cost * F`` among those with ``F <= max_false_per_min``, where
+``F`` is the one-sided upper confidence bound (Garwood 1936, at ``false_confidence``) of
+the Poisson rate of false selections per minute of calibration rest — not the point
+estimate, which on 40 s of rest reads 0/min for a setting that makes 3/min on the next
+session — and, with ``max_extra_per_trial``, at most that many extra selections per
+target trial (one look selects once). :class:`EvidencePolicy` also keeps its threshold
+``rest_margin`` log-odds above the highest evidence seen at calibration rest, and
+:meth:`EvidencePolicy.adapt_rest` raises it on the new session's known rest.
 
 Streaming use: ``update(decisions) -> list[Choice]``, ``reset()`` (a new stream) and
 ``void()`` (the options on screen changed: evidence void); batch use on a
@@ -27,248 +33,26 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Hashable, Sequence
-from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
-from sklearn.base import BaseEstimator
 
-from .._validation import as_array, check_int, check_number, check_numbers, check_positive
-from ..errors import NotFittedError, ValidationError
+from .._validation import check_int, check_number, check_numbers, check_positive
+from ..errors import ValidationError
 from ..protocols import Choice, Decision
-from .records import DecisionRecord, SelfPacedScore, TrialLayout, score_selections
+from .policy_base import (
+    _EPS_T,
+    THRESHOLDS,
+    BaseSelectionPolicy,
+    _key,
+    _logit,
+    _sigmoid,
+    poisson_rate_upper,
+)
+from .records import DecisionRecord
 
-__all__ = ["Choice", "BaseSelectionPolicy", "DwellPolicy", "EvidencePolicy"]
-
-_EPS_T = 1e-9  # seconds: decision times are multiples of the hop up to rounding
-
-
-def _check_calibration(records, layouts) -> tuple[list[DecisionRecord], list[TrialLayout]]:
-    records, layouts = list(records), list(layouts)
-    if not records or len(records) != len(layouts):
-        raise ValidationError("layouts", f"one TrialLayout per record ({len(records)})",
-                              len(layouts))
-    for r in records:
-        if not isinstance(r, DecisionRecord):
-            raise ValidationError("records", "DecisionRecord streams", type(r).__name__)
-    for lay in layouts:
-        if not isinstance(lay, TrialLayout):
-            raise ValidationError("layouts", "TrialLayout objects", type(lay).__name__)
-    if not any(lay.is_rest.any() for lay in layouts):
-        raise ValidationError("layouts", "calibration streams with rest trials, to "
-                              "measure false selections", "no rest trial")
-    if not any((~lay.is_rest).any() for lay in layouts):
-        raise ValidationError("layouts", "calibration streams with target trials",
-                              "only rest trials")
-    return records, layouts
-
-
-class BaseSelectionPolicy(BaseEstimator):
-    """Base of the selection policies: streaming, batch runs and calibration by grid.
-
-    It keeps the :class:`~bcicore.protocols.SelectionPolicy` protocol: the runners key on
-    the position of a decision's label in the detector's classes (the calibration
-    records' ``classes``, else the order in which labels first appear in the stream),
-    never on the label's value, so any hashable label works.
-
-    Subclasses define ``_settings()`` (the grid fit searches, as dicts), ``_runner(settings)``
-    (a vectorised state machine stepping every setting at once), ``_chosen()`` (the
-    setting in use) and ``curve_parameter`` (what the trade-off curve varies).
-    """
-
-    requires_fit = False
-    curve_parameter = ""
-
-    # ---- calibration --------------------------------------------------------------
-    def _check_fit_params(self) -> None:
-        for name, rule in self._grid_checks().items():  # validation: the candidate grids
-            rule(getattr(self, name), name)
-        check_positive(self.refractory, "refractory")
-        if not (isinstance(self.false_cost, int | float) and self.false_cost >= 0):
-            raise ValidationError("false_cost", "a non-negative number (success points per "
-                                  "false selection per minute)", self.false_cost)
-        check_positive(self.max_false_per_min, "max_false_per_min")
-
-    def fit(self, records: Sequence[DecisionRecord], layouts: Sequence[TrialLayout]):
-        """Choose the setting from calibration streams with known attention.
-
-        Parameters
-        ----------
-        records : sequence of DecisionRecord
-            Decisions of training data the detector did not learn from (nested).
-        layouts : sequence of TrialLayout
-            Where the cued trials lie in each record.
-        """
-        records, layouts = _check_calibration(records, layouts)
-        self._check_fit_params()
-        self._prepare(records)
-        settings = self._settings()
-        runs = [self._run_settings(settings, rec) for rec in records]
-        grace = min(float(self.refractory), 1.0)
-        scores = []
-        for g in range(len(settings)):
-            total = SelfPacedScore()
-            for run, lay in zip(runs, layouts):
-                times, labels = run[g]
-                total = total + score_selections(times, labels, lay, grace)
-            scores.append(total)
-        best = self._best(scores)
-        self._adopt(settings[best])
-        s = scores[best]
-        self.calibration_ = {"target_success": float(s.target_success),
-                             "false_per_min": float(s.false_per_min),
-                             "median_latency_s": float(s.median_latency),
-                             "n_target": int(s.n_target), "rest_s": float(s.rest_seconds),
-                             "n_settings": len(settings)}
-        self._stream = None  # the next update starts a stream with the chosen setting
-        return self
-
-    def _best(self, scores: list[SelfPacedScore]) -> int:
-        false = np.array([s.false_per_min for s in scores])
-        success = np.array([s.target_success for s in scores])
-        latency = np.array([s.median_latency if s.latencies else np.inf for s in scores])
-        utility = success - float(self.false_cost) * false
-        feasible = false <= float(self.max_false_per_min) + 1e-12
-        if not feasible.any():  # nothing meets the cap: the quietest setting
-            feasible = false == false.min()
-        utility = np.where(feasible, utility, -np.inf)
-        # ties: fewer false selections, then a faster median latency, then grid order
-        order = np.lexsort((np.arange(len(scores)), latency, false, -utility))
-        return int(order[0])
-
-    def operating_point(self) -> dict:
-        """The setting in use (chosen by ``fit``), as plain values."""
-        return dict(self._chosen())
-
-    # ---- running ------------------------------------------------------------------
-    def _run_settings(self, settings: list[dict], record: DecisionRecord):
-        """``(times, labels)`` of the selections of every setting over ``record``."""
-        runner = self._runner(settings)
-        classes = list(np.asarray(record.classes).tolist())
-        out: list[tuple[list[float], list[Hashable]]] = [([], []) for _ in settings]
-        times, scores, conf = record.times, record.scores, record.confident
-        index = _label_indices(record.labels, classes)
-        for i in range(len(record)):
-            fire, chosen = runner.step(times[i], scores[i], index[i], conf[i])
-            if fire.any():
-                for g in np.flatnonzero(fire):
-                    out[g][0].append(float(times[i]))
-                    out[g][1].append(classes[int(chosen[g])])
-        return [(np.asarray(t), np.asarray(lab)) for t, lab in out]
-
-    def run(self, record: DecisionRecord, **overrides) -> tuple[np.ndarray, np.ndarray]:
-        """Selections ``(times, labels)`` over ``record`` from a fresh state.
-
-        ``overrides`` replace chosen values (e.g. ``threshold=0.9``) for this run only.
-        """
-        self._check_ready()
-        setting = {**self._chosen(), **overrides}
-        unknown = set(overrides) - set(self._chosen())
-        if unknown:
-            raise ValidationError("overrides", f"names among {sorted(self._chosen())}",
-                                  sorted(unknown))
-        return self._run_settings([setting], record)[0]
-
-    def _check_ready(self) -> None:
-        if self.requires_fit and not hasattr(self, "calibration_"):
-            raise NotFittedError(f"{type(self).__name__}: call fit(records, layouts) with "
-                                 "calibration streams first")
-
-    def update(self, decisions: Sequence[Decision]) -> list[Choice]:
-        """Feed decisions in stream order; returns the selections they complete."""
-        self._check_ready()
-        stream: Any = getattr(self, "_stream", None)
-        if stream is None:
-            stream = self._stream = self._runner([self._chosen()])
-            fitted = getattr(self, "classes_", None)
-            # the class positions: the fitted classes, else the order labels appear in
-            self._positions = _Positions(None if fitted is None else list(fitted))
-        out = []
-        for d in decisions:
-            if not isinstance(d, Decision):
-                raise ValidationError("decisions", "Decision objects", type(d).__name__)
-            index = self._positions.index(d.label)
-            t = check_number(d.time, "decisions", allow_inf=False)  # validation
-            scores = as_array(d.scores, "decisions", np.float64)
-            fire, chosen = stream.step(t, scores, index, bool(d.confident))
-            if fire[0]:
-                out.append(Choice(self._positions.label(int(chosen[0])), float(d.time), d,
-                                  stream.evidence()))
-        return out
-
-    def reset(self) -> None:
-        """Forget the stream (evidence, refractory, disarmed classes); keep what fit learned."""
-        self._stream = None
-
-    def void(self) -> None:
-        """The options on screen changed: evidence gathered so far is void; the refractory
-        time and the release of a just-selected class still hold (the user's gaze and the
-        detector's window have not moved)."""
-        stream = getattr(self, "_stream", None)
-        if stream is not None:
-            stream.void()
-
-    # ---- hooks --------------------------------------------------------------------
-    def _grid_checks(self) -> dict:
-        """Parameter name -> ``rule(value, name)`` checked before fit (validation)."""
-        return {}
-
-    def _prepare(self, records: list[DecisionRecord]) -> None:
-        """Learn what the records tell about the detector (classes)."""
-
-    def _settings(self) -> list[dict]:
-        raise NotImplementedError
-
-    def _adopt(self, setting: dict) -> None:
-        raise NotImplementedError
-
-    def _chosen(self) -> dict:
-        raise NotImplementedError
-
-    def _runner(self, settings: list[dict]):
-        raise NotImplementedError
-
-
-class _Positions:
-    """Position of each label among the detector's classes (None = rest: NaN)."""
-
-    def __init__(self, classes: list | None):
-        self.fixed = classes is not None
-        self.classes: list = [] if classes is None else classes
-        self._of = {_key(c): i for i, c in enumerate(self.classes)}
-
-    def index(self, label: Hashable | None) -> float:
-        if label is None:
-            return math.nan
-        try:
-            i = self._of.get(_key(label))
-        except TypeError:
-            raise ValidationError("decisions", "hashable labels", label) from None
-        if i is None:
-            if self.fixed:
-                raise ValidationError("decisions", f"labels among the classes "
-                                      f"{self.classes} seen in fit", label)
-            i = self._of[_key(label)] = len(self.classes)
-            self.classes.append(label)
-        return float(i)
-
-    def label(self, i: int) -> Hashable:
-        return self.classes[i]
-
-
-def _key(label: Hashable) -> Hashable:
-    """Dictionary key of a class: NaN (a record's rest) and None are the same class."""
-    if label is None or (isinstance(label, float | np.floating) and math.isnan(label)):
-        return None
-    return label
-
-
-def _label_indices(labels: np.ndarray, classes: list) -> np.ndarray:
-    """Position in ``classes`` of each of a record's labels (NaN = rest or bad window)."""
-    positions = _Positions(classes)
-    return np.array([positions.index(_key(lab)) for lab in np.asarray(labels).tolist()],
-                    dtype=np.float64)
-
+__all__ = ["Choice", "BaseSelectionPolicy", "DwellPolicy", "EvidencePolicy",
+           "poisson_rate_upper", "THRESHOLDS"]
 
 # ---------------------------------------------------------------------------------------
 # dwell
@@ -302,6 +86,9 @@ class _DwellRunner:
     def evidence(self):
         return None
 
+    def peak(self):
+        return None
+
     def void(self):
         self.count[:] = 0
         self.prev[:] = np.nan
@@ -327,6 +114,13 @@ class DwellPolicy(BaseSelectionPolicy):
         Success points one false selection per minute costs in fit's utility.
     max_false_per_min : float
         Settings above this calibration false rate are not chosen.
+    false_confidence : float or None
+        One-sided confidence in (0, 1) of the Poisson upper bound
+        (:func:`poisson_rate_upper`) fit weighs the false rate by; None: the point
+        estimate (the dwell baseline's default).
+    max_extra_per_trial : float or None
+        Settings with more extra selections per target trial on the calibration streams
+        are not chosen; None: no limit.
 
     Attributes
     ----------
@@ -339,12 +133,14 @@ class DwellPolicy(BaseSelectionPolicy):
     curve_parameter = "k"
 
     def __init__(self, k=4, ks=(2, 3, 4, 5, 6, 8, 10, 12), refractory=1.0, false_cost=0.1,
-                 max_false_per_min=2.0):
+                 max_false_per_min=2.0, false_confidence=None, max_extra_per_trial=None):
         self.k = k
         self.ks = ks
         self.refractory = refractory
         self.false_cost = false_cost
         self.max_false_per_min = max_false_per_min
+        self.false_confidence = false_confidence
+        self.max_extra_per_trial = max_extra_per_trial
 
     def _grid_checks(self) -> dict:
         return {"k": lambda v, a: check_int(v, a, 1, 100_000),
@@ -422,6 +218,13 @@ class _EvidenceRunner:
     def evidence(self):
         return np.exp(self.log_b[0])
 
+    def peak(self):
+        # log-odds log b/(1 - b) of the most probable non-rest state, per setting
+        masked = self.log_b.copy()
+        masked[:, self.rest] = -np.inf
+        top = np.minimum(masked.max(axis=1), -1e-15)
+        return top - np.log(-np.expm1(top))
+
     def void(self):
         # evidence back to uniform; a selected class stays disarmed until the evidence
         # after the reset shows it released
@@ -468,6 +271,17 @@ class EvidencePolicy(BaseSelectionPolicy):
         ``classes_`` (older records: 0.0); a None class is rest in any case.
     false_cost, max_false_per_min : float
         Fit's utility and cap, as in :class:`DwellPolicy`.
+    false_confidence : float or None
+        Confidence of the Poisson upper bound of the calibration false rate that the cap
+        and the utility use (0.7: with 40 s of calibration rest, only settings without a
+        false selection there pass a cap of 2/min); None: the point estimate.
+    max_extra_per_trial : float or None
+        Most extra selections per target trial allowed on the calibration streams (one
+        look selects once); None: no limit.
+    rest_margin : float or None
+        Log-odds by which the threshold must exceed the highest non-rest evidence
+        (:math:`\\log b/(1-b)`) seen during the calibration's rest trials, and, after
+        :meth:`adapt_rest`, during the new session's known rest; None: no such rule.
 
     Attributes
     ----------
@@ -479,14 +293,20 @@ class EvidencePolicy(BaseSelectionPolicy):
         Position of the rest class in ``classes_``.
     calibration_ : dict
         Calibration score at the chosen setting.
+    fit_threshold_ : float
+        The threshold fit chose (``threshold_`` before :meth:`adapt_rest` raised it).
+    rest_peak_ : float
+        Highest non-rest evidence (log-odds) seen at known rest under the chosen setting:
+        the calibration's rest trials, then every stretch given to :meth:`adapt_rest`.
     """
 
     requires_fit = True
     curve_parameter = "threshold"
 
     def __init__(self, alphas=(0.35, 0.5, 0.7, 1.0), hazards=(0.01, 0.03, 0.1),
-                 thresholds=(0.7, 0.8, 0.9, 0.95, 0.98, 0.99, 0.995), releases=(0.5, None),
-                 refractory=1.0, rest_label=0.0, false_cost=0.1, max_false_per_min=2.0):
+                 thresholds=THRESHOLDS, releases=(0.5,), refractory=1.0, rest_label=0.0,
+                 false_cost=0.1, max_false_per_min=2.0, false_confidence=0.7,
+                 max_extra_per_trial=0.25, rest_margin=1.25):
         self.alphas = alphas
         self.hazards = hazards
         self.thresholds = thresholds
@@ -495,6 +315,9 @@ class EvidencePolicy(BaseSelectionPolicy):
         self.rest_label = rest_label
         self.false_cost = false_cost
         self.max_false_per_min = max_false_per_min
+        self.false_confidence = false_confidence
+        self.max_extra_per_trial = max_extra_per_trial
+        self.rest_margin = rest_margin
 
     def _prepare(self, records: list[DecisionRecord]) -> None:
         classes = list(np.asarray(records[0].classes).tolist())
@@ -525,7 +348,8 @@ class EvidencePolicy(BaseSelectionPolicy):
                 "thresholds": lambda v, a: check_numbers(v, a, 0.0, 1.0, low_open=True),
                 "releases": lambda v, a: check_numbers(v, a, 0.0, 1.0, low_open=True,
                                                        allow_none_items=True),
-                "rest_label": lambda v, a: check_number(v, a)}
+                "rest_label": lambda v, a: check_number(v, a),
+                "rest_margin": lambda v, a: check_number(v, a, 0.0, allow_none=True)}
 
     def _settings(self) -> list[dict]:
         grids = {"alpha": self.alphas, "hazard": self.hazards, "threshold": self.thresholds,
@@ -545,11 +369,69 @@ class EvidencePolicy(BaseSelectionPolicy):
                 raise ValidationError("releases", "values in (0, 1) or None", self.releases)
         return [dict(zip(grids, combo)) for combo in itertools.product(*grids.values())]
 
+    def _feasible(self, settings: list[dict]) -> np.ndarray:
+        # the threshold clears the highest evidence seen at calibration rest by the margin
+        if self.rest_margin is None:
+            return np.ones(len(settings), dtype=bool)
+        logit = np.array([_logit(s["threshold"]) for s in settings])
+        return logit >= self._rest_peaks + float(self.rest_margin) - 1e-12
+
     def _adopt(self, setting: dict) -> None:
         self.alpha_ = float(setting["alpha"])
         self.hazard_ = float(setting["hazard"])
-        self.threshold_ = float(setting["threshold"])
+        self.threshold_ = self.fit_threshold_ = float(setting["threshold"])
         self.release_ = None if setting["release"] is None else float(setting["release"])
+        settings = self._settings()
+        self.rest_peak_ = float(self._rest_peaks[settings.index(setting)])
+
+    def adapt_rest(self, decisions) -> float:
+        """Adapt the rest model to the new session from a stretch known to be rest.
+
+        The decisions of a stretch in which the user is known not to select (the new
+        session's rest trials, the robot walking autonomously, the pause after a
+        selection) are filtered with the chosen setting from a fresh state; the highest
+        non-rest evidence among them joins :attr:`rest_peak_`, and the threshold is
+        raised (never lowered) to ``rest_margin`` log-odds above it, at most to the
+        largest of ``thresholds``. Calls accumulate; a running stream keeps its state
+        and uses the new threshold from its next decision.
+
+        Parameters
+        ----------
+        decisions : DecisionRecord or sequence of Decision
+            Decisions of the known rest, in stream order (at least one).
+
+        Returns
+        -------
+        float
+            The threshold now in use.
+        """
+        self._check_ready()
+        if isinstance(decisions, DecisionRecord):
+            record = decisions
+        else:
+            items = list(decisions) if isinstance(decisions, Sequence) else None
+            if not items or not all(isinstance(d, Decision) for d in items):
+                raise ValidationError("decisions", "a DecisionRecord or a non-empty "
+                                      "sequence of Decision objects", decisions)
+            record = DecisionRecord.from_decisions(items, self.classes_)
+        if len(record) == 0:
+            raise ValidationError("decisions", "at least one decision of known rest", 0)
+        if [_key(c) for c in np.asarray(record.classes).tolist()] != [
+                _key(c) for c in np.asarray(self.classes_).tolist()]:
+            raise ValidationError("decisions", f"decisions over the classes "
+                                  f"{np.asarray(self.classes_).tolist()} seen in fit",
+                                  np.asarray(record.classes).tolist())
+        _, peak = self._run_settings([self._chosen()], record,
+                                     rest=np.ones(len(record), dtype=bool), peaks=True)
+        self.rest_peak_ = max(self.rest_peak_, float(peak[0]))
+        margin = 0.0 if self.rest_margin is None else float(self.rest_margin)
+        top = max(float(v) for v in self.thresholds)
+        needed = min(_sigmoid(self.rest_peak_ + margin), top)
+        self.threshold_ = max(self.threshold_, needed)
+        stream = getattr(self, "_stream", None)
+        if stream is not None:
+            stream.log_threshold[:] = math.log(self.threshold_)
+        return self.threshold_
 
     def _chosen(self) -> dict:
         return {"alpha": self.alpha_, "hazard": self.hazard_, "threshold": self.threshold_,
