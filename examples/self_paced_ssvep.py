@@ -36,7 +36,13 @@ import numpy as np  # noqa: E402
 import bcicore.plugins as plugins  # noqa: E402
 from bcicore.cli import parse_param  # noqa: E402
 from bcicore.errors import DataNotFoundError  # noqa: E402
-from bcicore.evaluation.selfpaced import evaluate_self_paced, summarize_subject  # noqa: E402
+from bcicore.evaluation.selfpaced import (  # noqa: E402
+    choose_leave_one_subject_out,
+    score_streams,
+    session_streams,
+    summarize_subject,
+)
+from bcicore.evaluation.split import leave_one_session_out  # noqa: E402
 from bcicore.io.datasets import EXO_FREQS, exo_subjects, load_ssvep_exo  # noqa: E402
 from bcicore.simulate.attention import (  # noqa: E402
     SyntheticSSVEPStream,
@@ -68,6 +74,13 @@ parser.add_argument("--baseline", default="dwell",
                     help="baseline selection policy plugin ('' for none)")
 parser.add_argument("--n-folds", type=int, default=8,
                     help="folds of the nested calibration inside each training session")
+parser.add_argument("--margins", type=float, nargs="*", default=[0.0, 0.5, 1.0, 1.25, 1.5, 2.0],
+                    help="rest_margin candidates (log-odds) of the evidence policy among which "
+                    "the leave-one-subject-out choice is made for each subject on the other "
+                    "subjects' results (none: no leave-one-subject-out figure)")
+parser.add_argument("--adapt-rest-trials", type=int, default=4,
+                    help="also run the policy with the rest model adapted to the held-out "
+                    "session on its first K rest trials (not scored then); 0: not run")
 parser.add_argument("--json", type=Path, default=None, help="write the results here")
 parser.add_argument("--from-json", type=Path, default=None,
                     help="skip the evaluation: draw figures and tables from this JSON")
@@ -208,25 +221,91 @@ def summarize(policy_name, per_subject_results):
     return out
 
 
+def _line(subject, name, s):
+    chosen = [{k: v for k, v in p.items() if k != "session"} for p in s["operating_points"]]
+    return (f"  S{subject:02d} {name}: success {s['target_success']:.3f}, "
+            f"{s['false_per_min']:.2f} false/min ({s['n_false']} in {s['rest_s']:.0f} s), "
+            f"{s['n_extra']} extra, median latency {s['median_latency_s']:.2f} s, "
+            f"fit chose {chosen}")
+
+
+def _margin_candidates(policy_name):
+    factory = plugins.get_factory("selection", policy_name)
+    if "rest_margin" not in factory().get_params():
+        return {}
+    default = factory().rest_margin
+    return {f"rest_margin={m:g}": (lambda m=m: plugins.create("selection", policy_name,
+                                                              rest_margin=m))
+            for m in args.margins if m != default}, f"rest_margin={default:g}"
+
+
 def evaluate(policy_names):
     # every policy sees the same detector streams (one nested calibration per session)
+    main_name = policy_names[0]
     makers = {name: (lambda name=name: plugins.create("selection", name))
               for name in policy_names}
+    found = _margin_candidates(main_name)
+    candidates, default_key = found if found else ({}, None)
     per_policy: dict = {name: {} for name in policy_names}
+    per_candidate: dict = {}
+    adapted: dict = {}
     for subject, sessions in data.items():
         t0 = time.perf_counter()
-        results = evaluate_self_paced(make_detector, makers, sessions, n_folds=args.n_folds,
-                                      curve={n: CURVES.get(n) for n in policy_names})
+        streams = leave_one_session_out(
+            sessions, lambda train, test: session_streams(make_detector, train, test,
+                                                          n_folds=args.n_folds))
         for name in policy_names:
-            per_policy[name][subject] = results[name]
-            s = summarize_subject(results[name])
-            chosen = [{k: v for k, v in p.items() if k != "session"}
-                      for p in s["operating_points"]]
-            print(f"  S{subject:02d} {name}: success {s['target_success']:.3f}, "
-                  f"{s['false_per_min']:.2f} false/min, median latency "
-                  f"{s['median_latency_s']:.2f} s, fit chose {chosen}", flush=True)
+            per_policy[name][subject] = [score_streams(st, makers[name], CURVES.get(name))
+                                         for st in streams]
+            print(_line(subject, name, summarize_subject(per_policy[name][subject])),
+                  flush=True)
+        if candidates:
+            per_candidate.setdefault(default_key, {})[subject] = [
+                summarize_subject(per_policy[main_name][subject])]
+            for key, make in candidates.items():
+                per_candidate.setdefault(key, {})[subject] = [
+                    summarize_subject([score_streams(st, make) for st in streams])]
+        if args.adapt_rest_trials and hasattr(makers[main_name](), "adapt_rest"):
+            adapted[subject] = [score_streams(st, makers[main_name],
+                                              adapt_rest_trials=args.adapt_rest_trials)
+                                for st in streams]
+            print(_line(subject, f"{main_name} + adapt_rest({args.adapt_rest_trials} rest "
+                        "trials)", summarize_subject(adapted[subject])), flush=True)
         print(f"  ({time.perf_counter() - t0:.0f} s)", flush=True)
-    return {name: summarize(name, per_policy[name]) for name in policy_names}
+    out = {name: summarize(name, per_policy[name]) for name in policy_names}
+    if candidates and len(data) >= 2:
+        out["loso"] = leave_one_subject_out({k: {s: v[0] for s, v in c.items()}
+                                             for k, c in per_candidate.items()}, default_key)
+    if adapted:
+        out["adapt_rest"] = {**summarize(main_name, adapted),
+                             "rest_trials": args.adapt_rest_trials}
+    return out
+
+
+def leave_one_subject_out(summaries, default_key):
+    chosen = choose_leave_one_subject_out(summaries)
+    per_subject = {str(s): {**summaries[c][s], "chosen": c} for s, c in chosen.items()}
+    rng = np.random.default_rng(0)
+    out = {"rule": "for each subject, among the candidates whose results on the OTHER "
+                   "subjects average <= 1.0 false selection / min of rest with none above "
+                   "2.0, the highest mean target success (else the lowest worst-subject "
+                   "false rate); the subject's own policy then fitted on its calibration "
+                   "session with the chosen candidate",
+           "default": default_key, "per_subject": per_subject,
+           "candidates": {k: {"target_success": float(np.mean(
+               [v["target_success"] for v in c.values()])),
+               "false_per_min": float(np.mean([v["false_per_min"] for v in c.values()])),
+               "max_subject_false_per_min": float(max(v["false_per_min"]
+                                                      for v in c.values()))}
+               for k, c in summaries.items()}}
+    for key in ("target_success", "false_per_min", "median_latency_s"):
+        out[key], out[f"{key}_ci95"] = mean_ci([p[key] for p in per_subject.values()], rng)
+    out["max_subject_false_per_min"] = float(max(p["false_per_min"]
+                                                 for p in per_subject.values()))
+    for s, p in per_subject.items():
+        print(f"  LOSO S{int(s):02d} ({p['chosen']}): success {p['target_success']:.3f}, "
+              f"{p['false_per_min']:.2f} false/min, {p['n_extra']} extra", flush=True)
+    return out
 
 
 if args.from_json is None:
@@ -234,6 +313,8 @@ if args.from_json is None:
     evaluated = evaluate([args.policy] + ([args.baseline] if args.baseline else []))
     main = evaluated[args.policy]
     baseline = evaluated.get(args.baseline) if args.baseline else None
+    main["max_subject_false_per_min"] = float(max(p["false_per_min"]
+                                                  for p in main["per_subject"].values()))
     results = {
         "command": "python examples/self_paced_ssvep.py " + " ".join(sys.argv[1:]),
         "source": source,
@@ -250,6 +331,10 @@ if args.from_json is None:
         "n_folds": args.n_folds,
         **{k: v for k, v in main.items()},
         "baseline": baseline,
+        "loso": evaluated.get("loso"),
+        "adapt_rest": evaluated.get("adapt_rest"),
+        "targets": {"target_success": 0.80, "false_per_min": 1.0,
+                    "max_subject_false_per_min": 2.0},
         "seconds": time.perf_counter() - t_start,
     }
     if args.json:
@@ -258,9 +343,16 @@ if args.from_json is None:
 else:
     results = json.loads(args.from_json.read_text())
 
-print(f"{results['policy']}: target success {results['target_success']:.3f} "
-      f"{results['target_success_ci95']}, {results['false_per_min']:.2f} false/min "
-      f"{results['false_per_min_ci95']}, median latency {results['median_latency_s']:.2f} s")
+print(f"{results['policy']} (nested within subject): target success "
+      f"{results['target_success']:.3f} {results['target_success_ci95']}, "
+      f"{results['false_per_min']:.2f} false/min {results['false_per_min_ci95']}, median "
+      f"latency {results['median_latency_s']:.2f} s")
+if results.get("loso"):
+    lo = results["loso"]
+    print(f"{results['policy']} (leave one subject out): target success "
+          f"{lo['target_success']:.3f} {lo['target_success_ci95']}, "
+          f"{lo['false_per_min']:.2f} false/min {lo['false_per_min_ci95']}, worst subject "
+          f"{lo['max_subject_false_per_min']:.2f}/min")
 
 # %% [markdown]
 # ## The trade-off curve and fit's operating point

@@ -10,7 +10,12 @@ user means a selection. The scoring (layouts, decision records,
   which is what a policy's ``fit`` chooses its parameters on;
 * :func:`evaluate_session` / :func:`evaluate_self_paced` — the protocol: every held-out
   session streamed from its first sample to its last through a detector fitted on the
-  other sessions and a policy fitted on their nested streams.
+  other sessions and a policy fitted on their nested streams
+  (:func:`session_streams` computes the streams once, :func:`score_streams` scores any
+  number of policies on them);
+* :func:`choose_leave_one_subject_out` — a design choice (a policy's hyperparameters)
+  for each subject made on the *other* subjects' results only: the figure a new user can
+  expect.
 
 Nothing here learns from time in session: policies only see decisions, and calibration
 folds interleave the trials of every class.
@@ -23,7 +28,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.stats import beta, chi2
 
+from .._validation import check_int, check_number
 from ..errors import ValidationError
 from ..protocols import Decision
 from ..stream.records import (
@@ -35,8 +42,10 @@ from ..stream.records import (
 )
 from .split import leave_one_session_out
 
-__all__ = ["record_decisions", "nested_calibration", "SessionResult", "evaluate_session",
-           "evaluate_self_paced", "summarize_subject"]
+__all__ = ["record_decisions", "nested_calibration", "SessionResult", "SessionStreams",
+           "session_streams", "score_streams", "evaluate_session", "evaluate_self_paced",
+           "summarize_subject", "choose_leave_one_subject_out", "rate_interval",
+           "proportion_interval"]
 
 
 def record_decisions(detector, data: np.ndarray, sfreq: float, chunk: int = 32,
@@ -168,6 +177,99 @@ def _grace(policy) -> float:
     return min(float(policy.refractory), 1.0)
 
 
+@dataclass
+class SessionStreams:
+    """The decision streams of one held-out session, computed once for every policy.
+
+    Attributes
+    ----------
+    subject, session : int
+    calibration : list of (DecisionRecord, TrialLayout)
+        :func:`nested_calibration` streams of the training sessions.
+    record : DecisionRecord
+        The whole held-out session through the detector fitted on every training epoch.
+    layout : TrialLayout
+        The held-out session's trials (used for scoring only).
+    """
+
+    subject: int
+    session: int
+    calibration: list
+    record: DecisionRecord
+    layout: TrialLayout
+
+
+def session_streams(make_detector: Callable[[], Any], train: Sequence, test,
+                    n_folds: int = 8, chunk: int = 32,
+                    subject: int | None = None) -> SessionStreams:
+    """Steps 1-3 of :func:`evaluate_session`: the calibration streams of ``train`` and the
+    decisions of a detector fitted on every 5 s epoch of ``train`` over all of ``test``."""
+    layout = TrialLayout.from_session(test)
+    check_rest_trials(layout, f"subject{int(test.subject):02d} session {test.session}")
+    for s in train:
+        check_rest_trials(TrialLayout.from_session(s),
+                          f"subject{int(s.subject):02d} session {s.session}")
+    calibration = nested_calibration(make_detector, train, n_folds, chunk)
+    X, y = zip(*(s.epochs(0.0, 5.0) for s in train))
+    detector = make_detector().fit(np.concatenate(X), np.concatenate(y))
+    record = record_decisions(detector, test.data, test.sfreq, chunk)
+    return SessionStreams(int(test.subject if subject is None else subject),
+                          int(test.session), calibration, record, layout)
+
+
+def _known_rest(streams: SessionStreams, n_trials: int):
+    """The decisions of the first ``n_trials`` rest trials of the held-out session (its
+    calibration part) and the layout without them (they are not scored)."""
+    lay = streams.layout
+    first = np.flatnonzero(lay.is_rest)[:n_trials]
+    if first.size < n_trials or first.size == int(lay.is_rest.sum()):
+        raise ValidationError("adapt_rest_trials", f"fewer than the {int(lay.is_rest.sum())} "
+                              "rest trials of the held-out session (some must stay scored)",
+                              n_trials)
+    mask = np.zeros(len(streams.record), dtype=bool)
+    for cue in lay.cues[first]:
+        mask |= (streams.record.times >= cue) & (streams.record.times <= cue + lay.duration)
+    r = streams.record
+    known = DecisionRecord(r.times[mask], r.scores[mask], r.labels[mask], r.confident[mask],
+                           r.classes)
+    keep = np.ones(lay.cues.size, dtype=bool)
+    keep[first] = False
+    return known, TrialLayout(lay.cues[keep], lay.labels[keep], lay.duration, lay.rest_label)
+
+
+def score_streams(streams: SessionStreams, make_policy: Callable[[], Any], curve=None,
+                  adapt_rest_trials: int = 0) -> SessionResult:
+    """Fit a fresh policy on ``streams.calibration``, run it over the held-out record and
+    score it (step 4 of :func:`evaluate_session`).
+
+    Parameters
+    ----------
+    adapt_rest_trials : int
+        With ``k > 0``, the first ``k`` rest trials of the held-out session are its
+        calibration part: their decisions go to the policy's ``adapt_rest`` (the rest
+        model adapted to the new session) and they are left out of the score.
+    """
+    check_int(adapt_rest_trials, "adapt_rest_trials", 0)
+    policy = make_policy()
+    policy.fit(*zip(*streams.calibration))
+    layout = streams.layout
+    if adapt_rest_trials:
+        if not hasattr(policy, "adapt_rest"):
+            raise ValidationError("adapt_rest_trials", "0 for a policy without adapt_rest",
+                                  adapt_rest_trials)
+        known, layout = _known_rest(streams, adapt_rest_trials)
+        policy.adapt_rest(known)
+    grace = _grace(policy)
+    times, labels = policy.run(streams.record)
+    result = SessionResult(streams.subject, streams.session,
+                           score_selections(times, labels, layout, grace),
+                           policy.operating_point(), calibration=dict(policy.calibration_))
+    for value in curve or ():
+        t, lab = policy.run(streams.record, **{policy.curve_parameter: value})
+        result.curve.append((value, score_selections(t, lab, layout, grace)))
+    return result
+
+
 def evaluate_session(make_detector: Callable[[], Any], make_policy, train: Sequence, test,
                      n_folds: int = 8, chunk: int = 32, curve=None,
                      subject: int | None = None):
@@ -200,28 +302,9 @@ def evaluate_session(make_detector: Callable[[], Any], make_policy, train: Seque
     single = not isinstance(make_policy, Mapping)
     makers = {"policy": make_policy} if single else dict(make_policy)
     curves = {"policy": curve} if single else dict(curve or {})
-    layout = TrialLayout.from_session(test)
-    check_rest_trials(layout, f"subject{int(test.subject):02d} session {test.session}")
-    for s in train:
-        check_rest_trials(TrialLayout.from_session(s),
-                          f"subject{int(s.subject):02d} session {s.session}")
-    calibration = nested_calibration(make_detector, train, n_folds, chunk)
-    X, y = zip(*(s.epochs(0.0, 5.0) for s in train))
-    detector = make_detector().fit(np.concatenate(X), np.concatenate(y))
-    record = record_decisions(detector, test.data, test.sfreq, chunk)
-    out = {}
-    for name, make in makers.items():
-        policy = make()
-        policy.fit(*zip(*calibration))
-        grace = _grace(policy)
-        times, labels = policy.run(record)
-        result = SessionResult(int(test.subject if subject is None else subject),
-                               int(test.session), score_selections(times, labels, layout, grace),
-                               policy.operating_point(), calibration=dict(policy.calibration_))
-        for value in curves.get(name) or ():
-            t, lab = policy.run(record, **{policy.curve_parameter: value})
-            result.curve.append((value, score_selections(t, lab, layout, grace)))
-        out[name] = result
+    streams = session_streams(make_detector, train, test, n_folds, chunk, subject)
+    out = {name: score_streams(streams, make, curves.get(name))
+           for name, make in makers.items()}
     return out["policy"] if single else out
 
 
@@ -241,13 +324,34 @@ def evaluate_self_paced(make_detector: Callable[[], Any], make_policy, sessions:
     return {name: [r[name] for r in per_session] for name in make_policy}
 
 
+def rate_interval(n_events: int, seconds: float, level: float = 0.95) -> list[float]:
+    """Exact two-sided (Garwood 1936) confidence interval of a Poisson rate, per minute."""
+    n = check_int(n_events, "n_events", 0)
+    t = check_number(seconds, "seconds", 0.0, low_open=True) / 60.0
+    a = 1.0 - check_number(level, "level", 0.0, 1.0, low_open=True, high_open=True)
+    lo = 0.0 if n == 0 else 0.5 * chi2.ppf(a / 2, 2 * n) / t
+    return [float(lo), float(0.5 * chi2.ppf(1 - a / 2, 2 * n + 2) / t)]
+
+
+def proportion_interval(k: int, n: int, level: float = 0.95) -> list[float]:
+    """Exact two-sided (Clopper-Pearson 1934) confidence interval of a proportion."""
+    n = check_int(n, "n", 1)
+    k = check_int(k, "k", 0, n)
+    a = 1.0 - check_number(level, "level", 0.0, 1.0, low_open=True, high_open=True)
+    lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
+    hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
+    return [lo, hi]
+
+
 def summarize_subject(results: Sequence[SessionResult]) -> dict:
     """One subject's held-out sessions pooled: every trial counted once.
 
     Returns
     -------
     dict
-        :meth:`SelfPacedScore.as_dict` of the pooled score, plus ``operating_points``
+        :meth:`SelfPacedScore.as_dict` of the pooled score, its exact 95 % intervals
+        (``target_success_ci95``: Clopper-Pearson over the target trials;
+        ``false_per_min_ci95``: Garwood over the rest seconds), ``operating_points``
         and ``calibration`` (one per held-out session) and, when curves were run,
         ``curve`` (``{"values", "target_success", "false_per_min"}`` pooled per value).
     """
@@ -255,6 +359,10 @@ def summarize_subject(results: Sequence[SessionResult]) -> dict:
     for r in results:
         total = total + r.score
     out = total.as_dict()
+    if total.n_target:
+        out["target_success_ci95"] = proportion_interval(total.n_correct, total.n_target)
+    if total.rest_seconds:
+        out["false_per_min_ci95"] = rate_interval(total.n_false, total.rest_seconds)
     out["operating_points"] = [{"session": int(r.session), **r.operating_point}
                                for r in results]
     out["calibration"] = [{"session": r.session, **r.calibration} for r in results]
@@ -271,3 +379,58 @@ def summarize_subject(results: Sequence[SessionResult]) -> dict:
                         "false_per_min": [float(c.false_per_min) for c in pooled],
                         "median_latency_s": [float(c.median_latency) for c in pooled]}
     return out
+
+
+def choose_leave_one_subject_out(summaries: Mapping[Any, Mapping[Any, dict]],
+                                 max_false_per_min: float = 1.0,
+                                 max_subject_false_per_min: float = 2.0) -> dict:
+    """For each subject, the candidate design chosen on the other subjects only.
+
+    Among the candidates whose results on the other subjects average at most
+    ``max_false_per_min`` false selections per minute of rest with none above
+    ``max_subject_false_per_min``, the one with the highest mean target success (ties:
+    fewer false selections, then candidate order); when none qualifies, the one with the
+    lowest worst-subject, then mean, false rate.
+
+    Parameters
+    ----------
+    summaries : mapping of candidate -> (mapping of subject -> dict)
+        :func:`summarize_subject` of every subject under every candidate (the same
+        subjects for each candidate, at least two).
+    max_false_per_min, max_subject_false_per_min : float
+        The targets the choice must meet on the other subjects.
+
+    Returns
+    -------
+    dict
+        subject -> the chosen candidate.
+    """
+    check_number(max_false_per_min, "max_false_per_min", 0.0, low_open=True)
+    check_number(max_subject_false_per_min, "max_subject_false_per_min", 0.0, low_open=True)
+    if not isinstance(summaries, Mapping) or not summaries:
+        raise ValidationError("summaries", "a non-empty mapping of candidate -> results "
+                              "per subject", summaries)
+    candidates = list(summaries)
+    subjects = list(summaries[candidates[0]])
+    for c in candidates:
+        if not isinstance(summaries[c], Mapping) or list(summaries[c]) != subjects:
+            raise ValidationError("summaries", f"results of the subjects {subjects} for "
+                                  "every candidate", f"{c!r}: {list(summaries[c])}"
+                                  if isinstance(summaries[c], Mapping) else summaries[c])
+    if len(subjects) < 2:
+        raise ValidationError("summaries", "results of at least two subjects", subjects)
+    chosen = {}
+    for left_out in subjects:
+        best: tuple | None = None
+        for rank, c in enumerate(candidates):
+            others = [summaries[c][s] for s in subjects if s != left_out]
+            success = float(np.mean([o["target_success"] for o in others]))
+            false = np.array([o["false_per_min"] for o in others], dtype=np.float64)
+            ok = false.mean() <= max_false_per_min and false.max() <= max_subject_false_per_min
+            key = ((1, success, -false.mean(), -rank) if ok
+                   else (0, -false.max(), -false.mean(), -rank))
+            if best is None or key > best[0]:
+                best = (key, c)
+        assert best is not None
+        chosen[left_out] = best[1]
+    return chosen
