@@ -281,7 +281,9 @@ class EvidencePolicy(BaseSelectionPolicy):
     rest_margin : float or None
         Log-odds by which the threshold must exceed the highest non-rest evidence
         (:math:`\\log b/(1-b)`) seen during the calibration's rest trials, and, after
-        :meth:`adapt_rest`, during the new session's known rest; None: no such rule.
+        :meth:`adapt_rest`, during the new session's known rest (when no threshold of
+        the grid clears it, fit keeps the settings that clear it by the most); None: no
+        such rule.
 
     Attributes
     ----------
@@ -373,8 +375,10 @@ class EvidencePolicy(BaseSelectionPolicy):
         # the threshold clears the highest evidence seen at calibration rest by the margin
         if self.rest_margin is None:
             return np.ones(len(settings), dtype=bool)
-        logit = np.array([_logit(s["threshold"]) for s in settings])
-        return logit >= self._rest_peaks + float(self.rest_margin) - 1e-12
+        slack = np.array([_logit(s["threshold"]) for s in settings]) - self._rest_peaks
+        clears = slack >= float(self.rest_margin) - 1e-12
+        # no threshold clears it: the settings that clear the rest evidence by the most
+        return clears if clears.any() else slack == slack.max()
 
     def _adopt(self, setting: dict) -> None:
         self.alpha_ = float(setting["alpha"])
@@ -413,7 +417,12 @@ class EvidencePolicy(BaseSelectionPolicy):
             if not items or not all(isinstance(d, Decision) for d in items):
                 raise ValidationError("decisions", "a DecisionRecord or a non-empty "
                                       "sequence of Decision objects", decisions)
-            record = DecisionRecord.from_decisions(items, self.classes_)
+            try:
+                record = DecisionRecord.from_decisions(items, self.classes_)
+            except ValidationError as exc:  # scores of another detector's classes
+                raise ValidationError("decisions", f"decisions with scores of the "
+                                      f"{len(self.classes_)} classes seen in fit",
+                                      exc.actual) from None
         if len(record) == 0:
             raise ValidationError("decisions", "at least one decision of known rest", 0)
         if [_key(c) for c in np.asarray(record.classes).tolist()] != [

@@ -154,7 +154,7 @@ class BaseSelectionPolicy(BaseEstimator):
                                   [s.rest_seconds for s in scores], self.false_confidence)
 
     def _feasible(self, settings: list[dict]) -> np.ndarray:
-        """Settings a subclass allows besides the caps (all by default)."""
+        """Settings a subclass allows besides the caps (all by default; never none)."""
         return np.ones(len(settings), dtype=bool)
 
     def _best(self, scores: list[SelfPacedScore], settings: list[dict]) -> int:
@@ -165,9 +165,9 @@ class BaseSelectionPolicy(BaseEstimator):
         allowed = self._feasible(settings)
         if self.max_extra_per_trial is not None:
             extra = np.array([s.n_extra / max(s.n_target, 1) for s in scores])
-            allowed &= extra <= float(self.max_extra_per_trial) + 1e-12
-        if not allowed.any():  # no setting passes the rest margin / extra rule
-            allowed[:] = True
+            passes = allowed & (extra <= float(self.max_extra_per_trial) + 1e-12)
+            # none passes: the allowed settings with the fewest extra selections
+            allowed = passes if passes.any() else allowed & (extra == extra[allowed].min())
         feasible = allowed & (false <= float(self.max_false_per_min) + 1e-12)
         if not feasible.any():  # nothing meets the cap: the quietest allowed setting
             feasible = allowed & (false == false[allowed].min())
