@@ -640,33 +640,72 @@ def _ci(entry: dict, key: str, digits: int) -> str:
 
 def _self_paced_summary(d: dict):
     header = ["policy", "target success [95 % CI]", "false selections / min of rest "
-              "[95 % CI]", "median latency (s)"]
-    return header, [[f"`{e['policy']}`", _ci(e, "target_success", 3),
-                     _ci(e, "false_per_min", 2), fmt(e["median_latency_s"], 2)]
-                    for e in _self_paced_entries(d)]
+              "[95 % CI]", "worst subject (false / min)", "median latency (s)"]
+    rows = []
+    for e in _self_paced_entries(d):
+        worst = max(p["false_per_min"] for p in e["per_subject"].values())
+        rows.append([f"`{e['policy']}`, nested within subject", _ci(e, "target_success", 3),
+                     _ci(e, "false_per_min", 2), fmt(worst, 2), fmt(e["median_latency_s"], 2)])
+        if e is d and d.get("loso"):
+            lo = d["loso"]
+            rows.append([f"`{e['policy']}`, **leave one subject out**",
+                         _ci(lo, "target_success", 3), _ci(lo, "false_per_min", 2),
+                         fmt(lo["max_subject_false_per_min"], 2),
+                         fmt(lo["median_latency_s"], 2)])
+        if e is d and d.get("adapt_rest"):
+            a = d["adapt_rest"]
+            worst = max(p["false_per_min"] for p in a["per_subject"].values())
+            rows.append([f"`{e['policy']}`, nested, rest adapted on the held-out session's "
+                         f"first {a['rest_trials']} rest trials (not scored)",
+                         _ci(a, "target_success", 3), _ci(a, "false_per_min", 2),
+                         fmt(worst, 2), fmt(a["median_latency_s"], 2)])
+    return header, rows
 
 
 def _self_paced_chosen(points: list[dict]) -> str:
-    return "; ".join(", ".join(f"{k} {v}" for k, v in p.items() if k != "session")
+    return "; ".join(", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                               for k, v in p.items() if k != "session")
                      for p in points)
 
 
+def _subject_ci(p: dict, key: str, digits: int) -> str:
+    ci = p.get(f"{key}_ci95")
+    value = fmt(p[key], digits)
+    return value if ci is None else f"{value} [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]"
+
+
 def _self_paced_subjects(d: dict):
-    header = ["subject", "policy", "success", "right / wrong (of which the previous "
-              "stimulus) / missed", "false (rest s)",
-              "false / min", "median latency (s)", "repeats", "fit chose (per held-out "
-              "session)"]
+    header = ["subject", "policy", "success [95 % CI]", "right / wrong (of which the "
+              "previous stimulus) / missed", "false (rest s)",
+              "false / min [95 % CI]", "median latency (s)", "extra in target trials",
+              "fit chose (per held-out session)"]
     rows = []
     for s in d["per_subject"]:
-        for e in _self_paced_entries(d):
-            p = e["per_subject"][s]
-            rows.append([f"S{int(s):02d}", f"`{e['policy']}`", fmt(p["target_success"]),
+        entries = [(f"`{e['policy']}`", e["per_subject"][s]) for e in _self_paced_entries(d)]
+        if d.get("loso"):
+            lo = d["loso"]["per_subject"][s]
+            entries.insert(1, (f"`{d['policy']}` LOSO ({lo['chosen']})", lo))
+        for name, p in entries:
+            rows.append([f"S{int(s):02d}", name, _subject_ci(p, "target_success", 3),
                          f"{p['n_correct']} / {p['n_wrong']} ({p.get('n_wrong_previous', '—')})"
                          f" / {p['n_missed']}",
-                         f"{p['n_false']} ({p['rest_s']:.0f})", fmt(p["false_per_min"], 2),
+                         f"{p['n_false']} ({p['rest_s']:.0f})",
+                         _subject_ci(p, "false_per_min", 2),
                          fmt(p["median_latency_s"], 2), p["n_extra"],
                          _self_paced_chosen(p["operating_points"])])
     return header, rows
+
+
+def _self_paced_candidates(d: dict):
+    lo = d["loso"]
+    header = ["candidate", "mean target success (8 subjects)", "mean false / min",
+              "worst subject false / min", "chosen for (leave one subject out)"]
+    return header, [[f"`{k}`" + (" (default)" if k == lo["default"] else ""),
+                     fmt(c["target_success"]), fmt(c["false_per_min"], 2),
+                     fmt(c["max_subject_false_per_min"], 2),
+                     ", ".join(f"S{int(s):02d}" for s, p in lo["per_subject"].items()
+                               if p["chosen"] == k) or "—"]
+                    for k, c in lo["candidates"].items()]
 
 
 def _self_paced_curve(policy: str):
@@ -679,6 +718,7 @@ def _self_paced_curve(policy: str):
     return _view
 
 
+view("self_paced.json", "candidates")(_self_paced_candidates)
 for _file in ("self_paced.json", "self_paced_window4.json"):
     view(_file, "summary")(_self_paced_summary)
     view(_file, "per-subject")(_self_paced_subjects)
@@ -964,10 +1004,16 @@ def _summary_rows(r: dict) -> list[list[str]]:
                      "[moabb](docs/moabb.md)", _cmd(d)])
     if "self_paced.json" in r:
         d = r["self_paced.json"]
+        loso = d.get("loso")
         rows.append([f"self-paced SSVEP on the continuous recordings ({d['policy']} policy, "
-                     "operating point chosen by nested CV)",
-                     f"{pct(d['target_success'])} of target trials right at "
-                     f"{d['false_per_min']:.2f} false selections / min of rest",
+                     "operating point chosen by nested CV"
+                     + (", design chosen leave one subject out)" if loso else ")"),
+                     (f"{pct(loso['target_success'])} of target trials right at "
+                      f"{loso['false_per_min']:.2f} false selections / min of rest (leave one "
+                      f"subject out; nested within subject {pct(d['target_success'])} at "
+                      f"{d['false_per_min']:.2f})" if loso else
+                      f"{pct(d['target_success'])} of target trials right at "
+                      f"{d['false_per_min']:.2f} false selections / min of rest"),
                      f"plain dwell {pct(d['baseline']['target_success'])} at "
                      f"{d['baseline']['false_per_min']:.2f} / min",
                      "[self-paced](docs/self_paced.md)", _cmd(d)])

@@ -12,10 +12,17 @@
 # its stimulus (grace = the policy's refractory time, 1 s); every selection inside a rest
 # trial [cue, cue + 5 s] is a false selection, counted per minute of rest.
 #
+# Two figures: *nested within subject* (the evidence policy with its defaults, fitted on
+# each subject's training session) and **leave one subject out** (LOSO): the policy's
+# `rest_margin` chosen for each subject among `--margins` on the other subjects' results
+# only, then fitted on the subject's own training session — the figure a new user can
+# expect. A third run adapts the rest model on the held-out session's first
+# `--adapt-rest-trials` rest trials (then not scored).
+#
 # Without the recordings it runs on synthetic sessions from `bcicore.simulate.attention`.
 #
 # Run: `python examples/self_paced_ssvep.py --json docs/results/self_paced.json`, then
-# `python docs/render.py` (about 1 h on one busy core for 8 subjects and two policies).
+# `python docs/render.py` (about 20 min of one core for 8 subjects).
 
 # %%
 from __future__ import annotations

@@ -213,8 +213,12 @@ def test_adapt_rest_raises_the_threshold_above_new_rest_bursts_and_never_lowers_
     assert before.size >= 1  # the fitted threshold selects on this rest
     raised = pol.adapt_rest(_record(noisy).decisions())
     assert raised > fitted and pol.fit_threshold_ == fitted
-    assert math.log(raised / (1 - raised)) >= pol.rest_peak_ + 1.0 - 1e-9 or (
-        raised == max(THRESHOLDS))
+    logit = math.log(raised / (1 - raised))
+    # rest_margin above the new rest evidence, but never above what the attended class
+    # reached in half of the calibration's target trials (the user must still select)
+    ceiling = min(pol.target_peak_, math.log(THRESHOLDS[-1] / (1 - THRESHOLDS[-1])))
+    assert logit == pytest.approx(min(pol.rest_peak_ + 1.0, ceiling), abs=1e-9)
+    assert pol.calibration_["target_peak_log_odds"] == pol.target_peak_
     after, _ = pol.run(_record(noisy))
     assert after.size == 0  # the same rest no longer selects
     assert pol.adapt_rest(quiet) == raised  # calls accumulate, never lower
@@ -222,6 +226,16 @@ def test_adapt_rest_raises_the_threshold_above_new_rest_bursts_and_never_lowers_
     times, labels = pol.run(_record(np.concatenate([_episode(0, 8, 0.8),
                                                     _episode(3, 24, 0.99)])))
     assert labels.tolist() == [21.0]
+
+
+def test_adapt_rest_never_raises_the_threshold_beyond_the_attended_evidence():
+    pol = _fitted()
+    # rest that looks like attention for 10 s: the threshold stops at the target peak
+    pol.adapt_rest(_record(_episode(2, 40, 0.97)))
+    assert pol.threshold_ == pytest.approx(1 / (1 + math.exp(-pol.target_peak_)))
+    rec, layout = _calibration()
+    times, labels = pol.run(rec)
+    assert times.size >= 1  # the calibration's looks still select
 
 
 def test_adapt_rest_applies_to_a_running_stream():

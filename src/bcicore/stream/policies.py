@@ -45,6 +45,7 @@ from .policy_base import (
     THRESHOLDS,
     BaseSelectionPolicy,
     _key,
+    _label_indices,
     _logit,
     _sigmoid,
     poisson_rate_upper,
@@ -300,6 +301,10 @@ class EvidencePolicy(BaseSelectionPolicy):
     rest_peak_ : float
         Highest non-rest evidence (log-odds) seen at known rest under the chosen setting:
         the calibration's rest trials, then every stretch given to :meth:`adapt_rest`.
+    target_peak_ : float
+        Median over the calibration's target trials of the highest evidence (log-odds)
+        of the cued class in ``[cue + grace, cue + duration]``: the ceiling of
+        :meth:`adapt_rest`.
     """
 
     requires_fit = True
@@ -388,6 +393,28 @@ class EvidencePolicy(BaseSelectionPolicy):
         settings = self._settings()
         self.rest_peak_ = float(self._rest_peaks[settings.index(setting)])
 
+    def _after_fit(self, records, layouts, grace: float) -> None:
+        # the evidence the attended class reaches in calibration target trials: what
+        # adapt_rest may not raise the threshold beyond (a user must still select)
+        peaks = []
+        keys = [_key(c) for c in np.asarray(self.classes_).tolist()]
+        for rec, lay in zip(records, layouts):
+            runner = self._runner([self._chosen()])
+            index = _label_indices(rec.labels, list(np.asarray(rec.classes).tolist()))
+            log_b = np.empty((len(rec), len(keys)))
+            for i in range(len(rec)):
+                runner.step(rec.times[i], rec.scores[i], index[i], rec.confident[i])
+                log_b[i] = runner.log_b[0]
+            for cue, label in zip(lay.cues, lay.labels):
+                if label == lay.rest_label or label not in keys:
+                    continue
+                inside = (rec.times >= cue + grace) & (rec.times <= cue + lay.duration)
+                if inside.any():
+                    top = min(float(log_b[inside, keys.index(label)].max()), -1e-15)
+                    peaks.append(top - math.log(-math.expm1(top)))
+        self.target_peak_ = float(np.median(peaks)) if peaks else math.inf
+        self.calibration_["target_peak_log_odds"] = self.target_peak_
+
     def adapt_rest(self, decisions) -> float:
         """Adapt the rest model to the new session from a stretch known to be rest.
 
@@ -396,8 +423,9 @@ class EvidencePolicy(BaseSelectionPolicy):
         selection) are filtered with the chosen setting from a fresh state; the highest
         non-rest evidence among them joins :attr:`rest_peak_`, and the threshold is
         raised (never lowered) to ``rest_margin`` log-odds above it, at most to the
-        largest of ``thresholds``. Calls accumulate; a running stream keeps its state
-        and uses the new threshold from its next decision.
+        largest of ``thresholds`` and to :attr:`target_peak_` (so that a look still
+        selects: a loop must not stall). Calls accumulate; a running stream keeps its
+        state and uses the new threshold from its next decision.
 
         Parameters
         ----------
@@ -434,7 +462,9 @@ class EvidencePolicy(BaseSelectionPolicy):
                                      rest=np.ones(len(record), dtype=bool), peaks=True)
         self.rest_peak_ = max(self.rest_peak_, float(peak[0]))
         margin = 0.0 if self.rest_margin is None else float(self.rest_margin)
-        top = max(float(v) for v in self.thresholds)
+        # never above the grid, nor above the evidence the attended class reached in half
+        # of the calibration's target trials (a threshold no look reaches stalls the user)
+        top = min(max(float(v) for v in self.thresholds), _sigmoid(self.target_peak_))
         needed = min(_sigmoid(self.rest_peak_ + margin), top)
         self.threshold_ = max(self.threshold_, needed)
         stream = getattr(self, "_stream", None)

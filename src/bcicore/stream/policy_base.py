@@ -142,8 +142,12 @@ class BaseSelectionPolicy(BaseEstimator):
                              "n_target": int(s.n_target), "rest_s": float(s.rest_seconds),
                              "n_settings": len(settings),
                              "rest_peak_log_odds": float(self._rest_peaks[best])}
+        self._after_fit(records, layouts, grace)
         self._stream = None  # the next update starts a stream with the chosen setting
         return self
+
+    def _after_fit(self, records, layouts, grace: float) -> None:
+        """What a subclass learns from the calibration at the chosen setting."""
 
     def _false_measure(self, scores: list[SelfPacedScore]) -> np.ndarray:
         """False selections per minute as fit weighs them: the upper confidence bound at
