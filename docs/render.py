@@ -698,7 +698,7 @@ def _self_paced_subjects(d: dict):
 
 def _self_paced_candidates(d: dict):
     lo = d["loso"]
-    header = ["candidate", "mean target success (8 subjects)", "mean false / min",
+    header = ["candidate", "mean target success (all subjects, nested)", "mean false / min",
               "worst subject false / min", "chosen for (leave one subject out)"]
     return header, [[f"`{k}`" + (" (default)" if k == lo["default"] else ""),
                      fmt(c["target_success"]), fmt(c["false_per_min"], 2),

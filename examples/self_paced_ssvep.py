@@ -81,10 +81,13 @@ parser.add_argument("--baseline", default="dwell",
                     help="baseline selection policy plugin ('' for none)")
 parser.add_argument("--n-folds", type=int, default=8,
                     help="folds of the nested calibration inside each training session")
-parser.add_argument("--margins", type=float, nargs="*", default=[0.0, 0.5, 1.0, 1.25, 1.5, 2.0],
-                    help="rest_margin candidates (log-odds) of the evidence policy among which "
-                    "the leave-one-subject-out choice is made for each subject on the other "
+parser.add_argument("--margins", type=float, nargs="*", default=[0.0, 0.5, 1.25, 2.0],
+                    help="rest_margin candidates (log-odds) of the evidence policy; with "
+                    "--min-thresholds they span the candidates among which the "
+                    "leave-one-subject-out choice is made for each subject on the other "
                     "subjects' results (none: no leave-one-subject-out figure)")
+parser.add_argument("--min-thresholds", type=float, nargs="+", default=[0.0, 0.9, 0.95, 0.98],
+                    help="min_threshold candidates of the evidence policy (0: no floor)")
 parser.add_argument("--adapt-rest-trials", type=int, default=4,
                     help="also run the policy with the rest model adapted to the held-out "
                     "session on its first K rest trials (not scored then); 0: not run")
@@ -236,14 +239,24 @@ def _line(subject, name, s):
             f"fit chose {chosen}")
 
 
+def _key(margin, floor):
+    return f"rest_margin={margin:g}, min_threshold={'None' if floor is None else f'{floor:g}'}"
+
+
 def _margin_candidates(policy_name):
     factory = plugins.get_factory("selection", policy_name)
-    if "rest_margin" not in factory().get_params():
+    params = factory().get_params()
+    if "rest_margin" not in params or not args.margins:
         return {}
-    default = factory().rest_margin
-    return {f"rest_margin={m:g}": (lambda m=m: plugins.create("selection", policy_name,
-                                                              rest_margin=m))
-            for m in args.margins if m != default}, f"rest_margin={default:g}"
+    default = _key(params["rest_margin"], params.get("min_threshold"))
+    floors = [None if f <= 0 else f for f in args.min_thresholds]
+    out = {}
+    for m in args.margins:
+        for f in floors:
+            if _key(m, f) != default:
+                out[_key(m, f)] = (lambda m=m, f=f: plugins.create(
+                    "selection", policy_name, rest_margin=m, min_threshold=f))
+    return out, default
 
 
 def evaluate(policy_names):

@@ -134,7 +134,7 @@ def test_streaming_update_gives_exactly_the_batch_run(seed, cut):
     states = np.repeat(rng.integers(0, 4, 12), 16)
     probas = np.array([rng.dirichlet(np.where(np.arange(4) == s, 8.0, 1.0)) for s in states])
     rec = _record(probas)
-    for pol in (_fitted_evidence(alphas=(0.8,), thresholds=(0.8,)),
+    for pol in (_fitted_evidence(alphas=(0.8,), thresholds=(0.8,), min_threshold=None),
                 DwellPolicy(k=3, ks=None, refractory=0.5)):
         times, labels = pol.run(rec)
         pol.reset()
@@ -153,7 +153,7 @@ def test_choices_are_invariant_to_a_shift_of_stream_time():
     rng = np.random.default_rng(3)
     states = np.repeat(rng.integers(0, 4, 10), 20)
     probas = np.array([rng.dirichlet(np.where(np.arange(4) == s, 6.0, 1.0)) for s in states])
-    pol = _fitted_evidence(thresholds=(0.85,))
+    pol = _fitted_evidence(thresholds=(0.85,), min_threshold=None)
     t0, lab0 = pol.run(_record(probas))
     t1, lab1 = pol.run(_record(probas, t0=1234.5))
     assert t0.size > 0

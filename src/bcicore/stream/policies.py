@@ -285,6 +285,10 @@ class EvidencePolicy(BaseSelectionPolicy):
         :meth:`adapt_rest`, during the new session's known rest (when no threshold of
         the grid clears it, fit keeps the settings that clear it by the most); None: no
         such rule.
+    min_threshold : float or None
+        Lowest threshold fit may choose (a floor shared by every user, chosen leave one
+        subject out on the development subjects: 40 s of one session's rest cannot vouch
+        for a lower one); None: no floor.
 
     Attributes
     ----------
@@ -313,7 +317,7 @@ class EvidencePolicy(BaseSelectionPolicy):
     def __init__(self, alphas=(0.35, 0.5, 0.7, 1.0), hazards=(0.01, 0.03, 0.1),
                  thresholds=THRESHOLDS, releases=(0.5,), refractory=1.0, rest_label=0.0,
                  false_cost=0.1, max_false_per_min=2.0, false_confidence=0.7,
-                 max_extra_per_trial=0.25, rest_margin=1.25):
+                 max_extra_per_trial=0.25, rest_margin=0.0, min_threshold=0.9):
         self.alphas = alphas
         self.hazards = hazards
         self.thresholds = thresholds
@@ -325,6 +329,7 @@ class EvidencePolicy(BaseSelectionPolicy):
         self.false_confidence = false_confidence
         self.max_extra_per_trial = max_extra_per_trial
         self.rest_margin = rest_margin
+        self.min_threshold = min_threshold
 
     def _prepare(self, records: list[DecisionRecord]) -> None:
         classes = list(np.asarray(records[0].classes).tolist())
@@ -356,7 +361,15 @@ class EvidencePolicy(BaseSelectionPolicy):
                 "releases": lambda v, a: check_numbers(v, a, 0.0, 1.0, low_open=True,
                                                        allow_none_items=True),
                 "rest_label": lambda v, a: check_number(v, a),
-                "rest_margin": lambda v, a: check_number(v, a, 0.0, allow_none=True)}
+                "rest_margin": lambda v, a: check_number(v, a, 0.0, allow_none=True),
+                "min_threshold": self._check_min_threshold}
+
+    def _check_min_threshold(self, value, name) -> None:
+        floor = check_number(value, name, 0.0, 1.0, high_open=True, allow_none=True)
+        top = max(float(v) for v in check_numbers(self.thresholds, "thresholds", 0.0, 1.0,
+                                                  low_open=True))
+        if floor is not None and floor > top:
+            raise ValidationError(name, f"at most the largest of thresholds ({top})", value)
 
     def _settings(self) -> list[dict]:
         grids = {"alpha": self.alphas, "hazard": self.hazards, "threshold": self.thresholds,
@@ -377,13 +390,17 @@ class EvidencePolicy(BaseSelectionPolicy):
         return [dict(zip(grids, combo)) for combo in itertools.product(*grids.values())]
 
     def _feasible(self, settings: list[dict]) -> np.ndarray:
-        # the threshold clears the highest evidence seen at calibration rest by the margin
+        # the threshold clears the highest evidence seen at calibration rest by the margin,
+        # and is not below the floor (a population prior: one calibration session's 40 s
+        # of rest cannot vouch for a lower threshold)
+        theta = np.array([float(s["threshold"]) for s in settings])
+        floor = theta >= (0.0 if self.min_threshold is None else float(self.min_threshold))
         if self.rest_margin is None:
-            return np.ones(len(settings), dtype=bool)
-        slack = np.array([_logit(s["threshold"]) for s in settings]) - self._rest_peaks
-        clears = slack >= float(self.rest_margin) - 1e-12
+            return floor
+        slack = np.array([_logit(t) for t in theta]) - self._rest_peaks
+        clears = floor & (slack >= float(self.rest_margin) - 1e-12)
         # no threshold clears it: the settings that clear the rest evidence by the most
-        return clears if clears.any() else slack == slack.max()
+        return clears if clears.any() else floor & (slack == slack[floor].max())
 
     def _adopt(self, setting: dict) -> None:
         self.alpha_ = float(setting["alpha"])
