@@ -68,7 +68,8 @@ def test_operating_point_is_bounded_and_adapted_on_a_real_subject(ssvep_exo_path
     assert cal["rest_s"] == 40.0 and cal["n_false"] == 0
     assert cal["false_bound_per_min"] <= 2.0
     theta = res.operating_point["threshold"]
-    assert math.log(theta / (1 - theta)) >= cal["rest_peak_log_odds"] + 1.25 - 1e-9
+    assert math.log(theta / (1 - theta)) >= cal["rest_peak_log_odds"] - 1e-9  # margin 0
+    assert theta >= 0.98  # the floor
     assert res.operating_point["release"] == 0.5
     assert cal["n_extra"] <= 0.25 * cal["n_target"]
     # subject 03 is among the clearest: the bounded point still selects most trials
@@ -79,21 +80,23 @@ def test_operating_point_is_bounded_and_adapted_on_a_real_subject(ssvep_exo_path
     assert adapted.operating_point["threshold"] >= theta
 
 
-MARGINS = (0.0, 0.5, 1.0, 1.25, 1.5, 2.0)
+# the candidates of examples/self_paced_ssvep.py: rest_margin x min_threshold
+CANDIDATES = [(m, f) for m in (0.0, 0.5, 1.25, 2.0) for f in (None, 0.9, 0.95, 0.98)]
 
 
 @pytest.mark.slow
 def test_self_paced_nested_and_leave_one_subject_out_figures(ssvep_exo_path):
-    nested, candidates = [], {m: {} for m in MARGINS}
+    nested, candidates = [], {c: {} for c in CANDIDATES}
     for subject in range(1, 9):
         streams = leave_one_session_out(
             load_ssvep_exo(subject, path=ssvep_exo_path),
             lambda train, test: session_streams(_detector, train, test))
-        for m in MARGINS:
-            results = [score_streams(st, _evidence(rest_margin=m)) for st in streams]
+        for m, f in CANDIDATES:
+            results = [score_streams(st, _evidence(rest_margin=m, min_threshold=f))
+                       for st in streams]
             assert all(r.operating_point["threshold"] < 1 for r in results)
-            candidates[m][subject] = summarize_subject(results)
-        nested.append(candidates[1.25][subject])  # the default
+            candidates[(m, f)][subject] = summarize_subject(results)
+        nested.append(candidates[(0.0, 0.98)][subject])  # the default
     assert sum(s["n_target"] for s in nested) == 8 * 2 * 24  # every trial counted
     success = np.mean([s["target_success"] for s in nested])
     false = np.mean([s["false_per_min"] for s in nested])

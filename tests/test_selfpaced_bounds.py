@@ -184,12 +184,27 @@ def test_new_parameters_bad_input_named():
     for bad in ({"false_confidence": 1.0}, {"false_confidence": 0.0},
                 {"false_confidence": "high"}, {"max_extra_per_trial": -1},
                 {"max_extra_per_trial": "x"}, {"rest_margin": -0.5},
-                {"rest_margin": float("nan")}):
+                {"rest_margin": float("nan")}, {"min_threshold": 1.0},
+                {"min_threshold": -0.1}, {"min_threshold": "high"}):
         name = next(iter(bad))
         with pytest.raises(ValidationError, match=name):
             EvidencePolicy(**bad).fit([rec], [layout])
+    with pytest.raises(ValidationError, match="min_threshold.*largest of thresholds"):
+        EvidencePolicy(thresholds=(0.7, 0.8), min_threshold=0.9).fit([rec], [layout])
     with pytest.raises(ValidationError, match="false_confidence"):
         plugins.create("selection", "dwell", false_confidence=2).fit([rec], [layout])
+
+
+def test_fit_never_goes_below_the_floor():
+    rec, layout = _calibration()
+    free = EvidencePolicy(alphas=(1.0,), hazards=(0.03,), rest_margin=None,
+                          false_confidence=None, min_threshold=None).fit([rec], [layout])
+    assert free.threshold_ < 0.99
+    for floor in (0.99, 0.999):
+        pol = EvidencePolicy(alphas=(1.0,), hazards=(0.03,), rest_margin=None,
+                             false_confidence=None, min_threshold=floor).fit([rec], [layout])
+        assert pol.threshold_ >= floor
+        assert pol.threshold_ == min(t for t in THRESHOLDS if t >= floor)
 
 
 # ---------------------------------------------------------------------------------------

@@ -317,7 +317,7 @@ class EvidencePolicy(BaseSelectionPolicy):
     def __init__(self, alphas=(0.35, 0.5, 0.7, 1.0), hazards=(0.01, 0.03, 0.1),
                  thresholds=THRESHOLDS, releases=(0.5,), refractory=1.0, rest_label=0.0,
                  false_cost=0.1, max_false_per_min=2.0, false_confidence=0.7,
-                 max_extra_per_trial=0.25, rest_margin=0.0, min_threshold=0.9):
+                 max_extra_per_trial=0.25, rest_margin=0.0, min_threshold=0.98):
         self.alphas = alphas
         self.hazards = hazards
         self.thresholds = thresholds
