@@ -50,7 +50,8 @@ def _reference_posteriors(probas, alpha, hazard):
 
 def _fitted_evidence(**grid) -> EvidencePolicy:
     """An evidence policy fitted on a trivial calibration stream with a one-point grid."""
-    params = {"alphas": (0.7,), "hazards": (0.03,), "thresholds": (0.9,), "releases": (0.5,)}
+    params = {"alphas": (0.7,), "hazards": (0.03,), "thresholds": (0.9,), "releases": (0.5,),
+              "min_threshold": None}
     params.update(grid)
     rec = _record(np.concatenate([_episode(0, 40, 0.9), _episode(1, 24, 0.9)]))
     layout = TrialLayout([0.25, 10.25], [0.0, 13.0], duration=5.0)

@@ -101,16 +101,18 @@ def test_self_paced_nested_and_leave_one_subject_out_figures(ssvep_exo_path):
     success = np.mean([s["target_success"] for s in nested])
     false = np.mean([s["false_per_min"] for s in nested])
     report = [(round(s["target_success"], 3), round(s["false_per_min"], 2)) for s in nested]
-    assert success >= 0.70, report
-    assert false <= 2.0, report
+    assert success >= 0.80, report
+    assert false <= 1.0, report
+    assert max(s["false_per_min"] for s in nested) <= 2.0, report
     chosen = choose_leave_one_subject_out(candidates)
     loso = [candidates[chosen[s]][s] for s in range(1, 9)]
     loso_success = np.mean([s["target_success"] for s in loso])
     loso_false = np.mean([s["false_per_min"] for s in loso])
     report = [(chosen[s], round(p["target_success"], 3), round(p["false_per_min"], 2))
               for s, p in zip(range(1, 9), loso)]
-    # issue 22's targets (>= 0.80, <= 1.0 on average, <= 2.0 on every subject) with the
-    # figures measured in docs/results/self_paced.json
+    # issue 22's targets: >= 0.80 and <= 1.0 / min on average are met; <= 2.0 on every
+    # subject is not (subject 02: 3 false selections in 80 s, docs/self_paced.md), so
+    # the worst subject is held at what docs/results/self_paced.json measured
     assert loso_false <= 1.0, report
-    assert loso_success >= 0.75, report
+    assert loso_success >= 0.80, report
     assert max(p["false_per_min"] for p in loso) <= 2.25, report

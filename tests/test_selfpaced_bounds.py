@@ -134,7 +134,8 @@ def test_intervals_known_values_and_cover_the_estimate():
 def test_the_upper_bound_refuses_a_setting_the_point_estimate_accepts():
     rec, layout = _calibration()  # 8 rest trials = 40 s, one burst each
     grid = {"alphas": (1.0,), "hazards": (0.03,), "thresholds": (0.9, 0.99999),
-            "releases": (0.5,), "rest_margin": None, "false_cost": 0.0}
+            "releases": (0.5,), "rest_margin": None, "false_cost": 0.0,
+            "min_threshold": None}
     point = EvidencePolicy(false_confidence=None, max_false_per_min=20.0, **grid).fit(
         [rec], [layout])
     assert point.threshold_ == 0.9 and point.calibration_["n_false"] == 8  # 12 / min
@@ -154,7 +155,8 @@ def test_the_threshold_clears_the_calibration_rest_evidence_by_the_margin():
     top = math.log(THRESHOLDS[-1] / (1 - THRESHOLDS[-1]))
     for margin in (0.0, 1.0, 2.5, 20.0):
         pol = EvidencePolicy(alphas=(1.0,), hazards=(0.03,), releases=(0.5,),
-                             rest_margin=margin, false_confidence=None).fit([rec], [layout])
+                             rest_margin=margin, false_confidence=None,
+                             min_threshold=None).fit([rec], [layout])
         logit = math.log(pol.threshold_ / (1 - pol.threshold_))
         if pol.rest_peak_ + margin <= top:
             assert logit >= pol.rest_peak_ + margin - 1e-9
@@ -163,7 +165,7 @@ def test_the_threshold_clears_the_calibration_rest_evidence_by_the_margin():
         # the bursts reach a posterior above 0.9, below what the attended trials reach
         assert math.log(9.0) < pol.rest_peak_ < top
     loose = EvidencePolicy(alphas=(1.0,), hazards=(0.03,), releases=(0.5,), rest_margin=None,
-                           false_confidence=None).fit([rec], [layout])
+                           false_confidence=None, min_threshold=None).fit([rec], [layout])
     assert loose.threshold_ < pol.threshold_
 
 
@@ -212,7 +214,8 @@ def test_fit_never_goes_below_the_floor():
 
 def _fitted(**kw):
     rec, layout = _calibration()
-    params = {"alphas": (1.0,), "hazards": (0.03,), "releases": (0.5,), "rest_margin": 1.0}
+    params = {"alphas": (1.0,), "hazards": (0.03,), "releases": (0.5,), "rest_margin": 1.0,
+              "min_threshold": None}
     params.update(kw)
     return EvidencePolicy(**params).fit([rec], [layout])
 
