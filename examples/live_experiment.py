@@ -1,27 +1,26 @@
-"""A live experiment with virtual subjects: calibrate, then Study I live, then day 2.
+# %% [markdown]
+# # A live experiment with virtual subjects: calibrate, then Study I live, then day 2
+#
+# Every subject runs the commands a lab runs, as child processes, in wall-clock time:
+# `bcicore virtual-subject` (the person and the amplifier, its SNR drawn from the Study I
+# accuracy distribution: `bcicore.simulate.stream_users.StreamUsers`), `bcicore
+# calibrate` (cued trials on the page, recorded, fitted, saved), `bcicore session` day 1
+# (train a route by steering, then run it as a skill) and day 2 (the same store: the skill
+# again), each page in headless Chromium, EEG and markers over LSL on loopback, the skill
+# store in SQLite. Then the same users (seeds, SNRs) run the in-memory Study I
+# (`bcicore_robot.studies.study1_user` with a stream-driven selector, one training
+# and one hierarchical trial) and the two are compared.
+#
+# Usage: `python examples/live_experiment.py --paradigm ssvep --subjects 3 --seed 0
+# --json results/live_experiment.json`.
+#
+# Writes `paradigm`, `subjects`, `success_rate`, `selections` (per trial: mean,
+# median, ci95), `false_per_min_watching`, `calibration_accuracy`, `online_accuracy`,
+# `latency_ms` (`sample_to_command`, `command_to_paint`: p50, p99),
+# `replay_matches_live`, `agrees_with_simulation` and the per-subject rows. Only
+# `--paradigm ssvep` is built (P300 exits with status 2).
 
-Every subject runs the commands a lab runs, as child processes, in wall-clock time:
-``bcicore virtual-subject`` (the person and the amplifier, its SNR drawn from the Study I
-accuracy distribution: :class:`bcicore.simulate.stream_users.StreamUsers`), ``bcicore
-calibrate`` (cued trials on the page, recorded, fitted, saved), ``bcicore session`` day 1
-(train a route by steering, then run it as a skill) and day 2 (the same store: the skill
-again), each page in headless Chromium, EEG and markers over LSL on loopback, the skill
-store in SQLite. Then the same users (seeds, SNRs) run the in-memory Study I
-(:func:`bcicore_robot.studies.study1_user` with a stream-driven selector, one training
-and one hierarchical trial) and the two are compared.
-
-Usage::
-
-    python examples/live_experiment.py --paradigm ssvep --subjects 3 --seed 0 \\
-        --json results/live_experiment.json
-
-Writes ``paradigm``, ``subjects``, ``success_rate``, ``selections`` (per trial: mean,
-median, ci95), ``false_per_min_watching``, ``calibration_accuracy``, ``online_accuracy``,
-``latency_ms`` (``sample_to_command``, ``command_to_paint``: p50, p99),
-``replay_matches_live``, ``agrees_with_simulation`` and the per-subject rows. Only
-``--paradigm ssvep`` is built (P300 exits with status 2).
-"""
-
+# %%
 from __future__ import annotations
 
 import argparse

@@ -215,9 +215,14 @@ def _skill_use(skill):
 
 
 def _plant_use(plant):
-    plant.apply("left")
+    # a turn in the plant's own vocabulary ("left" for the walking plant, "@TRNL" for
+    # the grid robot)
+    commands = list(getattr(plant, "commands", ()) or ())
+    plant.apply("left" if not commands or "left" in commands else
+                ("@TRNL" if "@TRNL" in commands else commands[0]))
     plant.step(0.5)
-    plant.steer(0.3)
+    if hasattr(plant, "steer"):  # a plant with a heading to set (not the grid robot)
+        plant.steer(0.3)
     plant.step(0.25)
 
 

@@ -212,6 +212,9 @@ def test_reading_what_is_not_a_recording(tmp_path):
 
 _CHILD = """
 import signal, sys, time
+# Ctrl-C as in a terminal, even when this test runs where SIGINT is ignored (a shell's
+# background job)
+signal.signal(signal.SIGINT, signal.default_int_handler)
 import numpy as np
 from bcicore.stream.recorder import Recorder
 from bcicore.stream.sources import ArraySource

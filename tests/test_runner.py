@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import _thread
 import logging
+import signal
 import threading
 import warnings
 
@@ -266,10 +267,15 @@ def test_stop_from_another_thread_and_ctrl_c_end_the_run_cleanly(session):
     stats = runner.join(timeout=10)
     assert not runner._thread.is_alive() and not stats.interrupted
     runner.close()
-    # a real KeyboardInterrupt in the main thread, as Ctrl-C raises it
-    with OnlineRunner(ArraySource(x, SF, chunk_size=32, realtime=True), tdcca()) as r2:
-        threading.Timer(0.3, _thread.interrupt_main).start()
-        stats = r2.run(duration=20)
+    # a real KeyboardInterrupt in the main thread, as Ctrl-C raises it (with Python's
+    # handler, which a shell's background job does not get: SIGINT is ignored there)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with OnlineRunner(ArraySource(x, SF, chunk_size=32, realtime=True), tdcca()) as r2:
+            threading.Timer(0.3, _thread.interrupt_main).start()
+            stats = r2.run(duration=20)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert stats.interrupted and stats.wall_time < 20
 
 

@@ -541,7 +541,7 @@ def check_stream(saved: SavedDecoder, source=None, *, sfreq: float | None = None
 
 
 # --------------------------------------------------------------------------- policies
-_POLICY_LEARNED = ("classes_", "rest_index_", "calibration_")
+_POLICY_LEARNED = ("classes_", "rest_index_", "calibration_", "rest_peak_", "target_peak_")
 
 
 def save_policy(policy, path, *, meta: dict | None = None) -> Path:

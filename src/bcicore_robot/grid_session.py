@@ -215,6 +215,12 @@ class GridRobot:
         for name, v in (("step_length", step_length), ("side_step", side_step)):
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValidationError(name, "a positive distance (m)", v)
+        if gestures is not None and not (callable(getattr(gestures, "gestures", None))
+                                         and callable(getattr(gestures, "reproduce", None))):
+            raise ValidationError("gestures", "None or a GestureLibrary (gestures(), "
+                                  "reproduce(name))", gestures)
+        if speaker is not None and not callable(getattr(speaker, "say", None)):
+            raise ValidationError("speaker", "None or a Speaker (say(text, time))", speaker)
         self.plant = plant
         self.gestures = gestures
         self.speaker = speaker if speaker is not None else Speaker()

@@ -63,9 +63,13 @@ def task_plant(task: GridTask = FIG4_TASK, speed: float = 0.15,
 
 
 def task_robot(task: GridTask = FIG4_TASK, gestures: Any = None,
-               speaker: Speaker | None = None, **plant_options: Any) -> GridRobot:
-    """A :class:`GridRobot` on :func:`task_plant`."""
-    return GridRobot(task_plant(task, **plant_options), gestures=gestures, speaker=speaker)
+               speaker: Speaker | None = None, speed: float = 0.15,
+               turn_rate: float = math.pi / 4, lookahead: float = 0.6) -> GridRobot:
+    """A :class:`GridRobot` on :func:`task_plant` (the plugin ``plant:grid``)."""
+    if not isinstance(task, GridTask):
+        raise ValidationError("task", "a GridTask (e.g. FIG4_TASK)", task)
+    return GridRobot(task_plant(task, speed=speed, turn_rate=turn_rate,
+                                lookahead=lookahead), gestures=gestures, speaker=speaker)
 
 
 def learn_gestures(store: SkillStore | str | Path, names: Sequence[str] = GESTURE_COMMANDS,

@@ -24,6 +24,7 @@ and any replay in chunks of a fraction of a second are.
 from __future__ import annotations
 
 import logging
+import sys
 
 import numpy as np
 
@@ -130,15 +131,16 @@ class P300StreamDetector:
             sample, code = event
         except (TypeError, ValueError):
             raise ValidationError("events", "(sample, code) pairs", event) from None
-        # the sample index (since reset) of a flash whose epoch start is still buffered
-        check_int(sample, "events", minimum=self._buf_start - self.start)
+        check_int(sample, "events", minimum=-sys.maxsize)  # sample index since reset
         try:
             check_int(code, "code", 1, self.grid.n_codes)
-        except ValidationError:
+        except ValidationError:  # a code the grid does not have: ignored, wherever it is
             logger.warning("P300StreamDetector: marker code %r is not a stimulus code "
                            "1..%d of the grid; ignored", code, self.grid.n_codes)
             self.n_ignored_events += 1
             return
+        # a flash whose epoch start is still buffered
+        check_int(sample, "events", minimum=self._buf_start - self.start)
         self._pending.append((int(sample) + self.start, int(code)))
 
     def update(self, chunk, events=None) -> list[Decision]:

@@ -407,8 +407,9 @@ class EvidencePolicy(BaseSelectionPolicy):
         self.hazard_ = float(setting["hazard"])
         self.threshold_ = self.fit_threshold_ = float(setting["threshold"])
         self.release_ = None if setting["release"] is None else float(setting["release"])
-        settings = self._settings()
-        self.rest_peak_ = float(self._rest_peaks[settings.index(setting)])
+        if hasattr(self, "_rest_peaks"):  # in fit; a loaded policy has its rest_peak_
+            settings = self._settings()
+            self.rest_peak_ = float(self._rest_peaks[settings.index(setting)])
 
     def _after_fit(self, records, layouts, grace: float) -> None:
         # the evidence the attended class reaches in calibration target trials: what
