@@ -255,7 +255,9 @@ class _Nothing:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+    p = argparse.ArgumentParser(description="A live experiment with virtual subjects: calibrate, "
+                                "then Study I live, then day 2 (bcicore virtual-subject, "
+                                "calibrate and session as child processes).",
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--paradigm", choices=("ssvep", "p300"), default="ssvep",
                    help="the paradigm (only ssvep is built)")
