@@ -126,3 +126,21 @@ def test_stateful_sosfilt_matches_scipy_across_chunks(chunks):
         out.append(sosfilt_stateful(sos, np.ascontiguousarray(x[:, pos : pos + n]), zi))
         pos += n
     np.testing.assert_allclose(np.concatenate(out, axis=1), expected, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("chunks", [[640], [1, 99, 400, 140], [7] * 91 + [3], [9, 17] * 24 + [16]])
+def test_channel_projection_is_the_same_whatever_the_chunks(chunks):
+    """The same samples projected in any chunks give bit-identical results (a BLAS
+    product does not: a live run and the offline decoding of its samples disagreed),
+    equal to ``W @ x`` up to rounding."""
+    from bcicore.signal.filters import project_channels
+
+    rng = np.random.default_rng(len(chunks))
+    W, x = rng.standard_normal((5, 8)), rng.standard_normal((8, sum(chunks))) * 1e-5
+    whole = project_channels(W, x)
+    pos, out = 0, []
+    for n in chunks:
+        out.append(project_channels(W, np.ascontiguousarray(x[:, pos : pos + n])))
+        pos += n
+    np.testing.assert_array_equal(np.concatenate(out, axis=1), whole)
+    np.testing.assert_allclose(whole, W @ x, rtol=1e-12, atol=1e-20)

@@ -520,3 +520,31 @@ def test_every_classifier_round_trips_through_json(name):
     check_round_trip(clf, lambda a, b: np.allclose(a.decision_function(X),
                                                    b.decision_function(X), rtol=1e-12,
                                                    atol=1e-12))
+
+
+@pytest.mark.parametrize("name", [n for n in plugins.available("detector") if n != "p300-stream"])
+def test_our_ssvep_detectors_decide_bit_identically_whatever_the_chunks(name, ssvep_data):
+    """Stricter than the contract's tolerance, for the detectors shipped here: a live run
+    and the same samples decoded offline in one call agree exactly (a BLAS projection
+    of each chunk once made them differ by 2e-9, which failed the live example under
+    load, when reads stop being whole pushes)."""
+    det, X, y, stream, _, _ = _detector_case(name, ssvep_data, None)
+    if hasattr(det, "fit"):  # as the contract check does
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            det.fit(X, y)
+    runs = []
+    for cuts in ((stream.shape[1],), (9, 17), (1, 7, 61, 250)):
+        det.reset()
+        out, pos, k = [], 0, 0
+        while pos < stream.shape[1]:
+            n = cuts[k % len(cuts)]
+            out += det.update(stream[:, pos : pos + n])
+            pos, k = pos + n, k + 1
+        runs.append(out)
+    assert len(runs[0]) > 0
+    for other in runs[1:]:
+        assert [(d.label, d.time, d.confident) for d in other] == \
+            [(d.label, d.time, d.confident) for d in runs[0]]
+        for a, b in zip(runs[0], other):
+            np.testing.assert_array_equal(np.asarray(a.scores), np.asarray(b.scores))

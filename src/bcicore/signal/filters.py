@@ -10,7 +10,7 @@ from numba import njit
 
 from ..errors import ValidationError
 
-__all__ = ["sosfilt_stateful", "bandpass_sos", "bands_to_sos"]
+__all__ = ["sosfilt_stateful", "project_channels", "bandpass_sos", "bands_to_sos"]
 
 
 @njit(cache=True)
@@ -37,6 +37,29 @@ def sosfilt_stateful(sos, x, zi):
             y[c, t] = v
     return y
 
+
+
+@njit(cache=True)
+def project_channels(W, x):
+    """``W @ x`` for ``W (k, n_ch)`` and ``x (n_ch, n)``, each sample summed over the
+    channels in one fixed order.
+
+    A streaming detector projects every chunk, and a BLAS product rounds a sample
+    differently depending on where it falls in the chunk (its kernels treat the columns
+    in blocks, the last ones apart): the same stream cut into other chunks gave scores
+    differing by 2e-9 (relative). Here every output sample is
+    ``((W[r, 0] x[0]) + W[r, 1] x[1]) + ...``, whatever the chunk, so a live run and
+    the same samples decoded offline in one call agree exactly.
+    """
+    k, n_ch = W.shape
+    n = x.shape[1]
+    y = np.zeros((k, n))
+    for r in range(k):
+        for c in range(n_ch):
+            w = W[r, c]
+            for t in range(n):  # vectorised over samples; each sample's order is fixed
+                y[r, t] += w * x[c, t]
+    return y
 
 
 def bandpass_sos(lo: float | None, hi: float | None, sfreq: float, order: int = 4) -> np.ndarray:

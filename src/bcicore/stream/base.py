@@ -36,7 +36,7 @@ from .._validation import (
 from ..errors import NotFittedError, ValidationError
 from ..protocols import Decision
 from ..signal.buffer import RingBuffer
-from ..signal.filters import bandpass_sos, sosfilt_stateful
+from ..signal.filters import bandpass_sos, project_channels, sosfilt_stateful
 
 __all__ = ["StreamingDetector", "check_chunk", "MAX_AMPLITUDE", "MIN_CONSTANT_RUN"]
 
@@ -257,7 +257,8 @@ class StreamingDetector(BaseEstimator):
     def _setup(self, n_in: int) -> None:
         self._check_params()
         self.n_channels_in_ = int(n_in)
-        self._spatial = self._spatial_matrix(n_in)
+        spatial = self._spatial_matrix(n_in)
+        self._spatial = None if spatial is None else np.ascontiguousarray(spatial, np.float64)
         n_ch = n_in if self._spatial is None else self._spatial.shape[0]
         self._n_ch = n_ch
         self._notch_sos = None
@@ -293,7 +294,7 @@ class StreamingDetector(BaseEstimator):
         if self._spatial is None and self._notch_sos is None and not self._bank:
             return x
         if self._spatial is not None:
-            x = self._spatial @ x
+            x = project_channels(self._spatial, np.ascontiguousarray(x, np.float64))
         x = np.ascontiguousarray(x, dtype=np.float64)
         if self._notch_sos is not None:
             x = sosfilt_stateful(self._notch_sos, x, self._notch_zi)
