@@ -54,7 +54,8 @@ def test_stream_matches_offline(trained, chunk):
         np.testing.assert_allclose(d.scores, post, rtol=1e-9, atol=1e-12)
         assert d.confident
     assert [d.label for d in decisions] == test.target_text
-    assert det._buf.shape[1] <= chunk + det.n_times + 1  # memory stays bounded
+    # memory stays bounded: an epoch waits for the quality check's lookahead to be scored
+    assert det._buf.shape[1] <= chunk + det.n_times + det._monitor.lookahead + 1
 
 
 def test_dynamic_stopping_stream(trained):

@@ -21,7 +21,7 @@ from bcicore.p300.online import P300StreamDetector
 from bcicore.protocols import Decision
 from bcicore.simulate.p300 import p300_session
 from bcicore.simulate.ssvep import ssvep_session
-from bcicore.stream.quality import QualityMonitor
+from bcicore.stream.quality import REASONS, QualityMonitor
 from bcicore.stream.runner import OnlineRunner, run
 from bcicore.stream.sources import ArraySource
 
@@ -151,45 +151,68 @@ def test_quality_monitor_reports_the_reason_per_channel():
         QualityMonitor(4, SF, picks=[5])
 
 
-def _codes_reference(x, run_n, flat_n, flat, max_amp, rails=(-np.inf, np.inf)):
-    """Plain-numpy reference of the quality kernel on a whole stream at once."""
+def _codes_reference(x, q):
+    """Plain-numpy reference of the quality kernel on a whole stream at once: the reason
+    code of every sample and the mask with each run's first samples (``onset``)."""
+    run_n, flat_n = q._run_n, q._flat_n
+    lo, hi = q.rails if q.rails is not None else (-np.inf, np.inf)
     finite = np.isfinite(x)
-    values = np.where(finite, x, 0.0)
     codes = np.zeros(x.shape, dtype=np.int8)
-    run = np.zeros(x.shape, dtype=np.int64)
+    onset = np.zeros(x.shape, dtype=bool)
     for c in range(x.shape[0]):
+        run = 0
         for j in range(x.shape[1]):
             same = j > 0 and finite[c, j] and finite[c, j - 1] and x[c, j] == x[c, j - 1]
-            run[c, j] = run[c, j - 1] + 1 if same else int(finite[c, j])
-    if x.shape[1] >= flat_n:
-        win = np.lib.stride_tricks.sliding_window_view(values, flat_n, axis=1)
-        flat_mask = np.zeros(x.shape, dtype=bool)
-        flat_mask[:, flat_n - 1:] = np.ptp(win, axis=2) < flat
-    else:
-        flat_mask = np.zeros(x.shape, dtype=bool)
-    saturated = finite & ((np.abs(values) >= max_amp) | (values <= rails[0])
-                          | (values >= rails[1]))
-    for code, mask in ((4, flat_mask), (3, run >= run_n), (2, saturated), (1, ~finite)):
-        codes[mask] = code
-    return codes
+            run = run + 1 if same else int(finite[c, j])
+            start = None
+            w = x[c, max(0, j - flat_n + 1):j + 1]
+            if not finite[c, j]:
+                codes[c, j] = 1
+            elif abs(x[c, j]) >= q.max_amplitude or x[c, j] <= lo or x[c, j] >= hi:
+                codes[c, j] = 2
+            elif run >= run_n:
+                codes[c, j], start = 3, j - run + 1
+            elif w.size == flat_n and np.isfinite(w).all():
+                ptp = np.ptp(w)
+                d = np.abs(np.diff(w))
+                step = d[d > 0].min() if (d > 0).any() else np.inf
+                if ptp < q.flat or (q.flat_steps > 0 and ptp <= q.flat_steps * step):
+                    codes[c, j], start = 4, j - flat_n + 1
+                elif ((w == w.max()) | (w == w.min())).sum() >= q.clip_fraction * flat_n:
+                    codes[c, j], start = 5, j - flat_n + 1
+            onset[c, j] = codes[c, j] > 0
+            if start is not None and not (j > 0 and codes[c, j - 1] >= 3):
+                onset[c, max(start, 0):j] = True  # a run recognised now: from its start
+    return codes, onset
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", range(6))
 def test_quality_kernel_matches_its_numpy_reference(seed):
     rng = np.random.default_rng(seed)
     x = rng.standard_normal((3, 600)) * 1e-5
-    for _ in range(6):  # stuck, flat, saturated and non-finite stretches, overlapping
+    step = 2.2e-8
+    for _ in range(6):  # stuck, flat, near-flat, clipped, saturated and non-finite stretches
         c, a = rng.integers(3), rng.integers(0, 560)
         b = a + rng.integers(1, 80)
-        fills = [0.0, 2.5, 1e-9 * rng.standard_normal(b - a), np.nan, 5e6, -np.inf]
+        fills = [0.0, 2.5, 1e-9 * rng.standard_normal(b - a), np.nan, 5e6, -np.inf,
+                 0.1 + step * rng.integers(-1, 2, b - a),
+                 0.4 * np.sign(rng.standard_normal(b - a)),
+                 np.clip(rng.standard_normal(b - a), -0.3, 0.3)]
         x[c, a:b] = fills[rng.integers(len(fills))]
     q = QualityMonitor(3, SF, max_amplitude=1e6, rails=(-4.0, 4.0))
-    ref = _codes_reference(x, q._run_n, q._flat_n, q.flat, q.max_amplitude, q.rails)
+    codes, onset = _codes_reference(x, q)
+    assert {1, 2, 3, 4, 5} & set(np.unique(codes).tolist())  # the stretches were seen
     bounds = np.unique(np.concatenate([[0, 600], rng.integers(0, 600, 40)]))
-    bad = np.concatenate([q.update(x[:, a:b]).bad for a, b in zip(bounds[:-1], bounds[1:])])
-    np.testing.assert_array_equal(bad, ref.any(axis=0))
-    for k, reason in enumerate(("nonfinite", "saturated", "constant", "flat"), start=1):
-        assert q.counts[reason] == int((ref == k).any(axis=0).sum())
+    bad, got_onset = [], np.zeros(600, dtype=bool)
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        flags = q.update(x[:, a:b])
+        bad.append(flags.bad)
+        got_onset[a:b] = flags.onset_bad
+        got_onset[max(0, a - flags.back):a] |= flags.back > 0
+    np.testing.assert_array_equal(np.concatenate(bad), codes.any(axis=0))
+    np.testing.assert_array_equal(got_onset, onset.any(axis=0))
+    for k, reason in enumerate(REASONS, start=1):
+        assert q.counts[reason] == int((codes == k).any(axis=0).sum())
 
 
 def test_p300_through_the_runner_equals_offline_and_unknown_codes_are_ignored(caplog):

@@ -159,7 +159,7 @@ def test_absurd_amplitudes_are_marked_bad_and_kept_out_of_the_signal():
     assert np.all(out[:, bad] == 0.0) and np.array_equal(out[:, ~bad], x[:, ~bad])
 
 
-def test_stuck_channel_marks_the_whole_chunk_and_short_runs_pass():
+def test_stuck_channel_marks_its_run_and_short_runs_pass():
     x = _data(8, 2 * MIN_CONSTANT_RUN)
     x[5] = 0.25
     _, bad = check_chunk(x, 8, "raise")
@@ -186,30 +186,3 @@ def test_non_finite_samples_raise_or_are_skipped():
         check_chunk(x, 4, "raise")
     out, bad = check_chunk(x, 4, "skip")
     assert np.flatnonzero(bad).tolist() == [3] and np.isfinite(out).all()
-
-
-def test_clean_chunk_kernel_matches_its_numpy_reference():
-    from bcicore.stream.base import _chunk_is_clean
-
-    def reference(x):
-        const = x.shape[1] >= MIN_CONSTANT_RUN and bool((np.ptp(x, axis=1) == 0).any())
-        return bool(np.isfinite(x).all() and (np.abs(x) <= MAX_AMPLITUDE).all()
-                    and not const)
-
-    rng = np.random.default_rng(0)
-    seen = set()
-    for trial in range(300):
-        x = rng.standard_normal((int(rng.integers(1, 5)), int(rng.integers(1, 20))))
-        kind = trial % 5
-        if kind == 1:
-            x[rng.integers(x.shape[0]), rng.integers(x.shape[1])] = np.nan
-        elif kind == 2:
-            x[rng.integers(x.shape[0]), rng.integers(x.shape[1])] = 2 * MAX_AMPLITUDE
-        elif kind == 3:
-            x[rng.integers(x.shape[0])] = 1.5
-        elif kind == 4:
-            x[:, :] = MAX_AMPLITUDE  # at the limit is still allowed unless constant
-        expected = reference(x)
-        seen.add(expected)
-        assert _chunk_is_clean(x, MAX_AMPLITUDE, MIN_CONSTANT_RUN) == expected
-    assert seen == {True, False}

@@ -30,13 +30,17 @@ import numpy as np
 from .._validation import as_list, check_fitted, is_real
 from ..errors import ValidationError
 from ..protocols import Decision
-from ..stream.base import check_chunk
+from ..stream.base import validate_chunk
+from ..stream.quality import quality_monitor
 from .speller import CommandGrid, SpellerDecoder
 
-__all__ = ["P300StreamDetector"]
+__all__ = ["P300StreamDetector", "DECISIVE"]
 
 logger = logging.getLogger(__name__)
 _ON_BAD = ("raise", "skip")
+#: A posterior is decisive when its best cell is more probable than all others together:
+#: only then is a decision ``confident`` (a uniform 1/16 posterior never is).
+DECISIVE = 0.5
 
 
 class P300StreamDetector:
@@ -55,11 +59,19 @@ class P300StreamDetector:
         Complete repetitions after which a selection is always made.
     threshold : float or None
         Dynamic stopping threshold on the best cell's posterior (checked after complete
-        repetitions); ``Decision.confident`` is ``posterior >= threshold`` (always True
-        without a threshold).
+        repetitions); ``Decision.confident`` is ``posterior >= threshold`` and the
+        posterior decisive (the best cell's above :data:`DECISIVE`, i.e. more probable
+        than all the others together), and only decisive without a threshold.
     on_bad : {"raise", "skip"}
         Non-finite samples raise, or are kept out of every epoch: a flash whose epoch
         holds one is not scored (counted in ``n_bad_epochs``).
+    quality : dict, optional
+        Signal-quality settings (:data:`~bcicore.stream.quality.QUALITY_PARAMS`): a flash
+        whose epoch holds a sample the
+        :class:`~bcicore.stream.quality.QualityMonitor` flags (non-finite, saturated,
+        stuck, flat, clipped; a run's first samples included) is not scored. An epoch is
+        scored once the monitor's ``lookahead`` samples after it arrived (125 ms by
+        default), so a run starting inside it is always recognised first.
 
     Attributes
     ----------
@@ -78,7 +90,7 @@ class P300StreamDetector:
 
     def __init__(self, classifier, grid: CommandGrid | None = None, sfreq: float = 250.0,
                  tmin: float = 0.0, tmax: float = 0.6, n_repetitions: int = 3,
-                 threshold: float | None = None, on_bad: str = "raise"):
+                 threshold: float | None = None, on_bad: str = "raise", quality=None):
         check_fitted(classifier, "classes_")
         if not (is_real(sfreq) and sfreq > 0):
             raise ValidationError("sfreq", "a positive sampling rate in Hz", sfreq)
@@ -99,8 +111,11 @@ class P300StreamDetector:
         self.n_repetitions = int(n_repetitions)
         self.threshold = threshold
         self.on_bad = on_bad
+        self.quality = quality
         self.decoder = SpellerDecoder(self.grid, threshold=threshold)
         self.n_channels = getattr(classifier, "n_channels_", None)
+        self._monitor = (None if self.n_channels is None else
+                         quality_monitor(quality, int(self.n_channels), self.sfreq))
         self.calibrated = hasattr(classifier, "log_likelihood_ratio")
         self._score = classifier.log_likelihood_ratio if self.calibrated \
             else classifier.decision_function
@@ -116,7 +131,10 @@ class P300StreamDetector:
         self._bad = np.zeros(0, dtype=bool)
         self._buf_start = 0  # absolute index of self._buf[:, 0]
         self.n_samples = 0  # samples received since reset
-        self._pending: list[tuple[int, int]] = []  # (epoch start sample, code)
+        # [epoch start sample, code, samples received when its epoch was complete]
+        self._pending: list[list[int]] = []
+        if self._monitor is not None:
+            self._monitor.reset()
         self._decided_at = -1  # sample count when the last decision was returned
         self.decoder.reset()
 
@@ -137,7 +155,7 @@ class P300StreamDetector:
         if first < self._buf_start:
             raise ValidationError("events", f"a sample still buffered (>= "
                                   f"{self._buf_start - self.start})", int(sample))
-        self._pending.append((first, int(code)))
+        self._pending.append([first, int(code), -1])
 
     def update(self, chunk, events=None) -> list[Decision]:
         """Append ``chunk`` ``(n_channels, n_samples)`` and its flash markers.
@@ -155,27 +173,37 @@ class P300StreamDetector:
         decisions : list of Decision
             The selections this chunk completed.
         """
-        x, bad = check_chunk(chunk, self.n_channels, self.on_bad)
+        x, rails = validate_chunk(chunk, self.n_channels, self.on_bad)
         if self.n_channels is None:
             self.n_channels = x.shape[0]
             self._buf = np.zeros((x.shape[0], 0))
+        if self._monitor is None:
+            self._monitor = quality_monitor(self.quality, int(self.n_channels), self.sfreq)
         for event in as_list(events, "events", "a sequence of (sample, code) pairs"):
             self._add_event(event)
         self._pending.sort()
-        self._buf = np.concatenate([self._buf, x], axis=1)
-        self._bad = np.concatenate([self._bad, np.zeros(x.shape[1], bool) if bad is None
-                                    else bad])
+        flags = self._monitor.update(x, rails)
+        bad = flags.onset_bad | ~np.isfinite(x).all(axis=0)
+        if flags.back and self._bad.size:  # a run recognised now began in earlier chunks
+            self._bad[-min(flags.back, self._bad.size):] = True
+        self._buf = np.concatenate([self._buf, np.where(bad[None, :], 0.0, x)], axis=1)
+        self._bad = np.concatenate([self._bad, bad])
         self.n_samples += x.shape[1]
-        ready = [(s, c) for s, c in self._pending if s + self.n_times <= self.n_samples]
+        for p in self._pending:  # when each epoch was complete (the old decision point)
+            if p[2] < 0 and p[0] + self.n_times <= self.n_samples:
+                p[2] = self.n_samples
+        # scored only once a quality run starting inside the epoch must have been seen
+        due = self.n_samples - self._monitor.lookahead
+        ready = [p for p in self._pending if p[0] + self.n_times <= due]
         decisions: list[Decision] = []
         if ready:
             self._pending = self._pending[len(ready):]
-            good = [(s, c) for s, c in ready if not self._epoch_bad(s)]
+            good = [p for p in ready if not self._epoch_bad(p[0])]
             self.n_bad_epochs += len(ready) - len(good)
             if good:
-                epochs = np.stack([self._epoch(s) for s, _ in good])
+                epochs = np.stack([self._epoch(p[0]) for p in good])
                 scores = np.asarray(self._score(epochs), dtype=np.float64)
-                for (first, code), score in zip(good, scores, strict=True):
+                for (first, code, complete), score in zip(good, scores, strict=True):
                     if first - self.start < self._decided_at:
                         self.n_dropped_flashes += 1
                         continue
@@ -183,7 +211,8 @@ class P300StreamDetector:
                     done = self.decoder.should_stop() or (
                         self.decoder.n_repetitions >= self.n_repetitions)
                     if done:
-                        self._decided_at = self.n_samples  # flashes before: this one's
+                        # flashes before the chunk that completed its epoch: this one's
+                        self._decided_at = complete
                         decisions.append(self._decide(first + self.n_times - 1))
         self._trim()
         return decisions
@@ -200,14 +229,15 @@ class P300StreamDetector:
         post = self.decoder.posterior()
         r, c = np.unravel_index(int(np.argmax(post)), post.shape)
         best = float(post[r, c])
-        confident = True if self.threshold is None else best >= self.threshold
+        confident = best > DECISIVE and (self.threshold is None or best >= self.threshold)
         self.decoder.reset()
         return Decision(label=self.grid.label(int(r), int(c)), scores=post.ravel(),
                         time=last_sample / self.sfreq, confident=bool(confident))
 
     def _trim(self) -> None:
         """Keep only samples a pending or future flash can still need."""
-        keep_from = self.n_samples - self.n_times - max(0, -self.start)
+        lookahead = 0 if self._monitor is None else self._monitor.lookahead
+        keep_from = self.n_samples - self.n_times - lookahead - max(0, -self.start)
         if self._pending:
             keep_from = min(keep_from, self._pending[0][0])
         cut = max(0, keep_from - self._buf_start)

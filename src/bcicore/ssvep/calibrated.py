@@ -65,7 +65,7 @@ class CalibratedCCASSVEP(TDCCASSVEP):
     Parameters
     ----------
     sfreq, freqs, hop, n_harmonics, lags, channels, bipolar, notch, on_bad, buffer_length,
-    ridge, neighbours
+    ridge, neighbours, quality
         As in :class:`TDCCASSVEP`.
     window : sequence of float
         Window lengths in seconds (multiples of ``hop``), one classifier each.
@@ -126,7 +126,7 @@ class CalibratedCCASSVEP(TDCCASSVEP):
                  bipolar=None, notch=None, on_bad="raise", buffer_length=None, ridge=1e-6,
                  neighbours=(), Cs=(0.01,), calibrate=True, min_proba=0.6,
                  adapt=False,
-                 adapt_prior=10.0, adapt_memory=None, random_state=0):
+                 adapt_prior=10.0, adapt_memory=None, random_state=0, quality=None):
         self.sfreq = sfreq
         self.freqs = freqs
         self.window = window
@@ -157,6 +157,7 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         self.adapt_prior = adapt_prior
         self.adapt_memory = adapt_memory
         self.random_state = random_state
+        self.quality = quality
 
     # ---- parameters -------------------------------------------------------------------
     def _check_params(self) -> None:
@@ -330,6 +331,7 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         unknown = sorted(set(y.tolist()) - set(self._freqs.tolist()) - {0.0})
         if unknown:
             raise ValidationError("y", f"0.0 (rest) or one of {self._freqs.tolist()}", unknown)
+        self._check_epochs_quality(X)
         if self._min_epoch_samples() > X.shape[2]:
             raise ValidationError("X", f"epochs of at least {self._min_epoch_samples()} "
                                   f"samples ({self._min_epoch_samples() / self._sfreq:g} s) "

@@ -52,7 +52,7 @@ class TDCCASSVEP(StreamingDetector):
 
     Parameters
     ----------
-    sfreq, freqs, channels, bipolar, notch, on_bad, buffer_length, rest_margin
+    sfreq, freqs, channels, bipolar, notch, on_bad, buffer_length, rest_margin, quality
         As in :class:`WelchSSVEP`.
     window : float or sequence of float
         Window length(s) in seconds, each a multiple of ``hop``.
@@ -94,7 +94,8 @@ class TDCCASSVEP(StreamingDetector):
                  n_harmonics=2, lags=(0, 1, 2, 3), band=(5.0, 45.0), bands=None,
                  channels=None, bipolar=None, notch=None, on_bad="raise",
                  buffer_length=None, ridge=1e-6, neighbours=(), rest_margin=0.25,
-                 adapt=True, adapt_prior=10.0, adapt_memory=None, n_components=16):
+                 adapt=True, adapt_prior=10.0, adapt_memory=None, n_components=16,
+                 quality=None):
         self.sfreq = sfreq
         self.freqs = freqs
         self.window = window
@@ -115,6 +116,7 @@ class TDCCASSVEP(StreamingDetector):
         self.adapt_prior = adapt_prior
         self.adapt_memory = adapt_memory
         self.n_components = n_components
+        self.quality = quality
 
     # ---- parameters -------------------------------------------------------------------
     def _check_params(self) -> None:

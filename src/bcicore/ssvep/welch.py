@@ -58,6 +58,12 @@ class WelchSSVEP(StreamingDetector):
     rest_margin : float
         Band around the rest threshold, in pooled standard deviations, with
         ``confident=False``.
+    quality : dict, optional
+        Signal-quality settings (:data:`~bcicore.stream.quality.QUALITY_PARAMS`, e.g.
+        ``{"max_amplitude": 0.4}`` for an amplifier of +-400 mV streaming volts): windows
+        holding samples the :class:`~bcicore.stream.quality.QualityMonitor` flags
+        (non-finite, saturated, stuck, flat, clipped) yield ``label=None,
+        confident=False``.
 
     References
     ----------
@@ -67,7 +73,7 @@ class WelchSSVEP(StreamingDetector):
 
     def __init__(self, sfreq=256.0, freqs=(12.0, 15.0, 20.0), window=1.0, hop=0.5,
                  n_average=8, channels=None, bipolar=None, notch=None, band=None,
-                 on_bad="raise", buffer_length=None, rest_margin=0.25):
+                 on_bad="raise", buffer_length=None, rest_margin=0.25, quality=None):
         self.sfreq = sfreq
         self.freqs = freqs
         self.window = window
@@ -80,6 +86,7 @@ class WelchSSVEP(StreamingDetector):
         self.on_bad = on_bad
         self.buffer_length = buffer_length
         self.rest_margin = rest_margin
+        self.quality = quality
 
     def _check_params(self) -> None:
         super()._check_params()

@@ -20,7 +20,6 @@ import numbers
 
 import numpy as np
 import scipy.signal
-from numba import njit
 from sklearn.base import BaseEstimator
 
 from .._validation import as_array, check_labelled_epochs, check_positive
@@ -28,74 +27,31 @@ from ..errors import NotFittedError, ValidationError
 from ..protocols import Decision
 from ..signal.buffer import RingBuffer
 from ..signal.filters import bandpass_sos, sosfilt_stateful
+from .quality import (
+    MAX_AMPLITUDE,
+    MIN_CONSTANT_RUN,
+    REASONS,
+    ChannelFlags,
+    QualityMonitor,
+    quality_monitor,
+)
 
-__all__ = ["StreamingDetector", "check_chunk", "MAX_AMPLITUDE", "MIN_CONSTANT_RUN"]
+__all__ = ["StreamingDetector", "check_chunk", "validate_chunk", "MAX_AMPLITUDE",
+           "MIN_CONSTANT_RUN"]
 
 _ON_BAD = ("raise", "skip")
 
-#: Largest magnitude a sample may have in any unit EEG is streamed in (1 V in microvolts,
-#: 1 MV in volts): anything beyond is a glitch or a unit error, never EEG.
-MAX_AMPLITUDE = 1e6
-#: A channel that repeats one value for this many samples in a chunk is stuck (a lost
-#: electrode, a zero-filled packet): real EEG repeats a value for at most 2-3 samples
-#: (measured on ssvep-exo, p300-bci2000, p300-unicorn).
-MIN_CONSTANT_RUN = 8
 
+def validate_chunk(chunk, n_channels: int | None,
+                   on_bad: str) -> tuple[np.ndarray, tuple[float, float] | None]:
+    """One chunk as float64 ``(n_channels, n_samples)`` and its dtype's rails (or None).
 
-@njit(cache=True)
-def _chunk_is_clean(x, limit, min_run):
-    """True when ``x`` is finite, within ``+-limit`` and has no constant channel.
-
-    One pass without temporaries: the common case of :func:`check_chunk`.
-    """
-    n = x.shape[1]
-    for i in range(x.shape[0]):
-        first = x[i, 0]
-        varied = False
-        for j in range(n):
-            v = x[i, j]
-            if not np.isfinite(v) or abs(v) > limit:
-                return False
-            if v != first:
-                varied = True
-        if n >= min_run and not varied:
-            return False
-    return True
-
-
-def _not_eeg(raw: np.ndarray, chunk: np.ndarray, finite: np.ndarray) -> np.ndarray:
-    """Samples ``(n,)`` that are finite but cannot be EEG (see :func:`check_chunk`)."""
-    values = np.where(finite, chunk, 0.0)
-    bad: np.ndarray = np.asarray((np.abs(values) > MAX_AMPLITUDE).any(axis=0))
-    if np.issubdtype(raw.dtype, np.integer):  # at the converter's rail: saturated
-        rail = np.iinfo(raw.dtype)
-        bad |= ((raw == rail.min) | (raw == rail.max)).any(axis=0)
-    n = chunk.shape[1]
-    if n >= MIN_CONSTANT_RUN and (np.ptp(values, axis=1) == 0).any():
-        bad[:] = True  # a stuck channel: nothing in this chunk is trusted
-    return bad
-
-
-def check_chunk(chunk, n_channels: int | None,
-                on_bad: str) -> tuple[np.ndarray, np.ndarray | None]:
-    """Validate one chunk; returns it as float64 and a bad-sample mask (or None).
-
-    Non-finite samples raise (``on_bad="raise"``) or are marked bad (``"skip"``).
-    Finite samples that cannot be EEG are always marked bad, so that no detector ever
-    decides from them: a magnitude above :data:`MAX_AMPLITUDE`, an integer sample at its
-    dtype's rail (a saturated converter), and every sample of a chunk in which some
-    channel holds one value for at least :data:`MIN_CONSTANT_RUN` samples. Bad samples
-    are replaced by 0 in the returned chunk, so they never enter a filter's state.
-    A stuck channel split over chunks shorter than :data:`MIN_CONSTANT_RUN` is not seen
-    here; the online runner's :class:`~bcicore.stream.quality.QualityMonitor` follows
-    it across chunks.
+    Raises :class:`~bcicore.errors.ValidationError` for a wrong shape or dtype, and for
+    non-finite samples with ``on_bad="raise"`` (``"skip"`` leaves them to the quality
+    check, which marks them bad).
     """
     if not isinstance(chunk, np.ndarray):
         chunk = as_array(chunk, "chunk")
-    if chunk.ndim == 2 and chunk.dtype == np.float64 and chunk.shape[1] >= 1 \
-            and (n_channels is None or chunk.shape[0] == n_channels) \
-            and _chunk_is_clean(chunk, MAX_AMPLITUDE, MIN_CONSTANT_RUN):
-        return chunk, None  # the common case, checked in one pass without temporaries
     if chunk.ndim != 2:
         raise ValidationError("chunk", "a 2-D array (n_channels, n_samples)", chunk.shape)
     if not (np.issubdtype(chunk.dtype, np.floating) or np.issubdtype(chunk.dtype, np.integer)):
@@ -106,21 +62,46 @@ def check_chunk(chunk, n_channels: int | None,
         raise ValidationError("chunk", "at least 1 sample (column)", chunk.shape)
     if chunk.shape[0] < 1:
         raise ValidationError("chunk", "at least 1 channel (row)", chunk.shape)
-    raw = chunk
-    chunk = np.asarray(chunk, dtype=np.float64)
-    finite = np.isfinite(chunk)
-    if not finite.all() and on_bad == "raise":
-        where = np.argwhere(~finite)[0]
+    rails = None
+    if np.issubdtype(chunk.dtype, np.integer):  # at the converter's rail: saturated
+        info = np.iinfo(chunk.dtype)
+        rails = (float(info.min), float(info.max))
+    x = np.asarray(chunk, dtype=np.float64)
+    if on_bad == "raise" and not np.isfinite(x).all():
+        where = np.argwhere(~np.isfinite(x))[0]
         raise ValidationError(
             "chunk", "finite samples (pass on_bad='skip' to mark them bad instead)",
-            f"{chunk[tuple(where)]} at channel {where[0]}, sample {where[1]}",
+            f"{x[tuple(where)]} at channel {where[0]}, sample {where[1]}",
         )
-    bad = ~finite.all(axis=0) | _not_eeg(raw, chunk, finite)
-    if not bad.any():
-        return chunk, None
+    return x, rails
+
+
+def _apply_flags(x: np.ndarray, flags: ChannelFlags) -> tuple[np.ndarray, np.ndarray | None]:
+    """``x`` with its bad samples (and every non-finite one) zeroed, and the bad mask."""
+    if not flags.any:
+        if np.isfinite(x).all():  # non-finite samples of an unmonitored channel
+            return x, None
+        return np.where(np.isfinite(x), x, 0.0), None
+    bad = flags.onset_bad
     # keep NaN and absurd values out of the filter state
-    chunk = np.where(finite & ~bad[None, :], chunk, 0.0)
-    return chunk, bad
+    return np.where(np.isfinite(x) & ~bad[None, :], x, 0.0), bad
+
+
+def check_chunk(chunk, n_channels: int | None, on_bad: str,
+                monitor: QualityMonitor | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Validate one chunk; returns it as float64 and a bad-sample mask (or None).
+
+    Non-finite samples raise (``on_bad="raise"``) or are marked bad (``"skip"``). The
+    samples ``monitor`` (a :class:`~bcicore.stream.quality.QualityMonitor`, which keeps
+    the stream's history across chunks) flags are marked bad too, with the earlier
+    samples of a run recognised inside this chunk; without one, a fresh default monitor
+    at 256 Hz judges the chunk alone. Bad samples are replaced by 0 in the returned
+    chunk, so they never enter a filter's state.
+    """
+    x, rails = validate_chunk(chunk, n_channels, on_bad)
+    if monitor is None:
+        monitor = QualityMonitor(x.shape[0], 256.0)
+    return _apply_flags(x, monitor.update(x, rails))
 
 
 class StreamingDetector(BaseEstimator):
@@ -129,7 +110,14 @@ class StreamingDetector(BaseEstimator):
     Subclasses set the parameters in their own ``__init__`` (scikit-learn style) and
     implement :meth:`_item`, :meth:`_features`, :meth:`_decide` and :meth:`_calibrate`.
     Common parameters: ``sfreq``, ``freqs``, ``window``, ``hop``, ``channels``,
-    ``bipolar``, ``notch``, ``band``, ``on_bad``, ``buffer_length``.
+    ``bipolar``, ``notch``, ``band``, ``on_bad``, ``buffer_length``, ``quality``.
+
+    Signal quality: every input sample goes through the detector's own
+    :class:`~bcicore.stream.quality.QualityMonitor` (built from ``quality``, None or a
+    dict of its parameters, on the channels the detector reads), whoever calls
+    :meth:`update`; a window holding a flagged sample gives ``label=None,
+    confident=False``. :meth:`fit` refuses epochs holding one and :meth:`predict`
+    gives such an epoch 0.0 (no decision).
     """
 
     #: True when :meth:`update` needs :meth:`fit` first.
@@ -242,14 +230,30 @@ class StreamingDetector(BaseEstimator):
             self._notch_sos = scipy.signal.tf2sos(b, a)
         self._bank = self._filter_bank()
         self._n_bands = max(1, len(self._bank))
+        self._monitor = self._new_monitor()
         # per-hop constants, looked up once instead of through method calls every hop
         self._first_at = self._first_item_at()
         self._item_n = self._item_span()
         self._n_items_n = self._n_items()
         self._reset_state()
 
+    def _monitored(self) -> list[int] | None:
+        """Input channels the detector reads (None: all), as the quality check watches."""
+        used: set[int] = set()
+        for idx in self.channels or ():
+            used.add(int(idx))
+        for pair in self.bipolar or ():
+            used.update(int(i) for i in pair)
+        return sorted(used) if used else None
+
+    def _new_monitor(self) -> QualityMonitor:
+        """A fresh quality monitor on the input channels (settings: ``quality``)."""
+        return quality_monitor(getattr(self, "quality", None), self.n_channels_in_,
+                               self._sfreq, self._monitored())
+
     def _reset_state(self) -> None:
         n_ch = self._n_ch
+        self._monitor.reset()
         self._notch_zi = (None if self._notch_sos is None
                           else np.zeros((self._notch_sos.shape[0], n_ch, 2)))
         self._bank_zi = [np.zeros((sos.shape[0], n_ch, 2)) for sos in self._bank]
@@ -317,9 +321,10 @@ class StreamingDetector(BaseEstimator):
         if self.requires_fit and not self._fitted():
             raise NotFittedError(f"{type(self).__name__}: call fit(X, y) before update")
         expected = getattr(self, "n_channels_in_", None)
-        chunk, bad = check_chunk(chunk, expected, self.on_bad)
-        self._ensure_setup(chunk.shape[0])
-        return self._decisions(chunk, bad)
+        x, rails = validate_chunk(chunk, expected, self.on_bad)
+        self._ensure_setup(x.shape[0])
+        x, bad = _apply_flags(x, self._monitor.update(x, rails))
+        return self._decisions(x, bad)
 
     def _decisions(self, chunk: np.ndarray, bad: np.ndarray | None) -> list[Decision]:
         """The decisions of every hop in ``chunk`` (a validated, float64 chunk)."""
@@ -343,15 +348,25 @@ class StreamingDetector(BaseEstimator):
             pos += take
             if self._n_seen % hop or self._n_seen < first_at:
                 continue
-            items.append(self._item())
-            items_bad.append(buffer.latest_bad(min(item_span, buffer.n_written)))
+            try:
+                items.append(self._item())
+                items_bad.append(buffer.latest_bad(min(item_span, buffer.n_written)))
+            except np.linalg.LinAlgError:  # a degenerate (e.g. flat) block: no item
+                items.append(None)
+                items_bad.append(True)
             if len(items) > n_items:
                 del items[0], items_bad[0]
             self._on_item()
             if len(items) == n_items:
                 t = (self._n_seen - 1) / self._sfreq
                 window_bad = True in items_bad
-                out.append(((None if window_bad else self._features()), t, window_bad))
+                features = None
+                if not window_bad:
+                    try:
+                        features = self._features()
+                    except np.linalg.LinAlgError:  # degenerate moments: no decision
+                        window_bad = True
+                out.append((features, t, window_bad))
         return out
 
     def _bad_decision(self, t: float) -> Decision:
@@ -382,7 +397,26 @@ class StreamingDetector(BaseEstimator):
         stream = np.concatenate([lead, epoch], axis=1)
         bad = np.zeros(stream.shape[1], dtype=bool)
         bad[: lead.shape[1]] = True
+        # the samples the quality check flags are bad as they are when streamed
+        flags = self._new_monitor().update(stream)
+        if flags.any:
+            bad |= flags.onset_bad
+            stream = np.where(flags.onset_bad[None, :], 0.0, stream)
         return np.ascontiguousarray(stream, dtype=np.float64), bad
+
+    def _check_epochs_quality(self, X: np.ndarray) -> None:
+        """Refuse calibration epochs holding samples the quality check flags."""
+        for i, epoch in enumerate(X):
+            monitor = self._new_monitor()
+            flags = monitor.update(epoch)
+            if flags.any:
+                c, reason = next(iter(flags.reasons.items())) if flags.reasons else (
+                    int(monitor.picks[0]), REASONS[0])
+                first = int(np.flatnonzero(flags.onset_bad)[0])
+                raise ValidationError(
+                    "X", "EEG epochs (no non-finite, saturated, stuck, flat or clipped "
+                    "samples; see bcicore.stream.quality)",
+                    f"epoch {i}: {reason} on channel {c} from sample {first}")
 
     def _min_epoch_samples(self) -> int:
         return self._hop_n * (self._n_items() - 1) + self._item_span()
@@ -399,6 +433,7 @@ class StreamingDetector(BaseEstimator):
         unknown = sorted(set(y.tolist()) - set(self._freqs.tolist()) - {0.0})
         if unknown:
             raise ValidationError("y", f"0.0 (rest) or one of {self._freqs.tolist()}", unknown)
+        self._check_epochs_quality(X)
         feats = self._epoch_features(X)
         self._calibrate(feats, y)
         return self
@@ -408,6 +443,8 @@ class StreamingDetector(BaseEstimator):
         X = as_array(X, "X", np.float64)
         if X.ndim != 3:
             raise ValidationError("X", "a 3-D array (n_trials, n_channels, n_times)", X.shape)
+        if not np.isfinite(X).all():
+            raise ValidationError("X", "finite samples", "NaN or inf")
         if self.requires_fit and not self._fitted():
             raise NotFittedError(f"{type(self).__name__}: call fit(X, y) before predict")
         expected = getattr(self, "n_channels_in_", None)
@@ -423,6 +460,11 @@ class StreamingDetector(BaseEstimator):
             stream, bad = offline._with_warmup(epoch)
             offline._reset_state()
             decisions = offline._decisions(stream, bad)
+            lead = min(int(round(offline._warmup * offline._sfreq)), X.shape[2])
+            dead = bool(bad[lead:].any())
+            if decisions and dead:  # an epoch the quality check flags: no decision
+                labels.append(0.0 if decisions[-1].label is None else decisions[-1].label)
+                continue
             if not decisions or np.isnan(decisions[-1].scores).all():
                 raise ValidationError(
                     "X", f"epochs of at least {offline._min_epoch_samples()} samples "

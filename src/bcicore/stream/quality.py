@@ -1,40 +1,67 @@
-"""Signal quality of a live stream: flat, constant and saturated channels, sample by sample.
+"""Signal quality: the one check every detector applies to its own input, whoever calls it.
 
-A detector fed a stuck or clipped channel still returns decisions, and often confident
+A detector fed a dead or clipped channel still returns decisions, and often confident
 ones: a constant chunk through a band-pass and a canonical correlation gives correlations
-of rounding noise, a 1e30 V chunk passes any scale-invariant feature unchanged. The
-:class:`QualityMonitor` follows every monitored channel across chunks (a stuck channel
-is stuck whatever the chunk size) and marks the samples at which some channel is
+of rounding noise, a +-0.4 V square wave from a saturated amplifier passes any
+scale-invariant feature unchanged. :class:`QualityMonitor` follows every monitored
+channel across chunks (so what it finds does not depend on how the stream is cut) and
+marks the samples at which some channel is
 
 * ``"nonfinite"``: NaN or inf;
-* ``"saturated"``: at or beyond the amplifier's range (``max_amplitude``, and the rails
-  of an integer stream's dtype);
-* ``"constant"``: the channel repeated one value for ``constant_run`` seconds or more;
-* ``"flat"``: its peak-to-peak over the last ``flat_window`` seconds is below ``flat``
-  (an electrode off the skin, a shorted input).
+* ``"saturated"``: :math:`|x| \\ge` ``max_amplitude`` (the amplifier's input range), or
+  at the rails of an integer converter;
+* ``"constant"``: the channel repeated one value for ``constant_run`` seconds (at least
+  :data:`MIN_CONSTANT_RUN` samples);
+* ``"flat"``: over the last ``flat_window`` seconds (:math:`W` samples) its
+  peak-to-peak :math:`p = \\max x - \\min x` is below ``flat`` *or* within ``flat_steps``
+  ADC steps, :math:`p \\le k\\,q` with :math:`q` the smallest non-zero difference
+  between consecutive samples of the window (a shorted input: a DC level plus +-1 step);
+* ``"clipped"``: at least ``clip_fraction`` of the window's samples sit exactly on its
+  maximum or its minimum (a saturated amplifier, in any unit: the +-0.4 V square wave).
 
-The online runner never feeds a marked sample to the detector: it withholds them and
-resets the detector when good samples resume, exactly as after a gap, so no decision
-ever comes from a window that holds one. A flat or constant run is recognised once it
-is ``constant_run`` (or ``flat_window``) long: decisions completed before that moment
-use at most that much of it.
+Every detector (:class:`~bcicore.stream.base.StreamingDetector` and
+:class:`~bcicore.p300.online.P300StreamDetector`) keeps one monitor built from its
+``quality`` parameter and no decision comes from a window holding a marked sample; the
+online runner keeps one with the same settings to withhold marked samples and publish
+``"bci.quality"``. A run (constant, flat, clipped) is recognised at its :math:`W`-th (or
+``MIN_CONSTANT_RUN``-th) sample; its earlier samples are then marked too
+(:attr:`ChannelFlags.onset_bad`, :attr:`ChannelFlags.back`), which a detector can use
+only for samples it has not decided from yet.
+
+Defaults, against the real recordings here (ssvep-exo in volts, p300-unicorn and
+p300-bci2000 in microvolts; over every 125 ms window of every channel): their
+peak-to-peak is at least 5.2 mV / 2.6 uV (``flat`` 1e-7 is 0.1 uV in volts), at least
+7.0 ADC steps (``flat_steps`` 3), at most 12.5 % of a window lies on its extremes
+(``clip_fraction`` 0.5) and a value repeats for at most 3 samples (``MIN_CONSTANT_RUN``
+8). ssvep-exo reaches 0.498 V, so no input range is assumed by default.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
 
-from .._validation import as_array, check_int, check_positive
+from .._validation import as_array, check_fraction, check_int, check_nonnegative, check_positive
 from ..errors import ValidationError
-from .base import MAX_AMPLITUDE, MIN_CONSTANT_RUN
 
-__all__ = ["QualityMonitor", "ChannelFlags", "REASONS"]
+__all__ = ["QualityMonitor", "ChannelFlags", "REASONS", "MAX_AMPLITUDE",
+           "MIN_CONSTANT_RUN", "QUALITY_PARAMS", "quality_monitor"]
 
-#: Reasons a sample is marked bad, in the order they are checked.
-REASONS = ("nonfinite", "saturated", "constant", "flat")
+#: Reasons a sample is marked bad, in the order they are checked (code = index + 1).
+REASONS = ("nonfinite", "saturated", "constant", "flat", "clipped")
+#: Default input range: the largest magnitude a sample may have in any unit EEG is
+#: streamed in (1 V in microvolts, 1 MV in volts). Set ``max_amplitude`` to the
+#: amplifier's range (e.g. 0.4 for +-400 mV in volts) to flag clipping at it.
+MAX_AMPLITUDE = 1e6
+#: Fewest repeats of one value that make a channel stuck: real EEG repeats a value for
+#: at most 3 samples (ssvep-exo, p300-bci2000; p300-unicorn never repeats one).
+MIN_CONSTANT_RUN = 8
+#: Keyword parameters of :class:`QualityMonitor` a detector's ``quality`` dict may set.
+QUALITY_PARAMS = ("max_amplitude", "flat", "flat_steps", "flat_window", "constant_run",
+                  "clip_fraction", "rails")
 
 
 @dataclass(frozen=True)
@@ -44,23 +71,35 @@ class ChannelFlags:
     Attributes
     ----------
     bad : ndarray of bool, shape (n_samples,)
-        Samples at which at least one monitored channel was flagged.
+        Samples at which at least one monitored channel was flagged, from the moment a
+        run was recognised (causal: what a detector can know at that sample).
     reasons : dict of int -> str
         Monitored channel index -> the first reason (one of :data:`REASONS`) it was
         flagged for in this chunk; channels not flagged are absent.
+    onset_bad : ndarray of bool, shape (n_samples,)
+        ``bad`` plus the samples of this chunk that belong to a run recognised later in
+        it (a run's first samples, before it could be recognised).
+    back : int
+        Samples *before* this chunk that belong to a run recognised in it.
     """
 
     bad: np.ndarray
     reasons: dict[int, str]
+    onset_bad: np.ndarray = field(default=None)  # type: ignore[assignment]
+    back: int = 0
+
+    def __post_init__(self) -> None:
+        if self.onset_bad is None:
+            object.__setattr__(self, "onset_bad", self.bad)
 
     @property
     def any(self) -> bool:
-        """True when some sample of the chunk is bad."""
-        return bool(self.bad.any())
+        """True when some sample of the chunk is bad (with its run's onset)."""
+        return bool(self.onset_bad.any())
 
 
 class QualityMonitor:
-    """Marks samples of a stream at which a monitored channel is flat, stuck or saturated.
+    """Marks samples of a stream at which a monitored channel is dead, stuck or clipped.
 
     Parameters
     ----------
@@ -71,47 +110,62 @@ class QualityMonitor:
     picks : sequence of int, optional
         Channels the detector uses (all by default); a bad unused channel (a trigger or
         auxiliary input) does not stop decisions.
+    max_amplitude : float
+        Input range, in the stream's unit: a sample with :math:`|x| \\ge` this is
+        saturated. Set it to the amplifier's range (e.g. 0.4 for +-400 mV in volts);
+        the default (:data:`MAX_AMPLITUDE`) only rejects what cannot be EEG in any unit.
     flat : float
         Peak-to-peak, in the stream's unit, below which a channel is flat over
-        ``flat_window``. The default 1e-7 (0.1 uV in volts) is below any EEG in volts or
-        microvolts (over 125 ms the real recordings here never go below 5 mV in volts
-        and 2.7 uV in microvolts).
+        ``flat_window`` (1e-7: 0.1 uV in volts).
+    flat_steps : float
+        A channel whose peak-to-peak over ``flat_window`` is at most this many ADC steps
+        (the window's smallest non-zero sample-to-sample difference) is flat, whatever
+        the unit. 0 disables the rule.
     flat_window : float
-        Seconds over which ``flat`` is measured.
+        Seconds (at least 2 samples) over which ``flat``, ``flat_steps`` and
+        ``clip_fraction`` are measured.
     constant_run : float
         Seconds of one repeated value that make a channel stuck (at least
-        :data:`~bcicore.stream.base.MIN_CONSTANT_RUN` samples; real EEG repeats a value
-        for 2-3 samples at most).
-    max_amplitude : float
-        Magnitude, in the stream's unit, at or beyond which a sample is saturated. Set it
-        to the amplifier's input range (e.g. 0.4 V); the default only rejects what cannot
-        be EEG in any unit.
+        :data:`MIN_CONSTANT_RUN` samples).
+    clip_fraction : float
+        Fraction of the window's samples exactly on its maximum or minimum at or above
+        which the channel is clipped (in (0, 1]; 1 keeps only two-valued windows).
     rails : (float, float), optional
         ``(low, high)`` codes of an integer converter: samples at either are saturated.
     """
 
-    def __init__(self, n_channels: int, sfreq: float, picks=None, flat: float = 1e-7,
-                 flat_window: float = 0.125, constant_run: float = 0.03,
-                 max_amplitude: float = MAX_AMPLITUDE,
+    def __init__(self, n_channels: int, sfreq: float, picks=None, *,
+                 max_amplitude: float = MAX_AMPLITUDE, flat: float = 1e-7,
+                 flat_steps: float = 3.0, flat_window: float = 0.125,
+                 constant_run: float = 0.03, clip_fraction: float = 0.5,
                  rails: tuple[float, float] | None = None):
         self.n_channels = check_int(n_channels, "n_channels")
         self.sfreq = check_positive(sfreq, "sfreq")
         if picks is None:
             picks = range(self.n_channels)
-        picks = [int(p) for p in picks]
+        try:
+            picks = [int(p) for p in picks]
+        except (TypeError, ValueError):
+            raise ValidationError("picks", "channel indices", picks) from None
         if not picks or any(not 0 <= p < self.n_channels for p in picks):
             raise ValidationError("picks", f"channel indices in [0, {self.n_channels})",
                                   picks)
         self.picks = np.asarray(sorted(set(picks)), dtype=np.int64)
         self.flat = check_positive(flat, "flat")
         self.max_amplitude = check_positive(max_amplitude, "max_amplitude")
+        self.flat_steps = check_nonnegative(flat_steps, "flat_steps")
+        self.clip_fraction = check_fraction(clip_fraction, "clip_fraction",
+                                            "the window's samples")
         self._flat_n = max(2, int(round(check_positive(flat_window, "flat_window")
                                         * self.sfreq)))
         self._run_n = max(MIN_CONSTANT_RUN,
                           int(round(check_positive(constant_run, "constant_run")
                                     * self.sfreq)))
         if rails is not None:
-            low, high = (float(v) for v in rails)
+            try:
+                low, high = (float(v) for v in rails)
+            except (TypeError, ValueError):
+                raise ValidationError("rails", "(low, high) numbers", rails) from None
             if not low < high:
                 raise ValidationError("rails", "(low, high) with low < high", rails)
             rails = (low, high)
@@ -119,15 +173,24 @@ class QualityMonitor:
         self.counts = dict.fromkeys(REASONS, 0)
         self.reset()
 
+    @property
+    def lookahead(self) -> int:
+        """Samples after a run's first sample by which it is always recognised."""
+        return max(self._flat_n, self._run_n) - 1
+
     def reset(self) -> None:
         """Forget the stream's history (after a gap the old samples do not continue)."""
         self._hist = np.zeros((self.picks.size, self._flat_n - 1))
         self._n_hist = 0
         self._run = np.zeros(self.picks.size, dtype=np.int64)  # current repeat length
         self._last = np.full(self.picks.size, np.nan)
+        self._in_run = np.zeros(self.picks.size, dtype=np.bool_)
 
-    def update(self, chunk: np.ndarray) -> ChannelFlags:
-        """Flags for ``chunk`` ``(n_channels, n)``; advances the history by ``n`` samples."""
+    def update(self, chunk, rails: tuple[float, float] | None = None) -> ChannelFlags:
+        """Flags for ``chunk`` ``(n_channels, n)``; advances the history by ``n`` samples.
+
+        ``rails`` (e.g. an integer chunk's dtype limits) add to the configured ones.
+        """
         x = as_array(chunk, "chunk", np.float64)
         if x.ndim != 2 or x.shape[0] != self.n_channels:
             raise ValidationError("chunk", f"a 2-D array with {self.n_channels} rows",
@@ -135,40 +198,67 @@ class QualityMonitor:
         x = np.ascontiguousarray(x[self.picks])
         n = x.shape[1]
         codes = np.zeros(x.shape, dtype=np.int8)
+        onset = np.zeros(x.shape, dtype=np.bool_)
         lo, hi = self.rails if self.rails is not None else (-np.inf, np.inf)
-        _flag_samples(x, self._hist, self._n_hist, self._last, self._run, self._run_n,
-                      self._flat_n, self.flat, self.max_amplitude, lo, hi, codes)
+        if rails is not None:
+            lo, hi = max(lo, float(rails[0])), min(hi, float(rails[1]))
+        back = _flag_samples(x, self._hist, self._n_hist, self._last, self._run,
+                             self._in_run, self._run_n, self._flat_n, self.flat,
+                             self.flat_steps, self.clip_fraction, self.max_amplitude,
+                             lo, hi, codes, onset)
         self._push_history(x)
-        if not codes.any():
-            return ChannelFlags(np.zeros(n, dtype=bool), {})
+        if not onset.any() and not back:
+            empty = np.zeros(n, dtype=bool)
+            return ChannelFlags(empty, {}, empty, 0)
         reasons: dict[int, str] = {}
         for c in np.flatnonzero(codes.any(axis=1)).tolist():
             reasons[int(self.picks[c])] = REASONS[int(codes[c][codes[c] > 0].min()) - 1]
         for k, reason in enumerate(REASONS, start=1):
             self.counts[reason] += int((codes == k).any(axis=0).sum())
-        return ChannelFlags(np.asarray(codes.any(axis=0)), reasons)
+        return ChannelFlags(np.asarray(codes.any(axis=0)), reasons,
+                            np.asarray(onset.any(axis=0)), int(back))
 
     def _push_history(self, x: np.ndarray) -> None:
-        """Keep the newest ``flat_window - 1`` samples (non-finite ones as 0)."""
+        """Keep the newest ``flat_window - 1`` samples (non-finite ones as NaN)."""
         keep = self._hist.shape[1]
         if keep == 0:
             return
         joined = np.concatenate([self._hist[:, keep - self._n_hist:], x], axis=1)[:, -keep:]
-        joined = np.where(np.isfinite(joined), joined, 0.0)
         self._n_hist = joined.shape[1]
         self._hist[:, keep - self._n_hist:] = joined
 
 
+def quality_monitor(quality, n_channels: int, sfreq: float, picks=None) -> QualityMonitor:
+    """The :class:`QualityMonitor` of a detector's ``quality`` parameter.
+
+    ``quality`` is None (the defaults) or a mapping of :data:`QUALITY_PARAMS` to values,
+    e.g. ``{"max_amplitude": 0.4}`` for an amplifier of +-400 mV streaming volts.
+    """
+    if quality is None:
+        quality = {}
+    if not isinstance(quality, Mapping):
+        raise ValidationError("quality", f"None or a dict of {list(QUALITY_PARAMS)}",
+                              quality)
+    unknown = sorted(set(map(str, quality)) - set(QUALITY_PARAMS))
+    if unknown:
+        raise ValidationError("quality", f"keys among {list(QUALITY_PARAMS)}", unknown)
+    return QualityMonitor(n_channels, sfreq, picks, **dict(quality))
+
+
 @njit(cache=True)
-def _flag_samples(x, hist, n_hist, last, run, run_n, flat_n, flat, max_amp, lo, hi,
-                  codes):  # pragma: no cover - compiled
+def _flag_samples(x, hist, n_hist, last, run, in_run, run_n, flat_n, flat, flat_steps,
+                  clip_fraction, max_amp, lo, hi, codes, onset):  # pragma: no cover
     """Reason code of every sample and channel (0 good, else 1 + index in REASONS).
 
-    ``hist`` holds the ``n_hist`` samples before ``x`` right-aligned; ``last`` and ``run``
-    (the previous value and its repeat count per channel) are updated in place.
+    ``hist`` holds the ``n_hist`` samples before ``x`` right-aligned (NaN where not
+    finite); ``last``, ``run`` (the previous value and its repeat count per channel) and
+    ``in_run`` (the previous sample was in a recognised run) are updated in place.
+    ``onset`` gets the codes' mask plus the earlier samples of each run recognised in
+    this chunk; returns how many samples before the chunk such runs reach back.
     """
     n_ch, n = x.shape
     keep = hist.shape[1]
+    back = 0
     for c in range(n_ch):
         for j in range(n):
             v = x[c, j]
@@ -178,26 +268,58 @@ def _flag_samples(x, hist, n_hist, last, run, run_n, flat_n, flat, max_amp, lo, 
             else:
                 run[c] = 1 if finite else 0
             last[c] = v if finite else np.nan
+            start = j + 1  # first sample of a run recognised at j (none)
             if not finite:
                 codes[c, j] = 1
-                continue
-            if abs(v) >= max_amp or v <= lo or v >= hi:
+            elif abs(v) >= max_amp or v <= lo or v >= hi:
                 codes[c, j] = 2
-                continue
-            if run[c] >= run_n:
+            elif run[c] >= run_n:
                 codes[c, j] = 3
-                continue
-            if j + 1 + n_hist < flat_n:
-                continue  # not yet flat_window seconds of history
-            vmin, vmax = v, v
-            for k in range(1, flat_n):
-                i = j - k
-                u = x[c, i] if i >= 0 else hist[c, keep + i]
-                if not np.isfinite(u):
-                    u = 0.0
-                if u < vmin:
-                    vmin = u
-                if u > vmax:
-                    vmax = u
-            if vmax - vmin < flat:
-                codes[c, j] = 4
+                start = j - run[c] + 1
+            elif j + 1 + n_hist >= flat_n:
+                # the window [j - flat_n + 1, j]
+                vmin, vmax, step, count = v, v, np.inf, 1
+                prev = v
+                for k in range(1, flat_n):
+                    i = j - k
+                    u = x[c, i] if i >= 0 else hist[c, keep + i]
+                    if not np.isfinite(u):
+                        prev = np.nan
+                        continue
+                    count += 1
+                    if np.isfinite(prev):
+                        d = abs(prev - u)
+                        if 0 < d < step:
+                            step = d
+                    prev = u
+                    if u < vmin:
+                        vmin = u
+                    if u > vmax:
+                        vmax = u
+                ptp = vmax - vmin
+                if count == flat_n:  # a window holding a non-finite sample is judged by it
+                    if ptp < flat or ptp <= flat_steps * step:
+                        codes[c, j] = 4
+                        start = j - flat_n + 1
+                    else:
+                        extreme = 0
+                        for k in range(flat_n):
+                            i = j - k
+                            u = x[c, i] if i >= 0 else hist[c, keep + i]
+                            if u == vmin or u == vmax:
+                                extreme += 1
+                        if extreme >= clip_fraction * count:
+                            codes[c, j] = 5
+                            start = j - flat_n + 1
+            if codes[c, j] > 0:
+                onset[c, j] = True
+            if start <= j:
+                if not in_run[c]:  # a run recognised now: its earlier samples are bad too
+                    for i in range(max(start, 0), j):
+                        onset[c, i] = True
+                    if -start > back:
+                        back = -start
+                in_run[c] = True
+            else:
+                in_run[c] = False
+    return back

@@ -11,14 +11,26 @@ latency), where a menu or an application subscribes (e.g. the live page:
 Fault policy (see ``docs/online.md``)
 -------------------------------------
 * **Gaps.** Time stamps are checked between and within chunks; a jump of more than
-  ``1 / sfreq + max_jitter`` seconds forward, or of ``max_jitter`` backward, is a gap
-  (dropped chunks, a restarted device). At a gap the detector is **reset**: the next
-  decision comes from a window that lies wholly after the gap, never from one that spans
-  it. The gap is counted, logged and published (``"bci.gap"``).
-* **Bad channels.** A :class:`~bcicore.stream.quality.QualityMonitor` marks samples at
-  which a channel the detector uses is flat, stuck, saturated or non-finite. They are
-  withheld from the detector, which is reset when good samples resume (``"bci.quality"``
-  is published when a bad span starts): no decision from a window holding one.
+  ``1 / sfreq + max_jitter`` seconds forward, any step backward (non-monotonic) and a
+  NaN or infinite time stamp are gaps (dropped chunks, a restarted device, a broken
+  clock); samples without a finite time stamp are withheld. At a gap the detector is
+  **reset**: the next decision comes from a window that lies wholly after the gap,
+  never from one that spans it. The gap is counted, logged and published
+  (``"bci.gap"``).
+* **Rate.** The stream's effective sampling rate is measured from its time stamps (the
+  least-squares slope of time stamp against sample index over the last ``rate_window``
+  seconds of the current segment). Until ``rate_min_span`` seconds are measured, and
+  while the rate is off the declared one by more than ``rate_tolerance`` (a fraction),
+  decisions are **withheld** (counted in ``RunStats.n_withheld``); each change of that
+  state is published as a :class:`RateCheck` (``"bci.rate"``), and with
+  ``on_rate="raise"`` an off rate raises :class:`~bcicore.errors.ValidationError`
+  naming both rates.
+* **Bad channels.** A :class:`~bcicore.stream.quality.QualityMonitor` with the
+  detector's own ``quality`` settings (the check every detector also applies to its
+  input) marks samples at which a channel the detector uses is non-finite, saturated,
+  stuck, flat or clipped. They are withheld from the detector, which is reset when good
+  samples resume (``"bci.quality"`` is published when a bad span starts): no decision
+  from a window holding one.
 * **Silence.** A source that sends nothing for its ``stall_timeout`` raises
   :class:`~bcicore.errors.StreamTimeoutError`; the runner publishes ``"bci.stalled"``
   and reconnects (``source.reconnect``) until the stream is back, then carries on (the
@@ -60,11 +72,13 @@ from ..errors import StreamTimeoutError, ValidationError
 from ..interface.events import EventBus
 from ..plugins import name_of
 from ..protocols import Decision, StreamEvent
-from .quality import QualityMonitor
+from .quality import QualityMonitor, quality_monitor
 from .sources import Marker
 
-__all__ = ["LiveDecision", "Gap", "RunStats", "OnlineRunner", "run", "check_compatible",
-           "detector_channels"]
+__all__ = ["LiveDecision", "Gap", "RateCheck", "RunStats", "OnlineRunner", "run",
+           "check_compatible", "detector_channels", "detector_quality"]
+
+_ON_RATE = ("withhold", "raise")
 
 logger = logging.getLogger(__name__)
 
@@ -117,6 +131,31 @@ class Gap:
     n_missing: int
 
 
+@dataclass(frozen=True)
+class RateCheck:
+    """The stream's effective sampling rate against the declared one (``"bci.rate"``).
+
+    Attributes
+    ----------
+    measured : float
+        Effective rate in Hz from the time stamps (NaN while too few are measured).
+    declared : float
+        The source's ``sfreq`` in Hz.
+    off : float
+        ``measured / declared - 1`` (NaN while unknown).
+    ok : bool
+        True when ``abs(off) <= rate_tolerance``: decisions are delivered.
+    time : float
+        Time stamp of the newest sample measured.
+    """
+
+    measured: float
+    declared: float
+    off: float
+    ok: bool
+    time: float
+
+
 @dataclass
 class RunStats:
     """What a run did; counters keep growing over successive :meth:`OnlineRunner.run`."""
@@ -134,6 +173,10 @@ class RunStats:
     n_reconnects: int = 0
     n_markers: int = 0
     n_late_markers: int = 0
+    n_withheld: int = 0
+    n_rate_flags: int = 0
+    n_bad_stamps: int = 0
+    rate: float = math.nan
     wall_time: float = 0.0
     interrupted: bool = False
     gaps: deque = field(default_factory=lambda: deque(maxlen=1000), repr=False)
@@ -182,6 +225,17 @@ def detector_channels(detector) -> list[int] | None:
     for pair in getattr(detector, "bipolar", None) or ():
         used.update(int(i) for i in pair)
     return sorted(used) if used else None
+
+
+def detector_quality(detector):
+    """The detector's ``quality`` settings (of the wrapped detector for a wrapper)."""
+    if "quality" in vars(detector) or hasattr(type(detector), "quality"):
+        return getattr(detector, "quality", None)
+    inner = getattr(detector, "detector_", None)
+    if inner is not None and inner is not detector:
+        return detector_quality(inner)
+    params = getattr(detector, "detector_params", None)
+    return params.get("quality") if isinstance(params, dict) else None
 
 
 def _expected_channels(detector) -> int | None:
@@ -247,9 +301,23 @@ class OnlineRunner:
     policy : {"sync", "drop", "queue"}
         Delivery policy of ``on_decision`` (see :class:`EventBus`).
     quality : bool or QualityMonitor
-        Mark bad channels (True: a default monitor on the detector's channels).
+        Mark bad channels (True: a monitor with the detector's ``quality`` settings on
+        the channels it reads).
     max_jitter : float
-        Seconds of time-stamp jitter tolerated before a jump counts as a gap.
+        Seconds of time-stamp jitter tolerated before a forward jump counts as a gap.
+    rate_tolerance : float
+        Largest relative difference between the measured and the declared sampling rate
+        at which decisions are delivered (0.01: 1 %).
+    rate_window : float
+        Seconds of time stamps (of the current segment) the rate is measured over.
+    rate_min_span : float
+        Seconds of time stamps needed before the rate is known (decisions wait for it).
+    on_rate : {"withhold", "raise"}
+        An off rate withholds decisions (published on ``"bci.rate"``), or raises
+        :class:`~bcicore.errors.ValidationError` naming both rates.
+    on_quality : callable, optional
+        Called as ``on_quality(topic, payload)`` with every quality event the runner
+        publishes (``"bci.quality"``, ``"bci.rate"``, ``"bci.gap"``).
     poll : float
         Seconds each read waits for data (how fast :meth:`stop` is seen).
     reconnect : bool
@@ -267,7 +335,9 @@ class OnlineRunner:
                  policy: str = "sync", quality: bool | QualityMonitor = True,
                  max_jitter: float = 0.05, poll: float = 0.05, reconnect: bool = True,
                  reconnect_timeout: float | None = None, max_marker_delay: float = 0.5,
-                 history: float = 30.0):
+                 history: float = 30.0, rate_tolerance: float = 0.01,
+                 rate_window: float = 10.0, rate_min_span: float = 1.0,
+                 on_rate: str = "withhold", on_quality: Callable | None = None):
         check_compatible(source, detector)
         if on_decision is not None and not callable(on_decision):
             raise ValidationError("on_decision", "a callable taking a LiveDecision",
@@ -282,10 +352,25 @@ class OnlineRunner:
         self.reconnect_timeout = (None if reconnect_timeout is None
                                   else check_positive(reconnect_timeout, "reconnect_timeout"))
         self.max_marker_delay = check_positive(max_marker_delay, "max_marker_delay")
+        self.rate_tolerance = check_positive(rate_tolerance, "rate_tolerance")
+        self.rate_window = check_positive(rate_window, "rate_window")
+        self.rate_min_span = check_positive(rate_min_span, "rate_min_span")
+        if self.rate_min_span > self.rate_window:
+            raise ValidationError("rate_min_span", f"at most rate_window={rate_window} s",
+                                  rate_min_span)
+        if on_rate not in _ON_RATE:
+            raise ValidationError("on_rate", f"one of {_ON_RATE}", on_rate)
+        self.on_rate = on_rate
+        if on_quality is not None and not callable(on_quality):
+            raise ValidationError("on_quality", "a callable taking (topic, payload)",
+                                  on_quality)
+        self.on_quality = on_quality
         if quality is True:
-            quality = QualityMonitor(self.n_channels, self.sfreq,
-                                     picks=detector_channels(detector),
-                                     rails=getattr(source, "rails", None))
+            settings = dict(detector_quality(detector) or {})
+            if getattr(source, "rails", None) is not None:
+                settings.setdefault("rails", source.rails)
+            quality = quality_monitor(settings, self.n_channels, self.sfreq,
+                                      detector_channels(detector))
         elif quality is not False and quality is not None \
                 and not isinstance(quality, QualityMonitor):
             raise ValidationError("quality", "True, False or a QualityMonitor", quality)
@@ -306,11 +391,16 @@ class OnlineRunner:
         self._thread: threading.Thread | None = None
         self._pending: list[Marker] = []
         self._last_ts: float | None = None
+        self._newest_ts = -math.inf  # newest time stamp of the current segment
         self._in_bad = False
         self._markers_back = True
         self._next_marker_try = 0.0
         self._n_fed = 0
         self._segment = 0
+        self._rate_points: deque = deque()  # (sample index in segment, time stamp)
+        self._seg_n = 0
+        self._rate_ok: bool | None = None  # None: not yet measured
+        self._broken = False  # the last time stamp seen was not finite
         self.detector.reset()
 
     # ------------------------------------------------------------------ control
@@ -443,10 +533,69 @@ class OnlineRunner:
         self.stats.gaps.append(gap)
         logger.warning("OnlineRunner: gap of %d samples (%.3f s) in the time stamps",
                        missing, after - before)
-        self.bus.publish("bci.gap", gap, time=float(after))
+        self._event("bci.gap", gap, float(after))
         if self.quality is not None:
             self.quality.reset()
+        self._rate_points.clear()  # the rate is measured over one segment
+        self._seg_n = 0
         self._reset()
+
+    def _event(self, topic: str, payload, time_: float | None) -> None:
+        """Publish a quality event (and hand it to ``on_quality``)."""
+        self.bus.publish(topic, payload, time=time_)
+        if self.on_quality is not None:
+            self.on_quality(topic, payload)
+
+    # ------------------------------------------------------------------ rate
+    def _measure_rate(self, ts: np.ndarray) -> None:
+        """Add a piece of one segment's time stamps; update the rate state."""
+        points = self._rate_points
+        n0 = self._seg_n
+        points.append((n0, float(ts[0])))
+        if ts.size > 1:
+            points.append((n0 + ts.size - 1, float(ts[-1])))
+        self._seg_n += ts.size
+        newest = float(ts[-1])
+        while len(points) > 2 and newest - points[1][1] >= self.rate_window:
+            points.popleft()
+        while len(points) > 4096:  # a flood of tiny chunks: keep every other point
+            kept = list(points)[::2] + [points[-1]]
+            points.clear()
+            points.extend(kept)
+        idx = np.fromiter((p[0] for p in points), np.float64, len(points))
+        t = np.fromiter((p[1] for p in points), np.float64, len(points))
+        measured = math.nan
+        if t[-1] - t[0] >= self.rate_min_span:
+            di, dt = idx - idx.mean(), t - t.mean()
+            slope = float(di @ dt) / float(di @ di) if float(di @ di) > 0 else 0.0
+            measured = 1.0 / slope if slope > 0 else math.inf
+        self.stats.rate = measured
+        ok: bool | None = None
+        if not math.isnan(measured):
+            off = measured / self.sfreq - 1.0
+            ok = abs(off) <= self.rate_tolerance
+        if ok is None or ok == self._rate_ok:
+            return
+        was = self._rate_ok
+        self._rate_ok = ok
+        off = measured / self.sfreq - 1.0
+        check = RateCheck(measured, self.sfreq, off, ok, newest)
+        if not ok:
+            self.stats.n_rate_flags += 1
+            logger.warning("OnlineRunner: the stream's time stamps give %.4g Hz, %+.2f %% "
+                           "off the declared %.4g Hz; decisions withheld", measured,
+                           100 * off, self.sfreq)
+        else:
+            logger.info("OnlineRunner: stream rate %.4g Hz (declared %.4g Hz)", measured,
+                        self.sfreq)
+        self._event("bci.rate", check, newest)
+        if not ok and self.on_rate == "raise":
+            raise ValidationError(
+                "source", f"a stream at its declared {self.sfreq:g} Hz (within "
+                f"{100 * self.rate_tolerance:g} %)", f"{measured:.6g} Hz measured from its "
+                "time stamps")
+        if ok and was is False:
+            self._reset()  # no window straddles the off-rate stretch
 
     # ------------------------------------------------------------------ the stream
     def process(self, chunk, timestamps) -> None:
@@ -460,23 +609,41 @@ class OnlineRunner:
                                   f"stamps", (x.shape, ts.shape))
         self.stats.n_chunks += 1
         self.stats.n_samples += ts.size
-        step, tol = 1.0 / self.sfreq, self.max_jitter
-        cuts = []
-        if self._last_ts is not None:
-            jump = ts[0] - self._last_ts
-            if jump > step + tol or jump < -tol:
-                cuts.append(0)
-        if ts.size > 1:
-            d = np.diff(ts)
-            cuts.extend((np.flatnonzero((d > step + tol) | (d < -tol)) + 1).tolist())
+        finite = np.isfinite(ts)
+        if finite.all():
+            self._stamped_piece(x, ts, origin)
+            return
+        # a sample without a finite time stamp is a gap: withheld, the detector reset
+        self.stats.n_bad_stamps += int((~finite).sum())
+        edges = np.flatnonzero(np.diff(finite.astype(np.int8))) + 1
+        for a, b in zip([0, *edges.tolist()], [*edges.tolist(), ts.size]):
+            if finite[a]:
+                self._stamped_piece(x[:, a:b], ts[a:b], origin)
+            else:
+                self._broken = True
+
+    def _stamped_piece(self, x: np.ndarray, ts: np.ndarray, origin: float) -> None:
+        """Samples with finite time stamps: cut at gaps, rate measured, then fed."""
+        if self._last_ts is None and self._broken:  # no finite stamp before: no gap to
+            self._rate_points.clear()                # measure, but a new segment
+            self._seg_n = 0
+            self._reset()
+        cuts = _cuts(ts, self._last_ts, self._newest_ts, 1.0 / self.sfreq, self.max_jitter)
+        if self._broken and self._last_ts is not None and (not cuts or cuts[0] != 0):
+            cuts.insert(0, 0)
+        self._broken = False
         bounds = [*cuts, ts.size] if cuts and cuts[0] == 0 else [0, *cuts, ts.size]
         for a, b in zip(bounds[:-1], bounds[1:]):
             if a in cuts:
                 before = self._last_ts if a == 0 and self._last_ts is not None \
                     else float(ts[a - 1])
                 self._gap(before, float(ts[a]))
+            self._measure_rate(ts[a:b])
             self._segment_data(x[:, a:b], ts[a:b], origin)
         self._last_ts = float(ts[-1])
+        last = bounds[-2]
+        newest = float(ts[last:].max())
+        self._newest_ts = newest if last in cuts else max(self._newest_ts, newest)
 
     def _segment_data(self, x: np.ndarray, ts: np.ndarray, origin: float) -> None:
         if self.quality is None:
@@ -498,7 +665,7 @@ class OnlineRunner:
                     self.stats.n_bad_spans += 1
                     logger.warning("OnlineRunner: bad channels %s at %.3f s; decisions "
                                    "held", flags.reasons, ts[a])
-                    self.bus.publish("bci.quality", dict(flags.reasons), time=float(ts[a]))
+                    self._event("bci.quality", dict(flags.reasons), float(ts[a]))
             else:
                 if self._in_bad:
                     self._end_bad()
@@ -574,6 +741,9 @@ class OnlineRunner:
     # ------------------------------------------------------------------ decisions
     def _publish(self, d: Decision, origin: float) -> None:
         stats = self.stats
+        if not self._rate_ok:  # rate unknown or off the declared one
+            stats.n_withheld += 1
+            return
         stats.n_decisions += 1
         if d.confident and d.label is not None:
             stats.n_confident += 1
@@ -595,6 +765,26 @@ class OnlineRunner:
         self.stats.n_delivered += 1
         if self.on_decision is not None:
             self.on_decision(replace(live, latency=latency))
+
+
+def _cuts(ts: np.ndarray, last: float | None, newest: float, step: float,
+          tol: float) -> list[int]:
+    """Indices of ``ts`` that start a new segment: a jump of more than ``step + tol``
+    forward from the previous stamp, or a stamp more than ``tol`` before the newest one
+    of its segment (the clock went back: jitter of up to ``tol`` is tolerated, a
+    steadily falling clock is not)."""
+    prev = np.concatenate([[np.nan if last is None else last], ts[:-1]])
+    peak = np.maximum.accumulate(np.concatenate([[newest], ts]))[:-1]
+    bad = (ts - prev > step + tol) | (ts < peak - tol)
+    if not bad.any():
+        return []
+    cuts = []
+    for i in range(ts.size):  # rare: the running maximum restarts at every cut
+        if (ts[i] - prev[i] > step + tol) or ts[i] < newest - tol:
+            cuts.append(i)
+            newest = ts[i]
+        newest = max(newest, ts[i])
+    return cuts
 
 
 def run(source, detector, on_decision: Callable | None = None, *,
