@@ -617,6 +617,43 @@ def _soak(d: dict):
               f"{d['load_average'][0]:.1f}"]])
 
 
+# -- quality.json (tests/test_quality.py) ----------------------------------------------
+
+
+@view("quality.json", "dead")
+def _quality_dead(d: dict):
+    kinds = sorted(k for k in d if k.startswith("dead_"))
+    names = sorted({n for k in kinds for n in d[k] if n != "chunks"})
+    rows = [[k[len("dead_"):]] + [f"{d[k][n]['confident']} / {d[k][n]['decisions']}"
+                                  for n in names] for k in kinds]
+    good = d.get("good_input_chunk32")
+    if good:
+        rows.append(["good EEG (chunks of 32)"]
+                    + [f"{good[n]['confident']} / {good[n]['decisions']}" for n in names])
+    header = (["input (chunks " + ", ".join(map(str, d[kinds[0]]["chunks"])) + ")"]
+              + [f"{n}: confident / decisions" for n in names])
+    return header, rows
+
+
+@view("quality.json", "rate")
+def _quality_rate(d: dict):
+    keys = sorted((k for k in d if k.startswith("rate_")),
+                  key=lambda k: float(k.split("_")[1]))
+    rows = [[f"{k.split('_')[1]} Hz", f"{d[k]['measured']:.2f} Hz",
+             f"{d[k]['flagged_at']:.2f} s", d[k]["decisions"], d[k]["withheld"]]
+            for k in keys]
+    return ["true rate (declared 256 Hz)", "measured", "flagged at", "decisions delivered",
+            "decisions withheld"], rows
+
+
+@view("quality.json", "real")
+def _quality_real(d: dict):
+    r = d["real_recordings"]
+    amp = ", ".join(f"{k} {v:.3g}" for k, v in sorted(r["max_abs"].items()))
+    return (["recordings", "samples", "flagged samples", "largest |x| (their units)"],
+            [[r["recordings"], r["samples"], r["flagged_samples"], amp]])
+
+
 # -- self_paced.json (examples/self_paced_ssvep.py) ------------------------------------
 
 

@@ -39,7 +39,7 @@ peak-to-peak is at least 5.2 mV / 2.6 uV (``flat`` 1e-7 is 0.1 uV in volts), at 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -85,7 +85,7 @@ class ChannelFlags:
 
     bad: np.ndarray
     reasons: dict[int, str]
-    onset_bad: np.ndarray = field(default=None)  # type: ignore[assignment]
+    onset_bad: np.ndarray = None  # type: ignore[assignment]  # None: ``bad``
     back: int = 0
 
     def __post_init__(self) -> None:
