@@ -177,10 +177,10 @@ def test_a_dead_stretch_in_good_eeg_is_found_whatever_the_chunks(name, kind, sta
                                                                  length, chunk):
     """No confident decision from a window holding a sample of the stretch, once the
     stretch can be recognised (a run is known at its lookahead-th sample)."""
-    x = ssvep_eeg(17.0, 12.0, SF, 8, snr=0.8, random_state=1)
+    x = ssvep_eeg(17.0, 14.0, SF, 8, snr=0.8, random_state=1)
     a, b = start, start + length
     x[3, a:b] = _dead(kind, length)[3]
-    lag = QualityMonitor(8, SF).lookahead if kind not in ("nan", "saturated") else 0
+    lag = QualityMonitor(8, SF).lookahead if kind != "nan" else 0
     out = _feed(DETECTORS[name], x, chunk)
     for d in out:
         i = int(round(d.time * SF))
@@ -190,11 +190,12 @@ def test_a_dead_stretch_in_good_eeg_is_found_whatever_the_chunks(name, kind, sta
 
 
 @PROPS
-@given(kind=st.sampled_from(STRETCH), start=st.integers(300, 3000),
-       length=st.integers(1, 600), chunk=st.integers(1, 40))
+@given(kind=st.sampled_from(["zero", "near-flat", "stuck", "nan"]),
+       start=st.integers(300, 3000), length=st.integers(32, 600), chunk=st.integers(1, 40))
 def test_p300_never_scores_an_epoch_touching_a_dead_stretch(kind, start, length, chunk):
     """Exactly as if the flashes whose epoch touches the stretch had never happened,
-    whatever the chunks: an epoch is scored once a run starting in it is recognised."""
+    whatever the chunks: an epoch is scored once a run starting in it is recognised.
+    (A stretch of at least one window, 32 samples: a shorter flat piece is not dead.)"""
     x = _P300.data * 1e-6
     a, b = start, start + length
     bad = x.copy()

@@ -180,11 +180,18 @@ class QualityMonitor:
 
     def reset(self) -> None:
         """Forget the stream's history (after a gap the old samples do not continue)."""
-        self._hist = np.zeros((self.picks.size, self._flat_n - 1))
-        self._n_hist = 0
-        self._run = np.zeros(self.picks.size, dtype=np.int64)  # current repeat length
-        self._last = np.full(self.picks.size, np.nan)
-        self._in_run = np.zeros(self.picks.size, dtype=np.bool_)
+        n_ch, cap = self.picks.size, self._flat_n
+        self._n = 0  # samples since reset
+        self._run = np.zeros(n_ch, dtype=np.int64)  # current repeat length
+        self._last = np.full(n_ch, np.nan)
+        self._in_run = np.zeros(n_ch, dtype=np.bool_)
+        self._last_bad = np.full(n_ch, -1, dtype=np.int64)  # newest non-finite sample
+        # monotonic deques (ring buffers) over the window: its maximum, its minimum and
+        # the smallest non-zero step, so each sample costs O(1) on average
+        self._qi = np.zeros((3, n_ch, cap), dtype=np.int64)
+        self._qv = np.zeros((3, n_ch, cap))
+        self._qh = np.zeros((3, n_ch), dtype=np.int64)
+        self._ql = np.zeros((3, n_ch), dtype=np.int64)
 
     def update(self, chunk, rails: tuple[float, float] | None = None) -> ChannelFlags:
         """Flags for ``chunk`` ``(n_channels, n)``; advances the history by ``n`` samples.
@@ -202,11 +209,11 @@ class QualityMonitor:
         lo, hi = self.rails if self.rails is not None else (-np.inf, np.inf)
         if rails is not None:
             lo, hi = max(lo, float(rails[0])), min(hi, float(rails[1]))
-        back = _flag_samples(x, self._hist, self._n_hist, self._last, self._run,
-                             self._in_run, self._run_n, self._flat_n, self.flat,
-                             self.flat_steps, self.clip_fraction, self.max_amplitude,
-                             lo, hi, codes, onset)
-        self._push_history(x)
+        back = _flag_samples(x, self._n, self._last, self._run, self._in_run,
+                             self._last_bad, self._qi, self._qv, self._qh, self._ql,
+                             self._run_n, self._flat_n, self.flat, self.flat_steps,
+                             self.clip_fraction, self.max_amplitude, lo, hi, codes, onset)
+        self._n += n
         if not onset.any() and not back:
             empty = np.zeros(n, dtype=bool)
             return ChannelFlags(empty, {}, empty, 0)
@@ -217,15 +224,6 @@ class QualityMonitor:
             self.counts[reason] += int((codes == k).any(axis=0).sum())
         return ChannelFlags(np.asarray(codes.any(axis=0)), reasons,
                             np.asarray(onset.any(axis=0)), int(back))
-
-    def _push_history(self, x: np.ndarray) -> None:
-        """Keep the newest ``flat_window - 1`` samples (non-finite ones as NaN)."""
-        keep = self._hist.shape[1]
-        if keep == 0:
-            return
-        joined = np.concatenate([self._hist[:, keep - self._n_hist:], x], axis=1)[:, -keep:]
-        self._n_hist = joined.shape[1]
-        self._hist[:, keep - self._n_hist:] = joined
 
 
 def quality_monitor(quality, n_channels: int, sfreq: float, picks=None) -> QualityMonitor:
@@ -246,28 +244,68 @@ def quality_monitor(quality, n_channels: int, sfreq: float, picks=None) -> Quali
 
 
 @njit(cache=True)
-def _flag_samples(x, hist, n_hist, last, run, in_run, run_n, flat_n, flat, flat_steps,
-                  clip_fraction, max_amp, lo, hi, codes, onset):  # pragma: no cover
+def _evict(qi, qh, ql, q, c, oldest):  # pragma: no cover - compiled
+    """Drop the entries of deque ``q`` of channel ``c`` older than index ``oldest``."""
+    cap = qi.shape[2]
+    while ql[q, c] > 0 and qi[q, c, qh[q, c]] < oldest:
+        qh[q, c] = (qh[q, c] + 1) % cap
+        ql[q, c] -= 1
+
+
+@njit(cache=True)
+def _push(qi, qv, qh, ql, q, c, index, value, keep_larger):  # pragma: no cover
+    """Append to deque ``q``: a running maximum (``keep_larger``) or minimum."""
+    cap = qi.shape[2]
+    while ql[q, c] > 0:
+        back = (qh[q, c] + ql[q, c] - 1) % cap
+        if (qv[q, c, back] < value) if keep_larger else (qv[q, c, back] > value):
+            ql[q, c] -= 1
+        else:
+            break
+    pos = (qh[q, c] + ql[q, c]) % cap
+    qi[q, c, pos] = index
+    qv[q, c, pos] = value
+    ql[q, c] += 1
+
+
+@njit(cache=True)
+def _flag_samples(x, n0, last, run, in_run, last_bad, qi, qv, qh, ql, run_n, flat_n,
+                  flat, flat_steps, clip_fraction, max_amp, lo, hi, codes,
+                  onset):  # pragma: no cover - compiled
     """Reason code of every sample and channel (0 good, else 1 + index in REASONS).
 
-    ``hist`` holds the ``n_hist`` samples before ``x`` right-aligned (NaN where not
-    finite); ``last``, ``run`` (the previous value and its repeat count per channel) and
-    ``in_run`` (the previous sample was in a recognised run) are updated in place.
-    ``onset`` gets the codes' mask plus the earlier samples of each run recognised in
-    this chunk; returns how many samples before the chunk such runs reach back.
+    ``n0`` is the index (since reset) of ``x[:, 0]``; ``last``, ``run`` (the previous
+    value and its repeat count per channel), ``in_run`` (the previous sample was in a
+    recognised run), ``last_bad`` (index of the newest non-finite sample) and the
+    deques ``qi, qv, qh, ql`` (window maximum, minimum, smallest non-zero step) are
+    updated in place. ``onset`` gets the codes' mask plus the earlier samples of each
+    run recognised in this chunk; returns how many samples before the chunk such runs
+    reach back.
     """
     n_ch, n = x.shape
-    keep = hist.shape[1]
+    cap = qi.shape[2]
     back = 0
     for c in range(n_ch):
         for j in range(n):
+            a = n0 + j
             v = x[c, j]
             finite = np.isfinite(v)
-            if finite and v == last[c]:
+            prev = last[c]
+            if finite and v == prev:
                 run[c] += 1
             else:
                 run[c] = 1 if finite else 0
             last[c] = v if finite else np.nan
+            _evict(qi, qh, ql, 0, c, a - flat_n + 1)
+            _evict(qi, qh, ql, 1, c, a - flat_n + 1)
+            _evict(qi, qh, ql, 2, c, a - flat_n + 2)  # the window's flat_n - 1 steps
+            if finite:
+                _push(qi, qv, qh, ql, 0, c, a, v, True)
+                _push(qi, qv, qh, ql, 1, c, a, v, False)
+                if np.isfinite(prev) and v != prev:
+                    _push(qi, qv, qh, ql, 2, c, a, abs(v - prev), False)
+            else:
+                last_bad[c] = a
             start = j + 1  # first sample of a run recognised at j (none)
             if not finite:
                 codes[c, j] = 1
@@ -276,41 +314,27 @@ def _flag_samples(x, hist, n_hist, last, run, in_run, run_n, flat_n, flat, flat_
             elif run[c] >= run_n:
                 codes[c, j] = 3
                 start = j - run[c] + 1
-            elif j + 1 + n_hist >= flat_n:
-                # the window [j - flat_n + 1, j]
-                vmin, vmax, step, count = v, v, np.inf, 1
-                prev = v
-                for k in range(1, flat_n):
-                    i = j - k
-                    u = x[c, i] if i >= 0 else hist[c, keep + i]
-                    if not np.isfinite(u):
-                        prev = np.nan
-                        continue
-                    count += 1
-                    if np.isfinite(prev):
-                        d = abs(prev - u)
-                        if 0 < d < step:
-                            step = d
-                    prev = u
-                    if u < vmin:
-                        vmin = u
-                    if u > vmax:
-                        vmax = u
+            elif a >= flat_n - 1 and last_bad[c] < a - flat_n + 1:
+                # the window [a - flat_n + 1, a], all finite (else judged by that sample)
+                vmax = qv[0, c, qh[0, c]]
+                vmin = qv[1, c, qh[1, c]]
+                step = qv[2, c, qh[2, c]] if ql[2, c] > 0 else np.inf
                 ptp = vmax - vmin
-                if count == flat_n:  # a window holding a non-finite sample is judged by it
-                    if ptp < flat or ptp <= flat_steps * step:
-                        codes[c, j] = 4
+                if ptp < flat or ptp <= flat_steps * step:
+                    codes[c, j] = 4
+                    start = j - flat_n + 1
+                else:
+                    # every sample equal to the maximum is still in its deque, at the
+                    # front (nothing later in the window is larger): count them
+                    extreme = 0
+                    for q, value in ((0, vmax), (1, vmin)):
+                        for k in range(ql[q, c]):
+                            if qv[q, c, (qh[q, c] + k) % cap] != value:
+                                break
+                            extreme += 1
+                    if extreme >= clip_fraction * flat_n:
+                        codes[c, j] = 5
                         start = j - flat_n + 1
-                    else:
-                        extreme = 0
-                        for k in range(flat_n):
-                            i = j - k
-                            u = x[c, i] if i >= 0 else hist[c, keep + i]
-                            if u == vmin or u == vmax:
-                                extreme += 1
-                        if extreme >= clip_fraction * count:
-                            codes[c, j] = 5
-                            start = j - flat_n + 1
             if codes[c, j] > 0:
                 onset[c, j] = True
             if start <= j:
