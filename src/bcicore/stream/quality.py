@@ -248,7 +248,8 @@ def _evict(qi, qh, ql, q, c, oldest):  # pragma: no cover - compiled
     """Drop the entries of deque ``q`` of channel ``c`` older than index ``oldest``."""
     cap = qi.shape[2]
     while ql[q, c] > 0 and qi[q, c, qh[q, c]] < oldest:
-        qh[q, c] = (qh[q, c] + 1) % cap
+        h = qh[q, c] + 1
+        qh[q, c] = h - cap if h >= cap else h
         ql[q, c] -= 1
 
 
@@ -257,15 +258,31 @@ def _push(qi, qv, qh, ql, q, c, index, value, keep_larger):  # pragma: no cover
     """Append to deque ``q``: a running maximum (``keep_larger``) or minimum."""
     cap = qi.shape[2]
     while ql[q, c] > 0:
-        back = (qh[q, c] + ql[q, c] - 1) % cap
+        back = qh[q, c] + ql[q, c] - 1
+        if back >= cap:
+            back -= cap
         if (qv[q, c, back] < value) if keep_larger else (qv[q, c, back] > value):
             ql[q, c] -= 1
         else:
             break
-    pos = (qh[q, c] + ql[q, c]) % cap
+    pos = qh[q, c] + ql[q, c]
+    if pos >= cap:
+        pos -= cap
     qi[q, c, pos] = index
     qv[q, c, pos] = value
     ql[q, c] += 1
+
+
+@njit(cache=True)
+def _leading(qv, qh, ql, q, c, value):  # pragma: no cover - compiled
+    """Entries at the front of deque ``q`` equal to ``value``."""
+    cap = qv.shape[2]
+    pos = qh[q, c]
+    for k in range(ql[q, c]):
+        if qv[q, c, pos] != value:
+            return k
+        pos = pos + 1 if pos + 1 < cap else 0
+    return ql[q, c]
 
 
 @njit(cache=True)
@@ -283,7 +300,6 @@ def _flag_samples(x, n0, last, run, in_run, last_bad, qi, qv, qh, ql, run_n, fla
     reach back.
     """
     n_ch, n = x.shape
-    cap = qi.shape[2]
     back = 0
     for c in range(n_ch):
         for j in range(n):
@@ -326,12 +342,8 @@ def _flag_samples(x, n0, last, run, in_run, last_bad, qi, qv, qh, ql, run_n, fla
                 else:
                     # every sample equal to the maximum is still in its deque, at the
                     # front (nothing later in the window is larger): count them
-                    extreme = 0
-                    for q, value in ((0, vmax), (1, vmin)):
-                        for k in range(ql[q, c]):
-                            if qv[q, c, (qh[q, c] + k) % cap] != value:
-                                break
-                            extreme += 1
+                    extreme = _leading(qv, qh, ql, 0, c, vmax) \
+                        + _leading(qv, qh, ql, 1, c, vmin)
                     if extreme >= clip_fraction * flat_n:
                         codes[c, j] = 5
                         start = j - flat_n + 1
