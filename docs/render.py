@@ -650,7 +650,7 @@ def _quality_rate(d: dict):
 def _quality_real(d: dict):
     r = d["real_recordings"]
     amp = ", ".join(f"{k} {v:.3g}" for k, v in sorted(r["max_abs"].items()))
-    return (["recordings", "samples", "flagged samples", "largest |x| (their units)"],
+    return (["recordings", "samples", "flagged samples", "largest abs(x) (their units)"],
             [[r["recordings"], r["samples"], r["flagged_samples"], amp]])
 
 
