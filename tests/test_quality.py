@@ -193,7 +193,7 @@ def test_a_dead_stretch_in_good_eeg_is_found_whatever_the_chunks(name, kind, sta
 @given(kind=st.sampled_from(["zero", "near-flat", "stuck", "nan"]),
        start=st.integers(300, 3000), length=st.integers(32, 600), chunk=st.integers(1, 40))
 def test_p300_never_scores_an_epoch_touching_a_dead_stretch(kind, start, length, chunk):
-    """Exactly as if the flashes whose epoch touches the stretch had never happened,
+    """Exactly as if the flashes whose epoch touches a flagged sample had never happened,
     whatever the chunks: an epoch is scored once a run starting in it is recognised.
     (A stretch of at least one window, 32 samples: a shorter flat piece is not dead.)"""
     x = _P300.data * 1e-6
@@ -203,7 +203,12 @@ def test_p300_never_scores_an_epoch_touching_a_dead_stretch(kind, start, length,
     events = list(zip(_P300.onsets.tolist(), _P300.codes.tolist()))
     det = P300StreamDetector(_CLF, _P300.grid, SF, on_bad="skip")
     n_times = det.n_times
-    clean = [(o, c) for o, c in events if o + n_times <= a or o >= b]
+    # what the check flags on the whole stream: the stretch from its first sample, and
+    # windows mostly made of it around its ends (a clipped-looking overhang, < 32 samples)
+    flagged = QualityMonitor(x.shape[0], SF).update(bad).onset_bad
+    assert flagged[a:b].all()
+    assert not flagged[:a - 32].any() and not flagged[b + 32:].any()
+    clean = [(o, c) for o, c in events if not flagged[o:o + n_times].any()]
     ref = P300StreamDetector(_CLF, _P300.grid, SF, on_bad="skip")
     live = _feed(det, bad, chunk, events)
     expected = _feed(ref, x, chunk, clean)
