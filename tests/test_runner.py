@@ -178,7 +178,9 @@ def _codes_reference(x, q):
                 step = d[d > 0].min() if (d > 0).any() else np.inf
                 if ptp < q.flat or (q.flat_steps > 0 and ptp <= q.flat_steps * step):
                     codes[c, j], start = 4, j - flat_n + 1
-                elif ((w == w.max()) | (w == w.min())).sum() >= q.clip_fraction * flat_n:
+                elif (w == w.max()).sum() + (w == w.min()).sum() >= q.clip_fraction * flat_n \
+                        and min((w == w.max()).sum(), (w == w.min()).sum()) \
+                        >= 0.25 * q.clip_fraction * flat_n:
                     codes[c, j], start = 5, j - flat_n + 1
             onset[c, j] = codes[c, j] > 0
             if start is not None and not (j > 0 and codes[c, j - 1] >= 3):

@@ -17,7 +17,8 @@ marks the samples at which some channel is
   ADC steps, :math:`p \\le k\\,q` with :math:`q` the smallest non-zero difference
   between consecutive samples of the window (a shorted input: a DC level plus +-1 step);
 * ``"clipped"``: at least ``clip_fraction`` of the window's samples sit exactly on its
-  maximum or its minimum (a saturated amplifier, in any unit: the +-0.4 V square wave).
+  maximum or its minimum, and each of the two holds at least a quarter of that (a
+  saturated amplifier between its rails, in any unit: the +-0.4 V square wave).
 
 Every detector (:class:`~bcicore.stream.base.StreamingDetector` and
 :class:`~bcicore.p300.online.P300StreamDetector`) keeps one monitor built from its
@@ -342,9 +343,11 @@ def _flag_samples(x, n0, last, run, in_run, last_bad, qi, qv, qh, ql, run_n, fla
                 else:
                     # every sample equal to the maximum is still in its deque, at the
                     # front (nothing later in the window is larger): count them
-                    extreme = _leading(qv, qh, ql, 0, c, vmax) \
-                        + _leading(qv, qh, ql, 1, c, vmin)
-                    if extreme >= clip_fraction * flat_n:
+                    at_max = _leading(qv, qh, ql, 0, c, vmax)
+                    at_min = _leading(qv, qh, ql, 1, c, vmin)
+                    # both rails held: a dead stretch next to EEG holds one extreme only
+                    if at_max + at_min >= clip_fraction * flat_n \
+                            and min(at_max, at_min) >= 0.25 * clip_fraction * flat_n:
                         codes[c, j] = 5
                         start = j - flat_n + 1
             if codes[c, j] > 0:
