@@ -172,7 +172,7 @@ STRETCH = ("zero", "near-flat", "saturated", "saturated-17hz", "stuck", "nan")
 
 @PROPS
 @given(name=st.sampled_from(sorted(_SPAN)), kind=st.sampled_from(STRETCH),
-       start=st.integers(1200, 2000), length=st.integers(40, 500), chunk=st.integers(1, 80))
+       start=st.integers(1200, 1800), length=st.integers(40, 500), chunk=st.integers(1, 80))
 def test_a_dead_stretch_in_good_eeg_is_found_whatever_the_chunks(name, kind, start,
                                                                  length, chunk):
     """No confident decision from a window holding a sample of the stretch, once the

@@ -176,7 +176,9 @@ def _codes_reference(x, q):
                 ptp = np.ptp(w)
                 d = np.abs(np.diff(w))
                 step = d[d > 0].min() if (d > 0).any() else np.inf
-                if ptp < q.flat or (q.flat_steps > 0 and ptp <= q.flat_steps * step):
+                moves = int((d > 0).sum())
+                if ptp < q.flat or (q.flat_steps > 0 and ptp <= q.flat_steps * step
+                                    and 4 * moves >= flat_n - 1):
                     codes[c, j], start = 4, j - flat_n + 1
                 elif (w == w.max()).sum() + (w == w.min()).sum() >= q.clip_fraction * flat_n \
                         and min((w == w.max()).sum(), (w == w.min()).sum()) \

@@ -16,6 +16,8 @@ marks the samples at which some channel is
   peak-to-peak :math:`p = \\max x - \\min x` is below ``flat`` *or* within ``flat_steps``
   ADC steps, :math:`p \\le k\\,q` with :math:`q` the smallest non-zero difference
   between consecutive samples of the window (a shorted input: a DC level plus +-1 step);
+  with at least a quarter of the window's steps non-zero (a window mostly made of a
+  stuck stretch changes rarely);
 * ``"clipped"``: at least ``clip_fraction`` of the window's samples sit exactly on its
   maximum or its minimum, and each of the two holds at least a quarter of that (a
   saturated amplifier between its rails, in any unit: the +-0.4 V square wave).
@@ -187,6 +189,8 @@ class QualityMonitor:
         self._last = np.full(n_ch, np.nan)
         self._in_run = np.zeros(n_ch, dtype=np.bool_)
         self._last_bad = np.full(n_ch, -1, dtype=np.int64)  # newest non-finite sample
+        self._nz = np.zeros((n_ch, max(1, cap - 1)), dtype=np.bool_)  # non-zero steps
+        self._n_moves = np.zeros(n_ch, dtype=np.int64)
         # monotonic deques (ring buffers) over the window: its maximum, its minimum and
         # the smallest non-zero step, so each sample costs O(1) on average
         self._qi = np.zeros((3, n_ch, cap), dtype=np.int64)
@@ -211,9 +215,10 @@ class QualityMonitor:
         if rails is not None:
             lo, hi = max(lo, float(rails[0])), min(hi, float(rails[1]))
         back = _flag_samples(x, self._n, self._last, self._run, self._in_run,
-                             self._last_bad, self._qi, self._qv, self._qh, self._ql,
-                             self._run_n, self._flat_n, self.flat, self.flat_steps,
-                             self.clip_fraction, self.max_amplitude, lo, hi, codes, onset)
+                             self._last_bad, self._nz, self._n_moves, self._qi, self._qv,
+                             self._qh, self._ql, self._run_n, self._flat_n, self.flat,
+                             self.flat_steps, self.clip_fraction, self.max_amplitude, lo,
+                             hi, codes, onset)
         self._n += n
         if not onset.any() and not back:
             empty = np.zeros(n, dtype=bool)
@@ -287,14 +292,15 @@ def _leading(qv, qh, ql, q, c, value):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _flag_samples(x, n0, last, run, in_run, last_bad, qi, qv, qh, ql, run_n, flat_n,
-                  flat, flat_steps, clip_fraction, max_amp, lo, hi, codes,
+def _flag_samples(x, n0, last, run, in_run, last_bad, nz, n_moves, qi, qv, qh, ql, run_n,
+                  flat_n, flat, flat_steps, clip_fraction, max_amp, lo, hi, codes,
                   onset):  # pragma: no cover - compiled
     """Reason code of every sample and channel (0 good, else 1 + index in REASONS).
 
     ``n0`` is the index (since reset) of ``x[:, 0]``; ``last``, ``run`` (the previous
     value and its repeat count per channel), ``in_run`` (the previous sample was in a
-    recognised run), ``last_bad`` (index of the newest non-finite sample) and the
+    recognised run), ``last_bad`` (index of the newest non-finite sample), ``nz`` and
+    ``n_moves`` (the window's non-zero steps and their count) and the
     deques ``qi, qv, qh, ql`` (window maximum, minimum, smallest non-zero step) are
     updated in place. ``onset`` gets the codes' mask plus the earlier samples of each
     run recognised in this chunk; returns how many samples before the chunk such runs
@@ -323,6 +329,12 @@ def _flag_samples(x, n0, last, run, in_run, last_bad, qi, qv, qh, ql, run_n, fla
                     _push(qi, qv, qh, ql, 2, c, a, abs(v - prev), False)
             else:
                 last_bad[c] = a
+            # the window's non-zero steps: a near-flat input changes often, within a few
+            # steps; a window mostly made of a stuck stretch changes rarely
+            slot = a % (flat_n - 1) if flat_n > 1 else 0
+            moved = finite and np.isfinite(prev) and v != prev
+            n_moves[c] += int(moved) - int(nz[c, slot])
+            nz[c, slot] = moved
             start = j + 1  # first sample of a run recognised at j (none)
             if not finite:
                 codes[c, j] = 1
@@ -337,7 +349,8 @@ def _flag_samples(x, n0, last, run, in_run, last_bad, qi, qv, qh, ql, run_n, fla
                 vmin = qv[1, c, qh[1, c]]
                 step = qv[2, c, qh[2, c]] if ql[2, c] > 0 else np.inf
                 ptp = vmax - vmin
-                if ptp < flat or ptp <= flat_steps * step:
+                if ptp < flat or (ptp <= flat_steps * step
+                                  and 4 * n_moves[c] >= flat_n - 1):
                     codes[c, j] = 4
                     start = j - flat_n + 1
                 else:
