@@ -191,12 +191,17 @@ class QualityMonitor:
         self._last_bad = np.full(n_ch, -1, dtype=np.int64)  # newest non-finite sample
         self._nz = np.zeros((n_ch, max(1, cap - 1)), dtype=np.bool_)  # non-zero steps
         self._n_moves = np.zeros(n_ch, dtype=np.int64)
-        # monotonic deques (ring buffers) over the window: its maximum, its minimum and
-        # the smallest non-zero step, so each sample costs O(1) on average
-        self._qi = np.zeros((3, n_ch, cap), dtype=np.int64)
-        self._qv = np.zeros((3, n_ch, cap))
-        self._qh = np.zeros((3, n_ch), dtype=np.int64)
-        self._ql = np.zeros((3, n_ch), dtype=np.int64)
+        # sliding maximum and minimum of the window and how many samples reach them, and
+        # the window's smallest non-zero step, by van Herk / Gil-Werman: blocks of the
+        # window's length, the running extreme of the current block and the suffix
+        # extremes of the previous one (a few comparisons per sample, no search)
+        self._hv = np.zeros((2, n_ch, cap))        # this block's samples (max, min track)
+        self._suf = np.zeros((4, n_ch, cap))       # previous block: suffix max, count,
+        self._pre = np.zeros((4, n_ch))            # min, count; this block's prefix ones
+        steps = max(1, cap - 1)
+        self._sv = np.full((n_ch, steps), np.inf)  # this block's steps (inf: none)
+        self._ssuf = np.full((n_ch, steps), np.inf)
+        self._spre = np.full(n_ch, np.inf)
 
     def update(self, chunk, rails: tuple[float, float] | None = None) -> ChannelFlags:
         """Flags for ``chunk`` ``(n_channels, n)``; advances the history by ``n`` samples.
@@ -215,8 +220,9 @@ class QualityMonitor:
         if rails is not None:
             lo, hi = max(lo, float(rails[0])), min(hi, float(rails[1]))
         back = _flag_samples(x, self._n, self._last, self._run, self._in_run,
-                             self._last_bad, self._nz, self._n_moves, self._qi, self._qv,
-                             self._qh, self._ql, self._run_n, self._flat_n, self.flat,
+                             self._last_bad, self._nz, self._n_moves, self._hv, self._suf,
+                             self._pre, self._sv, self._ssuf, self._spre, self._run_n,
+                             self._flat_n, self.flat,
                              self.flat_steps, self.clip_fraction, self.max_amplitude, lo,
                              hi, codes, onset)
         self._n += n
@@ -250,67 +256,30 @@ def quality_monitor(quality, n_channels: int, sfreq: float, picks=None) -> Quali
 
 
 @njit(cache=True)
-def _evict(qi, qh, ql, q, c, oldest):  # pragma: no cover - compiled
-    """Drop the entries of deque ``q`` of channel ``c`` older than index ``oldest``."""
-    cap = qi.shape[2]
-    while ql[q, c] > 0 and qi[q, c, qh[q, c]] < oldest:
-        h = qh[q, c] + 1
-        qh[q, c] = h - cap if h >= cap else h
-        ql[q, c] -= 1
-
-
-@njit(cache=True)
-def _push(qi, qv, qh, ql, q, c, index, value, keep_larger):  # pragma: no cover
-    """Append to deque ``q``: a running maximum (``keep_larger``) or minimum."""
-    cap = qi.shape[2]
-    while ql[q, c] > 0:
-        back = qh[q, c] + ql[q, c] - 1
-        if back >= cap:
-            back -= cap
-        if (qv[q, c, back] < value) if keep_larger else (qv[q, c, back] > value):
-            ql[q, c] -= 1
-        else:
-            break
-    pos = qh[q, c] + ql[q, c]
-    if pos >= cap:
-        pos -= cap
-    qi[q, c, pos] = index
-    qv[q, c, pos] = value
-    ql[q, c] += 1
-
-
-@njit(cache=True)
-def _leading(qv, qh, ql, q, c, value):  # pragma: no cover - compiled
-    """Entries at the front of deque ``q`` equal to ``value``."""
-    cap = qv.shape[2]
-    pos = qh[q, c]
-    for k in range(ql[q, c]):
-        if qv[q, c, pos] != value:
-            return k
-        pos = pos + 1 if pos + 1 < cap else 0
-    return ql[q, c]
-
-
-@njit(cache=True)
-def _flag_samples(x, n0, last, run, in_run, last_bad, nz, n_moves, qi, qv, qh, ql, run_n,
-                  flat_n, flat, flat_steps, clip_fraction, max_amp, lo, hi, codes,
-                  onset):  # pragma: no cover - compiled
+def _flag_samples(x, n0, last, run, in_run, last_bad, nz, n_moves, hv, suf, pre, sv, ssuf,
+                  spre, run_n, flat_n, flat, flat_steps, clip_fraction, max_amp, lo, hi,
+                  codes, onset):  # pragma: no cover - compiled
     """Reason code of every sample and channel (0 good, else 1 + index in REASONS).
 
     ``n0`` is the index (since reset) of ``x[:, 0]``; ``last``, ``run`` (the previous
     value and its repeat count per channel), ``in_run`` (the previous sample was in a
     recognised run), ``last_bad`` (index of the newest non-finite sample), ``nz`` and
-    ``n_moves`` (the window's non-zero steps and their count) and the
-    deques ``qi, qv, qh, ql`` (window maximum, minimum, smallest non-zero step) are
-    updated in place. ``onset`` gets the codes' mask plus the earlier samples of each
-    run recognised in this chunk; returns how many samples before the chunk such runs
-    reach back.
+    ``n_moves`` (the window's non-zero steps and their count) and the van Herk /
+    Gil-Werman blocks ``hv, suf, pre`` (window maximum and minimum and how many samples
+    reach them) and ``sv, ssuf, spre`` (smallest non-zero step) are updated in place.
+    ``onset`` gets the codes' mask plus the earlier samples of each run recognised in
+    this chunk; returns how many samples before the chunk such runs reach back.
     """
     n_ch, n = x.shape
+    w, w2 = flat_n, max(1, flat_n - 1)  # samples and steps of a window
     back = 0
     for c in range(n_ch):
+        # positions in the blocks, advanced by one per sample (no division per sample)
+        pos, p2 = (n0 - 1) % w, (n0 - 1) % w2
         for j in range(n):
             a = n0 + j
+            pos = pos + 1 if pos + 1 < w else 0
+            p2 = p2 + 1 if p2 + 1 < w2 else 0
             v = x[c, j]
             finite = np.isfinite(v)
             prev = last[c]
@@ -319,19 +288,52 @@ def _flag_samples(x, n0, last, run, in_run, last_bad, nz, n_moves, qi, qv, qh, q
             else:
                 run[c] = 1 if finite else 0
             last[c] = v if finite else np.nan
-            _evict(qi, qh, ql, 0, c, a - flat_n + 1)
-            _evict(qi, qh, ql, 1, c, a - flat_n + 1)
-            _evict(qi, qh, ql, 2, c, a - flat_n + 2)  # the window's flat_n - 1 steps
-            if finite:
-                _push(qi, qv, qh, ql, 0, c, a, v, True)
-                _push(qi, qv, qh, ql, 1, c, a, v, False)
-                if np.isfinite(prev) and v != prev:
-                    _push(qi, qv, qh, ql, 2, c, a, abs(v - prev), False)
-            else:
+            if not finite:
                 last_bad[c] = a
+            if pos == 0:
+                if a > 0:  # the block just completed: its suffix extremes and counts
+                    smax, cmax, smin, cmin = -np.inf, 0.0, np.inf, 0.0
+                    for k in range(w - 1, -1, -1):
+                        u = hv[0, c, k]
+                        if u > smax:
+                            smax, cmax = u, 1.0
+                        elif u == smax:
+                            cmax += 1.0
+                        u = hv[1, c, k]
+                        if u < smin:
+                            smin, cmin = u, 1.0
+                        elif u == smin:
+                            cmin += 1.0
+                        suf[0, c, k], suf[1, c, k] = smax, cmax
+                        suf[2, c, k], suf[3, c, k] = smin, cmin
+                pre[0, c], pre[1, c], pre[2, c], pre[3, c] = -np.inf, 0.0, np.inf, 0.0
+            vh = v if finite else -np.inf  # a window holding one is never judged by these
+            vl = v if finite else np.inf
+            hv[0, c, pos], hv[1, c, pos] = vh, vl
+            if vh > pre[0, c]:
+                pre[0, c], pre[1, c] = vh, 1.0
+            elif vh == pre[0, c]:
+                pre[1, c] += 1.0
+            if vl < pre[2, c]:
+                pre[2, c], pre[3, c] = vl, 1.0
+            elif vl == pre[2, c]:
+                pre[3, c] += 1.0
+            # the steps, the same way over the window's flat_n - 1 steps
+            st = abs(v - prev) if finite and np.isfinite(prev) and v != prev else np.inf
+            if p2 == 0:
+                if a > 0:
+                    m = np.inf
+                    for k in range(w2 - 1, -1, -1):
+                        if sv[c, k] < m:
+                            m = sv[c, k]
+                        ssuf[c, k] = m
+                spre[c] = np.inf
+            sv[c, p2] = st
+            if st < spre[c]:
+                spre[c] = st
             # the window's non-zero steps: a near-flat input changes often, within a few
             # steps; a window mostly made of a stuck stretch changes rarely
-            slot = a % (flat_n - 1) if flat_n > 1 else 0
+            slot = p2  # the window's flat_n - 1 steps
             moved = finite and np.isfinite(prev) and v != prev
             n_moves[c] += int(moved) - int(nz[c, slot])
             nz[c, slot] = moved
@@ -345,19 +347,23 @@ def _flag_samples(x, n0, last, run, in_run, last_bad, nz, n_moves, qi, qv, qh, q
                 start = j - run[c] + 1
             elif a >= flat_n - 1 and last_bad[c] < a - flat_n + 1:
                 # the window [a - flat_n + 1, a], all finite (else judged by that sample)
-                vmax = qv[0, c, qh[0, c]]
-                vmin = qv[1, c, qh[1, c]]
-                step = qv[2, c, qh[2, c]] if ql[2, c] > 0 else np.inf
+                if pos == w - 1:  # the window is this block
+                    vmax, at_max, vmin, at_min = pre[0, c], pre[1, c], pre[2, c], pre[3, c]
+                else:  # the previous block's suffix from the window's start, and this one's
+                    s0 = pos + 1
+                    vmax = max(suf[0, c, s0], pre[0, c])
+                    at_max = (suf[1, c, s0] if suf[0, c, s0] == vmax else 0.0) \
+                        + (pre[1, c] if pre[0, c] == vmax else 0.0)
+                    vmin = min(suf[2, c, s0], pre[2, c])
+                    at_min = (suf[3, c, s0] if suf[2, c, s0] == vmin else 0.0) \
+                        + (pre[3, c] if pre[2, c] == vmin else 0.0)
+                step = spre[c] if p2 == w2 - 1 else min(ssuf[c, p2 + 1], spre[c])
                 ptp = vmax - vmin
                 if ptp < flat or (ptp <= flat_steps * step
                                   and 4 * n_moves[c] >= flat_n - 1):
                     codes[c, j] = 4
                     start = j - flat_n + 1
                 else:
-                    # every sample equal to the maximum is still in its deque, at the
-                    # front (nothing later in the window is larger): count them
-                    at_max = _leading(qv, qh, ql, 0, c, vmax)
-                    at_min = _leading(qv, qh, ql, 1, c, vmin)
                     # both rails held: a dead stretch next to EEG holds one extreme only
                     if at_max + at_min >= clip_fraction * flat_n \
                             and min(at_max, at_min) >= 0.25 * clip_fraction * flat_n:
