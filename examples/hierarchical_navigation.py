@@ -101,7 +101,7 @@ def selector_factory(args, subject: int | None = None):
 
     detector = (args.detector, parse_params(args.detector_param))
     return StreamUsers(args.eeg, subject=subject, detector=detector,
-                       policy=(args.policy, {}), data_path=args.data)
+                       policy=(args.policy, {}), data_path=exo_folder(args.data))
 
 
 class ReplayFactory:
@@ -385,7 +385,8 @@ def fig_field(out: Path, result: dict, title: str) -> None:
 def fig_paths(out: Path, results: list[dict]) -> None:
     """Low-level and hierarchical paths of the first users, over the room (Fig. 3)."""
     room = Room.study1()
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    # tall enough for two equal-aspect rooms and their titles (4.2 in cut the titles)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.9))
     for ax, mode, color in zip(axes, MODES, ("0.3", "tab:blue"), strict=True):
         room.draw(ax)
         for r in results[:12]:
@@ -394,7 +395,7 @@ def fig_paths(out: Path, results: list[dict]) -> None:
                 ax.plot(t[:, 1], t[:, 2], "-", color=color, lw=0.8, alpha=0.6)
         ax.set_title(f"{mode.replace('_', '-')} runs (12 users)")
     fig.tight_layout()
-    fig.savefig(out / "study1_paths.png", dpi=110)
+    fig.savefig(out / "study1_paths.png", dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -496,9 +497,9 @@ def main(argv=None) -> dict:
                              "attention; none: the SimulatedSelector accuracy model")
     parser.add_argument("--subjects", type=int, nargs="+", default=list(range(1, 9)),
                         help="ssvep-exo subjects (--eeg real)")
-    parser.add_argument("--data", default=None,
-                        help="the ssvep-exo folder (--eeg real; default: BCICORE_DATA or "
-                             "../shared/data)")
+    parser.add_argument("--data", type=Path, default=None,
+                        help="folder holding ssvep-exo/, as BCICORE_DATA names it (--eeg "
+                             "real; default: BCICORE_DATA or ../shared/data)")
     parser.add_argument("--detector", default="ssvep-cca-lr",
                         help="streaming detector plugin name (--eeg synthetic|real)")
     parser.add_argument("--detector-param", action="append", default=["window=2.0"],
@@ -582,9 +583,16 @@ def main(argv=None) -> dict:
         title = ("accuracy model" if args.eeg == "none" else f"{args.eeg} EEG"
                  + (f", subject {args.subjects[0]}" if args.eeg == "real" else ""))
         fig_field(out, res[0], title)
+        print(f"figures written to {out.resolve()}")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1))
     return result
+
+
+def exo_folder(data: Path | None) -> Path | None:
+    """The ssvep-exo folder inside ``--data`` (the folder holding ssvep-exo/, as
+    BCICORE_DATA), or None to let bcicore.datasets search."""
+    return None if data is None else data / "ssvep-exo"
 
 
 if __name__ == "__main__":

@@ -22,7 +22,16 @@ import numpy as np
 import scipy.signal
 from sklearn.base import BaseEstimator
 
-from .._validation import as_array, check_labelled_epochs, check_positive
+from .._validation import (
+    as_array,
+    as_list,
+    check_band,
+    check_labelled_epochs,
+    check_number,
+    check_numbers,
+    check_option,
+    check_positive,
+)
 from ..errors import NotFittedError, ValidationError
 from ..protocols import Decision
 from ..signal.buffer import RingBuffer
@@ -40,6 +49,8 @@ __all__ = ["StreamingDetector", "check_chunk", "validate_chunk", "MAX_AMPLITUDE"
            "MIN_CONSTANT_RUN"]
 
 _ON_BAD = ("raise", "skip")
+#: Longest window or hop in seconds a detector accepts (one hour: buffers stay small).
+MAX_SECONDS = 3600.0
 
 
 def validate_chunk(chunk, n_channels: int | None,
@@ -128,8 +139,9 @@ class StreamingDetector(BaseEstimator):
 
     # ---- parameters -------------------------------------------------------------------
     def _check_params(self) -> None:
-        sfreq = check_positive(self.sfreq, "sfreq")
-        freqs = np.atleast_1d(np.asarray(self.freqs, dtype=np.float64))
+        sfreq = check_number(self.sfreq, "sfreq", 0.0, 1e6, low_open=True)
+        freqs = np.asarray(check_numbers(self.freqs, "freqs", 0.0, low_open=True,
+                                         min_len=2), dtype=np.float64)  # validation
         if freqs.ndim != 1 or freqs.size < 2:
             raise ValidationError("freqs", "at least two target frequencies in Hz", self.freqs)
         if not np.all(np.isfinite(freqs)) or np.any(freqs <= 0) or np.any(freqs >= sfreq / 2):
@@ -138,9 +150,24 @@ class StreamingDetector(BaseEstimator):
         if np.unique(freqs).size != freqs.size:
             raise ValidationError("freqs", "distinct frequencies", freqs.tolist())
         windows = self._check_windows()
-        hop = check_positive(self.hop, "hop")
-        if self.on_bad not in _ON_BAD:
-            raise ValidationError("on_bad", f"one of {_ON_BAD}", self.on_bad)
+        hop = check_number(self.hop, "hop", 0.0, MAX_SECONDS, low_open=True)
+        if max(windows) > MAX_SECONDS:  # validation: a window must fit in memory
+            raise ValidationError("window", f"lengths of at most {MAX_SECONDS:g} s", self.window)
+        check_option(self.on_bad, "on_bad", _ON_BAD)
+        if self.channels is not None:  # validation: indices, checked against n_in at setup
+            check_numbers(self.channels, "channels", 0, integer=True)
+        if self.bipolar is not None:
+            for pair in as_list(self.bipolar, "bipolar", "a sequence of (a, b) index pairs"):
+                check_numbers(pair, "bipolar", 0, integer=True, min_len=2)
+                if len(pair) != 2:
+                    raise ValidationError("bipolar", "(a, b) index pairs", self.bipolar)
+        if getattr(self, "band", None) is not None:
+            check_band(self.band, "band", sfreq)
+        if getattr(self, "bands", None) is not None:
+            for band in as_list(self.bands, "bands", "a sequence of (low, high) bands"):
+                check_band(band, "bands", sfreq)
+        check_number(self.notch, "notch", 0.0, sfreq / 2, low_open=True, high_open=True,
+                     allow_none=True)
         self._hop_n = int(round(hop * sfreq))
         self._windows_n = [int(round(w * sfreq)) for w in windows]
         self._window_n = max(self._windows_n)
@@ -380,6 +407,10 @@ class StreamingDetector(BaseEstimator):
             self._reset_state()
             stream, bad = self._with_warmup(epoch)
             feats = [f for f, _, b in self._stream(stream, bad) if not b]
+            if not feats:  # an epoch just long enough for one window: the one predict uses
+                self._reset_state()
+                stream, bad = self._epoch_stream(epoch)
+                feats = [f for f, _, b in self._stream(stream, bad) if not b]
             if not feats:
                 raise ValidationError(
                     "X", f"epochs of at least {self._min_epoch_samples()} samples "
@@ -397,7 +428,12 @@ class StreamingDetector(BaseEstimator):
         stream = np.concatenate([lead, epoch], axis=1)
         bad = np.zeros(stream.shape[1], dtype=bool)
         bad[: lead.shape[1]] = True
-        # the samples the quality check flags are bad as they are when streamed
+        return self._flag_quality(stream, bad)
+
+    def _flag_quality(self, stream: np.ndarray,
+                      bad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``stream`` with the samples the quality check flags zeroed and marked bad in
+        ``bad`` (as they are when streamed live)."""
         flags = self._new_monitor().update(stream)
         if flags.any:
             bad |= flags.onset_bad
@@ -418,8 +454,31 @@ class StreamingDetector(BaseEstimator):
                     "samples; see bcicore.stream.quality)",
                     f"epoch {i}: {reason} on channel {c} from sample {first}")
 
+    def _epoch_stream(self, epoch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One offline epoch as a stream: a mirrored warm-up, then the epoch, laid out so
+        that the epoch's last sample completes a hop.
+
+        The last decision of the stream is then made on the epoch's last window, whatever
+        the epoch's length (a 2 s epoch of 513 samples is decided on its last 512, not on
+        a hop grid that ends before it). The warm-up only settles the filters and is
+        marked bad, except the few samples a window's delayed copies read before its first
+        sample (``max(lags)`` for the CCA detectors): an epoch needs only the window's own
+        samples, :meth:`_min_epoch_samples`.
+        """
+        n, hop = epoch.shape[1], self._hop_n
+        lead = min(int(round(self._warmup * self._sfreq)), n)
+        lead -= (lead + n) % hop  # the epoch's end on a hop boundary
+        if lead < 0:  # an epoch shorter than a hop: no window fits in any case
+            lead = 0
+        stream = np.concatenate([epoch[:, :lead][:, ::-1], epoch], axis=1)
+        bad = np.zeros(stream.shape[1], dtype=bool)
+        bad[: max(0, lead - (self._span_samples() - self._window_n))] = True
+        return self._flag_quality(stream, bad)
+
     def _min_epoch_samples(self) -> int:
-        return self._hop_n * (self._n_items() - 1) + self._item_span()
+        """Samples an epoch needs for one window (delays may reach into the warm-up)."""
+        return (self._hop_n * (self._n_items() - 1) + self._item_span()
+                - (self._span_samples() - self._window_n))
 
     def fit(self, X, y):
         """Calibrate on epochs ``X (n_trials, n_channels, n_times)`` from cue onset.
@@ -438,8 +497,8 @@ class StreamingDetector(BaseEstimator):
         self._calibrate(feats, y)
         return self
 
-    def predict(self, X) -> np.ndarray:
-        """Offline use: the label of the last window of each epoch (0.0 = rest/none)."""
+    def _last_decisions(self, X) -> list[Decision]:
+        """The decision on each epoch of ``X``: the one made on its last window."""
         X = as_array(X, "X", np.float64)
         if X.ndim != 3:
             raise ValidationError("X", "a 3-D array (n_trials, n_channels, n_times)", X.shape)
@@ -452,27 +511,44 @@ class StreamingDetector(BaseEstimator):
             raise ValidationError("X", f"{expected} channels (axis 1), as fitted", X.shape[1])
         # Offline scoring runs on a copy, so the live stream state (filters, buffer) of
         # this detector is left exactly as it was. Each epoch is streamed on its own, after
-        # a mirrored warm-up that only settles the filters, and scored by its last decision.
+        # a mirrored warm-up that only settles the filters, and scored by its last decision,
+        # which ends on the epoch's last sample (_epoch_stream).
         offline = copy.deepcopy(self)
         offline._ensure_setup(X.shape[1])
-        labels = []
+        out = []
         for epoch in X:
-            stream, bad = offline._with_warmup(epoch)
+            stream, bad = offline._epoch_stream(epoch)
             offline._reset_state()
             decisions = offline._decisions(stream, bad)
-            lead = min(int(round(offline._warmup * offline._sfreq)), X.shape[2])
-            dead = bool(bad[lead:].any())
-            if decisions and dead:  # an epoch the quality check flags: no decision
-                labels.append(0.0 if decisions[-1].label is None else decisions[-1].label)
+            if bad[stream.shape[1] - X.shape[2]:].any():
+                # an epoch the quality check flags: no decision (rest, no scores)
+                t = decisions[-1].t if decisions else 0.0
+                out.append(offline._bad_decision(t))
                 continue
             if not decisions or np.isnan(decisions[-1].scores).all():
                 raise ValidationError(
                     "X", f"epochs of at least {offline._min_epoch_samples()} samples "
                     f"({offline._min_epoch_samples() / offline._sfreq:g} s) for one window",
                     X.shape[2])
-            label = decisions[-1].label
-            labels.append(0.0 if label is None else label)
-        return np.asarray(labels)
+            out.append(decisions[-1])
+        return out
+
+    def predict(self, X) -> np.ndarray:
+        """Offline use: the label of the last window of each epoch (0.0 = rest/none).
+
+        The last window ends on the epoch's last sample, so an epoch as long as the
+        window (plus nothing for delays or hop alignment) is decided on as given.
+        """
+        labels = [d.label for d in self._last_decisions(X)]
+        return np.asarray([0.0 if label is None else label for label in labels])
+
+    def decision_function(self, X) -> np.ndarray:
+        """Offline use: the scores ``(n_epochs, n_scores)`` of each epoch's last window.
+
+        ``Decision.scores`` of that window: one per target frequency (per class of
+        ``classes_``, rest first, for the calibrated detector).
+        """
+        return np.stack([d.scores for d in self._last_decisions(X)])
 
     def score(self, X, y) -> float:
         """Accuracy of :meth:`predict` (rest counted as 0.0)."""

@@ -3,7 +3,7 @@
 :class:`OnlineRunner` pulls chunks from a :class:`~bcicore.protocols.Source`, feeds them
 (with the markers of a marker source mapped onto sample indices) to any
 :class:`~bcicore.protocols.StreamDetector`, and publishes every decision on an
-:class:`~bcicore.interface.events.EventBus` (topic ``"bci.decision"``, payload a
+:class:`~bcicore.events.EventBus` (topic ``"bci.decision"``, payload a
 :class:`LiveDecision`: a :class:`~bcicore.protocols.Decision` with its time stamp and
 latency), where a menu or an application subscribes (e.g. the live page:
 ``AppServer.attach(runner.bus)``).
@@ -69,7 +69,7 @@ import numpy as np
 
 from .._validation import as_array, check_positive
 from ..errors import StreamTimeoutError, ValidationError
-from ..interface.events import EventBus
+from ..events import EventBus
 from ..plugins import name_of
 from ..protocols import Decision, StreamEvent
 from .quality import QualityMonitor, quality_monitor
@@ -607,6 +607,8 @@ class OnlineRunner:
         if x.ndim != 2 or x.shape[0] != self.n_channels or x.shape[1] != ts.size:
             raise ValidationError("chunk", f"({self.n_channels}, n) samples with n time "
                                   f"stamps", (x.shape, ts.shape))
+        if ts.size == 0:  # an empty read: nothing to do
+            return
         self.stats.n_chunks += 1
         self.stats.n_samples += ts.size
         finite = np.isfinite(ts)
