@@ -65,7 +65,8 @@ def validate_chunk(chunk, n_channels: int | None,
         chunk = as_array(chunk, "chunk")
     if chunk.ndim != 2:
         raise ValidationError("chunk", "a 2-D array (n_channels, n_samples)", chunk.shape)
-    if not (np.issubdtype(chunk.dtype, np.floating) or np.issubdtype(chunk.dtype, np.integer)):
+    kind = chunk.dtype.kind
+    if kind not in "fiu":
         raise ValidationError("chunk", "a real numeric dtype (float or int)", str(chunk.dtype))
     if n_channels is not None and chunk.shape[0] != n_channels:
         raise ValidationError("chunk", f"{n_channels} channels (rows)", chunk.shape[0])
@@ -74,11 +75,13 @@ def validate_chunk(chunk, n_channels: int | None,
     if chunk.shape[0] < 1:
         raise ValidationError("chunk", "at least 1 channel (row)", chunk.shape)
     rails = None
-    if np.issubdtype(chunk.dtype, np.integer):  # at the converter's rail: saturated
+    if kind != "f":  # at the converter's rail: saturated
         info = np.iinfo(chunk.dtype)
         rails = (float(info.min), float(info.max))
-    x = np.asarray(chunk, dtype=np.float64)
-    if on_bad == "raise" and not np.isfinite(x).all():
+    x = chunk if chunk.dtype == np.float64 else chunk.astype(np.float64)
+    # a finite sum means every sample is finite (NaN and inf propagate); only a sum that
+    # overflows needs the sample-by-sample look
+    if on_bad == "raise" and not np.isfinite(x.sum()) and not np.isfinite(x).all():
         where = np.argwhere(~np.isfinite(x))[0]
         raise ValidationError(
             "chunk", "finite samples (pass on_bad='skip' to mark them bad instead)",
@@ -87,12 +90,17 @@ def validate_chunk(chunk, n_channels: int | None,
     return x, rails
 
 
-def _apply_flags(x: np.ndarray, flags: ChannelFlags) -> tuple[np.ndarray, np.ndarray | None]:
-    """``x`` with its bad samples (and every non-finite one) zeroed, and the bad mask."""
+def _apply_flags(x: np.ndarray, flags: ChannelFlags,
+                 finite: bool | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """``x`` with its bad samples (and every non-finite one) zeroed, and the bad mask.
+
+    ``finite``: whether the channels the monitor does not watch were all finite (its
+    ``others_finite``); None to look.
+    """
     if not flags.any:
-        if np.isfinite(x).all():  # non-finite samples of an unmonitored channel
+        if finite if finite is not None else np.isfinite(x).all():
             return x, None
-        return np.where(np.isfinite(x), x, 0.0), None
+        return np.where(np.isfinite(x), x, 0.0), None  # NaN of an unmonitored channel
     bad = flags.onset_bad
     # keep NaN and absurd values out of the filter state
     return np.where(np.isfinite(x) & ~bad[None, :], x, 0.0), bad
@@ -350,7 +358,9 @@ class StreamingDetector(BaseEstimator):
         expected = getattr(self, "n_channels_in_", None)
         x, rails = validate_chunk(chunk, expected, self.on_bad)
         self._ensure_setup(x.shape[0])
-        x, bad = _apply_flags(x, self._monitor.update(x, rails))
+        monitor = self._monitor
+        flags = monitor.update(x, rails)
+        x, bad = _apply_flags(x, flags, monitor.others_finite)
         return self._decisions(x, bad)
 
     def _decisions(self, chunk: np.ndarray, bad: np.ndarray | None) -> list[Decision]:
@@ -522,7 +532,7 @@ class StreamingDetector(BaseEstimator):
             decisions = offline._decisions(stream, bad)
             if bad[stream.shape[1] - X.shape[2]:].any():
                 # an epoch the quality check flags: no decision (rest, no scores)
-                t = decisions[-1].t if decisions else 0.0
+                t = decisions[-1].time if decisions else 0.0
                 out.append(offline._bad_decision(t))
                 continue
             if not decisions or np.isnan(decisions[-1].scores).all():

@@ -45,10 +45,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from .._validation import as_array, check_fraction, check_int, check_nonnegative, check_positive
 from ..errors import ValidationError
+from ._quality_kernel import flag_samples
 
 __all__ = ["QualityMonitor", "ChannelFlags", "REASONS", "MAX_AMPLITUDE",
            "MIN_CONSTANT_RUN", "QUALITY_PARAMS", "quality_monitor"]
@@ -94,11 +94,12 @@ class ChannelFlags:
     def __post_init__(self) -> None:
         if self.onset_bad is None:
             object.__setattr__(self, "onset_bad", self.bad)
+        object.__setattr__(self, "_any", bool(self.onset_bad.any()))
 
     @property
     def any(self) -> bool:
         """True when some sample of the chunk is bad (with its run's onset)."""
-        return bool(self.onset_bad.any())
+        return self._any  # type: ignore[attr-defined, no-any-return]
 
 
 class QualityMonitor:
@@ -154,6 +155,9 @@ class QualityMonitor:
             raise ValidationError("picks", f"channel indices in [0, {self.n_channels})",
                                   picks)
         self.picks = np.asarray(sorted(set(picks)), dtype=np.int64)
+        self._others = np.setdiff1d(np.arange(self.n_channels), self.picks)
+        self._clean: ChannelFlags | None = None  # the flags of a clean chunk, reused
+        self.others_finite = True
         self.flat = check_positive(flat, "flat")
         self.max_amplitude = check_positive(max_amplitude, "max_amplitude")
         self.flat_steps = check_nonnegative(flat_steps, "flat_steps")
@@ -195,6 +199,10 @@ class QualityMonitor:
         # the window's smallest non-zero step, by van Herk / Gil-Werman: blocks of the
         # window's length, the running extreme of the current block and the suffix
         # extremes of the previous one (a few comparisons per sample, no search)
+        # sliding maximum and minimum of the window and how many samples reach them, and
+        # the window's smallest non-zero step, by van Herk / Gil-Werman: blocks of the
+        # window's length, the running extreme of the current block and the suffix
+        # extremes of the previous one (a few comparisons per sample, no search)
         self._hv = np.zeros((2, n_ch, cap))        # this block's samples (max, min track)
         self._suf = np.zeros((4, n_ch, cap))       # previous block: suffix max, count,
         self._pre = np.zeros((4, n_ch))            # min, count; this block's prefix ones
@@ -207,28 +215,34 @@ class QualityMonitor:
         """Flags for ``chunk`` ``(n_channels, n)``; advances the history by ``n`` samples.
 
         ``rails`` (e.g. an integer chunk's dtype limits) add to the configured ones.
+        Afterwards :attr:`others_finite` tells whether the channels not monitored were
+        all finite in this chunk (a caller keeps their NaN out of its filters).
         """
-        x = as_array(chunk, "chunk", np.float64)
+        x = chunk
+        if type(x) is not np.ndarray or x.dtype != np.float64:
+            x = as_array(chunk, "chunk", np.float64)
         if x.ndim != 2 or x.shape[0] != self.n_channels:
             raise ValidationError("chunk", f"a 2-D array with {self.n_channels} rows",
                                   x.shape)
-        x = np.ascontiguousarray(x[self.picks])
         n = x.shape[1]
-        codes = np.zeros(x.shape, dtype=np.int8)
-        onset = np.zeros(x.shape, dtype=np.bool_)
+        codes = np.empty((self.picks.size, n), dtype=np.int8)
+        onset = np.empty((self.picks.size, n), dtype=np.bool_)
         lo, hi = self.rails if self.rails is not None else (-np.inf, np.inf)
         if rails is not None:
             lo, hi = max(lo, float(rails[0])), min(hi, float(rails[1]))
-        back = _flag_samples(x, self._n, self._last, self._run, self._in_run,
-                             self._last_bad, self._nz, self._n_moves, self._hv, self._suf,
-                             self._pre, self._sv, self._ssuf, self._spre, self._run_n,
-                             self._flat_n, self.flat,
-                             self.flat_steps, self.clip_fraction, self.max_amplitude, lo,
-                             hi, codes, onset)
+        back, flagged, self.others_finite = flag_samples(
+            x, self.picks, self._others, self._n, self._last, self._run, self._in_run,
+            self._last_bad, self._nz, self._n_moves, self._hv, self._suf, self._pre,
+            self._sv, self._ssuf, self._spre, self._run_n, self._flat_n, self.flat,
+            self.flat_steps, self.clip_fraction, self.max_amplitude, lo, hi, codes, onset)
         self._n += n
-        if not onset.any() and not back:
-            empty = np.zeros(n, dtype=bool)
-            return ChannelFlags(empty, {}, empty, 0)
+        if not flagged:  # the common case: one read-only all-good ChannelFlags per size
+            clean = self._clean
+            if clean is None or clean.bad.size != n:
+                empty = np.zeros(n, dtype=bool)
+                empty.setflags(write=False)
+                clean = self._clean = ChannelFlags(empty, {}, empty, 0)
+            return clean
         reasons: dict[int, str] = {}
         for c in np.flatnonzero(codes.any(axis=1)).tolist():
             reasons[int(self.picks[c])] = REASONS[int(codes[c][codes[c] > 0].min()) - 1]
@@ -253,131 +267,3 @@ def quality_monitor(quality, n_channels: int, sfreq: float, picks=None) -> Quali
     if unknown:
         raise ValidationError("quality", f"keys among {list(QUALITY_PARAMS)}", unknown)
     return QualityMonitor(n_channels, sfreq, picks, **dict(quality))
-
-
-@njit(cache=True)
-def _flag_samples(x, n0, last, run, in_run, last_bad, nz, n_moves, hv, suf, pre, sv, ssuf,
-                  spre, run_n, flat_n, flat, flat_steps, clip_fraction, max_amp, lo, hi,
-                  codes, onset):  # pragma: no cover - compiled
-    """Reason code of every sample and channel (0 good, else 1 + index in REASONS).
-
-    ``n0`` is the index (since reset) of ``x[:, 0]``; ``last``, ``run`` (the previous
-    value and its repeat count per channel), ``in_run`` (the previous sample was in a
-    recognised run), ``last_bad`` (index of the newest non-finite sample), ``nz`` and
-    ``n_moves`` (the window's non-zero steps and their count) and the van Herk /
-    Gil-Werman blocks ``hv, suf, pre`` (window maximum and minimum and how many samples
-    reach them) and ``sv, ssuf, spre`` (smallest non-zero step) are updated in place.
-    ``onset`` gets the codes' mask plus the earlier samples of each run recognised in
-    this chunk; returns how many samples before the chunk such runs reach back.
-    """
-    n_ch, n = x.shape
-    w, w2 = flat_n, max(1, flat_n - 1)  # samples and steps of a window
-    back = 0
-    for c in range(n_ch):
-        # positions in the blocks, advanced by one per sample (no division per sample)
-        pos, p2 = (n0 - 1) % w, (n0 - 1) % w2
-        for j in range(n):
-            a = n0 + j
-            pos = pos + 1 if pos + 1 < w else 0
-            p2 = p2 + 1 if p2 + 1 < w2 else 0
-            v = x[c, j]
-            finite = np.isfinite(v)
-            prev = last[c]
-            if finite and v == prev:
-                run[c] += 1
-            else:
-                run[c] = 1 if finite else 0
-            last[c] = v if finite else np.nan
-            if not finite:
-                last_bad[c] = a
-            if pos == 0:
-                if a > 0:  # the block just completed: its suffix extremes and counts
-                    smax, cmax, smin, cmin = -np.inf, 0.0, np.inf, 0.0
-                    for k in range(w - 1, -1, -1):
-                        u = hv[0, c, k]
-                        if u > smax:
-                            smax, cmax = u, 1.0
-                        elif u == smax:
-                            cmax += 1.0
-                        u = hv[1, c, k]
-                        if u < smin:
-                            smin, cmin = u, 1.0
-                        elif u == smin:
-                            cmin += 1.0
-                        suf[0, c, k], suf[1, c, k] = smax, cmax
-                        suf[2, c, k], suf[3, c, k] = smin, cmin
-                pre[0, c], pre[1, c], pre[2, c], pre[3, c] = -np.inf, 0.0, np.inf, 0.0
-            vh = v if finite else -np.inf  # a window holding one is never judged by these
-            vl = v if finite else np.inf
-            hv[0, c, pos], hv[1, c, pos] = vh, vl
-            if vh > pre[0, c]:
-                pre[0, c], pre[1, c] = vh, 1.0
-            elif vh == pre[0, c]:
-                pre[1, c] += 1.0
-            if vl < pre[2, c]:
-                pre[2, c], pre[3, c] = vl, 1.0
-            elif vl == pre[2, c]:
-                pre[3, c] += 1.0
-            # the steps, the same way over the window's flat_n - 1 steps
-            st = abs(v - prev) if finite and np.isfinite(prev) and v != prev else np.inf
-            if p2 == 0:
-                if a > 0:
-                    m = np.inf
-                    for k in range(w2 - 1, -1, -1):
-                        if sv[c, k] < m:
-                            m = sv[c, k]
-                        ssuf[c, k] = m
-                spre[c] = np.inf
-            sv[c, p2] = st
-            if st < spre[c]:
-                spre[c] = st
-            # the window's non-zero steps: a near-flat input changes often, within a few
-            # steps; a window mostly made of a stuck stretch changes rarely
-            slot = p2  # the window's flat_n - 1 steps
-            moved = finite and np.isfinite(prev) and v != prev
-            n_moves[c] += int(moved) - int(nz[c, slot])
-            nz[c, slot] = moved
-            start = j + 1  # first sample of a run recognised at j (none)
-            if not finite:
-                codes[c, j] = 1
-            elif abs(v) >= max_amp or v <= lo or v >= hi:
-                codes[c, j] = 2
-            elif run[c] >= run_n:
-                codes[c, j] = 3
-                start = j - run[c] + 1
-            elif a >= flat_n - 1 and last_bad[c] < a - flat_n + 1:
-                # the window [a - flat_n + 1, a], all finite (else judged by that sample)
-                if pos == w - 1:  # the window is this block
-                    vmax, at_max, vmin, at_min = pre[0, c], pre[1, c], pre[2, c], pre[3, c]
-                else:  # the previous block's suffix from the window's start, and this one's
-                    s0 = pos + 1
-                    vmax = max(suf[0, c, s0], pre[0, c])
-                    at_max = (suf[1, c, s0] if suf[0, c, s0] == vmax else 0.0) \
-                        + (pre[1, c] if pre[0, c] == vmax else 0.0)
-                    vmin = min(suf[2, c, s0], pre[2, c])
-                    at_min = (suf[3, c, s0] if suf[2, c, s0] == vmin else 0.0) \
-                        + (pre[3, c] if pre[2, c] == vmin else 0.0)
-                step = spre[c] if p2 == w2 - 1 else min(ssuf[c, p2 + 1], spre[c])
-                ptp = vmax - vmin
-                if ptp < flat or (ptp <= flat_steps * step
-                                  and 4 * n_moves[c] >= flat_n - 1):
-                    codes[c, j] = 4
-                    start = j - flat_n + 1
-                else:
-                    # both rails held: a dead stretch next to EEG holds one extreme only
-                    if at_max + at_min >= clip_fraction * flat_n \
-                            and min(at_max, at_min) >= 0.25 * clip_fraction * flat_n:
-                        codes[c, j] = 5
-                        start = j - flat_n + 1
-            if codes[c, j] > 0:
-                onset[c, j] = True
-            if start <= j:
-                if not in_run[c]:  # a run recognised now: its earlier samples are bad too
-                    for i in range(max(start, 0), j):
-                        onset[c, i] = True
-                    if -start > back:
-                        back = -start
-                in_run[c] = True
-            else:
-                in_run[c] = False
-    return back
