@@ -4,7 +4,8 @@ kernel that follows a stream chunk by chunk, and the plain-numpy reference it mu
 Reason codes: 0 good, else 1 + the index in :data:`~bcicore.stream.quality.REASONS`
 (1 non-finite, 2 saturated, 3 constant, 4 flat, 5 clipped). The reference states the
 rules window by window on a whole stream; the kernel reaches the same codes in a few
-comparisons per sample (the tests match the two on streams cut at random).
+pass per sample, measuring a window sample by sample only where a bound from the blocks
+it holds whole does not clear it (the tests match the two on streams cut at random).
 """
 
 from __future__ import annotations
@@ -16,101 +17,200 @@ __all__ = ["flag_samples", "flag_samples_reference"]
 
 
 @njit(cache=True)
-def flag_samples(x, picks, others, n0, last, run, in_run, last_bad, nz, n_moves, hv, suf,
-                 pre, sv, ssuf, spre, run_n, flat_n, flat, flat_steps, clip_fraction,
-                 max_amp, lo, hi, codes, onset):  # pragma: no cover - compiled
+def _summarise_blocks(e, base, b0, b1, h, whole, w, flat, flat_steps, clip_total,
+                      clip_each, bs):  # pragma: no cover - compiled
+    """Block ``b`` (samples ``b h .. b h + h - 1``, at ``e[b h - base]``) for ``b`` in
+    ``b0 .. b1`` in column ``b - b0`` of ``bs``: its maximum, samples on it, minimum,
+    samples on it, smallest non-zero step inside, the step into it (inf: none), and
+    whether its ``whole`` last blocks clear a window that ends in the next block
+    (see :func:`flag_samples`)."""
+    inf = np.inf
+    for b in range(b0, b1 + 1):
+        k0, q = b * h - base, b - b0
+        vmax = vmin = e[k0]
+        step = inf
+        for k in range(k0 + 1, k0 + h):
+            u = e[k]
+            vmax = max(vmax, u)
+            vmin = min(vmin, u)
+            d = abs(u - e[k - 1])
+            step = min(step, d if d > 0 else inf)
+        at_max = at_min = 0.0
+        for k in range(k0, k0 + h):
+            at_max += e[k] == vmax
+            at_min += e[k] == vmin
+        d = abs(e[k0] - e[k0 - 1]) if k0 > 0 else inf
+        bs[0, q], bs[1, q], bs[2, q], bs[3, q] = vmax, at_max, vmin, at_min
+        bs[4, q], bs[5, q] = step, d if d > 0 else inf
+    rest = w - whole * h  # the window's samples outside its last whole blocks
+    for q in range(0, b1 - b0 + 1):
+        f0 = q - whole + 1
+        if f0 < 0 or whole < 1:
+            bs[6, q] = 0.0
+            continue
+        fmax, fmin, fstep = bs[0, f0], bs[2, f0], bs[4, f0]
+        for p in range(f0 + 1, q + 1):
+            fmax = max(fmax, bs[0, p])
+            fmin = min(fmin, bs[2, p])
+            fstep = min(fstep, min(bs[4, p], bs[5, p]))
+        fcmax = fcmin = 0.0
+        for p in range(f0, q + 1):
+            fcmax += bs[1, p] if bs[0, p] == fmax else 0.0
+            fcmin += bs[3, p] if bs[2, p] == fmin else 0.0
+        ptp = fmax - fmin
+        bs[6, q] = ptp >= flat and ptp > flat_steps * fstep and (
+            fcmax + fcmin + rest < clip_total or min(fcmax, fcmin) + rest < clip_each)
+
+
+@njit(cache=True)
+def _judge(e, k0, w, flat, flat_steps, clip_total,
+           clip_each):  # pragma: no cover - compiled
+    """0, 4 (flat) or 5 (clipped): the window ``e[k0 : k0 + w]`` (finite) by the
+    definitions."""
+    u = e[k0]
+    vmax, at_max, vmin, at_min = u, 1.0, u, 1.0
+    step, n_moves = np.inf, 0
+    for k in range(k0 + 1, k0 + w):
+        un = e[k]
+        d = abs(un - u)
+        if d > 0:
+            n_moves += 1
+            if d < step:
+                step = d
+        u = un
+        if u > vmax:
+            vmax, at_max = u, 1.0
+        elif u == vmax:
+            at_max += 1.0
+        if u < vmin:
+            vmin, at_min = u, 1.0
+        elif u == vmin:
+            at_min += 1.0
+    ptp = vmax - vmin
+    if ptp < flat or (ptp <= flat_steps * step and 4 * n_moves >= w - 1):
+        return 4
+    # both rails held: a dead stretch next to EEG holds one extreme only
+    if at_max + at_min >= clip_total and min(at_max, at_min) >= clip_each:
+        return 5
+    return 0
+
+
+@njit(cache=True)
+def flag_samples(x, picks, others, tail, ints, iparams, fparams, codes, onset, e,
+                 bs):  # pragma: no cover - compiled
     """Reason code of every sample of the monitored rows ``picks`` of ``x``.
 
-    ``n0`` is the index (since reset) of ``x[:, 0]``. Per monitored channel ``i``:
-    ``last[i]``, ``run[i]`` (the previous value and its repeat count), ``in_run[i]``
-    (the previous sample was in a recognised run), ``last_bad[i]`` (index of the newest
-    non-finite sample), ``nz[i]`` and ``n_moves[i]`` (the window's non-zero steps and
-    their count), the van Herk / Gil-Werman blocks ``hv, suf, pre`` (the window's
-    maximum and minimum and how many samples reach them: blocks of the window's length,
-    the running extremes of the current block and the suffix extremes of the previous
-    one) and ``sv, ssuf, spre`` (the window's smallest non-zero step, the same way) are
-    updated in place. ``codes`` and ``onset`` ``(len(picks), n)`` are written whole:
-    ``onset`` is ``codes > 0`` plus the earlier samples of each run recognised in this
-    chunk. Returns ``(back, flagged, others_finite)``: how many samples before the chunk
-    such runs reach, whether any sample was flagged, and whether the rows ``others``
-    (not monitored) are all finite.
+    ``iparams`` holds ``n0, run_n, flat_n, hop, finite_only``: ``n0`` is the index
+    (since reset) of ``x[:, 0]`` (advanced by the chunk's length here), ``run_n`` the
+    repeats that make a channel constant, ``flat_n`` the window, ``hop`` the block; with
+    ``finite_only`` a chunk holding a non-finite sample on any row is refused (returns
+    ``back = -1``, nothing changed); ``fparams`` holds
+    ``flat, flat_steps, clip_fraction, max_amp, lo, hi`` (see
+    :func:`flag_samples_reference`; packed: a compiled call costs per argument). Per
+    monitored channel ``i`` the state is updated in place: ``tail[i]`` (the last
+    ``flat_n`` samples, oldest first) and ``ints[i]`` (the current repeat count, the
+    index of the newest non-finite sample, whether the previous sample was in a
+    recognised run).
+
+    A window is judged first from the last blocks of ``hop`` samples (aligned to the
+    stream) it holds whole, as many as every window holds, each summarised once: with
+    :math:`F` those blocks and :math:`P` the
+    window's other samples, :math:`p_F \\ge` ``flat`` and :math:`p_F > k\\,q_F` rule
+    out "flat" (the window's peak-to-peak is at least :math:`p_F`, its smallest step at
+    most :math:`q_F`), and :math:`c^{max}_F + c^{min}_F + P` below the clipped count
+    (or the smaller count plus :math:`P` below its quarter) rules out "clipped" (a
+    sample on the window's extreme is one of :math:`F`'s on :math:`F`'s extreme, or
+    outside :math:`F`). Real EEG passes in every window, so a clean chunk costs a copy,
+    a pass and a few block summaries; a window not cleared so is measured sample by
+    sample, and the codes are those of the definitions (:func:`flag_samples_reference`).
+
+    ``e`` (at least ``flat_n + n``) and ``bs`` (7 rows, at least ``(flat_n + n) //
+    hop + 2`` columns) are scratch. ``codes`` and ``onset`` (``len(picks)`` rows, at least ``n``
+    columns) must come zeroed; a flagged channel's first ``n`` columns are written: ``onset`` is ``codes > 0`` plus the earlier samples of each run
+    recognised in this chunk. Returns ``(back, flagged, others_finite)``: how many
+    samples before the chunk such runs reach, whether any sample was flagged, and
+    whether the rows ``others`` (not monitored) are all finite.
     """
     n = x.shape[1]
-    w, w2 = flat_n, max(1, flat_n - 1)  # samples and steps of a window
+    n0, run_n, flat_n, hop = iparams[0], iparams[1], iparams[2], iparams[3]
+    flat, flat_steps, clip_fraction = fparams[0], fparams[1], fparams[2]
+    max_amp, lo, hi = fparams[3], fparams[4], fparams[5]
+    if iparams[4]:  # refuse a chunk holding a non-finite sample, before any change
+        for c in range(x.shape[0]):
+            for j in range(n):
+                if not np.isfinite(x[c, j]):
+                    return -1, False, False
+    iparams[0] = n0 + n
+    w, h = flat_n, hop
     clip_total, clip_each = clip_fraction * flat_n, 0.25 * clip_fraction * flat_n
     back = 0
     flagged = False
-    inf = np.inf
+    base = n0 - w  # the sample at e[0]: e is the tail, then the chunk
+    a_lo, a_hi = max(n0, w - 1), n0 + n - 1  # the windows ending in this chunk
+    # every window holds at least ``whole`` blocks whole: the last ones before its end,
+    # a bound from them holds for it
+    whole = (w - h + 1) // h
+    b0 = (a_lo + 1) // h - whole  # the blocks the windows of this chunk use
+    b1 = (a_hi + 1) // h - 1
     for i in range(picks.size):
         c = picks[i]
-        # the channel's state in locals (numba keeps them in registers)
-        prev, r, inr, lb, nm = last[i], run[i], in_run[i], last_bad[i], n_moves[i]
-        pmax, cmax, pmin, cmin = pre[0, i], pre[1, i], pre[2, i], pre[3, i]
-        sp = spre[i]
-        # the channel's rows as 1-D views (no 3-D index arithmetic per sample)
-        h_hi, h_lo, sv_i, ssuf_i, nz_i = hv[0, i], hv[1, i], sv[i], ssuf[i], nz[i]
-        f_hi, f_nhi, f_lo, f_nlo = suf[0, i], suf[1, i], suf[2, i], suf[3, i]
-        # positions in the blocks, advanced by one per sample (no division per sample)
-        pos, p2 = (n0 - 1) % w, (n0 - 1) % w2
+        t = tail[i]
+        for k in range(w):
+            e[k] = t[k]
+        r, lb, inr = ints[i, 0], ints[i, 1], ints[i, 2] != 0
+        prev = e[w - 1] if n0 > 0 else np.nan
+        # the common case first: every sample in range, no run, every window cleared
+        out_of_range = repeats = 0
+        pv = e[w - 1]
+        for j in range(n):  # the copy, and one branch-free pass (NaN is out of range)
+            v = x[c, j]
+            e[w + j] = v
+            out_of_range += not (abs(v) < max_amp and lo < v < hi)
+            repeats += v == pv
+            pv = v
+        _summarise_blocks(e, base, b0, b1, h, whole, w, flat, flat_steps, clip_total,
+                          clip_each, bs)
+        ok = lb < a_lo - w + 1
+        rr = 1
+        if out_of_range:
+            ok = False
+        elif repeats:  # the runs, one by one
+            rr, pv = r, prev
+            for j in range(n):
+                v = e[w + j]
+                rr = rr + 1 if v == pv else 1
+                if rr >= run_n:
+                    ok = False
+                    break
+                pv = v
+        if ok and a_hi >= a_lo:
+            for q in range((a_lo + 1) // h - 1, (a_hi + 1) // h):
+                if bs[6, q - b0]:
+                    continue
+                # the windows whose last whole block is q, sample by sample
+                for a in range(max(a_lo, q * h + h - 1), min(a_hi, q * h + 2 * h - 2) + 1):
+                    if _judge(e, a - base - w + 1, w, flat, flat_steps, clip_total,
+                              clip_each):
+                        ok = False
+                        break
+                if not ok:
+                    break
+        if ok:
+            for k in range(w):
+                t[k] = e[n + k]
+            ints[i, 0], ints[i, 2] = rr, 0
+            continue
+        # something is flagged: every sample by the rules
         for j in range(n):
             a = n0 + j
-            pos = pos + 1 if pos + 1 < w else 0
-            p2 = p2 + 1 if p2 + 1 < w2 else 0
-            v = x[c, j]
+            v = e[w + j]
             finite = np.isfinite(v)
-            prev_ok = np.isfinite(prev)
-            moved = finite and prev_ok and v != prev
             if finite and v == prev:
                 r += 1
             else:
                 r = 1 if finite else 0
             if not finite:
                 lb = a
-            if pos == 0:
-                if a > 0:  # the block just completed: its suffix extremes and counts
-                    smax, kmax, smin, kmin = -inf, 0.0, inf, 0.0
-                    for k in range(w - 1, -1, -1):
-                        u = h_hi[k]
-                        if u > smax:
-                            smax, kmax = u, 1.0
-                        elif u == smax:
-                            kmax += 1.0
-                        u = h_lo[k]
-                        if u < smin:
-                            smin, kmin = u, 1.0
-                        elif u == smin:
-                            kmin += 1.0
-                        f_hi[k], f_nhi[k] = smax, kmax
-                        f_lo[k], f_nlo[k] = smin, kmin
-                pmax, cmax, pmin, cmin = -inf, 0.0, inf, 0.0
-            vh = v if finite else -inf  # a window holding one is never judged by these
-            vl = v if finite else inf
-            h_hi[pos], h_lo[pos] = vh, vl
-            if vh > pmax:
-                pmax, cmax = vh, 1.0
-            elif vh == pmax:
-                cmax += 1.0
-            if vl < pmin:
-                pmin, cmin = vl, 1.0
-            elif vl == pmin:
-                cmin += 1.0
-            # the steps, the same way over the window's flat_n - 1 steps
-            st = abs(v - prev) if moved else inf
-            if p2 == 0:
-                if a > 0:
-                    m = inf
-                    for k in range(w2 - 1, -1, -1):
-                        if sv_i[k] < m:
-                            m = sv_i[k]
-                        ssuf_i[k] = m
-                sp = inf
-            sv_i[p2] = st
-            if st < sp:
-                sp = st
-            # the window's non-zero steps: a near-flat input changes often, within a few
-            # steps; a window mostly made of a stuck stretch changes rarely
-            nm += int(moved) - int(nz_i[p2])
-            nz_i[p2] = moved
             prev = v if finite else np.nan
             start = j + 1  # first sample of a run recognised at j (none)
             code = 0
@@ -121,27 +221,12 @@ def flag_samples(x, picks, others, n0, last, run, in_run, last_bad, nz, n_moves,
             elif r >= run_n:
                 code = 3
                 start = j - r + 1
-            elif a >= w - 1 and lb < a - w + 1:
-                # the window [a - w + 1, a], all finite (else judged by that sample)
-                if pos == w - 1:  # the window is this block
-                    vmax, at_max, vmin, at_min = pmax, cmax, pmin, cmin
-                else:  # the previous block's suffix from the window's start, and this one's
-                    s0 = pos + 1
-                    vmax = max(f_hi[s0], pmax)
-                    at_max = (f_nhi[s0] if f_hi[s0] == vmax else 0.0) \
-                        + (cmax if pmax == vmax else 0.0)
-                    vmin = min(f_lo[s0], pmin)
-                    at_min = (f_nlo[s0] if f_lo[s0] == vmin else 0.0) \
-                        + (cmin if pmin == vmin else 0.0)
-                step = sp if p2 == w2 - 1 else min(ssuf_i[p2 + 1], sp)
-                ptp = vmax - vmin
-                if ptp < flat or (ptp <= flat_steps * step and 4 * nm >= w - 1):
-                    code = 4
-                    start = j - w + 1
-                # both rails held: a dead stretch next to EEG holds one extreme only
-                elif at_max + at_min >= clip_total and min(at_max, at_min) >= clip_each:
-                    code = 5
-                    start = j - w + 1
+            elif a >= w - 1 and lb < a - w + 1:  # the window [a - w + 1, a], all finite
+                if not bs[6, (a + 1) // h - 1 - b0]:
+                    code = _judge(e, a - w + 1 - base, w, flat, flat_steps, clip_total,
+                                  clip_each)
+                    if code:
+                        start = j - w + 1
             codes[i, j] = code
             onset[i, j] = code > 0
             if code > 0:
@@ -155,9 +240,9 @@ def flag_samples(x, picks, others, n0, last, run, in_run, last_bad, nz, n_moves,
                 inr = True
             else:
                 inr = False
-        last[i], run[i], in_run[i], last_bad[i], n_moves[i] = prev, r, inr, lb, nm
-        pre[0, i], pre[1, i], pre[2, i], pre[3, i] = pmax, cmax, pmin, cmin
-        spre[i] = sp
+        for k in range(w):
+            t[k] = e[n + k]
+        ints[i, 0], ints[i, 1], ints[i, 2] = r, lb, 1 if inr else 0
     others_finite = True
     for c in others:
         for j in range(n):

@@ -53,13 +53,15 @@ _ON_BAD = ("raise", "skip")
 MAX_SECONDS = 3600.0
 
 
-def validate_chunk(chunk, n_channels: int | None,
-                   on_bad: str) -> tuple[np.ndarray, tuple[float, float] | None]:
+def validate_chunk(chunk, n_channels: int | None, on_bad: str,
+                   check_finite: bool = True) -> tuple[np.ndarray, tuple[float, float] | None]:
     """One chunk as float64 ``(n_channels, n_samples)`` and its dtype's rails (or None).
 
     Raises :class:`~bcicore.errors.ValidationError` for a wrong shape or dtype, and for
     non-finite samples with ``on_bad="raise"`` (``"skip"`` leaves them to the quality
-    check, which marks them bad).
+    check, which marks them bad). ``check_finite=False`` leaves that look to a caller
+    whose :class:`~bcicore.stream.quality.QualityMonitor` makes it (``finite_only``;
+    then :func:`refuse_nonfinite`).
     """
     if not isinstance(chunk, np.ndarray):
         chunk = as_array(chunk, "chunk")
@@ -81,13 +83,20 @@ def validate_chunk(chunk, n_channels: int | None,
     x = chunk if chunk.dtype == np.float64 else chunk.astype(np.float64)
     # a finite sum means every sample is finite (NaN and inf propagate); only a sum that
     # overflows needs the sample-by-sample look
-    if on_bad == "raise" and not np.isfinite(x.sum()) and not np.isfinite(x).all():
-        where = np.argwhere(~np.isfinite(x))[0]
-        raise ValidationError(
-            "chunk", "finite samples (pass on_bad='skip' to mark them bad instead)",
-            f"{x[tuple(where)]} at channel {where[0]}, sample {where[1]}",
-        )
+    if check_finite and on_bad == "raise" and not np.isfinite(x.sum()) \
+            and not np.isfinite(x).all():
+        refuse_nonfinite(x)
     return x, rails
+
+
+def refuse_nonfinite(x: np.ndarray) -> None:
+    """Raise the :class:`~bcicore.errors.ValidationError` of a chunk holding a
+    non-finite sample (``on_bad="raise"``), naming the first one."""
+    where = np.argwhere(~np.isfinite(x))[0]
+    raise ValidationError(
+        "chunk", "finite samples (pass on_bad='skip' to mark them bad instead)",
+        f"{x[tuple(where)]} at channel {where[0]}, sample {where[1]}",
+    )
 
 
 def _apply_flags(x: np.ndarray, flags: ChannelFlags,
@@ -356,10 +365,17 @@ class StreamingDetector(BaseEstimator):
         if self.requires_fit and not self._fitted():
             raise NotFittedError(f"{type(self).__name__}: call fit(X, y) before update")
         expected = getattr(self, "n_channels_in_", None)
-        x, rails = validate_chunk(chunk, expected, self.on_bad)
-        self._ensure_setup(x.shape[0])
+        ready = hasattr(self, "_buffer")  # set up: the monitor refuses non-finite input
+        x, rails = validate_chunk(chunk, expected, self.on_bad, check_finite=not ready)
+        if not ready:
+            self._setup(x.shape[0])
         monitor = self._monitor
-        flags = monitor.update(x, rails)
+        if self.on_bad == "raise":
+            flags = monitor.update_if_finite(x, rails)
+            if flags is None:
+                refuse_nonfinite(x)
+        else:
+            flags = monitor.update(x, rails)
         x, bad = _apply_flags(x, flags, monitor.others_finite)
         return self._decisions(x, bad)
 

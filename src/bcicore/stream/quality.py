@@ -43,6 +43,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -165,6 +166,7 @@ class QualityMonitor:
                                             "the window's samples")
         self._flat_n = max(2, int(round(check_positive(flat_window, "flat_window")
                                         * self.sfreq)))
+        self._hop = max(1, self._flat_n // 4)  # block of the kernel's window bound
         self._run_n = max(MIN_CONSTANT_RUN,
                           int(round(check_positive(constant_run, "constant_run")
                                     * self.sfreq)))
@@ -177,6 +179,9 @@ class QualityMonitor:
                 raise ValidationError("rails", "(low, high) with low < high", rails)
             rails = (low, high)
         self.rails = rails
+        lo, hi = rails if rails is not None else (-np.inf, np.inf)
+        self._fparams = np.array([self.flat, self.flat_steps, self.clip_fraction,
+                                  self.max_amplitude, lo, hi])
         self.counts = dict.fromkeys(REASONS, 0)
         self.reset()
 
@@ -187,29 +192,28 @@ class QualityMonitor:
 
     def reset(self) -> None:
         """Forget the stream's history (after a gap the old samples do not continue)."""
-        n_ch, cap = self.picks.size, self._flat_n
-        self._n = 0  # samples since reset
-        self._run = np.zeros(n_ch, dtype=np.int64)  # current repeat length
-        self._last = np.full(n_ch, np.nan)
-        self._in_run = np.zeros(n_ch, dtype=np.bool_)
-        self._last_bad = np.full(n_ch, -1, dtype=np.int64)  # newest non-finite sample
-        self._nz = np.zeros((n_ch, max(1, cap - 1)), dtype=np.bool_)  # non-zero steps
-        self._n_moves = np.zeros(n_ch, dtype=np.int64)
-        # sliding maximum and minimum of the window and how many samples reach them, and
-        # the window's smallest non-zero step, by van Herk / Gil-Werman: blocks of the
-        # window's length, the running extreme of the current block and the suffix
-        # extremes of the previous one (a few comparisons per sample, no search)
-        # sliding maximum and minimum of the window and how many samples reach them, and
-        # the window's smallest non-zero step, by van Herk / Gil-Werman: blocks of the
-        # window's length, the running extreme of the current block and the suffix
-        # extremes of the previous one (a few comparisons per sample, no search)
-        self._hv = np.zeros((2, n_ch, cap))        # this block's samples (max, min track)
-        self._suf = np.zeros((4, n_ch, cap))       # previous block: suffix max, count,
-        self._pre = np.zeros((4, n_ch))            # min, count; this block's prefix ones
-        steps = max(1, cap - 1)
-        self._sv = np.full((n_ch, steps), np.inf)  # this block's steps (inf: none)
-        self._ssuf = np.full((n_ch, steps), np.inf)
-        self._spre = np.full(n_ch, np.inf)
+        n_ch, w = self.picks.size, self._flat_n
+        # samples since reset, repeats of a constant channel, window, block
+        # (and whether a non-finite chunk is refused, per call)
+        self._iparams = np.array([0, self._run_n, self._flat_n, self._hop, 0],
+                                 dtype=np.int64)
+        # repeat count, newest non-finite sample, previous sample in a recognised run
+        self._ints = np.zeros((n_ch, 3), dtype=np.int64)
+        self._ints[:, 1] = -1
+        self._tail = np.zeros((n_ch, w))  # the last window's samples, oldest first
+        self._reserve(0)
+
+    def _reserve(self, n: int) -> None:
+        """Scratch and zeroed code buffers for chunks of up to ``n`` samples (grown to
+        the largest chunk seen: a steady stream allocates nothing per chunk)."""
+        if n <= getattr(self, "_capacity", -1):
+            return
+        n_ch, w = self.picks.size, self._flat_n
+        self._capacity = n = max(n, 64)
+        self._codes = np.zeros((n_ch, n), dtype=np.int8)
+        self._onset = np.zeros((n_ch, n), dtype=np.bool_)
+        self._e = np.empty(w + n)
+        self._bs = np.empty((7, (w + n) // self._hop + 2))
 
     def update(self, chunk, rails: tuple[float, float] | None = None) -> ChannelFlags:
         """Flags for ``chunk`` ``(n_channels, n)``; advances the history by ``n`` samples.
@@ -218,6 +222,18 @@ class QualityMonitor:
         Afterwards :attr:`others_finite` tells whether the channels not monitored were
         all finite in this chunk (a caller keeps their NaN out of its filters).
         """
+        return cast(ChannelFlags, self._update(chunk, rails, False))
+
+    def update_if_finite(self, chunk,
+                         rails: tuple[float, float] | None = None) -> ChannelFlags | None:
+        """:meth:`update`, or None without any change when ``chunk`` holds a non-finite
+        sample on any channel (for a caller that refuses such chunks: the look is made
+        in the compiled pass, cheaper than a separate one)."""
+        return self._update(chunk, rails, True)
+
+    def _update(self, chunk, rails: tuple[float, float] | None,
+                finite_only: bool) -> ChannelFlags | None:
+        """See :meth:`update` and :meth:`update_if_finite`."""
         x = chunk
         if type(x) is not np.ndarray or x.dtype != np.float64:
             x = as_array(chunk, "chunk", np.float64)
@@ -225,17 +241,20 @@ class QualityMonitor:
             raise ValidationError("chunk", f"a 2-D array with {self.n_channels} rows",
                                   x.shape)
         n = x.shape[1]
-        codes = np.empty((self.picks.size, n), dtype=np.int8)
-        onset = np.empty((self.picks.size, n), dtype=np.bool_)
-        lo, hi = self.rails if self.rails is not None else (-np.inf, np.inf)
+        if n > self._capacity:
+            self._reserve(n)
+        fparams = self._fparams
         if rails is not None:
-            lo, hi = max(lo, float(rails[0])), min(hi, float(rails[1]))
-        back, flagged, self.others_finite = flag_samples(
-            x, self.picks, self._others, self._n, self._last, self._run, self._in_run,
-            self._last_bad, self._nz, self._n_moves, self._hv, self._suf, self._pre,
-            self._sv, self._ssuf, self._spre, self._run_n, self._flat_n, self.flat,
-            self.flat_steps, self.clip_fraction, self.max_amplitude, lo, hi, codes, onset)
-        self._n += n
+            fparams = fparams.copy()
+            fparams[4] = max(fparams[4], float(rails[0]))
+            fparams[5] = min(fparams[5], float(rails[1]))
+        self._iparams[4] = finite_only
+        back, flagged, others_finite = flag_samples(
+            x, self.picks, self._others, self._tail, self._ints, self._iparams, fparams,
+            self._codes, self._onset, self._e, self._bs)
+        if back < 0:
+            return None
+        self.others_finite = others_finite
         if not flagged:  # the common case: one read-only all-good ChannelFlags per size
             clean = self._clean
             if clean is None or clean.bad.size != n:
@@ -243,13 +262,17 @@ class QualityMonitor:
                 empty.setflags(write=False)
                 clean = self._clean = ChannelFlags(empty, {}, empty, 0)
             return clean
+        codes, onset = self._codes[:, :n], self._onset[:, :n]
         reasons: dict[int, str] = {}
         for c in np.flatnonzero(codes.any(axis=1)).tolist():
             reasons[int(self.picks[c])] = REASONS[int(codes[c][codes[c] > 0].min()) - 1]
         for k, reason in enumerate(REASONS, start=1):
             self.counts[reason] += int((codes == k).any(axis=0).sum())
-        return ChannelFlags(np.asarray(codes.any(axis=0)), reasons,
-                            np.asarray(onset.any(axis=0)), int(back))
+        flags = ChannelFlags(np.asarray(codes.any(axis=0)), reasons,
+                             np.asarray(onset.any(axis=0)), int(back))
+        codes[:] = 0  # zeroed again for the next chunk
+        onset[:] = False
+        return flags
 
 
 def quality_monitor(quality, n_channels: int, sfreq: float, picks=None) -> QualityMonitor:
