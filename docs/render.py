@@ -165,13 +165,58 @@ def _app_security(d: dict):
 # -- p300.json (examples/p300_evaluation.py) ------------------------------------------
 
 
+def _auc_ci(c: dict) -> str:
+    """An AUC with its 95 % interval."""
+    return f"{c['auc']:.4f} ({c['ci95'][0]:.3f}-{c['ci95'][1]:.3f})"
+
+
 @view("p300.json", "auc")
 def _p300_auc(d: dict):
-    header = ["classifier", "S1", "S2", "S3", "mean"]
+    loso = d["loso"]
+    extra = [s for s in loso["subjects"] if not s.startswith("S")]
+    n_unicorn = len(loso["subjects"]) - len(extra)
+    header = ["classifier", *[f"S{k + 1}" for k in range(n_unicorn)], "mean", *extra,
+              f"mean of {len(loso['subjects'])}", "chosen LOSO for"]
     order = sorted(d["auc"], key=lambda n: -d["auc_mean"][n])
-    return header, [[f"`{n}`", *[fmt(v, 4) for v in d["auc"][n]],
+    rows = []
+    for n in order:
+        folds = loso["fold_auc"].get(n) or {s: f for s, f in
+                                            loso["anchor_fold_auc"].items()}
+        mean_all = math.fsum(math.fsum(folds[s]) / len(folds[s])
+                             for s in loso["subjects"]) / len(loso["subjects"])
+        chosen = [s for s in loso["subjects"] if loso["choice"][s] == n]
+        rows.append([f"`{n}`", *[fmt(v, 4) for v in d["auc"][n]],
                      f"**{fmt(d['auc_mean'][n], 4)}**" if n == "p300-ensemble"
-                     else fmt(d["auc_mean"][n], 4)] for n in order]
+                     else fmt(d["auc_mean"][n], 4),
+                     *[fmt(math.fsum(folds[s]) / len(folds[s]), 4) for s in extra],
+                     fmt(mean_all, 4), ", ".join(chosen) or "—"])
+    pick = [loso["loso"][s]["auc"] for s in loso["subjects"]]
+    rows.append(["**design chosen leave-one-subject-out**",
+                 *[fmt(v, 4) for v in pick[:n_unicorn]],
+                 f"**{fmt(loso['mean_unicorn']['loso']['auc'], 4)}**",
+                 *[fmt(v, 4) for v in pick[n_unicorn:]],
+                 f"**{fmt(loso['mean']['loso']['auc'], 4)}**",
+                 "(each subject: the design best on the others)"])
+    return header, rows
+
+
+@view("p300.json", "loso")
+def _p300_loso(d: dict):
+    loso = d["loso"]
+    header = ["subject", "per subject: design chosen on all dev subjects", "AUC (95 % CI)",
+              "LOSO: design chosen on the other subjects", "AUC (95 % CI)",
+              "anchor AUC (95 % CI)"]
+    rows = [[s, f"`{loso['per_subject'][s]['design']}`", _auc_ci(loso["per_subject"][s]),
+             f"`{loso['loso'][s]['design']}`", _auc_ci(loso["loso"][s]),
+             _auc_ci(loso["anchor"][s])]
+            for s in loso["subjects"]]
+    for key in ("mean_unicorn", "mean"):
+        m = loso[key]
+        if key == "mean_unicorn" and m["subjects"] == loso["mean"]["subjects"]:
+            continue  # no subject besides p300-unicorn's
+        rows.append([f"**mean {', '.join(m['subjects'])}**", "", _auc_ci(m["per_subject"]),
+                     "", f"**{_auc_ci(m['loso'])}**", _auc_ci(m["anchor"])])
+    return header, rows
 
 
 @view("p300.json", "bci2000-stopping")
@@ -364,6 +409,13 @@ def _study1_details(d: dict):
         ["false selections per minute watching (test trials)",
          f"{lo['false_selections_per_min_watching']:.2f}",
          f"{hi['false_selections_per_min_watching']:.2f}"],
+        *([["false selections per minute watching [95 % CI] (false / minutes)",
+             *(f"{m['false_per_min_watching']['per_min']:.2f} "
+               f"[{m['false_per_min_watching']['ci95'][0]:.2f}, "
+               f"{m['false_per_min_watching']['ci95'][1]:.2f}] "
+               f"({m['false_per_min_watching']['false']} / "
+               f"{m['false_per_min_watching']['minutes']:.1f})" for m in (lo, hi))]]
+          if "false_per_min_watching" in hi else []),
         ["path / shortest route, median of successful trials (100 % accuracy)",
          f"{lo['path_ratio_median']:.2f} ({per['low_level_path_ratio']:.3f})",
          f"{hi['path_ratio_median']:.2f}"],
@@ -387,6 +439,10 @@ def _study1_details(d: dict):
             ["stimuli paused after selections (share of the EEG streamed)",
              f"{cl['blank_share']:.3f}", ""],
         ]
+        if "timeouts" in cl:
+            rows.append(["stream selector: max_wait timeouts / choices held back while the "
+                         "robot drove itself (every trial)", f"{cl['timeouts']} / "
+                         f"{cl['held_back']}", ""])
         if "drawn_accuracy_mean" in cl:
             rows.append(["users' drawn target-trial accuracy, mean (SD)",
                          f"{cl['drawn_accuracy_mean']:.3f} ({cl['drawn_accuracy_sd']:.3f})",
@@ -446,6 +502,28 @@ def _study1_real_subjects(d: dict):
             f"{cl.get('selection_accuracy_mean', float('nan')):.3f}",
             f"{cl['false_selections_per_min_watching']:.2f}",
             f"{cl['selection_time_mean']:.2f}"])
+    return header, rows
+
+
+@view("study1_hold_loso.json", "loso")
+def _study1_hold_loso(d: dict):
+    """StreamSelector.hold per ssvep-exo subject and its leave-one-subject-out choice."""
+    holds = [str(h) for h in d["holds"]]
+    header = ["subject", *(f"hold {h} s: false / min, median latency s" for h in holds),
+              "LOSO: chosen hold (s) -> false / min"]
+    rows = []
+    for subject in sorted(d["grid"], key=int):
+        g = d["grid"][subject]
+        loso = d["loso"][subject]
+        rows.append([subject, *(f"{g[h]['false_per_min']:.2f}, {g[h]['median_latency']:.2f}"
+                                for h in holds),
+                     f"{loso['hold']:.1f} -> {loso['false_per_min']:.2f}"])
+    p = d["pooled"]
+    rows.append(["pooled [95 % CI]", *(f"{p[h]['per_min']:.2f} [{p[h]['ci95'][0]:.2f}, "
+                                       f"{p[h]['ci95'][1]:.2f}], "
+                                       f"{d['median_latency_by_hold'][h]:.2f}" for h in holds),
+                 f"{d['pooled_loso']['per_min']:.2f} [{d['pooled_loso']['ci95'][0]:.2f}, "
+                 f"{d['pooled_loso']['ci95'][1]:.2f}] (all 8: {d['chosen_all_subjects']:.1f} s)"])
     return header, rows
 
 
@@ -677,33 +755,72 @@ def _ci(entry: dict, key: str, digits: int) -> str:
 
 def _self_paced_summary(d: dict):
     header = ["policy", "target success [95 % CI]", "false selections / min of rest "
-              "[95 % CI]", "median latency (s)"]
-    return header, [[f"`{e['policy']}`", _ci(e, "target_success", 3),
-                     _ci(e, "false_per_min", 2), fmt(e["median_latency_s"], 2)]
-                    for e in _self_paced_entries(d)]
+              "[95 % CI]", "worst subject (false / min)", "median latency (s)"]
+    rows = []
+    for e in _self_paced_entries(d):
+        worst = max(p["false_per_min"] for p in e["per_subject"].values())
+        rows.append([f"`{e['policy']}`, nested within subject", _ci(e, "target_success", 3),
+                     _ci(e, "false_per_min", 2), fmt(worst, 2), fmt(e["median_latency_s"], 2)])
+        if e is d and d.get("loso"):
+            lo = d["loso"]
+            rows.append([f"`{e['policy']}`, **leave one subject out**",
+                         _ci(lo, "target_success", 3), _ci(lo, "false_per_min", 2),
+                         fmt(lo["max_subject_false_per_min"], 2),
+                         fmt(lo["median_latency_s"], 2)])
+        if e is d and d.get("adapt_rest"):
+            a = d["adapt_rest"]
+            worst = max(p["false_per_min"] for p in a["per_subject"].values())
+            rows.append([f"`{e['policy']}`, nested, rest adapted on the held-out session's "
+                         f"first {a['rest_trials']} rest trials (not scored)",
+                         _ci(a, "target_success", 3), _ci(a, "false_per_min", 2),
+                         fmt(worst, 2), fmt(a["median_latency_s"], 2)])
+    return header, rows
 
 
 def _self_paced_chosen(points: list[dict]) -> str:
-    return "; ".join(", ".join(f"{k} {v}" for k, v in p.items() if k != "session")
+    return "; ".join(", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                               for k, v in p.items() if k != "session")
                      for p in points)
 
 
+def _subject_ci(p: dict, key: str, digits: int) -> str:
+    ci = p.get(f"{key}_ci95")
+    value = fmt(p[key], digits)
+    return value if ci is None else f"{value} [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]"
+
+
 def _self_paced_subjects(d: dict):
-    header = ["subject", "policy", "success", "right / wrong (of which the previous "
-              "stimulus) / missed", "false (rest s)",
-              "false / min", "median latency (s)", "repeats", "fit chose (per held-out "
-              "session)"]
+    header = ["subject", "policy", "success [95 % CI]", "right / wrong (of which the "
+              "previous stimulus) / missed", "false (rest s)",
+              "false / min [95 % CI]", "median latency (s)", "extra in target trials",
+              "fit chose (per held-out session)"]
     rows = []
     for s in d["per_subject"]:
-        for e in _self_paced_entries(d):
-            p = e["per_subject"][s]
-            rows.append([f"S{int(s):02d}", f"`{e['policy']}`", fmt(p["target_success"]),
+        entries = [(f"`{e['policy']}`", e["per_subject"][s]) for e in _self_paced_entries(d)]
+        if d.get("loso"):
+            lo = d["loso"]["per_subject"][s]
+            entries.insert(1, (f"`{d['policy']}` LOSO ({lo['chosen']})", lo))
+        for name, p in entries:
+            rows.append([f"S{int(s):02d}", name, _subject_ci(p, "target_success", 3),
                          f"{p['n_correct']} / {p['n_wrong']} ({p.get('n_wrong_previous', '—')})"
                          f" / {p['n_missed']}",
-                         f"{p['n_false']} ({p['rest_s']:.0f})", fmt(p["false_per_min"], 2),
+                         f"{p['n_false']} ({p['rest_s']:.0f})",
+                         _subject_ci(p, "false_per_min", 2),
                          fmt(p["median_latency_s"], 2), p["n_extra"],
                          _self_paced_chosen(p["operating_points"])])
     return header, rows
+
+
+def _self_paced_candidates(d: dict):
+    lo = d["loso"]
+    header = ["candidate", "mean target success (all subjects, nested)", "mean false / min",
+              "worst subject false / min", "chosen for (leave one subject out)"]
+    return header, [[f"`{k}`" + (" (default)" if k == lo["default"] else ""),
+                     fmt(c["target_success"]), fmt(c["false_per_min"], 2),
+                     fmt(c["max_subject_false_per_min"], 2),
+                     ", ".join(f"S{int(s):02d}" for s, p in lo["per_subject"].items()
+                               if p["chosen"] == k) or "—"]
+                    for k, c in lo["candidates"].items()]
 
 
 def _self_paced_curve(policy: str):
@@ -716,6 +833,7 @@ def _self_paced_curve(policy: str):
     return _view
 
 
+view("self_paced.json", "candidates")(_self_paced_candidates)
 for _file in ("self_paced.json", "self_paced_window4.json"):
     view(_file, "summary")(_self_paced_summary)
     view(_file, "per-subject")(_self_paced_subjects)
@@ -753,21 +871,44 @@ def _ssvep_detectors(d: dict):
     header = (["detector"] + [f"S{s:02d}" for s in d["subjects"]]
               + ["**4-class @ 4 s** (95 % CI)", "4-class @ 2 s (95 % CI)",
                  "3-class @ 4 s (95 % CI)", "median delay"])
+    loso = _ssvep_loso_cell(d)
+    if loso:
+        header.append("leave-one-subject-out design (95 % CI)")
     rows = []
     for label, r in d["detectors"].items():
-        rows.append([f"{label} (`{r['plugin']}`)"] + [f"{a:.2f}" for a in r["acc4"]] + [
+        row = [f"{label} (`{r['plugin']}`)"] + [f"{a:.2f}" for a in r["acc4"]] + [
             f"{pct(r['acc4_mean'])} {_ssvep_ci(r['ci4'])}",
             f"{pct(r['acc4_mean_at']['2.0'])} {_ssvep_ci(r['ci2'])}",
             "—" if r["acc3_mean"] is None else f"{pct(r['acc3_mean'])} {_ssvep_ci(r['ci3'])}",
-            "—" if r["delay_median"] is None else f"{r['delay_median']:.2f} s"])
+            "—" if r["delay_median"] is None else f"{r['delay_median']:.2f} s"]
+        if loso:  # on the first row of the plugin (the choice covers all its designs)
+            row.append(loso.pop(r["plugin"], "—"))
+        rows.append(row)
     return header, rows
+
+
+def _ssvep_loso_cell(d: dict) -> dict[str, str]:
+    """Per plugin, the leave-one-subject-out figure of its design choice (the calibrated
+    one: 4-class @ 4 s and @ 2 s; the training-free TD-CCA: 3-class @ 4 s)."""
+    cells = {}
+    l4, l3 = d.get("loso4"), d.get("loso3")
+    if l4 and "ci4" in l4:
+        cells["ssvep-cca-lr"] = (f"4-class @ 4 s {pct(l4['acc4_mean'])} {_ssvep_ci(l4['ci4'])}"
+                                 f", @ 2 s {pct(l4['acc2_mean'])} {_ssvep_ci(l4['ci2'])}")
+    if l3 and l4 and "ci4" in l4:
+        cells["ssvep-tdcca"] = f"3-class @ 4 s {pct(l3['acc_mean'])}"
+    return cells
 
 
 @view("ssvep.json", "timecourse")
 def _ssvep_timecourse(d: dict):
     header = ["detector"] + [f"cue + {t:g} s" for t in d["score_at"]]
-    return header, [[label] + [pct(r["acc4_mean_at"][str(t)]) for t in d["score_at"]]
-                    for label, r in d["detectors"].items()]
+    rows = [[label] + [pct(r["acc4_mean_at"][str(t)]) for t in d["score_at"]]
+            for label, r in d["detectors"].items()]
+    if "mean_at" in d.get("loso4", {}):
+        rows.append(["CCA + LR, design chosen leave-one-subject-out"]
+                    + [pct(d["loso4"]["mean_at"][str(t)]) for t in d["score_at"]])
+    return header, rows
 
 
 @view("ssvep.json", "variants4")
@@ -795,11 +936,33 @@ def _ssvep_variants3(d: dict):
 def _ssvep_loso(d: dict):
     l4, l3 = d["loso4"], d["loso3"]
     header = ["design chosen on the other 7 subjects, measured on the 8th", "value"]
-    rows = [["4-class @ 2 s (mean over subjects)", pct(l4["acc2_mean"])],
-            ["4-class @ 4 s (mean over subjects)", pct(l4["acc4_mean"])],
+    ci2 = f" {_ssvep_ci(l4['ci2'])}" if "ci2" in l4 else ""
+    ci4 = f" {_ssvep_ci(l4['ci4'])}" if "ci4" in l4 else ""
+    rows = [["4-class @ 2 s (mean over subjects)", pct(l4["acc2_mean"]) + ci2],
+            ["4-class @ 4 s (mean over subjects)", pct(l4["acc4_mean"]) + ci4],
             ["3-class @ 4 s (mean over subjects)", pct(l3["acc_mean"])]]
-    for s, c4, c3 in zip(d["subjects"], l4["chosen"], l3["chosen"]):
+    if "worse_at_4s" in l4:
+        worse = ", ".join(f"S{s:02d}" for s in l4["worse_at_4s"]) or "none"
+        rows.append(["subjects decided worse at 4 s than at 2 s", worse])
+    for i, (s, c4, c3) in enumerate(zip(d["subjects"], l4["chosen"], l3["chosen"])):
         rows.append([f"S{s:02d}: chosen designs", f"{c4}; {c3}"])
+        if "acc_at" in l4:
+            rows.append([f"S{s:02d}: 4-class @ 2 / 4 s, 3-class @ 4 s",
+                         f"{l4['acc2'][i]:.2f} / {l4['acc4'][i]:.2f}, {l3['acc'][i]:.2f}"])
+    return header, rows
+
+
+@view("ssvep.json", "adaptation")
+def _ssvep_adaptation(d: dict):
+    header = (["cross-session adaptation (with minus without, 4-class @ 2 / 4 s)",
+               "helps every subject?"] + [f"S{s:02d}" for s in d["subjects"]])
+    rows = []
+    for name, a in d.get("adaptation", {}).items():
+        verdict = ("yes" if a["helps_every_subject"] else "no: not on " + ", ".join(
+            f"S{s:02d}" for s in a["not_helped"]))
+        rows.append([f"{name} (vs {a['without']})", verdict]
+                    + [f"{100 * g2:+.1f} / {100 * g4:+.1f}"
+                       for g2, g4 in zip(a["gain2"], a["gain4"])])
     return header, rows
 
 
@@ -832,6 +995,31 @@ def _ssvep_targets(d: dict):
         ["cost ≤ 10 % of the hop at 64 channels, ≤ 50 % at 256, every registered detector",
          f"at most {pct(worst)} at 64, {pct(worst256)} at 256",
          "yes" if worst <= 0.10 and worst256 <= 0.50 else "no"]]
+
+
+@view("ssvep.json", "targets22")
+def _ssvep_targets22(d: dict):
+    """Issue 22's 4-class targets, on the leave-one-subject-out figure of the design."""
+    l4 = d["loso4"]
+    n_trials = 64 * len(d["subjects"])
+    worse = [f"S{s:02d}" for s in l4["worse_at_4s"]]
+
+    def margin(value: float, target: float) -> str:
+        if value < target:
+            return f"no, short by {(target - value) * n_trials:.1f} trials of {n_trials}"
+        return f"yes, by {(value - target) * n_trials:.1f} trials of {n_trials}"
+
+    header = ["issue 22 target (design chosen leave-one-subject-out)", "measured", "reached?"]
+    return header, [
+        ["4-class ≥ 88 % at cue + 4 s", f"{pct(l4['acc4_mean'])} {_ssvep_ci(l4['ci4'])}",
+         margin(l4["acc4_mean"], 0.88)],
+        ["4-class ≥ 80 % at cue + 2 s", f"{pct(l4['acc2_mean'])} {_ssvep_ci(l4['ci2'])}",
+         margin(l4["acc2_mean"], 0.80)],
+        ["never worse at cue + 4 s than at cue + 2 s, on average",
+         f"{pct(l4['acc4_mean'])} vs {pct(l4['acc2_mean'])}",
+         "yes" if l4["acc4_mean"] >= l4["acc2_mean"] else "no"],
+        ["... and on every subject", "worse at 4 s: " + (", ".join(worse) or "none"),
+         "no" if worse else "yes"]]
 
 
 @view("ssvep.json", "cost")
@@ -983,7 +1171,10 @@ def _summary_rows(r: dict) -> list[list[str]]:
         n = len(d["subjects"])
         rows += [[f"SSVEP, 4 classes (rest + 3 frequencies), pseudo-online, leave one session "
                   f"out, {n} subjects", f"{pct(cca['acc4_mean'])} at cue + 4 s, "
-                  f"{pct(cca['acc4_mean_at']['2.0'])} at cue + 2 s",
+                  f"{pct(cca['acc4_mean_at']['2.0'])} at cue + 2 s"
+                  + (f" (design chosen leave-one-subject-out: {pct(d['loso4']['acc4_mean'])}"
+                     f" / {pct(d['loso4']['acc2_mean'])})" if "ci4" in d.get("loso4", {})
+                     else ""),
                   f"seed FFT {pct(seed['acc4_mean'])}", "[ssvep](docs/ssvep.md)", _cmd(d)],
                  [f"SSVEP, 3 classes, training-free (time-delay CCA), {n} subjects",
                   pct(td["acc3_mean"]), f"seed FFT {pct(seed['acc3_mean'])}",
@@ -1001,10 +1192,16 @@ def _summary_rows(r: dict) -> list[list[str]]:
                      "[moabb](docs/moabb.md)", _cmd(d)])
     if "self_paced.json" in r:
         d = r["self_paced.json"]
+        loso = d.get("loso")
         rows.append([f"self-paced SSVEP on the continuous recordings ({d['policy']} policy, "
-                     "operating point chosen by nested CV)",
-                     f"{pct(d['target_success'])} of target trials right at "
-                     f"{d['false_per_min']:.2f} false selections / min of rest",
+                     "operating point chosen by nested CV"
+                     + (", design chosen leave one subject out)" if loso else ")"),
+                     (f"{pct(loso['target_success'])} of target trials right at "
+                      f"{loso['false_per_min']:.2f} false selections / min of rest (leave one "
+                      f"subject out; nested within subject {pct(d['target_success'])} at "
+                      f"{d['false_per_min']:.2f})" if loso else
+                      f"{pct(d['target_success'])} of target trials right at "
+                      f"{d['false_per_min']:.2f} false selections / min of rest"),
                      f"plain dwell {pct(d['baseline']['target_success'])} at "
                      f"{d['baseline']['false_per_min']:.2f} / min",
                      "[self-paced](docs/self_paced.md)", _cmd(d)])
@@ -1151,7 +1348,8 @@ def _moabb_summary(d: dict):
 def _moabb_bcicore(r: dict):
     """bcicore's decoders in MOABB's protocol next to bcicore's own (docs/ssvep.md)."""
     m, own = r["moabb.json"], r["ssvep.json"]["detectors"]
-    by_plugin = {v["plugin"]: v for k, v in own.items() if k != "seed FFT (Oz)"}
+    # the registered defaults (rows without parameters), as MOABB runs them
+    by_plugin = {v["plugin"]: v for v in own.values() if not v["params"]}
     header = ["decoder", "MOABB within-session 5-fold, cue + 2-4 s: 4 / 3 classes",
               "bcicore leave-one-session-out, streamed, cue + 2 s: 4 classes",
               "same, cue + 4 s: 4 / 3 classes"]
@@ -1199,6 +1397,37 @@ def _fuzz_errors(d: dict):
             if k.startswith(("clear:", "raw:")) or k in ("ok", "accepted-invalid"):
                 rows.append([kind, c.get("calls", 0), k, v])
     return header, rows
+
+
+@view("live_experiment.json", "main")
+def _live_experiment(d: dict):
+    def ci(v) -> str:
+        return "—" if not v or v[0] is None else f"{v[0]:.2f}-{v[1]:.2f}"
+
+    lat, sim, sel = d["latency_ms"], d["simulation"], d["selections"]
+    header = ["figure", "live (wall clock)", "in-memory Study I, same users"]
+    return header, [
+        ["subjects / trials", f"{d['subjects']} / {d['trials']}",
+         f"{d['subjects']} / {sim['trials']}"],
+        ["success rate (95 % CI)", f"{pct(d['success_rate'])} ({ci(d['success_ci95'])})",
+         f"{pct(sim['success_rate'])} ({ci(sim['success_ci95'])})"],
+        ["selections per trial: mean, median (95 % CI of the mean)",
+         f"{fmt(sel['mean'], 1)}, {fmt(sel['median'], 1)} ({ci(sel['ci95'])})",
+         f"{fmt(sim['selections_mean'], 1)} ({ci(sim['selections_ci95'])})"],
+        ["calibration CV accuracy (mean)", pct(d["calibration_accuracy"]), "—"],
+        ["online accuracy of selections", pct(d["online_accuracy"]), "—"],
+        ["false selections per minute watching", fmt(d["false_per_min_watching"], 2), "—"],
+        ["sample -> command p50 / p99 (ms)",
+         f"{fmt(lat['sample_to_command']['p50'], 1)} / "
+         f"{fmt(lat['sample_to_command']['p99'], 1)}", "—"],
+        ["command -> painted frame p50 / p99 (ms)",
+         f"{fmt(lat['command_to_paint']['p50'], 1)} / "
+         f"{fmt(lat['command_to_paint']['p99'], 1)}", "—"],
+        ["replay of every session gives the live decisions", fmt(d["replay_matches_live"]),
+         "—"],
+        ["live agrees with the simulation (CIs overlap)", fmt(d["agrees_with_simulation"]),
+         "—"],
+    ]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -23,6 +23,7 @@ from bcicore.testing import (
     CHUNKINGS,
     check_plant,
     check_regressor,
+    check_round_trip,
     check_selection_policy,
     check_source,
     check_stream_detector,
@@ -142,7 +143,10 @@ def test_every_source_keeps_its_contract(name):
     check_source(SOURCES[name])
 
 
-PLANT_COMMANDS = {"home": ("go", "left", "right", "stop")}
+PLANT_COMMANDS = {"home": ("go", "left", "right", "stop"),
+                  # the P300 session's robot: its commands are the grid's labels
+                  "grid": ("@FWRD", "@TRNL", "@LEFT", "@BACK", "PAUSE", "@FWRD", "RESUM",
+                           "@RGHT", "@TRHT", "#HELLO", "CPOSE")}
 
 
 @pytest.mark.parametrize("name", plugins.available("plant"))
@@ -150,6 +154,16 @@ def test_every_plant_keeps_its_contract(name):
     if name not in PLANT_COMMANDS:
         pytest.fail(f"plant {name!r}: add its commands to tests/test_contract.py")
     check_plant(lambda: plugins.create("plant", name), PLANT_COMMANDS[name])
+
+
+def test_the_grid_robot_keeps_the_plant_contract():
+    """The P300 session's robot is driven through the same Plant protocol (its commands
+    are the grid's labels: walks, side-steps, turns, speech, pause)."""
+    pytest.importorskip("pymunk", reason="the grid robot walks on the robot extra's plant")
+    from bcicore_robot.grid_setup import task_robot
+
+    check_plant(task_robot, PLANT_COMMANDS["grid"], seconds=3.0)
+    assert set(task_robot().commands) >= {"@FWRD", "@LEFT", "PAUSE", "#HELLO"}
 
 
 def _regression_data():
@@ -424,3 +438,113 @@ def test_testing_module_needs_neither_pytest_nor_the_robot_package():
             "if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+# ---------------------------------------------------------------------------------------
+# persistence: one protocol (to_dict / from_dict) for every storable object
+
+def _storables():
+    """Every stored object kind: learners (skill store), skill policies, rest thresholds."""
+    from bcicore.ssvep.rest import RestThreshold
+
+    X, y = _regression_data()
+    out = {f"regressor:{n}": plugins.create("regressor", n).fit(X, y)
+           for n in plugins.available("regressor")}
+    for n in plugins.available("trajectory"):
+        model = plugins.create("trajectory", n)
+        if "random_state" in model.get_params():
+            model.set_params(random_state=0)
+        out[f"trajectory:{n}"] = model.fit(_demos())
+    rng = np.random.default_rng(0)
+    out["rest-threshold"] = RestThreshold().fit(
+        np.r_[rng.normal(0, 1, 30), rng.normal(3, 1, 30)], np.r_[[True] * 30, [False] * 30])
+    return out
+
+
+def _skill_policy(name):
+    t = np.linspace(0, 1, 30)
+    demo = np.column_stack([3 * t, t, np.full(t.size, 0.3)])
+    return plugins.create("skill", name).fit([demo]), demo[:, :2]
+
+
+@pytest.mark.parametrize("name", sorted(_storables()))
+def test_every_storable_object_round_trips_through_json(name):
+    obj = _storables()[name]
+    back = check_round_trip(obj)
+    if hasattr(obj, "predict"):
+        X = _regression_data()[0]
+        assert np.allclose(back.predict(X), obj.predict(X), rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", plugins.available("skill"))
+def test_every_skill_policy_round_trips_through_json(name):
+    policy, X = _skill_policy(name)
+    check_round_trip(policy, lambda a, b: np.allclose(a.predict(X), b.predict(X)))
+
+
+class _LossyThreshold:
+    """Forgets its threshold on the way through JSON."""
+
+    def __init__(self, threshold=1.0):
+        self.threshold = threshold
+
+    def to_dict(self):
+        return {"threshold": self.threshold}
+
+    @classmethod
+    def from_dict(cls, data):
+        return cls()
+
+
+@pytest.mark.parametrize("obj, promise", [(_LossyThreshold(2.0), "persistence round trip"),
+                                          (object(), "persistence protocol")])
+def test_check_round_trip_fails_on_a_broken_storable(obj, promise):
+    with pytest.raises(AssertionError, match=f"promise '{promise}' broken"):
+        check_round_trip(obj)
+
+
+@pytest.mark.parametrize("name", plugins.available("classifier"))
+def test_every_classifier_round_trips_through_json(name):
+    from bcicore.simulate.p300 import p300_session
+
+    train = p300_session(3, n_repetitions=3, amplitude=0.8, random_state=1)
+    X, y = train.epochs()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        clf = plugins.create("classifier", name)
+        if "sfreq" in clf.get_params():
+            clf.set_params(sfreq=train.sfreq)
+        if "cv" in clf.get_params():
+            clf.set_params(cv=3)
+        clf.fit(X, y)
+    check_round_trip(clf, lambda a, b: np.allclose(a.decision_function(X),
+                                                   b.decision_function(X), rtol=1e-12,
+                                                   atol=1e-12))
+
+
+@pytest.mark.parametrize("name", [n for n in plugins.available("detector") if n != "p300-stream"])
+def test_our_ssvep_detectors_decide_bit_identically_whatever_the_chunks(name, ssvep_data):
+    """Stricter than the contract's tolerance, for the detectors shipped here: a live run
+    and the same samples decoded offline in one call agree exactly (a BLAS projection
+    of each chunk once made them differ by 2e-9, which failed the live example under
+    load, when reads stop being whole pushes)."""
+    det, X, y, stream, _, _ = _detector_case(name, ssvep_data, None)
+    if hasattr(det, "fit"):  # as the contract check does
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            det.fit(X, y)
+    runs = []
+    for cuts in ((stream.shape[1],), (9, 17), (1, 7, 61, 250)):
+        det.reset()
+        out, pos, k = [], 0, 0
+        while pos < stream.shape[1]:
+            n = cuts[k % len(cuts)]
+            out += det.update(stream[:, pos : pos + n])
+            pos, k = pos + n, k + 1
+        runs.append(out)
+    assert len(runs[0]) > 0
+    for other in runs[1:]:
+        assert [(d.label, d.time, d.confident) for d in other] == \
+            [(d.label, d.time, d.confident) for d in runs[0]]
+        for a, b in zip(runs[0], other):
+            np.testing.assert_array_equal(np.asarray(a.scores), np.asarray(b.scores))

@@ -26,7 +26,7 @@ from .._validation import (
     n_features_in,
 )
 from ..errors import DataFormatError, DataNotFoundError, ValidationError
-from .lda import ShrinkageLDA
+from .lda import BlockToeplitzLDA, ShrinkageLDA
 from .preprocessing import (
     ArtifactEditor,
     ChannelMeanRemoval,
@@ -45,6 +45,7 @@ __all__ = [
     "SpatioTemporalLDAClassifier",
     "XdawnLDAClassifier",
     "XdawnTangentSpaceClassifier",
+    "ToeplitzLDAClassifier",
     "make_seed_pipeline",
 ]
 
@@ -170,6 +171,35 @@ class _Stored(_BinaryEpochTags):
         """Rebuild a model written by :meth:`save` (same class)."""
         meta, arrays, json_path = _read(path, cls._FORMAT)
         return cls._from_state(meta, arrays, json_path)  # type: ignore[attr-defined]
+
+    def to_dict(self) -> dict:
+        """The fitted model as plain JSON (:class:`bcicore.protocols.Persistent`): what
+        :meth:`save` writes, its arrays inline (``inline_arrays``: dtype, shape, values)."""
+        check_fitted(self, self._FITTED)
+        arrays: dict[str, np.ndarray] = {}
+        meta = {"format": self._FORMAT, **self._state("", arrays)}  # type: ignore[attr-defined]
+        meta["inline_arrays"] = {k: {"dtype": np.asarray(a).dtype.str,
+                                     "shape": list(np.shape(a)),
+                                     "values": np.asarray(a).ravel().tolist()}
+                                 for k, a in arrays.items()}
+        return meta
+
+    @classmethod
+    def from_dict(cls, data: dict):
+        """Rebuild a model from :meth:`to_dict` (same class)."""
+        where = f"{cls.__name__}.from_dict"
+        if not isinstance(data, dict) or data.get("format") != cls._FORMAT:
+            got = data.get("format") if isinstance(data, dict) else type(data).__name__
+            raise DataFormatError(f"{where}: field format: expected {cls._FORMAT!r}, "
+                                  f"got {got!r}")
+        meta = dict(data)
+        try:
+            arrays = {k: np.asarray(v["values"], dtype=np.dtype(v["dtype"])).reshape(
+                v["shape"]) for k, v in meta.pop("inline_arrays", {}).items()}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise DataFormatError(f"{where}: field inline_arrays: expected "
+                                  f"{{key: {{dtype, shape, values}}}} ({exc})") from None
+        return cls._from_state(meta, arrays, where)  # type: ignore[attr-defined]
 
 
 def _step_key(step) -> tuple:
@@ -509,4 +539,44 @@ class XdawnLDAClassifier(_EpochClassifier):
             ("xdawn", Xdawn(self.n_filters)),
             ("vector", Vectorizer()),
             ("clf", ShrinkageLDA()),
+        ]
+
+
+class ToeplitzLDAClassifier(_EpochClassifier):
+    """LDA with a block-Toeplitz covariance on robust epochs (``classifier:st-tlda``).
+
+    Mean removal -> spatial whitening -> :class:`RobustClip` (``clip``; None skips both)
+    -> Fourier band-pass ``l_freq``-``h_freq`` and decimation by ``decim`` ->
+    :class:`~bcicore.p300.lda.BlockToeplitzLDA`. The Toeplitz covariance (noise
+    stationary within the epoch) needs far fewer numbers than a full one, so the epochs
+    keep a finer time grid than ``st-lda``'s 50 Hz: default 0.5-20 Hz at
+    ``sfreq / decim`` = 125 Hz (Sosulski & Tangermann, J. Neural Eng. 19, 066001, 2022).
+
+    Parameters
+    ----------
+    sfreq : float
+        Sampling rate of the epochs in Hz.
+    l_freq, h_freq : float
+        Pass band in Hz.
+    decim : int
+        Keep every ``decim``-th band-passed sample.
+    clip : float or None
+        Robust clipping level after whitening.
+    """
+
+    def __init__(self, sfreq: float = 250.0, l_freq: float = 0.5, h_freq: float = 20.0,
+                 decim: int = 2, clip: float | None = 2.0):
+        self.sfreq = sfreq
+        self.l_freq = l_freq
+        self.h_freq = h_freq
+        self.decim = decim
+        self.clip = clip
+
+    def _steps(self):
+        return [
+            ("mean", ChannelMeanRemoval()),
+            *_robust_front(self.clip),
+            ("bandpass", FourierBandpass(self.l_freq, self.h_freq, self.sfreq,
+                                         decim=self.decim)),
+            ("clf", BlockToeplitzLDA()),
         ]

@@ -125,10 +125,11 @@ def flag_samples(x, picks, others, tail, ints, iparams, fparams, codes, onset, e
     sample, and the codes are those of the definitions (:func:`flag_samples_reference`).
 
     ``e`` (at least ``flat_n + n``) and ``bs`` (7 rows, at least ``(flat_n + n) //
-    hop + 2`` columns) are scratch. ``codes`` and ``onset`` (``len(picks)`` rows, at least ``n``
-    columns) must come zeroed; a flagged channel's first ``n`` columns are written: ``onset`` is ``codes > 0`` plus the earlier samples of each run
-    recognised in this chunk. Returns ``(back, flagged, others_finite)``: how many
-    samples before the chunk such runs reach, whether any sample was flagged, and
+    hop + 2`` columns) are scratch. ``codes`` and ``onset`` (``len(picks)`` rows, at
+    least ``n`` columns) must come zeroed; a flagged channel's first ``n`` columns are
+    written: ``onset`` is ``codes > 0`` plus the earlier samples of each run recognised
+    in this chunk. Returns ``(back, flagged, others_finite)``: how many samples before
+    the chunk such runs reach, whether any sample was flagged, and
     whether the rows ``others`` (not monitored) are all finite.
     """
     n = x.shape[1]

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import numbers
+from typing import NoReturn
 
 import numpy as np
 import scipy.signal
@@ -35,7 +36,7 @@ from .._validation import (
 from ..errors import NotFittedError, ValidationError
 from ..protocols import Decision
 from ..signal.buffer import RingBuffer
-from ..signal.filters import bandpass_sos, sosfilt_stateful
+from ..signal.filters import bandpass_sos, project_channels, sosfilt_stateful
 from .quality import (
     MAX_AMPLITUDE,
     MIN_CONSTANT_RUN,
@@ -89,7 +90,7 @@ def validate_chunk(chunk, n_channels: int | None, on_bad: str,
     return x, rails
 
 
-def refuse_nonfinite(x: np.ndarray) -> None:
+def refuse_nonfinite(x: np.ndarray) -> NoReturn:
     """Raise the :class:`~bcicore.errors.ValidationError` of a chunk holding a
     non-finite sample (``on_bad="raise"``), naming the first one."""
     where = np.argwhere(~np.isfinite(x))[0]
@@ -262,7 +263,8 @@ class StreamingDetector(BaseEstimator):
     def _setup(self, n_in: int) -> None:
         self._check_params()
         self.n_channels_in_ = int(n_in)
-        self._spatial = self._spatial_matrix(n_in)
+        spatial = self._spatial_matrix(n_in)
+        self._spatial = None if spatial is None else np.ascontiguousarray(spatial, np.float64)
         n_ch = n_in if self._spatial is None else self._spatial.shape[0]
         self._n_ch = n_ch
         self._notch_sos = None
@@ -314,7 +316,7 @@ class StreamingDetector(BaseEstimator):
         if self._spatial is None and self._notch_sos is None and not self._bank:
             return x
         if self._spatial is not None:
-            x = self._spatial @ x
+            x = project_channels(self._spatial, np.ascontiguousarray(x, np.float64))
         x = np.ascontiguousarray(x, dtype=np.float64)
         if self._notch_sos is not None:
             x = sosfilt_stateful(self._notch_sos, x, self._notch_zi)
