@@ -60,18 +60,44 @@ def _chunked(monitor: QualityMonitor, x: np.ndarray, cuts: list[int]):
 @PROPS
 @given(seed=st.integers(0, 10_000), n=st.integers(1, 500), n_ch=st.integers(1, 4),
        cuts=st.lists(st.integers(1, 499), max_size=12),
-       window=st.sampled_from([0.008, 0.05, 0.125]))
-@example(seed=0, n=600, n_ch=3, cuts=[], window=0.125)
-@example(seed=1, n=600, n_ch=2, cuts=list(range(1, 600)), window=0.125)
-def test_kernel_matches_the_reference_whatever_the_chunks(seed, n, n_ch, cuts, window):
+       window=st.sampled_from([0.008, 0.012, 0.05, 0.125, 0.2]),
+       clip_fraction=st.sampled_from([0.1, 0.5, 1.0]), flat_steps=st.sampled_from([0.0, 3.0]))
+@example(seed=0, n=600, n_ch=3, cuts=[], window=0.125, clip_fraction=0.5, flat_steps=3.0)
+@example(seed=1, n=600, n_ch=2, cuts=list(range(1, 600)), window=0.125, clip_fraction=0.5,
+         flat_steps=3.0)
+def test_kernel_matches_the_reference_whatever_the_chunks(seed, n, n_ch, cuts, window,
+                                                          clip_fraction, flat_steps):
+    """Every setting that moves the kernel's block bound (the window, hence the block;
+    the clipped fraction; the ADC-step rule on and off)."""
     x = _stream(seed, n, n_ch)
-    monitor = QualityMonitor(n_ch, SF, flat_window=window)
+    monitor = QualityMonitor(n_ch, SF, flat_window=window, clip_fraction=clip_fraction,
+                             flat_steps=flat_steps)
     bad, onset = _chunked(monitor, x, cuts)
     codes, ref_onset = flag_samples_reference(
         x, monitor._run_n, monitor._flat_n, monitor.flat, monitor.flat_steps,
         monitor.clip_fraction, monitor.max_amplitude)
     np.testing.assert_array_equal(bad, (codes > 0).any(axis=0))
     np.testing.assert_array_equal(onset, ref_onset.any(axis=0))
+
+
+def test_a_refused_chunk_changes_nothing():
+    """``update_if_finite`` on a chunk holding NaN (any channel, monitored or not) gives
+    None and leaves the history as if the chunk never came."""
+    rng = np.random.default_rng(3)
+    x = _stream(3, 400, 3)
+    x[:, 150:200] = np.round(rng.standard_normal((3, 50)) * 20.0) * 1e-3  # finite here
+    junk = x[:, 200:240].copy()
+    junk[int(rng.integers(3)), 17] = np.nan
+    a = QualityMonitor(3, SF, picks=[0, 2])
+    b = QualityMonitor(3, SF, picks=[0, 2])
+    for m in (a, b):
+        m.update(x[:, :200])
+    assert a.update_if_finite(junk) is None
+    for start in range(200, 400, 50):
+        fa, fb = a.update(x[:, start : start + 50]), b.update(x[:, start : start + 50])
+        np.testing.assert_array_equal(fa.onset_bad, fb.onset_bad)
+        assert fa.reasons == fb.reasons and fa.back == fb.back
+    assert a.update_if_finite(x[:, :10]) is not None
 
 
 def test_the_reference_finds_each_kind_and_the_kernel_too():
