@@ -117,8 +117,12 @@ def test_runner_drives_a_detector_and_reconnects_after_the_board_stops(playback_
     detector = plugins.create("detector", "ssvep-welch", sfreq=source.sfreq,
                               freqs=(12.0, 15.0, 20.0), n_average=2, on_bad="skip")
     decisions = []
+    # About reconnecting, not the rate check: the playback board stamps samples as its
+    # thread emits them, and a starved thread emits slower (247 Hz for 250 in one
+    # second of a loaded run, which the default 1 % tolerance rightly withholds); the
+    # rate check has its own tests (tests/test_quality.py)
     with source, OnlineRunner(source, detector, decisions.append, quality=False,
-                              reconnect_timeout=10.0) as runner:
+                              reconnect_timeout=10.0, rate_tolerance=0.1) as runner:
         stats = runner.run(duration=6.0)
     assert stats.n_stalls >= 1 and stats.n_reconnects >= 1  # the file ended, came back
     assert stats.n_samples >= data.shape[1]
