@@ -10,7 +10,7 @@ thread; the call only hands the decision to the server's loop.
 Who may connect (:mod:`.security`): every HTTP request and the WebSocket handshake carry
 the run's random token (:attr:`AppServer.token`, in the address :meth:`AppServer.start`
 returns) and a Host/Origin of this server; at most ``max_clients`` sockets are open.
-Every message a page sends is checked (:mod:`.messages`: size, depth, schema) before it
+Every message a page sends is checked (:mod:`bcicore.app.messages`: size, depth, schema) before it
 changes anything; a bad one is answered with an ``error`` message.
 
 Roles: the first tab that says hello is the *controller*: its refresh rate sets the
