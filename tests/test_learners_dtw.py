@@ -8,11 +8,12 @@ from hypothesis.extra.numpy import arrays
 
 from bcicore.errors import ValidationError
 from bcicore.learners import align_demonstrations, dtw_path
-from bcicore.learners.dtw import dtw_path_numpy
+from bcicore.learners.dtw import _dtw_diagonals, _dtw_rows, dtw_path_numpy
 
 
 @pytest.mark.parametrize("metric", ["euclidean", "sqeuclidean"])
-@pytest.mark.parametrize("n,m,w", [(30, 41, None), (50, 50, 4), (37, 20, 3), (1, 6, None)])
+@pytest.mark.parametrize("n,m,w", [(30, 41, None), (50, 50, 4), (37, 20, 3), (1, 6, None),
+                                   (90, 70, 30), (64, 64, 24), (5, 80, None), (80, 1, None)])
 def test_matches_numpy_reference(metric, n, m, w):
     rng = np.random.default_rng(n + m)
     a, b = rng.normal(size=(n, 2)).cumsum(0), rng.normal(size=(m, 2)).cumsum(0)
@@ -20,6 +21,27 @@ def test_matches_numpy_reference(metric, n, m, w):
     c2, p2 = dtw_path_numpy(a, b, w, metric)
     assert abs(c1 - c2) < 1e-10
     np.testing.assert_array_equal(p1, p2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 40), st.integers(1, 40), st.integers(1, 3), st.integers(0, 45),
+       st.booleans(), st.booleans(), st.integers(0, 2**32 - 1))
+def test_row_and_diagonal_kernels_are_bit_identical(n, m, d, w, squared, ties, seed):
+    # the dispatcher picks one kernel by band width; both must give the same cost and path
+    # to the bit, ties included (small integers make many equal costs)
+    rng = np.random.default_rng(seed)
+    if ties:
+        a, b = (rng.integers(0, 3, size=(k, d)).astype(float) for k in (n, m))
+    else:
+        a, b = (rng.normal(size=(k, d)).cumsum(0) for k in (n, m))
+    w = max(w, abs(n - m))
+    c1, p1 = _dtw_rows(a, b, w, squared)
+    c2, p2 = _dtw_diagonals(a, b, w, squared)
+    assert c1 == c2 or (np.isnan(c1) and np.isnan(c2))
+    np.testing.assert_array_equal(p1, p2)
+    c3, p3 = dtw_path_numpy(a, b, w, "sqeuclidean" if squared else "euclidean")
+    np.testing.assert_array_equal(p1, p3)
+    assert abs(c1 - c3) <= 1e-10 * max(1.0, c3)
 
 
 def test_matches_dtaidistance_c():

@@ -6,8 +6,12 @@ cost is
 
     D(i, j) = c(i, j) + min(D(i-1, j-1), D(i-1, j), D(i, j-1)),   D(0, 0) = c(0, 0),
 
-and the path is read back from ``(n-1, m-1)``. The kernel keeps only two rows of ``D`` and
-one byte per cell for the back-pointers (8x less memory traffic than a full cost matrix).
+and the path is read back from ``(n-1, m-1)``. The kernels keep only two rows (or three
+anti-diagonals) of ``D`` and one byte per cell for the back-pointers (8x less memory
+traffic than a full cost matrix). Wide bands go anti-diagonal by anti-diagonal: the cells
+of one depend only on the two before it, so its loop vectorises, where a row is one
+serial chain through its left neighbours. Both kernels do the same floating-point
+operations in the same order, so they give bit-identical costs and paths.
 A Sakoe-Chiba ``window`` limits ``|i - j|`` (widened to the length difference).
 """
 
@@ -27,7 +31,8 @@ _METRICS = ("euclidean", "sqeuclidean")
 
 
 @njit(cache=True)
-def _dtw(a, b, w, squared):
+def _dtw_rows(a, b, w, squared):
+    # row by row: the left neighbour makes each row one serial chain (fast for narrow bands)
     n, d = a.shape
     m = b.shape[0]
     inf = np.inf
@@ -86,6 +91,116 @@ def _dtw(a, b, w, squared):
         else:
             j -= 1
     return cost, path[:L][::-1].copy()
+
+
+@njit(cache=True)
+def _diagonal_cost(ar, br, c, squared):
+    # ar, br: (d, L) views of a's rows and b's reversed rows along one anti-diagonal
+    d, L = ar.shape
+    a0 = ar[0]
+    b0 = br[0]
+    for r in range(L):
+        t = a0[r] - b0[r]
+        c[r] = t * t
+    for q in range(1, d):
+        aq = ar[q]
+        bq = br[q]
+        for r in range(L):
+            t = aq[r] - bq[r]
+            c[r] += t * t
+    if not squared:
+        for r in range(L):
+            c[r] = np.sqrt(c[r])
+
+
+@njit(cache=True)
+def _diagonal_step(diag, side, out, c, back):
+    # cell r: diagonal neighbour diag[r], upper side[r], left side[r + 1]
+    for r in range(out.shape[0]):
+        dg = diag[r]
+        up = side[r]
+        lf = side[r + 1]
+        s1 = up < dg
+        best = up if s1 else dg
+        s2 = lf < best
+        best = lf if s2 else best
+        out[r] = c[r] + best
+        back[r] = np.uint8(2) if s2 else np.uint8(s1)
+
+
+@njit(cache=True)
+def _dtw_diagonals(a, b, w, squared):
+    # anti-diagonal k = i + j by anti-diagonal: its cells depend only on the two before, so
+    # each one is a loop without a carried dependency (vectorised); the back-pointers are
+    # stored diagonal after diagonal, ``off[k] + i - ilo[k]``
+    n, d = a.shape
+    m = b.shape[0]
+    inf = np.inf
+    at = np.ascontiguousarray(a.T)
+    br = np.ascontiguousarray(b[::-1].T)  # br[:, m - 1 - j] = b[j]
+    K = n + m - 1
+    ilo = np.empty(K, dtype=np.int64)
+    off = np.empty(K + 1, dtype=np.int64)
+    off[0] = 0
+    for k in range(K):
+        lo = max(0, k - m + 1, (k - w + 1) // 2)
+        hi = min(n - 1, k, (k + w) // 2)
+        ilo[k] = lo
+        off[k + 1] = off[k] + max(hi - lo + 1, 0)
+    back = np.empty(off[K], dtype=np.uint8)
+    D0 = np.full(n + 2, inf)
+    D1 = np.full(n + 2, inf)
+    D2 = np.full(n + 2, inf)
+    c = np.empty(n)
+    for k in range(K):
+        lo = ilo[k]
+        L = off[k + 1] - off[k]
+        hi = lo + L - 1
+        # b rows j = k - i for i = lo..hi are br columns m - 1 - k + i
+        s = m - 1 - k
+        _diagonal_cost(at[:, lo:hi + 1], br[:, s + lo:s + hi + 1], c[:L], squared)
+        if k == 0:
+            D0[1] = c[0]
+        else:
+            _diagonal_step(D2[lo:hi + 1], D1[lo:hi + 2], D0[lo + 1:hi + 2], c[:L],
+                           back[off[k]:off[k + 1]])
+        D0[lo] = inf
+        D0[hi + 2] = inf
+        D2, D1, D0 = D1, D0, D2
+    cost = D1[n]
+    path = np.empty((n + m, 2), dtype=np.int64)
+    i, j, L = n - 1, m - 1, 0
+    while True:
+        path[L, 0] = i
+        path[L, 1] = j
+        L += 1
+        if i == 0 and j == 0:
+            break
+        if i == 0:
+            j -= 1
+        elif j == 0:
+            i -= 1
+        else:
+            k = i + j
+            s = back[off[k] + i - ilo[k]]
+            if s == 0:
+                i -= 1
+                j -= 1
+            elif s == 1:
+                i -= 1
+            else:
+                j -= 1
+    return cost, path[:L][::-1].copy()
+
+#: Band half-widths below this go row by row: a diagonal's fixed cost (slices, a call)
+#: outweighs its vectorised cells when it holds fewer than about 48 of them.
+_ROWS_BELOW = 24
+
+
+def _dtw(a, b, w, squared):
+    if w < _ROWS_BELOW:
+        return _dtw_rows(a, b, w, squared)
+    return _dtw_diagonals(a, b, w, squared)
 
 
 def _window(n: int, m: int, window) -> int:
