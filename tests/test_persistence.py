@@ -283,20 +283,20 @@ class MeanPowerDetector:
         self._buf = np.zeros((self.n_channels_in_, 0))
         self._n = 0
 
-    def get_state(self):
-        return ({"sfreq": self.sfreq, "classes": list(self.classes_),
-                 "n_channels": self.n_channels_in_}, {"weights": self.weights_})
+    def to_dict(self):
+        return {"sfreq": self.sfreq, "classes": list(self.classes_),
+                "n_channels": self.n_channels_in_, "weights": self.weights_.tolist()}
 
     @classmethod
-    def from_state(cls, state, arrays):
-        det = cls(state["sfreq"], state["classes"])
-        det.weights_ = arrays["weights"]
-        det.n_channels_in_ = int(state["n_channels"])
+    def from_dict(cls, data):
+        det = cls(data["sfreq"], data["classes"])
+        det.weights_ = np.asarray(data["weights"], dtype=float)
+        det.n_channels_in_ = int(data["n_channels"])
         det.reset()
         return det
 
 
-def test_third_party_detectors_store_through_get_state(tmp_path):
+def test_third_party_detectors_store_through_the_persistent_protocol(tmp_path):
     plugins.register("detector", "test-mean-power", MeanPowerDetector)
     try:
         det = MeanPowerDetector().fit(3)

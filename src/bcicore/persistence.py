@@ -23,11 +23,12 @@ with another npz, or whose arrays do not fit the detector raises
 stream, a different sampling rate or montage raises
 :class:`~bcicore.errors.ValidationError` naming both.
 
-Detectors of third-party plugins are stored when their class has ``get_state() ->
-(dict, dict of arrays)`` and a classmethod ``from_state(state, arrays)``; the built-in
-SSVEP detectors are stored from their scikit-learn parameters and learned
-(trailing-underscore) attributes, the P300 stream detector from its parameters and its
-classifier's stored state.
+Detectors of third-party plugins are stored when they follow the one persistence
+protocol, :class:`bcicore.protocols.Persistent` (``to_dict()`` -> plain JSON, classmethod
+``from_dict(data)``); the built-in SSVEP detectors are stored from their scikit-learn
+parameters and learned (trailing-underscore) attributes, the P300 stream detector from
+its parameters and its classifier's description
+(:meth:`bcicore.p300.storage.StoredModel.to_state`, arrays in the npz).
 """
 
 from __future__ import annotations
@@ -182,19 +183,15 @@ def _learned_state(obj, prefix: str, arrays: dict) -> dict:
 
 def _detector_state(detector, prefix: str, arrays: dict) -> dict:
     name = _plugin_name(detector)
-    get_state = getattr(detector, "get_state", None)
-    if callable(get_state) and name != _P300:
-        state, own = get_state()
-        for key, value in dict(own).items():
-            _array(value, prefix + str(key), arrays)
-        return {"plugin": name, "custom": _plain(state, "get_state()"),
-                "arrays": [prefix + str(k) for k in dict(own)]}
+    if name != _P300 and callable(getattr(detector, "to_dict", None)) \
+            and callable(getattr(type(detector), "from_dict", None)):
+        return {"plugin": name, "dict": _plain(detector.to_dict(), "to_dict()")}
     if name == _P300:
         return {"plugin": name, "params": _p300_params(detector),
                 "classifier": _classifier_state(detector.classifier, prefix + "c.", arrays)}
     if not hasattr(detector, "get_params"):
         raise ValidationError("detector", "a scikit-learn style detector (get_params) or "
-                              "one with get_state()/from_state()", type(detector).__name__)
+                              "one with to_dict()/from_dict()", type(detector).__name__)
     return {"plugin": name,
             "params": _plain(detector.get_params(deep=False), "detector parameters"),
             "learned": _learned_state(detector, prefix, arrays)}
@@ -210,13 +207,13 @@ def _p300_params(detector) -> dict:
 
 def _classifier_state(clf, prefix: str, arrays: dict) -> dict:
     if isinstance(clf, CalibratedP300):
-        return {"wrapper": "calibrated", "state": clf._state(prefix, arrays)}
+        return {"wrapper": "calibrated", "state": clf.to_state(prefix, arrays)}
     found = plugins.name_of(clf, ("classifier",))
-    if found is None or not callable(getattr(clf, "_state", None)):
+    if found is None or not callable(getattr(clf, "to_state", None)):
         raise ValidationError("detector.classifier", "a fitted classifier registered in "
                               "bcicore.plugins (kind 'classifier') or a CalibratedP300",
                               type(clf).__name__)
-    return {"plugin": f"classifier:{found[1]}", "state": clf._state(prefix, arrays)}
+    return {"plugin": f"classifier:{found[1]}", "state": clf.to_state(prefix, arrays)}
 
 
 def _classes_of(detector) -> list:
@@ -242,7 +239,7 @@ def save_decoder(detector, path, *, ch_names: Sequence[str], meta: dict | None =
     detector : StreamDetector
         A fitted detector of a registered plugin (``ssvep-welch``, ``ssvep-tdcca``,
         ``ssvep-cca-lr``, ``ssvep-rest``, ``p300-stream`` or a third-party one with
-        ``get_state``/``from_state``).
+        ``to_dict``/``from_dict``, :class:`bcicore.protocols.Persistent`).
     path : str or Path
         Base name; ``.json`` and ``.npz`` are put in its place (written atomically).
     ch_names : sequence of str
@@ -349,15 +346,14 @@ def _restore_learned(obj, learned: dict, arrays: dict, where: str) -> None:
 def _build(state: dict, arrays: dict, where: str):
     name = _get(state, "plugin", str, where)
     factory = _factory("detector", name, where)
-    if "custom" in state:
-        from_state = getattr(factory, "from_state", None)
-        if not callable(from_state):
-            raise DataFormatError(f"{where}: plugin detector:{name} has no from_state()")
-        keys = _get(state, "arrays", list, where)
-        missing = [k for k in keys if k not in arrays]
-        if missing:
-            raise DataFormatError(f"{where}: arrays {missing} missing from the .npz")
-        return from_state(state["custom"], {k: arrays[k] for k in keys})
+    if "dict" in state:
+        from_dict = getattr(factory, "from_dict", None)
+        if not callable(from_dict):
+            raise DataFormatError(f"{where}: plugin detector:{name} has no from_dict()")
+        return from_dict(_get(state, "dict", dict, where))
+    if "custom" in state:  # get_state()/from_state(): a development format, never released
+        raise DataFormatError(f"{where}: written by a development version (get_state); "
+                              "save the detector again (to_dict/from_dict)")
     params = _get(state, "params", dict, where)
     if name == _P300:
 
@@ -375,13 +371,13 @@ def _build(state: dict, arrays: dict, where: str):
 def _build_classifier(state: dict, arrays: dict, where: str):
     inner = _get(state, "state", dict, where)
     if state.get("wrapper") == "calibrated":
-        return CalibratedP300._from_state(inner, arrays, where)
+        return CalibratedP300.from_state(inner, arrays, where)
     plugin = _get(state, "plugin", str, where)
     kind, _, name = plugin.partition(":")
     if kind != "classifier" or not name:
         raise DataFormatError(f"{where}: field classifier.plugin: expected "
                               f"'classifier:NAME', got {plugin!r}")
-    from_state = getattr(_factory(kind, name, where), "_from_state", None)
+    from_state = getattr(_factory(kind, name, where), "from_state", None)
     if not callable(from_state):
         raise DataFormatError(f"{where}: classifier plugin {name!r} cannot be rebuilt")
     return from_state(inner, arrays, where)
@@ -393,7 +389,7 @@ def _probe(detector, n_channels: int, classes: list, where: str) -> None:
     clf = getattr(trial, "classifier", None)
     if clf is not None and hasattr(trial, "n_times"):  # P300: score two noise epochs
         x = np.random.default_rng(0).standard_normal((2, n_channels, trial.n_times)) * 1e-5
-        scores = np.asarray(trial._score(x), dtype=np.float64)
+        scores = np.asarray(trial.score_epochs(x), dtype=np.float64)
         if scores.shape != (2,) or not np.all(np.isfinite(scores)):
             raise DataFormatError(f"{where}: the classifier scores noise epochs as "
                                   f"{scores.shape} values, not one finite score each")
@@ -608,7 +604,7 @@ def load_policy(path):
                               "params, operating_point and learned objects")
     try:
         policy = plugins.create("selection", name, **_tuples(params))
-        policy._adopt(point)
+        policy.set_operating_point(point)
         for key, value in learned.items():
             if key not in _POLICY_LEARNED:
                 raise DataFormatError(f"{where}: unknown learned value {key!r}")

@@ -166,7 +166,9 @@ class StreamDetector(Protocol):
         """The labels a decision can carry, in ``Decision.scores`` order (``None`` for
         the rest class of a detector that scores rest). Optional companion attribute:
         ``scores_kind`` (one of :data:`SCORES_KINDS`, default ``"score"``); the
-        optional channel members are those of :func:`input_channels`."""
+        optional channel members are those of :func:`input_channels`, and ``quality``
+        (its signal-quality settings, :func:`bcicore.stream.quality.quality_monitor`;
+        the runner's check uses them)."""
         ...
 
     def update(self, chunk: np.ndarray,

@@ -26,7 +26,7 @@ import numpy as np
 from bcicore.interface.menu import Command
 from bcicore.skills import SkillStore
 
-from .plants._rooms import Room
+from .plants import Room
 from .session import Session
 from .user import SimulatedUser
 
@@ -71,37 +71,30 @@ class LiveNavigation:
         self._new_trial()
 
     def _new_trial(self) -> None:
-        s, plant = self.session, self.session.plant
-        s._end_execution()
-        plant.reset(self.start)
-        plant.apply("stop")  # the robot waits for the first command
-        self.menu.reset()
-        s._demo, s._r_end, s._handback_cut, s._confident_for = None, None, None, 0.0
-        s._r = {"start": self.start, "guided_time": 0.0, "auto_time": 0.0, "interrupts": 0,
-                "lights_autonomous": 0, "failure": None, "saved_demo": None,
-                "mistaken_saves": 0}
+        plant = self.session.plant
+        self.session.begin_trial(self.start)
         self._t0, self._wall0 = float(plant.time), time.monotonic()
         self._c0, self._ran_skill = self.n_commands, False
 
     def _check_trial(self) -> None:
         """A trial ends as the simulated one does: the task done and its demonstration
         saved (or discarded), or a failure; the robot is then put back at the start."""
-        s = self.session
-        failure = s._r.get("failure")
-        if failure is None and s._r_end is None:
+        r = self.session.trial_record()
+        failure, task_end = r["failure"], r["task_end"]
+        if failure is None and task_end is None:
             if self.plant.time - self._t0 < self.max_trial_time:
                 return
             failure = "timeout"
-        if failure is None and (s._demo is not None or self.menu.state in ("save",
-                                                                            "confirm")):
+        if failure is None and (r["demo_pending"] or self.menu.state in ("save",
+                                                                          "confirm")):
             return  # the user still saves (or discards) its demonstration
-        end = s._r_end if s._r_end is not None else float(self.plant.time)
+        end = task_end if task_end is not None else float(self.plant.time)
         self.trials.append({
             "trial": len(self.trials) + 1,
             "mode": "hierarchical" if self._ran_skill else "low_level",
             "success": failure is None, "failure": failure, "task_time": end - self._t0,
             "wall_time": time.monotonic() - self._wall0,
-            "commands": self.n_commands - self._c0, "interrupts": s._r["interrupts"],
+            "commands": self.n_commands - self._c0, "interrupts": r["interrupts"],
             "collisions": int(getattr(self.plant, "collisions", 0)),
             "skills": list(self.store.skills(with_model=True))})
         self._new_trial()
@@ -113,7 +106,7 @@ class LiveNavigation:
         self.n_commands += 1
         if command.name == "run_skill":
             self._ran_skill = True
-        self.session._publish([command])
+        self.session.publish([command])
         self._check_trial()
 
     def advance(self, dt: float) -> bool:
@@ -121,7 +114,7 @@ class LiveNavigation:
         skill asks for help, is done, or offers to take over again)."""
         if dt <= 0:
             return False
-        changed = bool(self.session._advance(float(dt)))
+        changed = bool(self.session.advance(float(dt)))
         self._check_trial()
         return changed
 
@@ -144,10 +137,10 @@ class LiveNavigation:
         x, y = (float(v) for v in p.position)
         return {"t": float(p.time), "x": x, "y": y, "heading": float(p.heading),
                 "walking": bool(p.walking), "at_goal": bool(p.at_goal),
-                "auto": self.session._execution is not None}
+                "auto": self.session.executing}
 
     def close(self) -> None:
-        self.session._end_execution()
+        self.session.end_execution()
         self.store.close()
 
 

@@ -300,7 +300,7 @@ class Session:
                 self.policy_for(c.args["task"]), plant, self.control_period,
                 self.max_auto_time, trace=self._trace is not None)
         elif name == "stop_skill":
-            self._end_execution()
+            self.end_execution()
         elif name == "light":
             if self._execution is not None:
                 r["lights_autonomous"] += 1
@@ -328,7 +328,8 @@ class Session:
             r["mistaken_saves"] += self._erroneous  # saved by a misread selection
         self._demo = None
 
-    def _end_execution(self) -> None:
+    def end_execution(self) -> None:
+        """The running skill (if any) stops driving; its trace is kept."""
         ex = self._execution
         if ex is not None and self._trace is not None and ex.trace is not None:
             self._trace.extend(ex.trace)
@@ -360,15 +361,15 @@ class Session:
             remaining -= dt
             if ex.status != "running":
                 if ex.status == "goal":
-                    self._end_execution()
+                    self.end_execution()
                     self._publish(self.menu.interrupt("done"))
                 elif ex.status == "uncertain":
                     r["interrupts"] += 1
-                    self._end_execution()
+                    self.end_execution()
                     self._publish(self.menu.interrupt("uncertain"))
                 else:
                     r["failure"] = ex.status
-                    self._end_execution()
+                    self.end_execution()
                 plant.step(max(remaining, 0.0))  # the rest of the step, robot stopped
                 return True
             if dt == 0.0:  # less than one physics step left
@@ -405,6 +406,50 @@ class Session:
         self._publish(menu.interrupt("certain"))
         return True
 
+    # ------------------------------------------------------- a trial, step by step
+    def begin_trial(self, start: str | Sequence[float] | None = None,
+                    trace: list | None = None, restart_on_discard: bool = False,
+                    **meta: Any) -> None:
+        """Put the robot at ``start`` (default the room's first), standing, the menu on
+        its top screen and the trial's record empty: what :meth:`run_trial` does first,
+        and what a live session (:class:`bcicore_robot.live.LiveWorld`) does per trial
+        before it drives the session with :meth:`publish` and :meth:`advance`."""
+        self.end_execution()
+        start = next(iter(self.room.starts)) if start is None else start
+        pose = start if isinstance(start, str) else (
+            float(start[0]), float(start[1]), float(start[2]))
+        self.plant.reset(pose)
+        self.plant.apply("stop")  # the robot waits for the first command
+        self.menu.reset()
+        self._trace, self._restart_on_discard = trace, restart_on_discard
+        self._execution, self._demo, self._meta, self._r_end = None, None, meta, None
+        self._confident_for, self._handback_from, self._handback_cut = 0.0, None, None
+        self._r = {
+            "start": start if isinstance(start, str) else "custom", "guided_time": 0.0,
+            "auto_time": 0.0, "interrupts": 0, "lights_autonomous": 0, "failure": None,
+            "saved_demo": None, "mistaken_saves": 0}
+
+    def trial_record(self) -> dict[str, Any]:
+        """The current trial so far: ``failure`` (None or why), ``task_end`` (plant time
+        the goal was reached, or None), ``demo_pending`` (a demonstration the user has
+        not saved or discarded yet), ``interrupts``, ``guided_time``, ``auto_time``, ..."""
+        return {**self._r, "task_end": self._r_end, "demo_pending": self._demo is not None}
+
+    @property
+    def executing(self) -> bool:
+        """Whether a learned skill drives the robot now."""
+        return self._execution is not None
+
+    def publish(self, commands: Iterable[Command]) -> None:
+        """Carry out menu commands: each goes on the bus (``menu.NAME``), where the
+        plant, the demonstrations and the skills subscribe."""
+        self._publish(commands)
+
+    def advance(self, duration: float) -> bool:
+        """Move the world ``duration`` s; True when the session changed the screen
+        itself (the skill asks for help, is done, or offers to take over again)."""
+        return self._advance(duration)
+
     def run_trial(self, user: SimulatedUser, start: str | Sequence[float] | None = None,
                   trace: list | None = None, restart_on_discard: bool = False,
                   **meta: Any) -> TrialResult:
@@ -427,23 +472,11 @@ class Session:
         **meta
             Stored with the demonstrations (e.g. ``day=1``).
         """
-        start = next(iter(self.room.starts)) if start is None else start
         plant, menu, sel, dt = self.plant, self.menu, self.selector, self.step
-        pose = start if isinstance(start, str) else (
-            float(start[0]), float(start[1]), float(start[2]))
-        plant.reset(pose)
-        plant.apply("stop")  # the robot waits for the first command
-        menu.reset()
+        self.begin_trial(start, trace=trace, restart_on_discard=restart_on_discard, **meta)
         sel.reset()
         user.reset()
-        self._trace, self._restart_on_discard = trace, restart_on_discard
-        self._execution, self._demo, self._meta, self._r_end = None, None, meta, None
-        self._confident_for, self._handback_from, self._handback_cut = 0.0, None, None
-        r: dict[str, Any] = {"start": start if isinstance(start, str) else "custom",
-                             "guided_time": 0.0, "auto_time": 0.0, "interrupts": 0,
-                             "lights_autonomous": 0, "failure": None, "saved_demo": None,
-                             "mistaken_saves": 0}
-        self._r = r
+        r = self._r
         n_sel = low = post = none = errors = false = 0
         watch = path = 0.0
         t0 = plant.time
@@ -496,7 +529,7 @@ class Session:
                 sel.reset()
                 screen = now
         end = task_end if task_end is not None else plant.time
-        self._end_execution()
+        self.end_execution()
         success = r["failure"] is None and task_end is not None
         return TrialResult(
             mode=user.goal, start=r["start"], success=success, failure=r["failure"],

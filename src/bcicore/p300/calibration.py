@@ -28,16 +28,14 @@ flashes of each row and column.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.model_selection import StratifiedKFold
 
 from .._validation import check_epochs, check_fitted, check_int, check_labels, is_real
 from ..errors import DataFormatError, ValidationError
-from .classifier import _BinaryEpochTags, _jsonable, _read, _write
 from .ensemble import P300EnsembleClassifier, stored_model_class
+from .storage import StoredModel, to_jsonable
 
 __all__ = ["ScoreLikelihoods", "CalibratedP300", "out_of_fold_scores"]
 
@@ -130,7 +128,7 @@ def out_of_fold_scores(estimator, X, y, cv: int = 5) -> np.ndarray:
     return out
 
 
-class CalibratedP300(_BinaryEpochTags, ClassifierMixin, BaseEstimator):
+class CalibratedP300(StoredModel, ClassifierMixin, BaseEstimator):
     """A P300 classifier whose scores come with calibrated likelihood ratios.
 
     ``fit`` obtains out-of-fold scores of the training epochs (the estimator's own
@@ -211,15 +209,11 @@ class CalibratedP300(_BinaryEpochTags, ClassifierMixin, BaseEstimator):
 
     # -- storage -------------------------------------------------------------------------
     _FORMAT = "bcicore.p300.calibrated/1"
+    _FITTED = "estimator_"
 
     _ARRAYS = ("grid", "llr", "bandwidths", "classes", "oof_scores", "oof_labels")
 
-    def save(self, path) -> tuple[Path, Path]:
-        """Store as ``path.json`` + ``path.npz`` (the wrapped model included; no pickle)."""
-        arrays: dict[str, np.ndarray] = {}
-        return _write(path, {"format": self._FORMAT, **self._state("", arrays)}, arrays)
-
-    def _state(self, prefix: str, arrays: dict) -> dict:
+    def to_state(self, prefix: str, arrays: dict) -> dict:
         """JSON description of the fitted model; its arrays go to ``arrays`` under keys
         starting with ``prefix`` (so it can be stored inside another model's file)."""
         check_fitted(self, "estimator_")
@@ -230,22 +224,16 @@ class CalibratedP300(_BinaryEpochTags, ClassifierMixin, BaseEstimator):
         for key in self._ARRAYS:
             arrays[prefix + key] = values[key]
         return {"class": type(self).__name__,
-                "params": _jsonable({"cv": self.cv, "pseudo_count": self.pseudo_count},
+                "params": to_jsonable({"cv": self.cv, "pseudo_count": self.pseudo_count},
                                     "params"),
                 "prior": self.prior_, "shape": [self.n_channels_, self.n_times_],
                 "n_features_in": int(self.n_features_in_),
                 "arrays": {key: prefix + key for key in self._ARRAYS},
-                "estimator": self.estimator_._state(prefix + "e.", arrays)}
+                "estimator": self.estimator_.to_state(prefix + "e.", arrays)}
 
     @classmethod
-    def load(cls, path):
-        """Rebuild a model written by :meth:`save`."""
-        meta, arrays, json_path = _read(path, cls._FORMAT)
-        return cls._from_state(meta, arrays, json_path)
-
-    @classmethod
-    def _from_state(cls, meta: dict, arrays: dict, where):
-        """Rebuild from :meth:`_state` output; the wrapped model only of bcicore classes."""
+    def from_state(cls, meta: dict, arrays: dict, where):
+        """Rebuild from :meth:`to_state` output; the wrapped model only of bcicore classes."""
         if meta.get("class", cls.__name__) != cls.__name__:
             raise DataFormatError(f"{where}: field class: expected {cls.__name__!r}, "
                                   f"got {meta.get('class')!r}")
@@ -255,7 +243,7 @@ class CalibratedP300(_BinaryEpochTags, ClassifierMixin, BaseEstimator):
             if not isinstance(keys, dict) or keys.get(key) not in arrays:
                 raise DataFormatError(f"{where}: array {key!r} missing from .npz")
             got[key] = arrays[keys[key]]
-        base = stored_model_class(meta["estimator"], where)._from_state(
+        base = stored_model_class(meta["estimator"], where).from_state(
             meta["estimator"], arrays, where)
         est = cls(clone(base), **meta["params"])
         lik = ScoreLikelihoods(est.pseudo_count)

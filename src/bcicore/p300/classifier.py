@@ -7,9 +7,6 @@ target-like), ``predict_proba`` and ``predict``.
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.linear_model import LogisticRegression
@@ -25,19 +22,21 @@ from .._validation import (
     is_real,
     n_features_in,
 )
-from ..errors import DataFormatError, DataNotFoundError, ValidationError
+from ..errors import DataFormatError, ValidationError
 from .lda import BlockToeplitzLDA, ShrinkageLDA
+from .linear import LinearBinaryClassifier
 from .preprocessing import (
     ArtifactEditor,
     ChannelMeanRemoval,
+    EpochTransformer,
     FourierBandpass,
     RobustClip,
     SpatialWhitening,
     Vectorizer,
     WindowMeans,
-    _EpochTransformer,
 )
-from .sgd import SGDLogisticRegressionCV, _LinearBinary
+from .sgd import SGDLogisticRegressionCV
+from .storage import StoredModel, learned_attributes, restore_attributes, to_jsonable
 from .xdawn import TangentSpace, Xdawn, XdawnCovariances
 
 __all__ = [
@@ -72,136 +71,6 @@ def make_seed_pipeline(sfreq: float = 250.0, l_freq: float = 0.5, h_freq: float 
     ])
 
 
-def _jsonable(value, where: str):
-    if isinstance(value, dict):
-        return {k: _jsonable(v, f"{where}.{k}") for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v, where) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if value is None or isinstance(value, bool | int | float | str):
-        return value
-    raise ValidationError(where, "plain numbers, strings, lists (JSON)", type(value).__name__)
-
-
-def _learned(obj, prefix: str, arrays: dict) -> dict:
-    """Learned attributes (trailing ``_``) as JSON entries; arrays go to ``arrays``."""
-    out = {}
-    for key, value in vars(obj).items():
-        if not key.endswith("_") or key.startswith("_") or key == "steps_":
-            continue
-        if isinstance(value, np.ndarray):
-            if value.dtype.kind == "O":
-                value = value.astype(str) if all(isinstance(v, str) for v in value.flat) \
-                    else value
-            if value.dtype.kind == "O":
-                raise ValidationError(key, "numeric or string arrays", "object array")
-            arrays[prefix + key] = value
-            out[key] = {"array": prefix + key}
-        else:
-            out[key] = {"value": _jsonable(value, key)}
-    return out
-
-
-def _restore(obj, attrs: dict, arrays: dict, where) -> None:
-    for key, entry in attrs.items():
-        if "array" in entry:
-            if entry["array"] not in arrays:
-                raise DataFormatError(f"{where}: array {entry['array']!r} missing from .npz")
-            setattr(obj, key, arrays[entry["array"]])
-        else:
-            setattr(obj, key, entry["value"])
-
-
-def _write(path, meta: dict, arrays: dict) -> tuple[Path, Path]:
-    base = Path(path)
-    json_path, npz_path = base.with_suffix(".json"), base.with_suffix(".npz")
-    json_path.write_text(json.dumps(meta, indent=1))
-    np.savez(npz_path, **arrays)  # type: ignore[arg-type]
-    return json_path, npz_path
-
-
-def _read(path, fmt: str) -> tuple[dict, dict, Path]:
-    """(meta, arrays, json path) of a stored model of format ``fmt``; never unpickles."""
-    base = Path(path)
-    json_path, npz_path = base.with_suffix(".json"), base.with_suffix(".npz")
-    try:
-        meta = json.loads(json_path.read_text())
-        arrays = dict(np.load(npz_path, allow_pickle=False))
-    except FileNotFoundError as exc:
-        raise DataNotFoundError(f"path: {exc.filename} does not exist") from None
-    except (ValueError, OSError) as exc:
-        raise DataFormatError(f"{base}: not a stored bcicore model ({exc})") from None
-    if not isinstance(meta, dict) or meta.get("format") != fmt:
-        got = meta.get("format") if isinstance(meta, dict) else meta
-        raise DataFormatError(f"{json_path}: field format: expected {fmt!r}, got {got!r}")
-    return meta, arrays, json_path
-
-
-class _BinaryEpochTags:
-    """Tags of every P300 classifier: 3-D epochs only, target vs non-target."""
-
-    def __sklearn_tags__(self):
-        tags = super().__sklearn_tags__()  # type: ignore[misc]
-        tags.input_tags.three_d_array = True
-        tags.input_tags.two_d_array = False
-        tags.classifier_tags.multi_class = False
-        return tags
-
-
-class _Stored(_BinaryEpochTags):
-    """``save``/``load`` as JSON + npz (no pickle) around ``_state``/``_from_state``."""
-
-    _FORMAT = ""
-    _FITTED = ""
-
-    def save(self, path) -> tuple[Path, Path]:
-        """Store the fitted model as ``path.json`` (parameters, scalars) + ``path.npz``.
-
-        Only plain arrays and JSON are written; :meth:`load` reads them back with
-        ``allow_pickle=False``.
-        """
-        check_fitted(self, self._FITTED)
-        arrays: dict[str, np.ndarray] = {}
-        meta = {"format": self._FORMAT, **self._state("", arrays)}  # type: ignore[attr-defined]
-        return _write(path, meta, arrays)
-
-    @classmethod
-    def load(cls, path):
-        """Rebuild a model written by :meth:`save` (same class)."""
-        meta, arrays, json_path = _read(path, cls._FORMAT)
-        return cls._from_state(meta, arrays, json_path)  # type: ignore[attr-defined]
-
-    def to_dict(self) -> dict:
-        """The fitted model as plain JSON (:class:`bcicore.protocols.Persistent`): what
-        :meth:`save` writes, its arrays inline (``inline_arrays``: dtype, shape, values)."""
-        check_fitted(self, self._FITTED)
-        arrays: dict[str, np.ndarray] = {}
-        meta = {"format": self._FORMAT, **self._state("", arrays)}  # type: ignore[attr-defined]
-        meta["inline_arrays"] = {k: {"dtype": np.asarray(a).dtype.str,
-                                     "shape": list(np.shape(a)),
-                                     "values": np.asarray(a).ravel().tolist()}
-                                 for k, a in arrays.items()}
-        return meta
-
-    @classmethod
-    def from_dict(cls, data: dict):
-        """Rebuild a model from :meth:`to_dict` (same class)."""
-        where = f"{cls.__name__}.from_dict"
-        if not isinstance(data, dict) or data.get("format") != cls._FORMAT:
-            got = data.get("format") if isinstance(data, dict) else type(data).__name__
-            raise DataFormatError(f"{where}: field format: expected {cls._FORMAT!r}, "
-                                  f"got {got!r}")
-        meta = dict(data)
-        try:
-            arrays = {k: np.asarray(v["values"], dtype=np.dtype(v["dtype"])).reshape(
-                v["shape"]) for k, v in meta.pop("inline_arrays", {}).items()}
-        except (KeyError, TypeError, ValueError) as exc:
-            raise DataFormatError(f"{where}: field inline_arrays: expected "
-                                  f"{{key: {{dtype, shape, values}}}} ({exc})") from None
-        return cls._from_state(meta, arrays, where)  # type: ignore[attr-defined]
-
-
 def _step_key(step) -> tuple:
     """What makes two unfitted steps fit alike on the same data: class and parameters."""
     try:
@@ -213,14 +82,14 @@ def _step_key(step) -> tuple:
 
 def _fit_apply(step, Z, y):
     """Fit ``step`` and return its output on ``Z`` (checked epochs in, as at transform)."""
-    if isinstance(step, _EpochTransformer):
-        return step._fit_apply(Z, y)
+    if isinstance(step, EpochTransformer):
+        return step.fit_apply(Z, y)
     return step.fit(Z, y).transform(Z)
 
 
 def _apply(step, Z):
     """A fitted step's output on input it has already been checked for."""
-    return step._apply(Z) if isinstance(step, _EpochTransformer) else step.transform(Z)
+    return step.apply_checked(Z) if isinstance(step, EpochTransformer) else step.transform(Z)
 
 
 def _decision(final, Z):
@@ -230,14 +99,14 @@ def _decision(final, Z):
     scikit-learn's own formula), without re-validating ``Z``: for one epoch the checks
     cost more than the product.
     """
-    if isinstance(final, _LinearBinary):
+    if isinstance(final, LinearBinaryClassifier):
         return Z @ final.coef_[0] + final.intercept_[0]
     if isinstance(final, LogisticRegression) and final.coef_.shape[0] == 1:
         return (Z @ final.coef_.T + final.intercept_).ravel()
     return final.decision_function(Z)
 
 
-class _EpochClassifier(_Stored, ClassifierMixin, BaseEstimator):
+class EpochClassifier(StoredModel, ClassifierMixin, BaseEstimator):
     """Runs a list of steps; steps after the artifact editor see only the kept trials."""
 
     def _steps(self):  # pragma: no cover - abstract
@@ -248,11 +117,11 @@ class _EpochClassifier(_Stored, ClassifierMixin, BaseEstimator):
         check_params(self)
         Xc = check_epochs(X)
         self.classes_, y01 = check_labels(y, Xc.shape[0])
-        self._fit_steps(Xc, y01)
+        self.fit_steps(Xc, y01)
         self.n_features_in_ = n_features_in(X)
         return self
 
-    def _fit_steps(self, X, y01, cache=None, evaluate=None):
+    def fit_steps(self, X, y01, cache=None, evaluate=None):
         """Fit the steps on checked epochs ``X`` with 0/1 labels ``y01``.
 
         ``cache`` (a dict, one per training set and ``evaluate``) lets classifiers fitted
@@ -311,9 +180,9 @@ class _EpochClassifier(_Stored, ClassifierMixin, BaseEstimator):
             Z = _apply(step, Z)
         return Z
 
-    def _shared_decision(self, X, cache: dict):
+    def shared_decision(self, X, cache: dict):
         """``decision_function`` of checked epochs; outputs of fitted steps shared with
-        other classifiers (the same objects, see :meth:`_fit_steps`) come from ``cache``."""
+        other classifiers (the same objects, see :meth:`fit_steps`) come from ``cache``."""
         key: tuple = ()
         Z = X
         for _, step in self.steps_[:-1]:
@@ -342,18 +211,18 @@ class _EpochClassifier(_Stored, ClassifierMixin, BaseEstimator):
     _FORMAT = "bcicore.p300.classifier/1"
     _FITTED = "steps_"
 
-    def _state(self, prefix: str, arrays: dict) -> dict:
+    def to_state(self, prefix: str, arrays: dict) -> dict:
         """JSON description of the fitted model; its arrays go to ``arrays``."""
         meta: dict = {"class": type(self).__name__,
-                      "params": _jsonable(self.get_params(deep=False), "params"),
-                      "attrs": _learned(self, prefix, arrays), "steps": []}
+                      "params": to_jsonable(self.get_params(deep=False), "params"),
+                      "attrs": learned_attributes(self, prefix, arrays), "steps": []}
         for i, (name, step) in enumerate(self.steps_):
             meta["steps"].append({"name": name,
-                                  "attrs": _learned(step, f"{prefix}{i}.", arrays)})
+                                  "attrs": learned_attributes(step, f"{prefix}{i}.", arrays)})
         return meta
 
     @classmethod
-    def _from_state(cls, meta: dict, arrays: dict, where):
+    def from_state(cls, meta: dict, arrays: dict, where):
         """Rebuild from :meth:`_state` output (``meta["class"]`` must be ``cls``)."""
         if meta.get("class") != cls.__name__:
             raise DataFormatError(f"{where}: field class: expected {cls.__name__!r}, "
@@ -366,8 +235,8 @@ class _EpochClassifier(_Stored, ClassifierMixin, BaseEstimator):
             raise DataFormatError(f"{where}: field steps: expected "
                                   f"{[n for n, _ in steps]}, got {stored_names}")
         for (_, step), stored in zip(steps, meta["steps"], strict=True):
-            _restore(step, stored["attrs"], arrays, where)
-        _restore(est, meta["attrs"], arrays, where)
+            restore_attributes(step, stored["attrs"], arrays, where)
+        restore_attributes(est, meta["attrs"], arrays, where)
         est.steps_ = steps
         return est
 
@@ -376,7 +245,7 @@ class _EpochClassifier(_Stored, ClassifierMixin, BaseEstimator):
         check_fitted(self, "steps_")
         return dict(self.steps_)
 
-class P300Classifier(_EpochClassifier):
+class P300Classifier(EpochClassifier):
     """The seed's P300 pipeline in one estimator (plugin ``classifier:p300-seed``).
 
     Per epoch: subtract each channel's mean; at fit, drop trials and channels more than
@@ -426,7 +295,7 @@ class P300Classifier(_EpochClassifier):
                                   self.decim, self.n_sd, final).steps
 
 
-class XdawnTangentSpaceClassifier(_EpochClassifier):
+class XdawnTangentSpaceClassifier(EpochClassifier):
     """xDAWN covariances + tangent space + logistic regression (``classifier:xdawn-ts``).
 
     Mean removal -> [spatial whitening -> :class:`RobustClip` (``clip`` robust SDs), when
@@ -464,7 +333,7 @@ def _robust_front(clip):
     return [("whiten", SpatialWhitening()), ("clip", RobustClip(clip))]
 
 
-class SpatioTemporalLDAClassifier(_EpochClassifier):
+class SpatioTemporalLDAClassifier(EpochClassifier):
     """Shrinkage LDA on robust spatio-temporal features (``classifier:st-lda``).
 
     Mean removal -> spatial whitening -> :class:`RobustClip` (``clip`` robust SDs of each
@@ -515,7 +384,7 @@ class SpatioTemporalLDAClassifier(_EpochClassifier):
         ]
 
 
-class XdawnLDAClassifier(_EpochClassifier):
+class XdawnLDAClassifier(EpochClassifier):
     """xDAWN spatial filters + shrinkage LDA on decimated epochs (``classifier:xdawn-lda``).
 
     Mean removal -> Fourier band-pass and decimation -> :class:`Xdawn` -> flatten ->
@@ -542,7 +411,7 @@ class XdawnLDAClassifier(_EpochClassifier):
         ]
 
 
-class ToeplitzLDAClassifier(_EpochClassifier):
+class ToeplitzLDAClassifier(EpochClassifier):
     """LDA with a block-Toeplitz covariance on robust epochs (``classifier:st-tlda``).
 
     Mean removal -> spatial whitening -> :class:`RobustClip` (``clip``; None skips both)

@@ -47,18 +47,15 @@ from .._validation import (
 from .._validation import n_features_in as _n_features_in
 from ..errors import DataFormatError, ValidationError
 from .classifier import (
+    EpochClassifier,
     P300Classifier,
     SpatioTemporalLDAClassifier,
     ToeplitzLDAClassifier,
     XdawnLDAClassifier,
     XdawnTangentSpaceClassifier,
-    _EpochClassifier,
-    _jsonable,
-    _learned,
-    _restore,
-    _Stored,
 )
 from .sgd import roc_auc
+from .storage import StoredModel, learned_attributes, restore_attributes, to_jsonable
 
 __all__ = ["P300EnsembleClassifier", "default_members", "simplex_grid", "one_se_choice",
            "stored_model_class"]
@@ -119,16 +116,16 @@ def _fit_member(proto, X, y, cache: dict, evaluate):
     on its own.
     """
     est = clone(proto)
-    if isinstance(est, _EpochClassifier):
+    if isinstance(est, EpochClassifier):
         est.classes_, y01 = check_labels(y, X.shape[0])
-        train_scores, scores = est._fit_steps(X, y01, cache, evaluate)
+        train_scores, scores = est.fit_steps(X, y01, cache, evaluate)
         est.n_features_in_ = X.shape[1]
         return est, train_scores, scores
     est.fit(X, y)
     return est, est.decision_function(X), [est.decision_function(E) for E in evaluate]
 
 
-class P300EnsembleClassifier(_Stored, ClassifierMixin, BaseEstimator):
+class P300EnsembleClassifier(StoredModel, ClassifierMixin, BaseEstimator):
     """Weighted ensemble of P300 classifiers, weights by inner CV (``classifier:p300-ensemble``).
 
     Parameters
@@ -237,7 +234,7 @@ class P300EnsembleClassifier(_Stored, ClassifierMixin, BaseEstimator):
         for w, est, mu, sd in zip(self.weights_, self.members_, self.offsets_,
                                   self.scales_, strict=True):
             if w > 0:
-                s = est._shared_decision(Xc, cache) if isinstance(est, _EpochClassifier) \
+                s = est.shared_decision(Xc, cache) if isinstance(est, EpochClassifier) \
                     else est.decision_function(Xc)
                 out += w * (s - mu) / sd
         return out
@@ -261,22 +258,22 @@ class P300EnsembleClassifier(_Stored, ClassifierMixin, BaseEstimator):
     _FORMAT = "bcicore.p300.ensemble/1"
     _FITTED = "members_"
 
-    def _state(self, prefix: str, arrays: dict) -> dict:
+    def to_state(self, prefix: str, arrays: dict) -> dict:
         """JSON description of the fitted ensemble; its arrays go to ``arrays``."""
         params = {k: v for k, v in self.get_params(deep=False).items() if k != "estimators"}
         own = {k: v for k, v in vars(self).items() if k != "members_"}
-        return {"class": type(self).__name__, "params": _jsonable(params, "params"),
-                "attrs": _learned(_Attrs(own), prefix, arrays),
+        return {"class": type(self).__name__, "params": to_jsonable(params, "params"),
+                "attrs": learned_attributes(_Attrs(own), prefix, arrays),
                 "estimators": None if self.estimators is None else [
                     {"name": name, "class": type(m).__name__,
-                     "params": _jsonable(m.get_params(deep=False), "estimators")}
+                     "params": to_jsonable(m.get_params(deep=False), "estimators")}
                     for name, m in self._members()],
-                "members": [None if est is None else est._state(f"{prefix}m{i}.", arrays)
+                "members": [None if est is None else est.to_state(f"{prefix}m{i}.", arrays)
                             for i, est in enumerate(self.members_)]}
 
     @classmethod
-    def _from_state(cls, meta: dict, arrays: dict, where):
-        """Rebuild from :meth:`_state` output; members only of bcicore classes."""
+    def from_state(cls, meta: dict, arrays: dict, where):
+        """Rebuild from :meth:`to_state` output; members only of bcicore classes."""
         if meta.get("class") != cls.__name__:
             raise DataFormatError(f"{where}: field class: expected {cls.__name__!r}, "
                                   f"got {meta.get('class')!r}")
@@ -287,10 +284,10 @@ class P300EnsembleClassifier(_Stored, ClassifierMixin, BaseEstimator):
                    for k, v in spec["params"].items()}))
             for spec in specs]
         est = cls(**meta["params"], estimators=estimators)
-        _restore(est, meta["attrs"], arrays, where)
+        restore_attributes(est, meta["attrs"], arrays, where)
         est.members_ = _share_fitted_steps(
             [None if stored is None else
-             stored_model_class(stored, where)._from_state(stored, arrays, where)
+             stored_model_class(stored, where).from_state(stored, arrays, where)
              for stored in meta["members"]])
         return est
 
@@ -322,7 +319,7 @@ def _share_fitted_steps(members: list) -> list:
     """
     seen: list = []
     for est in members:
-        if not isinstance(est, _EpochClassifier):
+        if not isinstance(est, EpochClassifier):
             continue
         for other in seen:
             for k, ((name, step), (_, shared)) in enumerate(zip(est.steps_[:-1],
@@ -352,7 +349,7 @@ def stored_model_class(stored: dict, where):
 
 
 class _Attrs:
-    """A plain namespace so :func:`_learned` can walk a dict of attributes."""
+    """A plain namespace so ``learned_attributes`` can walk a dict of attributes."""
 
     def __init__(self, attrs: dict):
         self.__dict__.update(attrs)

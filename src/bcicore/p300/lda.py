@@ -29,7 +29,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 
 from .._validation import check_epochs, check_fitted, check_labels, n_features_in
 from ..errors import ValidationError
-from .sgd import _check_X, _LinearBinary
+from .linear import LinearBinaryClassifier, check_features
 
 __all__ = ["ShrinkageLDA", "ledoit_wolf_shrinkage", "BlockToeplitzLDA",
            "block_toeplitz_covariance", "block_toeplitz_reference"]
@@ -76,7 +76,7 @@ def _class_covariance(Xg: np.ndarray) -> np.ndarray:
     return scale[:, None] * shrunk * scale[None, :]
 
 
-class ShrinkageLDA(_LinearBinary):
+class ShrinkageLDA(LinearBinaryClassifier):
     """Binary linear discriminant with Ledoit-Wolf shrinkage, in closed form.
 
     Attributes
@@ -92,7 +92,7 @@ class ShrinkageLDA(_LinearBinary):
 
     def fit(self, X, y):
         """Class means, shrunk pooled covariance and the discriminant; returns self."""
-        X = _check_X(X)
+        X = check_features(X)
         self.classes_, y01 = check_labels(y, X.shape[0])
         self.n_features_in_ = X.shape[1]
         groups = [X[y01 == c] for c in (0, 1)]

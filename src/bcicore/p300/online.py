@@ -131,6 +131,12 @@ class P300StreamDetector:
         self.n_dropped_flashes = 0
         self.reset()
 
+    def score_epochs(self, epochs) -> np.ndarray:
+        """The evidence each epoch ``(n, n_channels, n_times)`` adds to its flash's
+        row/column: the calibrated log-likelihood ratio when the classifier has one,
+        its decision function otherwise."""
+        return np.asarray(self._score(epochs), dtype=np.float64)
+
     def reset(self) -> None:
         """Forget samples, pending flashes and accumulated scores."""
         self._buf = np.zeros((self.n_channels or 0, 0))

@@ -37,7 +37,7 @@ __all__ = [
 ]
 
 
-class _EpochTransformer(TransformerMixin, BaseEstimator):
+class EpochTransformer(TransformerMixin, BaseEstimator):
     """Common fit bookkeeping: shapes seen at fit, checks at transform."""
 
     def _fit_shapes(self, X_raw, X):
@@ -50,7 +50,7 @@ class _EpochTransformer(TransformerMixin, BaseEstimator):
         check_channels(self, X, X_raw)
         return X
 
-    def _apply(self, X):  # pragma: no cover - every transformer defines it
+    def apply_checked(self, X):  # pragma: no cover - every transformer defines it
         """``transform`` on epochs already checked (float64, 3-D, fitted shape)."""
         raise NotImplementedError
 
@@ -64,11 +64,11 @@ class _EpochTransformer(TransformerMixin, BaseEstimator):
         self._fit_shapes(X_raw, X)
         return self._fit(X, y)
 
-    def _fit_apply(self, X, y=None):
-        """``fit(X, y)`` then ``_apply(X)`` on epochs already checked (by the pipeline
+    def fit_apply(self, X, y=None):
+        """``fit(X, y)`` then ``apply_checked(X)`` on epochs already checked (by the pipeline
         they come from), so the training data are not scanned again."""
         self._fit_shapes(X, X)
-        return self._fit(X, y)._apply(X)
+        return self._fit(X, y).apply_checked(X)
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
@@ -76,7 +76,7 @@ class _EpochTransformer(TransformerMixin, BaseEstimator):
         return tags
 
 
-class ChannelMeanRemoval(_EpochTransformer):
+class ChannelMeanRemoval(EpochTransformer):
     """Subtract each channel's mean over the epoch: :math:`x_c(t) - \\bar x_c`.
 
     Stateless; ``fit`` only records the input shape.
@@ -91,9 +91,9 @@ class ChannelMeanRemoval(_EpochTransformer):
 
     def transform(self, X):
         """Epochs with zero mean per channel, shape unchanged (2-D input gives 3-D)."""
-        return self._apply(self._check_transform(X))
+        return self.apply_checked(self._check_transform(X))
 
-    def _apply(self, X):
+    def apply_checked(self, X):
         return X - X.mean(axis=2, keepdims=True)
 
 
@@ -112,7 +112,7 @@ def _limit(a: np.ndarray, n_sd: float, scale: str) -> float:
     return med + n_sd * sd
 
 
-class ArtifactEditor(_EpochTransformer):
+class ArtifactEditor(EpochTransformer):
     """Find artifact trials and channels at fit: values > ``n_sd`` SD over the median.
 
     For every channel, its typical amplitude
@@ -175,13 +175,13 @@ class ArtifactEditor(_EpochTransformer):
 
     def transform(self, X):
         """Epochs restricted to the channels kept at fit."""
-        return self._apply(self._check_transform(X, "channel_mask_"))
+        return self.apply_checked(self._check_transform(X, "channel_mask_"))
 
-    def _apply(self, X):
+    def apply_checked(self, X):
         return X[:, self.channel_mask_]
 
 
-class SpatialWhitening(_EpochTransformer):
+class SpatialWhitening(EpochTransformer):
     """Spatial whitening :math:`\\tilde x(t) = W x(t)`, :math:`W = \\bar C^{-1/2}`.
 
     :math:`\\bar C = \\frac{1}{N T}\\sum_n X_n X_n^\\top` is the average channel
@@ -215,9 +215,9 @@ class SpatialWhitening(_EpochTransformer):
 
     def transform(self, X):
         """Whitened epochs, same shape."""
-        return self._apply(self._check_transform(X, "filters_"))
+        return self.apply_checked(self._check_transform(X, "filters_"))
 
-    def _apply(self, X):
+    def apply_checked(self, X):
         return self.filters_ @ X  # W x(t) for every epoch (batched BLAS, not einsum)
 
 
@@ -267,7 +267,7 @@ def fourier_bandpass_reference(X, sfreq, l_freq, h_freq, weight="hard", transiti
     return y[..., : -(-n_times // decim)]
 
 
-class FourierBandpass(_EpochTransformer):
+class FourierBandpass(EpochTransformer):
     """Band-pass each epoch by weighting its Fourier spectrum and inverting it.
 
     :math:`y_c = \\mathcal F^{-1}[H(f)\\,\\mathcal F[x_c]](t)` (seed 001, "band-pass
@@ -348,13 +348,13 @@ class FourierBandpass(_EpochTransformer):
 
     def transform(self, X):
         """Band-passed (and decimated) epochs ``(n_epochs, n_channels, n_out)``."""
-        return self._apply(self._check_transform(X, "kernel_"))
+        return self.apply_checked(self._check_transform(X, "kernel_"))
 
-    def _apply(self, X):
+    def apply_checked(self, X):
         return X @ self.kernel_
 
 
-class Vectorizer(_EpochTransformer):
+class Vectorizer(EpochTransformer):
     """Flatten epochs to feature vectors ``(n_epochs, n_channels * n_times)``."""
 
     def fit(self, X, y=None):
@@ -366,9 +366,9 @@ class Vectorizer(_EpochTransformer):
 
     def transform(self, X):
         """Row-major flattened epochs (channel after channel)."""
-        return self._apply(self._check_transform(X))
+        return self.apply_checked(self._check_transform(X))
 
-    def _apply(self, X):
+    def apply_checked(self, X):
         return X.reshape(X.shape[0], -1)
 
 
@@ -388,7 +388,7 @@ def median_rows(a: np.ndarray) -> np.ndarray:
     return (a[:, :k].max(axis=1) + upper) / 2.0
 
 
-class RobustClip(_EpochTransformer):
+class RobustClip(EpochTransformer):
     """Clip every channel at ``k`` robust standard deviations around its median.
 
     At fit, per channel :math:`c`: :math:`m_c = \\mathrm{median}_{n,t}\\, x_{n,c}(t)` and
@@ -434,14 +434,14 @@ class RobustClip(_EpochTransformer):
 
     def transform(self, X):
         """Clipped epochs, same shape."""
-        return self._apply(self._check_transform(X, "scale_"))
+        return self.apply_checked(self._check_transform(X, "scale_"))
 
-    def _apply(self, X):
+    def apply_checked(self, X):
         half = float(self.k) * self.scale_[:, None]
         return np.clip(X, self.center_[:, None] - half, self.center_[:, None] + half)
 
 
-class WindowMeans(_EpochTransformer):
+class WindowMeans(EpochTransformer):
     """Mean amplitude in consecutive windows of ``width`` seconds (Blankertz et al. 2011).
 
     Output sample :math:`j` of channel :math:`c` is
@@ -484,9 +484,9 @@ class WindowMeans(_EpochTransformer):
 
     def transform(self, X):
         """Window means ``(n_epochs, n_channels, n_times // w)``."""
-        return self._apply(self._check_transform(X, "window_"))
+        return self.apply_checked(self._check_transform(X, "window_"))
 
-    def _apply(self, X):
+    def apply_checked(self, X):
         n_win = X.shape[2] // self.window_
         cut = X[:, :, : n_win * self.window_]
         return cut.reshape(X.shape[0], X.shape[1], n_win, self.window_).mean(axis=3)

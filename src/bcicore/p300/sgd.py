@@ -22,12 +22,11 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.model_selection import StratifiedKFold
-from sklearn.utils.validation import check_array
 
-from .._validation import check_fitted, check_int, check_labels, is_real
+from .._validation import check_int, check_labels, is_real
 from ..errors import ValidationError
+from .linear import LinearBinaryClassifier, check_features
 
 __all__ = [
     "SGDLogisticRegression",
@@ -117,23 +116,6 @@ def roc_auc(y, score) -> float:
     return float((ranks[y].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
-def _check_X(X, n_features=None, owner="the model"):
-    try:
-        X = check_array(X, dtype=np.float64, ensure_all_finite=True)
-    except TypeError:
-        raise  # a non-numeric element: Python's TypeError names it
-    except ValueError as exc:
-        msg = str(exc)
-        if "NaN" in msg or "infinity" in msg:
-            raise ValidationError("X", "finite values (no NaN or inf)", msg) from None
-        raise ValidationError("X", "a 2-D (n_samples, n_features) numeric array", msg) from None
-    if n_features is not None and X.shape[1] != n_features:
-        raise ValidationError("X", f"{n_features} features as at fit",
-                              f"X has {X.shape[1]} features, but {owner} is expecting "
-                              f"{n_features} features as input")
-    return X
-
-
 def _orders(rng, n, n_epochs):
     return np.stack([rng.permutation(n) for _ in range(n_epochs)]).astype(np.int64)
 
@@ -144,28 +126,8 @@ def _auto_eta0(X):
     return 4.0 / max(sq, 1e-12)
 
 
-class _LinearBinary(ClassifierMixin, BaseEstimator):
-    def __sklearn_tags__(self):
-        tags = super().__sklearn_tags__()
-        tags.classifier_tags.multi_class = False
-        return tags
-
-    def decision_function(self, X):
-        """Signed distance :math:`w^\\top x + b` (positive = ``classes_[1]``, the target)."""
-        check_fitted(self, "coef_")
-        X = _check_X(X, self.n_features_in_, type(self).__name__)
-        return X @ self.coef_[0] + self.intercept_[0]
-
-    def predict_proba(self, X):
-        """Class probabilities :math:`\\sigma(\\pm(w^\\top x + b))`, columns = ``classes_``."""
-        z = self.decision_function(X)
-        p1 = 0.5 * (1.0 + np.tanh(0.5 * z))  # numerically safe logistic
-        return np.column_stack([1.0 - p1, p1])
-
-    def predict(self, X):
-        """The more probable class."""
-        z = self.decision_function(X)
-        return self.classes_[(z > 0).astype(int)]
+class _SGDBinary(LinearBinaryClassifier):
+    """The SGD fitting shared by both estimators."""
 
     def _fit_one(self, X, s, alpha, eta0, n_epochs, rng):
         order = _orders(rng, X.shape[0], n_epochs)
@@ -178,7 +140,7 @@ class _LinearBinary(ClassifierMixin, BaseEstimator):
         check_int(self.n_epochs, "n_epochs")
 
 
-class SGDLogisticRegression(_LinearBinary):
+class SGDLogisticRegression(_SGDBinary):
     """Binary L2 logistic regression by averaged SGD (numba loop).
 
     Parameters
@@ -206,7 +168,7 @@ class SGDLogisticRegression(_LinearBinary):
 
     def fit(self, X, y):
         """Fit on ``X`` (n_samples, n_features), ``y`` with two classes; returns self."""
-        X = _check_X(X)
+        X = check_features(X)
         self.classes_, y01 = check_labels(y, X.shape[0])
         self._check_common()
         if not (is_real(self.alpha) and self.alpha > 0):
@@ -224,7 +186,7 @@ class SGDLogisticRegression(_LinearBinary):
         return self
 
 
-class SGDLogisticRegressionCV(_LinearBinary):
+class SGDLogisticRegressionCV(_SGDBinary):
     """:class:`SGDLogisticRegression` with ``alpha`` and ``eta0`` chosen by K-fold CV AUC.
 
     The folds are ``StratifiedKFold(cv)`` without shuffling: for epochs in recording
@@ -263,7 +225,7 @@ class SGDLogisticRegressionCV(_LinearBinary):
 
     def fit(self, X, y):
         """Choose ``alpha``/``eta0`` by CV AUC, then refit on all of ``X``; returns self."""
-        X = np.ascontiguousarray(_check_X(X))
+        X = np.ascontiguousarray(check_features(X))
         self.classes_, y01 = check_labels(y, X.shape[0])
         self._check_common()
         alphas = np.atleast_1d(np.asarray(self.alphas, dtype=np.float64))

@@ -20,7 +20,7 @@ from scipy import linalg
 
 from .._validation import check_channels, check_epochs, check_fitted, check_int, check_labels
 from ..errors import ValidationError
-from .preprocessing import _EpochTransformer
+from .preprocessing import EpochTransformer
 from .symeig import eigh_small
 
 __all__ = ["Xdawn", "XdawnCovariances", "TangentSpace", "oas_covariances", "riemann_mean",
@@ -51,7 +51,7 @@ def _check_n_filters(n_filters):
     return check_int(n_filters, "n_filters")
 
 
-class _SupervisedEpochTransformer(_EpochTransformer):
+class _SupervisedEpochTransformer(EpochTransformer):
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
         tags.target_tags.required = True
@@ -86,9 +86,9 @@ class Xdawn(_SupervisedEpochTransformer):
 
     def transform(self, X):
         """Filtered epochs ``(n_epochs, n_filters, n_times)``."""
-        return self._apply(self._check_transform(X, "filters_"))
+        return self.apply_checked(self._check_transform(X, "filters_"))
 
-    def _apply(self, X):
+    def apply_checked(self, X):
         return self.filters_.T @ X
 
 
@@ -152,9 +152,9 @@ class XdawnCovariances(_SupervisedEpochTransformer):
 
     def transform(self, X):
         """OAS covariance matrices ``(n_epochs, 4 n_filters, 4 n_filters)``."""
-        return self._apply(self._check_transform(X, "filters_"))
+        return self.apply_checked(self._check_transform(X, "filters_"))
 
-    def _apply(self, X):
+    def apply_checked(self, X):
         # oas_covariances of [prototypes; V^T X] by blocks: the prototype block is the
         # same for every epoch, so it is computed (and centred) once
         n = X.shape[2]
@@ -273,7 +273,7 @@ def riemann_mean(C, tol=1e-8, max_iter=50):
     return _karcher(C, tol, max_iter)[0]
 
 
-class TangentSpace(_EpochTransformer):
+class TangentSpace(EpochTransformer):
     """Map SPD matrices to the tangent space at their Riemannian mean (vectors).
 
     Input is ``(n_matrices, p, p)``; output ``(n_matrices, p (p + 1) / 2)``.
@@ -292,7 +292,7 @@ class TangentSpace(_EpochTransformer):
         self.reference_, self.reference_isqrt_, _ = _karcher(C)
         return self
 
-    def _fit_apply(self, C, y=None):
+    def fit_apply(self, C, y=None):
         # the mean's last iteration computed the training logs at reference_ already
         self._fit_shapes(C, C)
         self.reference_, self.reference_isqrt_, logs = _karcher(C)
@@ -315,9 +315,9 @@ class TangentSpace(_EpochTransformer):
         check_fitted(self, "reference_")
         C = self._check_spd(X)
         check_channels(self, C, X)
-        return self._apply(C)
+        return self.apply_checked(C)
 
-    def _apply(self, C):
+    def apply_checked(self, C):
         return self._vectors(_mean_logs(C, self.reference_isqrt_))
 
     @staticmethod

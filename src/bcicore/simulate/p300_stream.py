@@ -36,7 +36,7 @@ from ..errors import ValidationError
 from ..io.epochs import epochs_from_events
 from ..p300.calibration import CalibratedP300
 from ..p300.online import P300StreamDetector
-from ..p300.speller import CommandGrid, FlashSchedule, _informative_codes
+from ..p300.speller import CommandGrid, FlashSchedule
 from ..p300.stopping import itr_optimal_threshold
 from ..protocols import StreamEvent
 from .p300 import _bump, _p300_topography
@@ -404,7 +404,7 @@ class ReplayP300Stream(P300StreamSimulator):
         self._gap = int(np.ceil(self.min_gap * self.sfreq))
         self._rng = np.random.default_rng(random_state)
         self._next = 0  # next recorded flash (into self._onsets)
-        self._codes = np.array(_informative_codes(self.grid), dtype=np.int64)
+        self._codes = np.array(self.grid.informative_codes, dtype=np.int64)
         self._last = {int(c): -(10 ** 12) for c in self._codes}
         self.n_unmarked = 0
         self._begin(1, None)
@@ -584,7 +584,7 @@ def measure_selection_accuracy(snr: float, n_users: int = 10, n_trials: int = 16
         X, y = record_calibration(stream, cfg["n_calibration"], cfg["calibration_repetitions"],
                                   pause=cfg["pause"], random_state=rng)
         det = train_detector(X, y, stream.grid, stream.sfreq, **cfg)
-        n_codes = len(_informative_codes(stream.grid))
+        n_codes = len(stream.grid.informative_codes)
         block = int(round(0.1 * stream.sfreq))
         for _ in range(int(n_trials)):
             target = det.classes_[int(rng.integers(len(det.classes_)))]

@@ -179,6 +179,15 @@ class RestStateDetector(BaseEstimator):
         return float(self.sfreq)
 
     @property
+    def quality(self):
+        """The signal-quality settings (:mod:`bcicore.stream.quality`) of the wrapped
+        detector: its ``quality`` after ``fit``, the one ``detector_params`` gives
+        before."""
+        if hasattr(self, "detector_"):
+            return getattr(self.detector_, "quality", None)
+        return dict(self.detector_params or {}).get("quality")
+
+    @property
     def hop(self) -> float:
         """Seconds between decisions: the wrapped detector's (after ``fit``)."""
         self._check()

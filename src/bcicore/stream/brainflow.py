@@ -45,7 +45,7 @@ import numpy as np
 
 from .._validation import check_positive
 from ..errors import MissingDependencyError, StreamTimeoutError, ValidationError
-from .sources import _lsl
+from .sources import lsl_module
 
 __all__ = ["BrainFlowSource", "board_id", "UV_TO_V"]
 
@@ -236,7 +236,7 @@ class BrainFlowSource:
         self.ch_names: list[str] = names
         if clock == "lsl":
 
-            self._lsl_clock: Callable[[], float] | None = _lsl().local_clock
+            self._lsl_clock: Callable[[], float] | None = lsl_module().local_clock
         else:
             self._lsl_clock = None
         self.n_reconnects = 0

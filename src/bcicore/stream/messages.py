@@ -119,7 +119,8 @@ class RunStats:
                                  repr=False)
     _n_latency: int = field(default=0, repr=False)
 
-    def _record_latency(self, seconds: float) -> None:
+    def record_latency(self, seconds: float) -> None:
+        """Count one delivery that took ``seconds`` (sample arrival to the callback)."""
         self._latency[self._n_latency % self._latency.size] = seconds
         self._n_latency += 1
 

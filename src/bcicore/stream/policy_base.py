@@ -184,6 +184,15 @@ class BaseSelectionPolicy(BaseEstimator):
         """The setting in use (chosen by ``fit``), as plain values."""
         return dict(self._chosen())
 
+    def set_operating_point(self, point: dict) -> None:
+        """Use ``point`` (what :meth:`operating_point` returned, e.g. from a saved
+        policy) instead of a setting chosen by ``fit``; its names must be this policy's."""
+        names = set(self._settings()[0])  # the names of a setting (no fit needed)
+        if not isinstance(point, dict) or set(point) != names:
+            raise ValidationError("point", f"a dict with the names {sorted(names)}",
+                                  sorted(point) if isinstance(point, dict) else point)
+        self._adopt(point)
+
     # ---- running ------------------------------------------------------------------
     def _run_settings(self, settings: list[dict], record: DecisionRecord, rest=None,
                       peaks: bool = False):

@@ -85,14 +85,9 @@ logger = logging.getLogger(__name__)
 
 
 def detector_quality(detector):
-    """The detector's ``quality`` settings (of the wrapped detector for a wrapper)."""
-    if "quality" in vars(detector) or hasattr(type(detector), "quality"):
-        return getattr(detector, "quality", None)
-    inner = getattr(detector, "detector_", None)
-    if inner is not None and inner is not detector:
-        return detector_quality(inner)
-    params = getattr(detector, "detector_params", None)
-    return params.get("quality") if isinstance(params, dict) else None
+    """The detector's declared ``quality`` settings (None: the defaults); a wrapper
+    declares those of the detector it wraps (:class:`~bcicore.ssvep.rest.RestStateDetector`)."""
+    return getattr(detector, "quality", None)
 
 
 def _name(obj) -> str:
@@ -609,7 +604,7 @@ class OnlineRunner:
     def _deliver(self, event) -> None:
         live: LiveDecision = event.payload
         latency = self._clock() - live.origin
-        self.stats._record_latency(latency)
+        self.stats.record_latency(latency)
         self.stats.n_delivered += 1
         if self.on_decision is not None:
             self.on_decision(replace(live, latency=latency))

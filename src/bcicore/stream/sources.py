@@ -338,7 +338,8 @@ class ArrayMarkerSource:
 # LSL
 
 
-def _lsl():
+def lsl_module():
+    """``mne_lsl.lsl`` (the optional ``lsl`` extra); ImportError saying how to install it."""
     try:
         from mne_lsl import lsl
     except ImportError as exc:  # the optional extra
@@ -356,7 +357,7 @@ def describe_stream(name=None, stype=None, source_id=None) -> str:
 
 def _resolve_one(timeout: float, name, stype, source_id, kind: str):
     """The one stream matching the identifiers; raises naming what was looked for."""
-    lsl = _lsl()
+    lsl = lsl_module()
     desc = describe_stream(name, stype, source_id)
     infos = lsl.resolve_streams(timeout=timeout, name=name, stype=stype,
                                 source_id=source_id)
@@ -419,7 +420,7 @@ class LSLSource:
         if "dejitter" in flags:
             logger.warning("LSLSource: 'dejitter' smooths time stamps and hides gaps")
         self.processing_flags = flags
-        self.clock = _lsl().local_clock
+        self.clock = lsl_module().local_clock
         self.sfreq = math.nan
         self.ch_names: list[str] = []
         self.rails: tuple[float, float] | None = None
@@ -611,7 +612,7 @@ class LSLMarkerSource:
         and markers flow as soon as LSL has the estimate (used when reconnecting, so that
         no marker of a restarted sender is missed while the EEG inlet opens).
         """
-        lsl = _lsl()
+        lsl = lsl_module()
         info = _resolve_one(timeout, self.name, self.stype, self.source_id, "marker")
         inlet = lsl.StreamInlet(info, processing_flags=self.processing_flags or None)
         if wait:

@@ -10,15 +10,18 @@ by the same session. :class:`bcicore_robot.plants.navigation.HomePlant` implemen
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from bcicore.errors import PlantError
 from bcicore.protocols import Plant
 
 from ._rooms import Room
 
-__all__ = ["NavigationPlant"]
+__all__ = ["NavigationPlant", "check_duration", "plant_error"]
 
 
 @runtime_checkable
@@ -99,3 +102,24 @@ class NavigationPlant(Plant, Protocol):
     def lights_state(self) -> dict[str, Any]:
         """On/off state of each light of the room."""
         ...
+
+
+def plant_error(argument: str, expected: str, actual: Any) -> PlantError:
+    """The plants' bad-input error: ``argument: expected ..., got ...``."""
+    return PlantError(f"{argument}: expected {expected}, got {actual!r}")
+
+
+
+def check_duration(value: Any, argument: str, allow_zero: bool = False) -> float:
+    """``value`` as a positive (or, with ``allow_zero``, non-negative) finite float;
+    PlantError naming ``argument`` otherwise (a string or bool is no duration)."""
+    if isinstance(value, str | bytes | bool) or not isinstance(value, numbers.Real):
+        raise plant_error(argument, "a finite number", value)  # "1" or True is no duration
+    try:
+        v = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise plant_error(argument, "a finite number", value) from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise plant_error(argument, "a non-negative finite number" if allow_zero
+                   else "a positive finite number", value)
+    return v

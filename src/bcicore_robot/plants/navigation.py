@@ -41,16 +41,16 @@ for bit, however :meth:`HomePlant.step` is chunked.
 from __future__ import annotations
 
 import math
-import numbers
 from typing import Any
 
 import numpy as np
 
 from bcicore._validation import check_random_state
-from bcicore.errors import PlantError
 
 from ..vocabulary import NAVIGATION_VOCABULARY, room_named
 from ._rooms import Room
+from .base import check_duration as _positive
+from .base import plant_error as _err
 
 try:
     import pymunk
@@ -92,10 +92,6 @@ _NEAR = 0.08           # m: guard armed when a surface is this close (checked at
 #                        grows with the speed above 0.7 m/s)
 
 
-def _err(argument: str, expected: str, actual: Any) -> PlantError:
-    return PlantError(f"{argument}: expected {expected}, got {actual!r}")
-
-
 def _wrap(a: float) -> float:
     """Angle wrapped to [-pi, pi)."""
     w = (a + math.pi) % (2.0 * math.pi) - math.pi
@@ -104,19 +100,6 @@ def _wrap(a: float) -> float:
 
 #: Longest time one ``step`` call may advance (s): 1 h is 216,000 physics steps.
 MAX_STEP_S = 3600.0
-
-
-def _positive(value: Any, argument: str, allow_zero: bool = False) -> float:
-    if isinstance(value, str | bytes | bool) or not isinstance(value, numbers.Real):
-        raise _err(argument, "a finite number", value)  # "1" or True is no duration
-    try:
-        v = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise _err(argument, "a finite number", value) from None
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise _err(argument, "a non-negative finite number" if allow_zero
-                   else "a positive finite number", value)
-    return v
 
 
 class HomePlant:

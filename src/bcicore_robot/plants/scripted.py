@@ -12,7 +12,8 @@ from collections.abc import Iterable
 import numpy as np
 
 from ._rooms import Room
-from .navigation import HomePlant, _positive
+from .base import check_duration
+from .navigation import HomePlant
 
 __all__ = ["run_commands", "plant_steps_per_second"]
 
@@ -29,7 +30,7 @@ def run_commands(plant: HomePlant, commands: Iterable[str | None], period: float
     ndarray (n, 4)
         The GPS log.
     """
-    period = _positive(period, "period")  # a PlantError, as the plant's own checks
+    period = check_duration(period, "period")  # a PlantError, as the plant's own checks
     for cmd in commands:
         if cmd is not None:
             plant.apply(cmd)
