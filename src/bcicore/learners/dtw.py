@@ -31,6 +31,35 @@ _METRICS = ("euclidean", "sqeuclidean")
 
 
 @njit(cache=True)
+def _traceback(back, off, lo, n, m, by_diagonal):
+    # the path from (n-1, m-1) back to (0, 0); the pointer of cell (i, j) is at
+    # off[k] + r, with k, r = i + j, i - lo[k] (anti-diagonals) or i, j - lo[i] (rows)
+    path = np.empty((n + m, 2), dtype=np.int64)
+    i, j, L = n - 1, m - 1, 0
+    while True:
+        path[L, 0] = i
+        path[L, 1] = j
+        L += 1
+        if i == 0 and j == 0:
+            break
+        if i == 0:
+            j -= 1
+        elif j == 0:
+            i -= 1
+        else:
+            k = i + j if by_diagonal else i
+            s = back[off[k] + (i if by_diagonal else j) - lo[k]]
+            if s == 0:
+                i -= 1
+                j -= 1
+            elif s == 1:
+                i -= 1
+            else:
+                j -= 1
+    return path[:L][::-1].copy()
+
+
+@njit(cache=True)
 def _dtw_rows(a, b, w, squared):
     # row by row: the left neighbour makes each row one serial chain (fast for narrow bands)
     n, d = a.shape
@@ -69,28 +98,8 @@ def _dtw_rows(a, b, w, squared):
         if i == 0:
             prev[0] = inf
         prev, cur = cur, prev
-    cost = prev[m]
-    path = np.empty((n + m, 2), dtype=np.int64)
-    i, j, L = n - 1, m - 1, 0
-    while True:
-        path[L, 0] = i
-        path[L, 1] = j
-        L += 1
-        if i == 0 and j == 0:
-            break
-        s = back[i, j]
-        if i == 0:
-            j -= 1
-        elif j == 0:
-            i -= 1
-        elif s == 0:
-            i -= 1
-            j -= 1
-        elif s == 1:
-            i -= 1
-        else:
-            j -= 1
-    return cost, path[:L][::-1].copy()
+    return prev[m], _traceback(back.ravel(), np.arange(n) * m, np.zeros(n, np.int64), n, m,
+                               False)
 
 
 @njit(cache=True)
@@ -167,30 +176,8 @@ def _dtw_diagonals(a, b, w, squared):
         D0[lo] = inf
         D0[hi + 2] = inf
         D2, D1, D0 = D1, D0, D2
-    cost = D1[n]
-    path = np.empty((n + m, 2), dtype=np.int64)
-    i, j, L = n - 1, m - 1, 0
-    while True:
-        path[L, 0] = i
-        path[L, 1] = j
-        L += 1
-        if i == 0 and j == 0:
-            break
-        if i == 0:
-            j -= 1
-        elif j == 0:
-            i -= 1
-        else:
-            k = i + j
-            s = back[off[k] + i - ilo[k]]
-            if s == 0:
-                i -= 1
-                j -= 1
-            elif s == 1:
-                i -= 1
-            else:
-                j -= 1
-    return cost, path[:L][::-1].copy()
+    return D1[n], _traceback(back, off, ilo, n, m, True)
+
 
 #: Band half-widths below this go row by row: a diagonal's fixed cost (slices, a call)
 #: outweighs its vectorised cells when it holds fewer than about 48 of them.
