@@ -245,6 +245,7 @@ class EpochClassifier(StoredModel, ClassifierMixin, BaseEstimator):
         check_fitted(self, "steps_")
         return dict(self.steps_)
 
+
 class P300Classifier(EpochClassifier):
     """The seed's P300 pipeline in one estimator (plugin ``classifier:p300-seed``).
 

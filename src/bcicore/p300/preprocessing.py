@@ -76,11 +76,8 @@ class EpochTransformer(TransformerMixin, BaseEstimator):
         return tags
 
 
-class ChannelMeanRemoval(EpochTransformer):
-    """Subtract each channel's mean over the epoch: :math:`x_c(t) - \\bar x_c`.
-
-    Stateless; ``fit`` only records the input shape.
-    """
+class _StatelessEpochTransformer(EpochTransformer):
+    """A transformer that learns nothing: ``fit`` only records the input shape."""
 
     def fit(self, X, y=None):
         """Record the epoch shape; returns self."""
@@ -88,6 +85,13 @@ class ChannelMeanRemoval(EpochTransformer):
 
     def _fit(self, X, y):
         return self
+
+
+class ChannelMeanRemoval(_StatelessEpochTransformer):
+    """Subtract each channel's mean over the epoch: :math:`x_c(t) - \\bar x_c`.
+
+    Stateless; ``fit`` only records the input shape.
+    """
 
     def transform(self, X):
         """Epochs with zero mean per channel, shape unchanged (2-D input gives 3-D)."""
@@ -354,15 +358,8 @@ class FourierBandpass(EpochTransformer):
         return X @ self.kernel_
 
 
-class Vectorizer(EpochTransformer):
+class Vectorizer(_StatelessEpochTransformer):
     """Flatten epochs to feature vectors ``(n_epochs, n_channels * n_times)``."""
-
-    def fit(self, X, y=None):
-        """Record the epoch shape; returns self."""
-        return self._fit_checked(X, y)
-
-    def _fit(self, X, y):
-        return self
 
     def transform(self, X):
         """Row-major flattened epochs (channel after channel)."""
