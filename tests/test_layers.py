@@ -3,9 +3,8 @@ hides a dependency from import-linter's layers (``lint-imports``) and from the r
 
 Allowed below, one by one, are the in-function imports that remain in files other
 engineers own this round (issue 20 lists them as debt): the CLI entry points keep
-``bcicore --help`` from importing every subcommand's stack, ``app.measure -> app.cli`` is
-the app's cycle (the robot vocabulary moves to bcicore_robot next), and the skill store
-resolves plugins lazily.
+``bcicore --help`` from importing every subcommand's stack, and the live
+commands' handlers need the ``app`` and ``lsl`` extras.
 """
 
 from __future__ import annotations
@@ -24,7 +23,6 @@ ALLOWED = Counter({
     # `bcicore --help` without extras and without seconds of numba/scikit-learn imports
     ("cli.py", ".app.cli"): 1, ("cli.py", ".replay"): 2, ("cli.py", ".p300.speller"): 1,
     ("cli.py", ".stream.runner"): 1, ("cli.py", ".stream.sources"): 1,
-    ("skills.py", ".plugins"): 1, ("skills.py", "."): 2,
     # the live commands' handlers: their parsers are part of `bcicore --help` (core only)
     ("live/commands.py", "..app.calibration"): 1, ("live/commands.py", "..app.server"): 1,
     ("live/commands.py", "..persistence"): 2, ("live/commands.py", "..stream.recorder"): 2,
@@ -64,3 +62,22 @@ def test_the_allowance_shrinks_when_an_import_moves_up():
     found = _in_function_imports()
     stale = {k: v for k, v in ALLOWED.items() if found.get(k, 0) < v}
     assert not stale, f"no longer in a function, drop from ALLOWED: {stale}"
+
+
+def _private_imports() -> list[tuple[str, str, str]]:
+    found = []
+    for root in (SRC, SRC.parent / "bcicore_robot"):
+        for path in sorted(root.rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                if isinstance(node, ast.ImportFrom) and (
+                        node.level or (node.module or "").startswith("bcicore")):
+                    found += [(path.relative_to(SRC.parent).as_posix(), node.module or ".",
+                               a.name) for a in node.names
+                              if a.name.startswith("_") and not a.name.startswith("__")]
+    return found
+
+
+def test_no_module_imports_another_modules_private_names():
+    # a private name is the defining module's own: a module that needs it gets it public
+    # (a private module such as _validation may hold public names for the package)
+    assert _private_imports() == []

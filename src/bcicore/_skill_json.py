@@ -52,7 +52,7 @@ def _json_hook(obj: dict) -> Any:
     return obj
 
 
-def _dumps(obj: Any, argument: str) -> str:
+def dumps_checked(obj: Any, argument: str) -> str:
     try:
         return json.dumps(obj, default=_json_default, sort_keys=True)
     except (TypeError, ValueError) as exc:
@@ -60,7 +60,7 @@ def _dumps(obj: Any, argument: str) -> str:
                               "dicts, numeric arrays)", str(exc)) from None
 
 
-def _loads(text: str, what: str = "JSON") -> Any:
+def loads_checked(text: str, what: str = "JSON") -> Any:
     """Stored JSON back as Python values; anything malformed is a :class:`SkillStoreError`
     (bad JSON, nesting deeper than the parser's stack, a bad array payload)."""
     try:
@@ -70,8 +70,8 @@ def _loads(text: str, what: str = "JSON") -> Any:
                               ) from None
 
 
-def _demo_ids(text: str) -> tuple[int, ...]:
-    ids = _loads(text, "demonstration ids")
+def parse_demo_ids(text: str) -> tuple[int, ...]:
+    ids = loads_checked(text, "demonstration ids")
     if not isinstance(ids, list) or not all(
             isinstance(i, int) and not isinstance(i, bool) for i in ids):
         raise SkillStoreError(f"corrupt demonstration ids: {str(ids)[:100]}")
@@ -85,7 +85,7 @@ MAX_STATE_BYTES = 64 * 2**20
 MAX_LOAD_BYTES = 128 * 2**20
 
 
-def _as_array(value: Any, argument: str) -> np.ndarray:
+def stored_array(value: Any, argument: str) -> np.ndarray:
     try:
         arr = np.asarray(value)
     except Exception as exc:  # ragged lists and the like
@@ -101,11 +101,11 @@ def _as_array(value: Any, argument: str) -> np.ndarray:
     return np.ascontiguousarray(arr.astype(arr.dtype.newbyteorder("<"), copy=False))
 
 
-def _checksum(x: bytes, y: bytes) -> str:
+def blob_checksum(x: bytes, y: bytes) -> str:
     return hashlib.blake2b(x + b"|" + y, digest_size=16).hexdigest()
 
 
-def _retry_locked(fn, attempts: int = 40, pause: float = 0.025):
+def retry_locked(fn, attempts: int = 40, pause: float = 0.025):
     """``fn()``, again while SQLite says "database is locked" (for up to a second): the
     switch to WAL and a read-only look at a store another connection is creating can
     meet a lock the busy timeout does not wait for."""

@@ -35,16 +35,17 @@ from typing import Any
 
 import numpy as np
 
+from . import plugins
 from ._skill_json import (
     MAX_LOAD_BYTES,
     MAX_STATE_BYTES,
-    _as_array,
-    _checksum,
-    _demo_ids,
-    _dumps,
-    _loads,
-    _retry_locked,
+    blob_checksum,
+    dumps_checked,
+    loads_checked,
+    parse_demo_ids,
     read_header,
+    retry_locked,
+    stored_array,
 )
 from ._validation import check_int
 from .errors import PluginError, SkillStoreError, ValidationError
@@ -118,10 +119,8 @@ def _name_builtin_models(conn: sqlite3.Connection) -> None:
 
     Only string comparison with :data:`bcicore.plugins.BUILTINS`: nothing is imported.
     """
-    from .plugins import BUILTINS
-
     for kind in MODEL_KINDS:
-        for name, target in BUILTINS.get(kind, {}).items():
+        for name, target in plugins.BUILTINS.get(kind, {}).items():
             conn.execute("UPDATE models SET plugin = ? WHERE plugin IS NULL AND "
                          "class_path = ?", (f"{kind}:{name}", target))
 
@@ -182,8 +181,6 @@ MODEL_KINDS = ("regressor", "trajectory", "skill")
 
 def _plugin_of(model: Any) -> str | None:
     """``"kind:name"`` under which the model's class is registered, if any."""
-    from . import plugins
-
     found = plugins.name_of(model, MODEL_KINDS)
     return None if found is None else f"{found[0]}:{found[1]}"
 
@@ -268,7 +265,7 @@ class SkillStore:
             raise self._fail("cannot open read-only to identify it", exc) from exc
         try:
             ro.isolation_level = None
-            app_id, version, tables = _retry_locked(lambda: read_header(ro))
+            app_id, version, tables = retry_locked(lambda: read_header(ro))
         except sqlite3.DatabaseError as exc:
             raise self._fail("not a readable bcicore skill store", exc) from exc
         finally:
@@ -289,7 +286,7 @@ class SkillStore:
         conn = self._conn
         try:
             if not self._memory:
-                mode = _retry_locked(lambda: conn.execute("PRAGMA journal_mode=WAL")
+                mode = retry_locked(lambda: conn.execute("PRAGMA journal_mode=WAL")
                                      .fetchone()[0])
                 if str(mode).lower() != "wal":
                     raise self._fail(f"cannot switch to WAL journal mode (got {mode!r})")
@@ -460,7 +457,7 @@ class SkillStore:
             JSON; nothing is written.
         """
         skill = _check_skill(skill)
-        x, y = _as_array(X, "X"), _as_array(Y, "Y")
+        x, y = stored_array(X, "X"), stored_array(Y, "Y")
         if x.shape[0] != y.shape[0]:
             raise ValidationError("Y", f"{x.shape[0]} rows like X", y.shape)
         t = meta.get("time", _time.time())
@@ -469,7 +466,7 @@ class SkillStore:
         full = {"time": float(t), "day": _dt.datetime.fromtimestamp(t).date().isoformat(),
                 "source": None}
         full.update(meta)
-        meta_json = _dumps(full, "meta")
+        meta_json = dumps_checked(full, "meta")
         xb, yb = x.tobytes(), y.tobytes()
         with self._write() as conn:
             now = _time.time()
@@ -479,7 +476,7 @@ class SkillStore:
                 "INSERT INTO demonstrations (skill, created, meta, x_dtype, x_shape, x, "
                 "y_dtype, y_shape, y, checksum) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (skill, now, meta_json, x.dtype.str, json.dumps(list(x.shape)), xb,
-                 y.dtype.str, json.dumps(list(y.shape)), yb, _checksum(xb, yb)),
+                 y.dtype.str, json.dumps(list(y.shape)), yb, blob_checksum(xb, yb)),
             )
             return int(cur.lastrowid or 0)
 
@@ -493,7 +490,7 @@ class SkillStore:
 
     def _demo(self, skill: str, row: tuple) -> Demonstration:
         demo_id, created, meta, xd, xs, xb, yd, ys, yb, checksum = row
-        if _checksum(bytes(xb), bytes(yb)) != checksum:
+        if blob_checksum(bytes(xb), bytes(yb)) != checksum:
             raise self._fail(f"demonstration {demo_id} of skill {skill!r} is corrupt "
                              f"(checksum mismatch)")
         try:
@@ -503,7 +500,7 @@ class SkillStore:
             raise self._fail(f"demonstration {demo_id} of skill {skill!r} is corrupt",
                              exc) from exc
         try:
-            meta_dict = _loads(meta, "metadata")
+            meta_dict = loads_checked(meta, "metadata")
         except SkillStoreError as exc:
             raise self._fail(f"demonstration {demo_id} of skill {skill!r}: {exc}") from None
         return Demonstration(int(demo_id), skill, X, Y, meta_dict, float(created))
@@ -559,11 +556,11 @@ class SkillStore:
                 "model", f"an instance of a class registered in bcicore.plugins under one "
                 f"of the kinds {list(MODEL_KINDS)} (plugins.register(kind, name, cls))",
                 class_path)
-        state = _dumps(to_dict(), "model.to_dict()")
+        state = dumps_checked(to_dict(), "model.to_dict()")
         if len(state) > self.max_state_bytes:
             raise ValidationError("model", f"a state of at most max_state_bytes="
                                   f"{self.max_state_bytes} bytes", f"{len(state)} bytes")
-        meta_json = _dumps(meta, "meta")
+        meta_json = dumps_checked(meta, "meta")
         with self._write() as conn:
             now = _time.time()
             conn.execute("INSERT OR IGNORE INTO skills (name, created) VALUES (?, ?)",
@@ -596,8 +593,8 @@ class SkillStore:
             "SELECT version, created, class_path, plugin, demo_ids, meta FROM models "
             "WHERE skill = ? ORDER BY version", (skill,))
         try:
-            return [ModelRecord(skill, int(v), float(c), cp, pl, _demo_ids(d),
-                                _loads(m, "model metadata")) for v, c, cp, pl, d, m in rows]
+            return [ModelRecord(skill, int(v), float(c), cp, pl, parse_demo_ids(d),
+                                loads_checked(m, "model metadata")) for v, c, cp, pl, d, m in rows]
         except SkillStoreError as exc:
             raise self._fail(f"skill {skill!r}: {exc}") from None
 
@@ -637,8 +634,6 @@ class SkillStore:
             raise SkillStoreError(f"{where} names no plugin of kind {list(MODEL_KINDS)} "
                                   f"(plugin {plugin!r}, class {class_path!r}); it cannot "
                                   "be rebuilt without importing code the file names")
-        from . import plugins
-
         try:
             factory = plugins.get_factory(kind, name)
         except PluginError as exc:
@@ -650,7 +645,7 @@ class SkillStore:
         state = self._query("SELECT state FROM models WHERE skill = ? AND version = ?",
                             (skill, v))[0][0]
         try:
-            data = _loads(state, "model state")
+            data = loads_checked(state, "model state")
         except SkillStoreError as exc:
             raise SkillStoreError(f"{where}: {exc}") from None
         need = getattr(factory, "load_nbytes", None)

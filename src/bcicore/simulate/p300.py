@@ -17,7 +17,7 @@ from .noise import alpha_rhythm, pink_noise
 __all__ = ["p300_epochs", "p300_session"]
 
 
-def _p300_topography(n_channels: int) -> tuple[np.ndarray, np.ndarray]:
+def p300_topography(n_channels: int) -> tuple[np.ndarray, np.ndarray]:
     """Gains of the P3 (parietal) and of the exogenous P1/N1 (occipital) per channel.
 
     Channels are taken as ordered front to back (as Fz C3 Cz C4 Pz PO7 Oz PO8 roughly
@@ -29,7 +29,7 @@ def _p300_topography(n_channels: int) -> tuple[np.ndarray, np.ndarray]:
     return p3, visual
 
 
-def _bump(t: np.ndarray, latency: np.ndarray, width: float) -> np.ndarray:
+def erp_bump(t: np.ndarray, latency: np.ndarray, width: float) -> np.ndarray:
     return np.exp(-0.5 * ((t[None, :] - latency[:, None]) / width) ** 2)
 
 
@@ -96,16 +96,16 @@ def p300_epochs(
     n = int(n_target) + int(n_nontarget)
     y = rng.permutation(np.r_[np.ones(n_target, int), np.zeros(n_nontarget, int)])
     t = tmin + np.arange(n_times) / sfreq
-    p3_gain, visual_gain = _p300_topography(n_channels)
+    p3_gain, visual_gain = p300_topography(n_channels)
     # exogenous components, every flash; amplitudes in units of p300_amplitude
     jitter = 0.01 * rng.standard_normal(n)
-    visual = 0.4 * _bump(t, 0.10 + jitter, 0.02) - 0.6 * _bump(t, 0.17 + jitter, 0.03)
+    visual = 0.4 * erp_bump(t, 0.10 + jitter, 0.02) - 0.6 * erp_bump(t, 0.17 + jitter, 0.03)
     erp = visual[:, None, :] * visual_gain[None, :, None]
     # endogenous components, targets only
     lat = latency + latency_jitter * rng.standard_normal(n)
     amp = rng.lognormal(0.0, 0.3, n) * y
-    n2 = -0.4 * _bump(t, lat - 0.08, 0.03)
-    p3 = _bump(t, lat, 0.07)
+    n2 = -0.4 * erp_bump(t, lat - 0.08, 0.03)
+    p3 = erp_bump(t, lat, 0.07)
     erp = erp + amp[:, None, None] * (p3[:, None, :] * p3_gain[None, :, None]
                                       + n2[:, None, :] * (0.5 + 0.5 * p3_gain)[None, :, None])
     background = np.empty((n, n_channels, n_times))

@@ -39,7 +39,7 @@ from ..p300.online import P300StreamDetector
 from ..p300.speller import CommandGrid, FlashSchedule
 from ..p300.stopping import itr_optimal_threshold
 from ..protocols import StreamEvent
-from .p300 import _bump, _p300_topography
+from .p300 import erp_bump, p300_topography
 
 __all__ = ["FlashRecord", "P300StreamSimulator", "SyntheticP300Stream", "ReplayP300Stream",
            "record_calibration", "CALIBRATION_SETTINGS", "train_detector",
@@ -222,7 +222,7 @@ class SyntheticP300Stream(P300StreamSimulator):
         nc = len(self.ch_names)
         idx = np.arange(nc)
         self._mix = np.linalg.cholesky(0.6 ** np.abs(idx[:, None] - idx[None, :]))
-        self._p3_gain, self._visual_gain = _p300_topography(nc)
+        self._p3_gain, self._visual_gain = p300_topography(nc)
         self._alpha_b, self._alpha_a = signal.butter(2, [8.5, 11.5], btype="bandpass",
                                                      fs=self.sfreq)
         self._zi_pink = np.zeros((nc, len(_PINK_A) - 1))
@@ -300,13 +300,13 @@ class SyntheticP300Stream(P300StreamSimulator):
         rng, t = self._erp_rng, self._t
         amp = self.snr * self.noise_std
         jit = 0.01 * rng.standard_normal(1)
-        visual = 0.4 * _bump(t, 0.10 + jit, 0.02) - 0.6 * _bump(t, 0.17 + jit, 0.03)
+        visual = 0.4 * erp_bump(t, 0.10 + jit, 0.02) - 0.6 * erp_bump(t, 0.17 + jit, 0.03)
         erp = visual[0][None, :] * self._visual_gain[:, None]
         if target:
             lat = self.latency + self.latency_jitter * rng.standard_normal(1)
             a = rng.lognormal(0.0, 0.3)
-            p3 = _bump(t, lat, 0.07)[0]
-            n2 = -0.4 * _bump(t, lat - 0.08, 0.03)[0]
+            p3 = erp_bump(t, lat, 0.07)[0]
+            n2 = -0.4 * erp_bump(t, lat - 0.08, 0.03)[0]
             erp = erp + a * (p3[None, :] * self._p3_gain[:, None]
                              + n2[None, :] * (0.5 + 0.5 * self._p3_gain)[:, None])
         return amp * erp

@@ -41,14 +41,14 @@ from .._validation import check_int, check_number, check_numbers, check_positive
 from ..errors import ValidationError
 from ..protocols import Choice, Decision
 from .policy_base import (
-    _EPS_T,
+    EPS_T,
     THRESHOLDS,
     BaseSelectionPolicy,
-    _key,
-    _label_indices,
-    _logit,
-    _sigmoid,
+    label_indices,
+    label_key,
+    logit,
     poisson_rate_upper,
+    sigmoid,
 )
 from .records import DecisionRecord
 
@@ -77,7 +77,7 @@ class _DwellRunner:
         else:
             self.count[:] = 0
             self.prev[:] = np.nan
-        fire = valid & (self.count >= self.k) & (t - self.last >= self.refractory - _EPS_T)
+        fire = valid & (self.count >= self.k) & (t - self.last >= self.refractory - EPS_T)
         if fire.any():  # a selection consumes its decisions: k new ones for the next
             self.last[fire] = t
             self.count[fire] = 0
@@ -210,7 +210,7 @@ class _EvidenceRunner:
         masked[:, self.rest] = -np.inf
         chosen = np.argmax(masked, axis=1)
         fire = ((log_b[self.rows, chosen] >= self.log_threshold)
-                & (t - self.last >= self.refractory - _EPS_T) & self.armed[self.rows, chosen])
+                & (t - self.last >= self.refractory - EPS_T) & self.armed[self.rows, chosen])
         if fire.any():
             self.last[fire] = t
             self.armed[self.rows[fire], chosen[fire]] = False
@@ -334,10 +334,11 @@ class EvidencePolicy(BaseSelectionPolicy):
     def _prepare(self, records: list[DecisionRecord]) -> None:
         classes = list(np.asarray(records[0].classes).tolist())
         for r in records[1:]:
-            if [_key(c) for c in np.asarray(r.classes).tolist()] != [_key(c) for c in classes]:
+            keys = [label_key(c) for c in np.asarray(r.classes).tolist()]
+            if keys != [label_key(c) for c in classes]:
                 raise ValidationError("records", f"one detector's classes {classes}",
                                       np.asarray(r.classes).tolist())
-        keys = [_key(c) for c in classes]
+        keys = [label_key(c) for c in classes]
         rest = keys.index(None) if None in keys else next(
             (i for i, c in enumerate(classes) if c == self.rest_label), None)
         if rest is None:
@@ -397,7 +398,7 @@ class EvidencePolicy(BaseSelectionPolicy):
         floor = theta >= (0.0 if self.min_threshold is None else float(self.min_threshold))
         if self.rest_margin is None:
             return floor
-        slack = np.array([_logit(t) for t in theta]) - self._rest_peaks
+        slack = np.array([logit(t) for t in theta]) - self._rest_peaks
         clears = floor & (slack >= float(self.rest_margin) - 1e-12)
         # no threshold clears it: the settings that clear the rest evidence by the most
         return clears if clears.any() else floor & (slack == slack[floor].max())
@@ -415,10 +416,10 @@ class EvidencePolicy(BaseSelectionPolicy):
         # the evidence the attended class reaches in calibration target trials: what
         # adapt_rest may not raise the threshold beyond (a user must still select)
         peaks = []
-        keys = [_key(c) for c in np.asarray(self.classes_).tolist()]
+        keys = [label_key(c) for c in np.asarray(self.classes_).tolist()]
         for rec, lay in zip(records, layouts):
             runner = self._runner([self._chosen()])
-            index = _label_indices(rec.labels, list(np.asarray(rec.classes).tolist()))
+            index = label_indices(rec.labels, list(np.asarray(rec.classes).tolist()))
             log_b = np.empty((len(rec), len(keys)))
             for i in range(len(rec)):
                 runner.step(rec.times[i], rec.scores[i], index[i], rec.confident[i])
@@ -471,8 +472,8 @@ class EvidencePolicy(BaseSelectionPolicy):
                                       exc.actual) from None
         if len(record) == 0:
             raise ValidationError("decisions", "at least one decision of known rest", 0)
-        if [_key(c) for c in np.asarray(record.classes).tolist()] != [
-                _key(c) for c in np.asarray(self.classes_).tolist()]:
+        if [label_key(c) for c in np.asarray(record.classes).tolist()] != [
+                label_key(c) for c in np.asarray(self.classes_).tolist()]:
             raise ValidationError("decisions", f"decisions over the classes "
                                   f"{np.asarray(self.classes_).tolist()} seen in fit",
                                   np.asarray(record.classes).tolist())
@@ -482,8 +483,8 @@ class EvidencePolicy(BaseSelectionPolicy):
         margin = 0.0 if self.rest_margin is None else float(self.rest_margin)
         # never above the grid, nor above the evidence the attended class reached in half
         # of the calibration's target trials (a threshold no look reaches stalls the user)
-        top = min(max(float(v) for v in self.thresholds), _sigmoid(self.target_peak_))
-        needed = min(_sigmoid(self.rest_peak_ + margin), top)
+        top = min(max(float(v) for v in self.thresholds), sigmoid(self.target_peak_))
+        needed = min(sigmoid(self.rest_peak_ + margin), top)
         self.threshold_ = max(self.threshold_, needed)
         stream = getattr(self, "_stream", None)
         if stream is not None:

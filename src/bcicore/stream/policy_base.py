@@ -22,7 +22,7 @@ from .records import DecisionRecord, SelfPacedScore, TrialLayout, score_selectio
 
 __all__ = ["BaseSelectionPolicy", "poisson_rate_upper", "THRESHOLDS"]
 
-_EPS_T = 1e-9  # seconds: decision times are multiples of the hop up to rounding
+EPS_T = 1e-9  # seconds: decision times are multiples of the hop up to rounding
 
 
 def poisson_rate_upper(n_events, seconds, confidence: float) -> np.ndarray:
@@ -204,7 +204,7 @@ class BaseSelectionPolicy(BaseEstimator):
         classes = list(np.asarray(record.classes).tolist())
         out: list[tuple[list[float], list[Hashable]]] = [([], []) for _ in settings]
         times, scores, conf = record.times, record.scores, record.confident
-        index = _label_indices(record.labels, classes)
+        index = label_indices(record.labels, classes)
         peak = np.full(len(settings), -np.inf)
         for i in range(len(record)):
             fire, chosen = runner.step(times[i], scores[i], index[i], conf[i])
@@ -298,20 +298,20 @@ class _Positions:
     def __init__(self, classes: list | None):
         self.fixed = classes is not None
         self.classes: list = [] if classes is None else classes
-        self._of = {_key(c): i for i, c in enumerate(self.classes)}
+        self._of = {label_key(c): i for i, c in enumerate(self.classes)}
 
     def index(self, label: Hashable | None) -> float:
         if label is None:
             return math.nan
         try:
-            i = self._of.get(_key(label))
+            i = self._of.get(label_key(label))
         except TypeError:
             raise ValidationError("decisions", "hashable labels", label) from None
         if i is None:
             if self.fixed:
                 raise ValidationError("decisions", f"labels among the classes "
                                       f"{self.classes} seen in fit", label)
-            i = self._of[_key(label)] = len(self.classes)
+            i = self._of[label_key(label)] = len(self.classes)
             self.classes.append(label)
         return float(i)
 
@@ -324,11 +324,11 @@ class _Positions:
 THRESHOLDS = tuple(round(1.0 / (1.0 + math.exp(-0.5 * k)), 6) for k in range(1, 17))
 
 
-def _logit(p: float) -> float:
+def logit(p: float) -> float:
     return math.log(p) - math.log1p(-p)
 
 
-def _sigmoid(x: float) -> float:
+def sigmoid(x: float) -> float:
     return 1.0 / (1.0 + math.exp(-x)) if x > -700 else 0.0
 
 
@@ -340,15 +340,15 @@ def _rest_mask(record: DecisionRecord, layout: TrialLayout) -> np.ndarray:
     return mask
 
 
-def _key(label: Hashable) -> Hashable:
+def label_key(label: Hashable) -> Hashable:
     """Dictionary key of a class: NaN (a record's rest) and None are the same class."""
     if label is None or (isinstance(label, float | np.floating) and math.isnan(label)):
         return None
     return label
 
 
-def _label_indices(labels: np.ndarray, classes: list) -> np.ndarray:
+def label_indices(labels: np.ndarray, classes: list) -> np.ndarray:
     """Position in ``classes`` of each of a record's labels (NaN = rest or bad window)."""
     positions = _Positions(classes)
-    return np.array([positions.index(_key(lab)) for lab in np.asarray(labels).tolist()],
+    return np.array([positions.index(label_key(lab)) for lab in np.asarray(labels).tolist()],
                     dtype=np.float64)

@@ -54,12 +54,12 @@ from .recording import (
     MARKERS,
     SIDECAR,
     TIMES,
-    _segment_name,
-    _valid_name,
     read_events,
     read_markers,
     read_recording,
     read_timestamps,
+    segment_name,
+    valid_name,
 )
 from .sources import Marker
 
@@ -417,7 +417,7 @@ class Recorder:
         NamedTuple, arrays or plain values; ``time`` is its stream time (e.g. the EEG
         time stamp a decision came from).
         """
-        if not isinstance(stream, str) or not _valid_name(stream):
+        if not isinstance(stream, str) or not valid_name(stream):
             raise ValidationError("stream", "a name of letters, digits, '_', '.', '-'",
                                   stream)
         record = {"time": None if time is None else float(time), "wall": _time_now(),
@@ -440,7 +440,7 @@ class Recorder:
         if not isinstance(topics, Mapping) or not topics:
             raise ValidationError("topics", "a mapping topic pattern -> stream name", topics)
         for pattern, stream in topics.items():
-            if not isinstance(stream, str) or not _valid_name(stream):
+            if not isinstance(stream, str) or not valid_name(stream):
                 raise ValidationError("topics", "stream names of letters, digits, '_'",
                                       stream)
 
@@ -506,7 +506,7 @@ class Recorder:
             raw.set_annotations(mne.Annotations(onsets, [d for _, d, _ in ann],
                                                 [t for _, _, t in ann],
                                                 orig_time=self._meas_date))
-        path = self.folder / _segment_name(index)
+        path = self.folder / segment_name(index)
         tmp = self.folder / f".eeg_{index:03d}.tmp_raw.fif"
         raw.save(tmp, fmt=self.fmt, overwrite=True, verbose=False)
         if self.fsync:
@@ -517,8 +517,8 @@ class Recorder:
         import mne
 
 
-        names = [_segment_name(k) for k in range(self._current.index + 1)
-                 if (self.folder / _segment_name(k)).exists()]
+        names = [segment_name(k) for k in range(self._current.index + 1)
+                 if (self.folder / segment_name(k)).exists()]
         n_written = max(seg.first + max(seg.written, 0)
                         for seg in [*self._unsaved, self._current])
         if self._previous is not None:

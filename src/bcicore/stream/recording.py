@@ -30,11 +30,11 @@ GAP = "BAD_gap"  # annotation at the first sample after a gap in the time stamps
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 
 
-def _segment_name(k: int) -> str:
+def segment_name(k: int) -> str:
     return f"eeg_{k:03d}_raw.fif"
 
 
-def _valid_name(name) -> bool:
+def valid_name(name) -> bool:
     return isinstance(name, str) and bool(_NAME.match(name))
 
 
@@ -118,6 +118,6 @@ def read_markers(folder) -> list[dict]:
 def read_events(folder, stream: str) -> list[dict]:
     """The events of one stream: ``{"time", "wall", "payload"}`` each."""
     path, _ = _sidecar_of(folder)
-    if not _valid_name(stream):
+    if not valid_name(stream):
         raise ValidationError("stream", "an event stream name", stream)
     return _read_jsonl(path / "events" / f"{stream}.jsonl")
