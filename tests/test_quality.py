@@ -342,6 +342,20 @@ def test_rate_off_by_two_percent_or_more_never_delivers(off, chunk, jitter):
     assert any(t == "bci.rate" and not p.ok for t, p in seen)
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_jittery_stamps_at_the_declared_rate_are_never_flagged_off(seed):
+    # stamps taken per chunk by a thread that runs late by up to 60 ms (a loaded machine,
+    # a board stamping what it emits): the rate is right, only its first estimate is noisy
+    x = ssvep_eeg(17.0, 12.0, SF, 8, snr=0.8, random_state=0)
+    n, chunk = x.shape[1], 8
+    lag = np.random.default_rng(seed).uniform(0.0, 0.06, n // chunk + 1)
+    stamps = 1000.0 + np.arange(n) / SF + np.repeat(lag, chunk)[:n]
+    det = plugins.create("detector", "ssvep-tdcca", sfreq=SF, freqs=FREQS, window=2.0)
+    stats, seen = _runner_events(x, stamps, det, chunk=chunk)
+    assert stats.n_rate_flags == 0 and stats.n_decisions > 0
+    assert [p.ok for t, p in seen if t == "bci.rate"] == [True]
+
+
 def test_a_rate_within_tolerance_delivers_and_raise_refuses():
     x = ssvep_eeg(17.0, 10.0, SF, 8, snr=0.8, random_state=0)
     det = plugins.create("detector", "ssvep-tdcca", sfreq=SF, freqs=FREQS)

@@ -19,7 +19,8 @@ Fault policy (see ``docs/online.md``)
   (``"bci.gap"``).
 * **Rate.** The stream's effective sampling rate is measured from its time stamps (the
   least-squares slope of time stamp against sample index over the last ``rate_window``
-  seconds of the current segment). Until ``rate_min_span`` seconds are measured, and
+  seconds of the current segment). Until ``rate_min_span`` seconds are measured and the
+  slope's uncertainty (three standard errors, from the stamps' scatter) resolves it, and
   while the rate is off the declared one by more than ``rate_tolerance`` (a fraction),
   decisions are **withheld** (counted in ``RunStats.n_withheld``); each change of that
   state is published as a :class:`RateCheck` (``"bci.rate"``), and with
@@ -82,6 +83,11 @@ __all__ = ["LiveDecision", "Gap", "RateCheck", "RunStats", "OnlineRunner", "run"
 _ON_RATE = ("withhold", "raise")
 
 logger = logging.getLogger(__name__)
+
+
+#: Standard errors of the measured rate that must fit inside (or outside) the tolerance
+#: before the rate counts as right (or off).
+_RATE_Z = 3.0
 
 
 def detector_quality(detector):
@@ -405,18 +411,29 @@ class OnlineRunner:
             points.extend(kept)
         idx = np.fromiter((p[0] for p in points), np.float64, len(points))
         t = np.fromiter((p[1] for p in points), np.float64, len(points))
-        measured = math.nan
+        measured, spread = math.nan, 0.0
         if t[-1] - t[0] >= self.rate_min_span:
             di, dt = idx - idx.mean(), t - t.mean()
-            slope = float(di @ dt) / float(di @ di) if float(di @ di) > 0 else 0.0
+            ss = float(di @ di)
+            slope = float(di @ dt) / ss if ss > 0 else 0.0
             measured = 1.0 / slope if slope > 0 else math.inf
+            if slope > 0 and len(points) > 2:
+                # the slope's standard error from the stamps' scatter about the line:
+                # jittery stamps (a loaded machine, a board stamping per chunk) give a
+                # rate that is not known to the tolerance yet
+                resid = dt - slope * di
+                se = math.sqrt(float(resid @ resid) / (len(points) - 2) / ss)
+                spread = _RATE_Z * se / slope  # relative, as the tolerance
         self.stats.rate = measured
         ok: bool | None = None
         if not math.isnan(measured):
-            off = measured / self.sfreq - 1.0
-            ok = abs(off) <= self.rate_tolerance
+            off = abs(measured / self.sfreq - 1.0)
+            if off + spread <= self.rate_tolerance:
+                ok = True
+            elif off - spread > self.rate_tolerance:
+                ok = False  # off even at the edge of its uncertainty
         if ok is None or ok == self._rate_ok:
-            return
+            return  # not resolved yet: the state stays (unknown at first: decisions wait)
         was = self._rate_ok
         self._rate_ok = ok
         off = measured / self.sfreq - 1.0
