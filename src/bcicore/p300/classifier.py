@@ -223,7 +223,7 @@ class EpochClassifier(StoredModel, ClassifierMixin, BaseEstimator):
 
     @classmethod
     def from_state(cls, meta: dict, arrays: dict, where):
-        """Rebuild from :meth:`_state` output (``meta["class"]`` must be ``cls``)."""
+        """Rebuild from :meth:`to_state` output (``meta["class"]`` must be ``cls``)."""
         if meta.get("class") != cls.__name__:
             raise DataFormatError(f"{where}: field class: expected {cls.__name__!r}, "
                                   f"got {meta.get('class')!r}")
