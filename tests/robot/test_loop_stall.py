@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 import pytest
+from selection_helpers import select_within
 
 from bcicore.errors import ValidationError
 from bcicore.simulate.attention import SyntheticSSVEPStream
@@ -44,16 +45,6 @@ def fast_user():
 def slow_user():
     """A weak synthetic user (SNR 0.06: about 60 % of target trials right)."""
     return calibrate_synthetic_user(0.06, n_per_class=8, n_folds=4, random_state=[0, 1])
-
-
-def _select(sel, attended, timeout, dt=0.25):
-    t = 0.0
-    while t < timeout:
-        s = sel.step(attended, 3, dt)
-        t += dt
-        if s is not None:
-            return s, t
-    return None, t
 
 
 class Watched(StreamSelector):
@@ -113,13 +104,13 @@ def test_a_user_who_keeps_attending_gets_the_same_option_again_after_the_timeout
     for seed in range(4):
         sel = synthetic_stream_selector(1.0, calibrated=fast_user, random_state=seed)
         sel.max_wait = None
-        first, _ = _select(sel, 1, 10.0)
+        first, _ = select_within(sel, 1, 10.0)
         assert first is not None and first.index == 1
-        assert _select(sel, 1, 12.0)[0] is None  # the wait that has no end
+        assert select_within(sel, 1, 12.0)[0] is None  # the wait that has no end
         sel = synthetic_stream_selector(1.0, calibrated=fast_user, random_state=seed)
         sel.max_wait = 4.0
-        first, _ = _select(sel, 1, 10.0)
-        again, t = _select(sel, 1, 12.0)
+        first, _ = select_within(sel, 1, 10.0)
+        again, t = select_within(sel, 1, 12.0)
         assert again is not None and again.index == 1, t
         assert 4.0 - 0.5 <= t <= 4.0 + 4.0
         assert sel.n_timeouts >= 1
@@ -131,7 +122,7 @@ def test_rest_never_recognised_pauses_end_at_max_blank(fast_user):
                                     rest_response=(0.6, 0.0, 0.0))
     pauses = []
     for _ in range(6):
-        s, _ = _select(sel, 2, 15.0)
+        s, _ = select_within(sel, 2, 15.0)
         assert s is not None
         before = sel.blank_time
         while sel._blanking():  # the pause of this selection, the user still attending
@@ -156,7 +147,7 @@ def test_hold_confirms_what_the_user_attends_and_drops_rest_bursts(fast_user):
             for _ in range(int(90 / 0.25)):  # 90 s of watching
                 false[hold] += sel.step(None, 3, 0.25) is not None
             for i in (1, 2, 1, 2):
-                s, t = _select(sel, i, 20.0)
+                s, t = select_within(sel, i, 20.0)
                 assert s is not None
                 right[hold] += s.index == i
                 lat[hold].append(t)

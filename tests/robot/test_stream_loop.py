@@ -12,6 +12,7 @@ import pickle
 
 import numpy as np
 import pytest
+from selection_helpers import select_within
 
 from bcicore.errors import ValidationError
 from bcicore.protocols import Selector
@@ -48,31 +49,21 @@ class Recorder:
         return self.inner.read(attended, n_samples)
 
 
-def _select(sel, attended, timeout=15.0, dt=0.25):
-    t = 0.0
-    while t < timeout:
-        s = sel.step(attended, 3, dt)
-        t += dt
-        if s is not None:
-            return s, t
-    return None, t
-
-
 def test_without_a_pause_the_same_option_twice_needs_the_user_to_look_away(clear_user):
     # the evidence policy selects once per onset of attention: a user who keeps looking
     # at the option it just selected does not select it again (what deadlocked menus)
     # (without the selector's max_wait timeout: tests/robot/test_loop_stall.py)
     sel = synthetic_stream_selector(0.4, calibrated=clear_user, random_state=1)
     sel.max_wait = None
-    first, _ = _select(sel, 1)
+    first, _ = select_within(sel, 1)
     assert first is not None and first.index == 1
-    again, t = _select(sel, 1, timeout=10.0)
+    again, t = select_within(sel, 1, timeout=10.0)
     assert again is None, (again, t)
 
 
 def test_the_pause_after_a_selection_lets_the_same_option_be_selected_again(clear_user):
     sel = synthetic_stream_selector(0.4, calibrated=clear_user, random_state=1, blank="rest")
-    got = [_select(sel, 1) for _ in range(8)]
+    got = [select_within(sel, 1) for _ in range(8)]
     assert all(s is not None and s.index == 1 for s, _ in got)
     # each takes the pause (until the detector sees rest) plus a new selection
     assert all(1.0 < t < 10.0 for _, t in got)
@@ -84,14 +75,14 @@ def test_during_the_pause_the_stimuli_do_not_flicker_and_nothing_is_selected(cle
     source = Recorder(SyntheticSSVEPStream(FREQS, snr=0.4, random_state=seed,
                                            noise_state=3))
     sel = StreamSelector(source, det, pol, FREQS, blank=2.0)
-    first, _ = _select(sel, 2)
+    first, _ = select_within(sel, 2)
     assert first is not None and sel.blank_time == 0.0
     n_before, t_sel = len(source.asked), sel.time
     while sel.time < t_sel + 2.0 - 1e-9:  # the fixed 2 s pause, the user still attending
         assert sel.step(2, 3, 0.25) is None
     assert [hz for hz, _ in source.asked[n_before:]] == [None] * (len(source.asked) - n_before)
     assert sel.blank_time == pytest.approx(2.0, abs=1e-9)
-    second, _ = _select(sel, 2)  # the stimuli flicker again: the same option again
+    second, _ = select_within(sel, 2)  # the stimuli flicker again: the same option again
     assert second is not None and second.index == 2
     assert source.asked[-1][0] == 21.0
 
@@ -235,7 +226,7 @@ def test_stream_selections_over_users_have_the_population_accuracy_and_few_false
                                         random_state=[i, 6])
         for _ in range(15):
             target = int(rng.integers(3))
-            got, t = _select(sel, target, timeout=20.0)
+            got, t = select_within(sel, target, timeout=20.0)
             sel.reset()  # the next screen
             n += 1
             right += got is not None and got.index == target
