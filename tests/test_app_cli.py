@@ -104,13 +104,21 @@ def test_the_command_prints_the_address_with_its_token_and_serves_until_interrup
             proc.wait()
 
 
-def test_a_bad_option_is_said_without_a_traceback():
+@pytest.mark.parametrize("argv, said", [
+    (["--max-clients", "0"], "max_clients"),
+    (["--plant-param", "noequals"], "bcicore app: --plant-param: expected KEY=VALUE"),
+    (["--plant", "home", "--plant-param", "room=nowhere"],
+     "bcicore app: --plant-param room: expected a Room or the name of a built-in room"),
+])
+def test_a_bad_option_is_said_without_a_traceback(argv, said):
+    if "room=nowhere" in argv:
+        pytest.importorskip("pymunk", reason="the navigation plant needs the robot extra")
     done = subprocess.run([sys.executable, "-m", "bcicore.app", "--port", "0",
-                           "--max-clients", "0", "--no-markers"], env=_ENV,
+                           "--no-markers", *argv], env=_ENV,
                           capture_output=True, text=True, timeout=120)
     if "bcicore[app]" in done.stderr:
         pytest.skip("the app extra (aiohttp) is not installed")
-    assert done.returncode == 2 and "max_clients" in done.stderr
+    assert done.returncode == 2 and said in done.stderr, done.stderr
     assert "Traceback" not in done.stderr
 
 
@@ -123,7 +131,8 @@ def test_plants_come_from_the_plugin_registry():
     assert plant.room.name == "study2" and plant.walking is False  # waits for a command
     assert plant.speed == 0.3
     assert make_plant() is None
-    with pytest.raises(SystemExit, match="no_such_plant"):
+    with pytest.raises(ValidationError, match=r"--plant: expected one of \[.*'home'.*\] "
+                                              r".*got 'no_such_plant'"):
         make_plant("no_such_plant")
 
 
@@ -132,14 +141,16 @@ def test_a_bad_plant_parameter_names_the_option_the_expectation_and_the_value():
         parse_plant_params(["room"])
     with pytest.raises(ValidationError, match="given once"):
         parse_plant_params(["room=study1", "room=study2"])
-    with pytest.raises(SystemExit, match="--plant-param: expected a plant"):
+    with pytest.raises(ValidationError, match="--plant-param: expected a plant") as err:
         make_plant(None, {"room": "study1"})
+    assert err.value.argument == "--plant-param" and err.value.actual == {"room": "study1"}
     pytest.importorskip("pymunk", reason="the navigation plant needs the robot extra")
-    with pytest.raises(SystemExit, match=r"--plant-param: room: expected .*study1.*"
-                                         r"got 'study3'"):
+    with pytest.raises(ValidationError, match=r"--plant-param room: expected .*study1.*"
+                                              r"got 'study3'") as err:
         make_plant("home", {"room": "study3"})
-    with pytest.raises(SystemExit, match=r"--plant-param: expected parameters of plant "
-                                         r"'home', got \['colour'\]"):
+    assert err.value.argument == "--plant-param room" and err.value.actual == "study3"
+    with pytest.raises(ValidationError, match=r"--plant-param: expected parameters of plant "
+                                              r"'home' .*colour.*, got \['colour'\]"):
         make_plant("home", {"colour": "red"})
 
 

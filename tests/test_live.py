@@ -5,15 +5,22 @@ of a session and the planning user that follows the page."""
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from bcicore.app.calibration import CalibrationScreens
+from bcicore.app.plant_factory import make_plant, parse_plant_params
+from bcicore.cli import build_parser
 from bcicore.errors import DataFormatError, DataNotFoundError, ValidationError
 from bcicore.live.calibrate import CalibrationProtocol, calibration_trials
-from bcicore.live.commands import check_out_folder
+from bcicore.live.commands import WORLD, check_out_folder
 from bcicore.live.fitting import fit_calibration, wilson_interval, write_report
+from bcicore.live.session import load_world
 from bcicore.live.virtual_subject import PageView, calibration_attention
 from bcicore.persistence import load_decoder, load_policy, save_decoder, save_policy
 from bcicore.simulate.attention import SyntheticSSVEPStream
@@ -281,6 +288,77 @@ def test_the_robot_stops_on_a_stall_and_the_emergency_key_and_resumes_on_a_selec
         assert live.halted.startswith("EEG quality failed")
     finally:
         live.server.stop()
+
+
+def _session_args(*extra):
+    return build_parser().parse_args(["session", "--decoder", "d", "--out", "o",
+                                      "--store", "s", *extra])
+
+
+def test_the_session_robot_is_a_plant_plugin_with_its_own_parameters(capsys):
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    text = " ".join(sub.choices["session"].format_help().split())  # unwrapped
+    assert "--plant NAME" in text and "--plant-param KEY=VALUE" in text
+    assert "(default: home)" in text and "--room" not in text
+    args = _session_args()
+    assert (args.plant, args.plant_param) == ("home", [])  # the plant's own room: study1
+    args = _session_args("--plant-param", "room=study2", "--plant-param", "speed=0.3")
+    assert parse_plant_params(args.plant_param) == {"room": "study2", "speed": 0.3}
+    with pytest.raises(SystemExit):
+        _session_args("--room", "study2")  # the room is no option of the core
+    assert "unrecognized arguments: --room" in capsys.readouterr().err
+
+
+_MAIN = "import sys; from bcicore.cli import main; sys.exit(main(sys.argv[1:]))"
+_SRC = str(Path(__file__).resolve().parents[1] / "src")
+
+
+@pytest.mark.parametrize("param, said", [
+    ("room=nowhere", "--plant-param room: expected a Room or the name of a built-in room "
+                     "['study1', 'study2'], got 'nowhere'"),
+    ("noequals", "--plant-param: expected KEY=VALUE with KEY a parameter name (e.g. "
+                 "room=study1), got 'noequals'"),
+])
+def test_a_bad_plant_parameter_stops_the_session_at_once_without_a_traceback(tmp_path, param,
+                                                                             said):
+    for module, extra in (("aiohttp", "app"), ("mne_lsl", "lsl"), ("pymunk", "robot")):
+        pytest.importorskip(module, reason=f"bcicore session needs the {extra} extra")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([_SRC, os.environ.get("PYTHONPATH",
+                                                                            "")]))
+    done = subprocess.run([sys.executable, "-c", _MAIN, "session", "--decoder",
+                           str(tmp_path / "decoder"), "--out", str(tmp_path / "out"),
+                           "--store", str(tmp_path / "skills.db"), "--plant-param", param],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip() == f"bcicore session: {said}"
+    # refused before anything is made: no output folder, no skill store, no stream wait
+    assert not (tmp_path / "out").exists() and not (tmp_path / "skills.db").exists()
+
+
+def test_the_session_world_drives_the_plant_it_is_given(tmp_path):
+    pytest.importorskip("pymunk", reason="the navigation plant needs the robot extra")
+    plant = make_plant("home", {"room": "study2", "start": "S3"})  # as --plant-param
+    world = load_world(WORLD, plant=plant, store=str(tmp_path / "skills.db"))
+    try:
+        assert world.plant is plant and plant.room.name == "study2"
+        assert world.start == "S3"  # the plant's own start: trials begin there again
+        assert np.allclose(plant.position, plant.room.starts["S3"][:2])
+        assert not plant.walking  # waits for the first command
+    finally:
+        world.close()
+    default = load_world(WORLD, store=":memory:")  # without a plant: Study I's room
+    try:
+        assert default.plant.room.name == "study1" and default.start == "S1"
+    finally:
+        default.close()
+    with pytest.raises(ValidationError, match="room"):
+        load_world(WORLD, plant=plant, room="study1")
+    from bcicore_robot.grid_setup import task_robot
+
+    with pytest.raises(ValidationError) as err:  # --plant grid: not a navigation robot
+        load_world(WORLD, plant=task_robot(), store=str(tmp_path / "grid.db"))
+    assert err.value.argument == "plant" and err.value.actual == "GridRobot"
+    assert not (tmp_path / "grid.db").exists()  # refused before the store is opened
 
 
 class _Page:

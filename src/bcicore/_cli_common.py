@@ -1,7 +1,9 @@
 """What every ``bcicore`` subcommand shares: the help formatter, ``KEY=VALUE`` options,
-and the missing-extra error (exit status 3). Its own module so that the subcommands'
-modules (:mod:`bcicore.live.commands`) and :mod:`bcicore.cli` both import it without a
-cycle."""
+the missing-extra error (exit status 3), and the option blocks of the commands that serve
+the live page (``bcicore app``, ``calibrate``, ``session``: where the page listens, its
+markers, the robot's plant). Its own module so that the subcommands' modules
+(:mod:`bcicore.live.commands`, :mod:`bcicore.app.cli`) and :mod:`bcicore.cli` all import
+it without a cycle."""
 
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ from typing import Any
 from .errors import BcicoreError
 
 __all__ = ["EXIT_MISSING_EXTRA", "MissingExtraError", "require_extra", "parse_param",
-           "HelpFormatter"]
+           "HelpFormatter", "add_page_options", "add_plant_options"]
 
 
 #: Exit status of a subcommand whose optional extra is not installed.
@@ -43,8 +45,10 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
-        if "%(default)" in text or "default" in text.lower() \
-                or action.default in (None, False, [], argparse.SUPPRESS):
+        # by identity: a default of 0 (a seed) is shown, though 0 == False
+        empty = action.default is None or action.default is False \
+            or action.default is argparse.SUPPRESS or action.default == []
+        if "%(default)" in text or "default" in text.lower() or empty:
             return text
         return super()._get_help_string(action) or text
 
@@ -59,3 +63,35 @@ def parse_param(text: str) -> tuple[str, Any]:
         return key, json.loads(value)
     except json.JSONDecodeError:
         return key, value  # a bare string
+
+
+def add_page_options(parser: argparse.ArgumentParser, *, url_file: bool = True) -> None:
+    """``--host``, ``--port``, ``--marker-name`` (and ``--url-file``) of a command that
+    serves the live page; the defaults are shown by :class:`HelpFormatter`."""
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="address the page listens on (default: %(default)s, this "
+                             "machine only)")
+    parser.add_argument("--port", type=int, default=8765,
+                        help="port the page listens on; 0 picks a free one")
+    if url_file:
+        parser.add_argument("--url-file", default=None, metavar="PATH",
+                            help="also write the page's address (with its token) here, for "
+                                 "bcicore virtual-subject --url-file")
+    parser.add_argument("--marker-name", default="bcicore-app",
+                        help="prefix of the page's LSL marker streams")
+
+
+def add_plant_options(parser: argparse.ArgumentParser, *, default: str | None = None) -> None:
+    """``--plant NAME`` and ``--plant-param KEY=VALUE``: the robot, a plant plugin built
+    through the registry (:func:`bcicore.app.plant_factory.make_plant`). What its
+    parameters are (the room of plant ``home``) is the plant's business, not an option of
+    the command."""
+    none = "" if default is not None else " (default: none, the page without a robot)"
+    parser.add_argument("--plant", default=default, metavar="NAME",
+                        help="the robot: the registered plant plugin NAME (kind 'plant'), "
+                             "e.g. 'home', the navigation robot of bcicore[robot]" + none)
+    # strings here, read as a whole by parse_plant_params (which refuses a key given twice)
+    parser.add_argument("--plant-param", action="append", default=[], metavar="KEY=VALUE",
+                        help="a parameter of the plant (repeatable; JSON values), e.g. "
+                             "room=study2 or speed=0.3 for plant 'home' (default: the "
+                             "plant's own; room study1 for 'home')")

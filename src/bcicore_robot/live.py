@@ -1,14 +1,18 @@
 """The navigation session in wall-clock time, and the planning user as a page follower.
 
-Two plugins for the live experiment of ``bcicore`` (which never imports this package;
-it builds them through :mod:`bcicore.plugins`):
+Two parts of the live experiment of ``bcicore``, which never imports this package: it
+builds them by name (``"module:attribute"``: ``bcicore session --world``, ``bcicore
+virtual-subject --attention``):
 
-* :class:`LiveNavigation` (kind ``"session"``, name ``"navigation"``): the world of the
-  hierarchical session (:class:`~bcicore_robot.session.Session`: the robot in Study I's or
-  II's room, demonstrations, learned skills in a skill store, hand-back) driven by a live
-  session (:class:`bcicore.live.session.LiveSession`): ``execute(command)`` carries out
-  a menu command, ``advance(dt)`` moves the world ``dt`` seconds of wall-clock time.
-* :class:`PlannerAttention` (kind ``"attention"``, name ``"route-planner"``): what the
+* :class:`LiveNavigation`: the world of the hierarchical session
+  (:class:`~bcicore_robot.session.Session`: the robot, demonstrations, learned skills in
+  a skill store, hand-back) driven by a live session
+  (:class:`bcicore.live.session.LiveSession`): ``execute(command)`` carries out a menu
+  command, ``advance(dt)`` moves the world ``dt`` seconds of wall-clock time. The robot
+  is the plant ``bcicore session`` builds through the plugin registry (``--plant home
+  --plant-param room=study2``: plugin ``plant:home`` in Study II's room), passed as
+  ``plant=``.
+* :class:`PlannerAttention`: what the
   simulated users of Study I attend (:class:`~bcicore_robot.user.SimulatedUser`: the
   route planner on the room, the menu protocol), computed from what a read-only tab of
   the page sees (:class:`bcicore.live.virtual_subject.PageView`): the screen with its
@@ -23,14 +27,28 @@ from typing import Any
 
 import numpy as np
 
+from bcicore.errors import ValidationError
 from bcicore.interface.menu import Command
 from bcicore.skills import SkillStore
 
 from .plants._rooms import Room
+from .plants.base import NavigationPlant
 from .session import Session
 from .user import SimulatedUser
+from .vocabulary import room_named
 
 __all__ = ["LiveNavigation", "PlannerAttention"]
+
+
+def _start_of(plant: NavigationPlant) -> str | tuple[float, float, float]:
+    """The name of the room's start the plant stands at (as built: ``start=S3`` of its
+    parameters), else its pose; a trial puts the robot back there, and skills record it."""
+    x, y = (float(v) for v in plant.position)
+    h = float(plant.heading)
+    for name, (sx, sy, sh) in plant.room.starts.items():
+        if math.hypot(x - sx, y - sy) < 1e-9 and abs(math.remainder(h - sh, math.tau)) < 1e-9:
+            return name
+    return (x, y, h)
 
 
 class LiveNavigation:
@@ -38,31 +56,46 @@ class LiveNavigation:
 
     Parameters
     ----------
-    room : str or Room
-        ``"study1"`` or ``"study2"`` (or a Room).
+    room : str or Room, optional
+        ``"study1"`` (default) or ``"study2"`` (or a Room), for a plant built here.
     store : str
         Path of the skill store (SQLite; the same path on day 2).
     start : str, optional
-        Start of the robot (default: the room's first).
+        Start of the robot (default: where the given plant stands, else the room's first).
     random_state : int or None
-        Seed of the plant noise.
+        Seed of the session (and of the plant built here: its noise).
+    plant : NavigationPlant, optional
+        The robot, built elsewhere (``bcicore session --plant home --plant-param
+        room=study2`` builds plugin ``plant:home`` through the registry): it brings its
+        room and its own parameters, noise seed included. Not with ``room``.
     **session_params
         Further :class:`~bcicore_robot.session.Session` parameters (``handback_dwell``,
         ``control_period``, ...).
     """
 
-    def __init__(self, room: str | Room = "study1", store: str = ":memory:",
-                 start: str | None = None, random_state: int | None = None,
-                 **session_params: Any):
-        if isinstance(room, str):
-            room = getattr(Room, room)()
+    def __init__(self, room: str | Room | None = None, store: str = ":memory:",
+                 start: str | None = None, random_state: int | None = None, *,
+                 plant: NavigationPlant | None = None, **session_params: Any):
+        if plant is not None and room is not None:
+            raise ValidationError("room", "no room with a plant (the plant brings its room)",
+                                  room)
+        # plant and room are checked before the store is opened: a refused one leaves no
+        # store file behind (bcicore session --plant grid)
+        if plant is not None and not isinstance(plant, NavigationPlant):
+            raise ValidationError("plant", "a NavigationPlant (bcicore_robot.plants.base), "
+                                  "e.g. plugin plant:home", type(plant).__name__)
+        session_room = None if plant is not None else room_named(room or "study1")
         self.store = SkillStore(store)
-        self.session = Session(room=room, store=self.store, random_state=random_state,
-                               **session_params)
+        try:
+            self.session = Session(room=session_room, plant=plant, store=self.store,
+                                   random_state=random_state, **session_params)
+        except BaseException:
+            self.store.close()
+            raise
         self.menu = self.session.menu
         self.plant = self.session.plant
         self.bus = self.session.bus
-        self.start = start or next(iter(room.starts))
+        self.start = start or _start_of(self.plant)
         self.session.plant.reset(self.start)
         self.session.plant.apply("stop")  # the robot waits for the first command
         self.max_trial_time = float(self.session.max_trial_time)

@@ -34,7 +34,7 @@ import sys
 import threading
 from typing import Any
 
-from ..errors import ValidationError
+from .._cli_common import HelpFormatter, add_page_options, add_plant_options
 from .plant import grid_actions
 from .plant_factory import make_plant, parse_plant_params
 
@@ -49,10 +49,7 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--paradigm", choices=("ssvep", "p300"), default="ssvep",
                    help="ssvep: the hierarchical menu as flickering tiles; p300: the 4x4 "
                         "command grid with row/column flashes (default: ssvep)")
-    p.add_argument("--host", default="127.0.0.1",
-                   help="address to listen on (default 127.0.0.1: this machine only)")
-    p.add_argument("--port", type=int, default=8765,
-                   help="port to listen on; 0 picks a free one (default 8765)")
+    add_page_options(p, url_file=False)
     p.add_argument("--allow-host", action="append", default=[], metavar="NAME",
                    help="a host name the page may also be reached by (repeatable; "
                         "localhost, 127.0.0.1, [::1] and --host always are): e.g. the "
@@ -79,16 +76,9 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
                    help="P300: row/column repetitions per selection (default 3)")
     p.add_argument("--seed", type=int, default=None,
                    help="P300: random seed of the flash orders (default: fresh)")
-    p.add_argument("--plant", default=None, metavar="NAME",
-                   help="show and drive the registered plant plugin NAME (kind 'plant'), "
-                        "e.g. 'home': the navigation robot of bcicore[robot]")
-    p.add_argument("--plant-param", action="append", default=[], metavar="KEY=VALUE",
-                   help="a parameter of the plant (repeatable; JSON values), e.g. "
-                        "room=study1 or room=study2 for plant 'home'")
+    add_plant_options(p)  # no plant by default: the page without a robot
     p.add_argument("--no-markers", action="store_true",
                    help="do not publish stimulus onsets as LSL markers")
-    p.add_argument("--marker-name", default="bcicore-app",
-                   help="prefix of the LSL marker streams (default bcicore-app)")
     p.add_argument("--measure", action="store_true",
                    help="instead of serving: measure frame log, jitter and decision -> page "
                         "latency in headless Chromium and print them as JSON")
@@ -110,7 +100,8 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
 def add_app_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``app`` subcommand to a ``bcicore`` subparsers object (``func=run_app``)."""
     p = subparsers.add_parser(
-        "app", help="serve the live stimulus page (SSVEP menu or P300 grid)",
+        "app", formatter_class=HelpFormatter,
+        help="serve the live stimulus page (SSVEP menu or P300 grid)",
         description="Serve the live page: SSVEP menu tiles or the P300 grid, the robot's "
                     "top view, stimulus onsets as LSL markers; open the printed address "
                     "in a browser. The first tab controls, later tabs are read-only.")
@@ -120,7 +111,7 @@ def add_app_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m bcicore.app",
+    p = argparse.ArgumentParser(prog="python -m bcicore.app", formatter_class=HelpFormatter,
                                 description="Serve the bcicore live stimulus page.")
     _add_arguments(p)
     return p
@@ -143,12 +134,8 @@ def _screens(args: argparse.Namespace, plant: Any = None):
 
 
 def _plant(args: argparse.Namespace) -> Any:
-    """The plant of ``--plant`` / ``--plant-param`` (SystemExit naming a bad one)."""
-    try:
-        params = parse_plant_params(args.plant_param)
-    except ValidationError as exc:
-        raise SystemExit(str(exc)) from None
-    return make_plant(args.plant, params)
+    """The plant of ``--plant`` / ``--plant-param`` (ValidationError naming a bad one)."""
+    return make_plant(args.plant, parse_plant_params(args.plant_param))
 
 
 def missing_extra() -> str | None:
@@ -189,15 +176,15 @@ def run_app(args: argparse.Namespace) -> int:
     from ..errors import BcicoreError
     from .server import AppServer
 
-    plant = _plant(args)
     try:
+        plant = _plant(args)
         server = AppServer(_screens(args, plant), plant=plant,
                            host=args.host, port=args.port, refresh_rate=args.refresh_rate,
                            markers=not args.no_markers, marker_name=args.marker_name,
                            max_clients=args.max_clients,
                            allowed_hosts=tuple(args.allow_host))
         url = server.start()
-    except BcicoreError as exc:  # a bad option, the port taken: said, not a traceback
+    except BcicoreError as exc:  # a bad option or plant, the port taken: said, not a traceback
         print(f"bcicore app: {exc}", file=sys.stderr)
         return 2
     # the token is the key to the robot: print it where the user is, log it nowhere else

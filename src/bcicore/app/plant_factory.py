@@ -1,5 +1,6 @@
 """The plant the page shows: built through the plugin registry from ``--plant NAME`` and
-``--plant-param KEY=VALUE`` (``bcicore app`` and the measurement harness share it).
+``--plant-param KEY=VALUE`` (``bcicore app``, ``bcicore session`` and the measurement
+harness share it; :func:`bcicore._cli_common.add_plant_options` adds the two options).
 
 The plant's own package says what its parameters are (``plant:home`` of
 ``bcicore_robot``: ``room=study1``, ``speed=0.3``, ...) and what its commands mean (its
@@ -53,26 +54,37 @@ def make_plant(plant: str | None = None, params: Mapping[str, Any] | None = None
 
     Raises
     ------
-    SystemExit
-        Naming the option, what was expected and what was given, for an unknown plant,
-        parameters without a plant, or parameters the plant refuses.
+    ValidationError
+        ``argument`` ``"--plant"`` for an unknown plant, ``"--plant-param"`` (``"--plant-param
+        KEY"`` for a value the plant refuses) for parameters without a plant or parameters
+        the plant does not take: a command says it as a bad option (``bcicore app``,
+        ``bcicore session``: exit status 2, no traceback).
     """
     params = dict(params or {})
     if plant is None:
         if params:
-            raise SystemExit(f"--plant-param: expected a plant to pass it to (--plant "
-                             f"NAME), got parameters {params} without --plant")
+            raise ValidationError("--plant-param", "a plant to pass it to (--plant NAME)",
+                                  params)
         return None
+    hint = "the navigation plant 'home' needs bcicore[robot]"
+    try:
+        known = plugins.available("plant")
+    except PluginError as exc:  # a plant package that does not load says who it is
+        raise ValidationError("--plant", f"plant plugins that load ({hint})",
+                              str(exc)) from None
+    if plant not in known:
+        raise ValidationError("--plant", f"one of {known} ({hint})", plant)
     try:
         obj = plugins.create("plant", plant, **params)
-    except PluginError as exc:
-        raise SystemExit(f"--plant: {exc} (the navigation plant 'home' needs "
-                         f"bcicore[robot])") from None
-    except BcicoreError as exc:  # a parameter value the plant refuses (a room it lacks)
-        raise SystemExit(f"--plant-param: {exc}") from None
+    except ValidationError as exc:  # a parameter value the plant refuses (a room it lacks)
+        raise ValidationError(f"--plant-param {exc.argument}", exc.expected,
+                              exc.actual) from None
+    except BcicoreError as exc:
+        raise ValidationError("--plant-param", f"parameters plant {plant!r} accepts ({exc})",
+                              params) from None
     except TypeError as exc:  # a parameter the plant's factory does not take
-        raise SystemExit(f"--plant-param: expected parameters of plant {plant!r}, got "
-                         f"{sorted(params)} ({exc})") from None
+        raise ValidationError("--plant-param", f"parameters of plant {plant!r} ({exc})",
+                              sorted(params)) from None
     try:
         obj.apply("stop")  # the robot waits for the first command, as in a session
     except Exception:  # a plant without "stop" simply starts as it is

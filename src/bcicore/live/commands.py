@@ -1,8 +1,9 @@
-"""``bcicore calibrate`` and ``bcicore virtual-subject``: parsers and handlers.
+"""``bcicore calibrate``, ``bcicore virtual-subject`` and ``bcicore session``: parsers and
+handlers.
 
-This module imports with the core install alone (argparse only); each handler checks
-its extras first (``app``: aiohttp, ``lsl``: mne-lsl) and raises
-:class:`bcicore.cli.MissingExtraError` (exit status 3) when one is missing.
+This module imports with the core install alone (argparse and the plant factory); each
+handler checks its extras first (``app``: aiohttp, ``lsl``: mne-lsl, ``robot``: pymunk)
+and raises :class:`bcicore.cli.MissingExtraError` (exit status 3) when one is missing.
 """
 
 from __future__ import annotations
@@ -15,7 +16,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .._cli_common import HelpFormatter, parse_param, require_extra
+from .._cli_common import (
+    HelpFormatter,
+    add_page_options,
+    add_plant_options,
+    parse_param,
+    require_extra,
+)
+from ..app.plant_factory import make_plant, parse_plant_params
 from ..errors import BcicoreError, ValidationError
 
 __all__ = ["add_live_parsers", "run_calibrate", "run_virtual_subject", "run_session",
@@ -31,8 +39,17 @@ def _formatter() -> Any:
     return HelpFormatter
 
 
+def _add_stream_options(parser: argparse.ArgumentParser) -> None:
+    """The EEG of ``calibrate`` and ``session``: which LSL stream, how long to wait for it."""
+    parser.add_argument("--stream", default="bcicore-virtual",
+                        help="name of the LSL EEG stream (an amplifier, or bcicore "
+                             "virtual-subject)")
+    parser.add_argument("--timeout", type=float, default=20.0,
+                        help="seconds to wait for the EEG stream to appear")
+
+
 def add_live_parsers(sub: Any) -> None:
-    """Add ``calibrate`` and ``virtual-subject`` to the ``bcicore`` sub-parsers."""
+    """Add ``calibrate``, ``virtual-subject`` and ``session`` to the ``bcicore`` sub-parsers."""
     fmt = _formatter()
     cp = sub.add_parser(
         "calibrate", formatter_class=fmt,
@@ -45,9 +62,7 @@ def add_live_parsers(sub: Any) -> None:
         "nested cross-validation, both saved (OUT/decoder.json+npz, OUT/policy.json) and "
         "a report written (OUT/report.html). Ctrl-C or a stalled stream stops it with the "
         "recording readable.")
-    cp.add_argument("--stream", default="bcicore-virtual",
-                    help="name of the LSL EEG stream (an amplifier, or bcicore "
-                         "virtual-subject)")
+    _add_stream_options(cp)
     cp.add_argument("--out", required=True, metavar="FOLDER",
                     help="new folder for the recording, the decoder, the policy and the "
                          "report (created; must not hold a recording)")
@@ -71,15 +86,7 @@ def add_live_parsers(sub: Any) -> None:
     cp.add_argument("--policy", default="evidence", help="selection policy plugin")
     cp.add_argument("--folds", type=int, default=4, help="folds of the nested "
                     "cross-validation (every class needs at least this many trials)")
-    cp.add_argument("--host", default="127.0.0.1", help="address the page listens on")
-    cp.add_argument("--port", type=int, default=8765, help="port of the page (0: any free)")
-    cp.add_argument("--url-file", default=None, metavar="PATH",
-                    help="also write the page's address (with its token) here, for "
-                         "bcicore virtual-subject --url-file")
-    cp.add_argument("--marker-name", default="bcicore-app",
-                    help="prefix of the page's LSL marker streams")
-    cp.add_argument("--timeout", type=float, default=20.0,
-                    help="seconds to wait for the EEG stream to appear")
+    add_page_options(cp)
     cp.add_argument("--stall-timeout", type=float, default=5.0,
                     help="seconds without EEG before the calibration stops (amplifier "
                          "unplugged)")
@@ -141,19 +148,23 @@ def add_live_parsers(sub: Any) -> None:
                     help="saved decoder (bcicore calibrate's OUT/decoder)")
     sp.add_argument("--policy", default=None, metavar="PATH",
                     help="saved selection policy (default: policy.json beside the decoder)")
-    sp.add_argument("--stream", default="bcicore-virtual", help="name of the LSL EEG stream")
+    _add_stream_options(sp)
     sp.add_argument("--out", required=True, metavar="FOLDER",
                     help="new folder for the session's recording and summary")
     sp.add_argument("--store", required=True, metavar="PATH",
                     help="skill store (SQLite file; the same one on day 2)")
-    sp.add_argument("--room", default="study1", help="the robot's room (study1, study2)")
+    # the robot is a plant plugin with its own parameters (the room of 'home'): the core
+    # names no room, the world drives whatever navigation plant it is given
+    add_plant_options(sp, default="home")
     sp.add_argument("--world", default=WORLD, metavar="MODULE:ATTR",
-                    help="the robot side of the session")
+                    help="the robot side of the session (it drives the --plant)")
     sp.add_argument("--trials", type=int, default=None,
                     help="end after this many trials (default: until Ctrl-C)")
     sp.add_argument("--duration", type=float, default=None,
                     help="end after this many seconds (default: until Ctrl-C)")
-    sp.add_argument("--seed", type=int, default=0, help="seed of the robot's noise")
+    sp.add_argument("--seed", type=int, default=0,
+                    help="seed of the world (the robot's noise, where it has any, is the "
+                         "plant's: --plant-param random_state=N)")
     sp.add_argument("--max-trial-time", type=float, default=600.0,
                     help="seconds after which a trial fails (timeout) and the robot is "
                          "put back at the start")
@@ -161,14 +172,7 @@ def add_live_parsers(sub: Any) -> None:
                     help="seconds without a decision before the robot stops")
     sp.add_argument("--quality", type=float, default=1.0,
                     help="seconds of bad EEG windows before the robot stops")
-    sp.add_argument("--host", default="127.0.0.1", help="address the page listens on")
-    sp.add_argument("--port", type=int, default=8765, help="port of the page (0: any free)")
-    sp.add_argument("--url-file", default=None, metavar="PATH",
-                    help="also write the page's address (with its token) here")
-    sp.add_argument("--marker-name", default="bcicore-app",
-                    help="prefix of the page's LSL marker streams")
-    sp.add_argument("--timeout", type=float, default=20.0,
-                    help="seconds to wait for the EEG stream to appear")
+    add_page_options(sp)
     sp.add_argument("--replay-check", action="store_true",
                     help="at the end, replay the recording through the decoder and report "
                          "whether it gives the live decisions")
@@ -333,20 +337,26 @@ def run_session(args: argparse.Namespace) -> int:
     from ..stream.sources import LSLMarkerSource, LSLSource
     from .session import LiveSession, load_world, replay_session
 
+    # the robot first: a bad --plant or --plant-param is refused before anything is made
+    params = parse_plant_params(args.plant_param)
+    plant = make_plant(args.plant, params)
+    room = getattr(getattr(plant, "room", None), "name", None)  # the room the page draws
+    robot = {"name": args.plant, "params": params, "room": room}
     out = Path(args.out)
     check_out_folder(out)
     policy_path = Path(args.policy) if args.policy else \
         Path(args.decoder).with_suffix("").parent / "policy.json"
     policy = load_policy(policy_path)  # a foreign or corrupt file: refused here
-    source = LSLSource(args.stream, timeout=args.timeout, stall_timeout=2.0)
+    # a plant the world cannot drive is refused here, before waiting for the stream
+    world = load_world(args.world, plant=plant, store=args.store, random_state=args.seed,
+                       max_trial_time=args.max_trial_time)
+    source = None
     live = None
-    world = None
     try:
+        source = LSLSource(args.stream, timeout=args.timeout, stall_timeout=2.0)
         saved = load_decoder(args.decoder, source=source)  # rate/montage: before any move
-        world = load_world(args.world, room=args.room, store=args.store,
-                           random_state=args.seed, max_trial_time=args.max_trial_time)
         protocol = {"paradigm": "ssvep", "kind": "session", "decoder": str(args.decoder),
-                    "policy": str(policy_path), "store": str(args.store), "room": args.room,
+                    "policy": str(policy_path), "store": str(args.store), "plant": robot,
                     "operating_point": policy.operating_point()}
         with Recorder.for_source(out / "recording", source, protocol=protocol) as rec:
             live = LiveSession(source, saved.detector, policy, world, recorder=rec,
@@ -371,9 +381,10 @@ def run_session(args: argparse.Namespace) -> int:
                 if live.markers is not None:
                     live.markers.close()
     finally:
-        source.close()
-        if world is not None:
-            world.close()
+        if source is not None:
+            source.close()
+        world.close()
+    summary["plant"] = robot
     summary["latency_ms"] = {"sample_to_command": _percentiles(summary["sample_to_command_ms"]),
                              "command_to_paint": _percentiles(summary["command_to_paint_ms"])}
     if args.replay_check:
