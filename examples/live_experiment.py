@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -34,54 +33,26 @@ from typing import Any
 
 import numpy as np
 
-_MAIN = "import sys; from bcicore.cli import main; sys.exit(main(sys.argv[1:]))"
-
-
-def _bcicore(argv: list[str], log: Path) -> subprocess.Popen:
-    src = str(Path(__file__).resolve().parents[1] / "src")
-    env = dict(os.environ, OMP_NUM_THREADS="1",
-               PYTHONPATH=os.pathsep.join([src, os.environ.get("PYTHONPATH", "")]))
-    return subprocess.Popen([sys.executable, "-c", _MAIN, *argv], env=env,
-                            stdout=log.open("w"), stderr=subprocess.STDOUT)
-
-
-def _url(path: Path, proc: subprocess.Popen, timeout: float = 180.0) -> str:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if path.is_file() and path.read_text().strip():
-            return path.read_text().strip()
-        if proc.poll() is not None:
-            raise RuntimeError(f"exited with {proc.returncode} before serving the page")
-        time.sleep(0.2)
-    raise RuntimeError(f"no page address in {path} after {timeout} s")
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+from bcicore.live.processes import page_address, start_command, stop_command
 
 
 def _phase(browser, argv: list[str], vs_argv: list[str], folder: Path, name: str,
            timeout: float) -> int:
     """One command with its virtual subject and its page in the browser."""
     url_file = folder / f"{name}.url"
-    subject = _bcicore([*vs_argv, "--url-file", str(url_file), "--log",
-                        str(folder / f"{name}-attention.jsonl")], folder / f"{name}-vs.log")
+    subject = start_command([*vs_argv, "--url-file", str(url_file), "--log",
+                             str(folder / f"{name}-attention.jsonl")], folder / f"{name}-vs.log")
     try:
-        proc = _bcicore([*argv, "--url-file", str(url_file), "--port", "0"],
-                        folder / f"{name}.log")
-        page = browser.new_page(_url(url_file, proc))
+        proc = start_command([*argv, "--url-file", str(url_file), "--port", "0"],
+                             folder / f"{name}.log")
+        page = browser.new_page(page_address(url_file, proc))
         try:
             return proc.wait(timeout)
         finally:
             page.close()
-            _stop(proc)
+            stop_command(proc)
     finally:
-        _stop(subject)
+        stop_command(subject)
 
 
 def _attention(path: Path) -> tuple[np.ndarray, list]:

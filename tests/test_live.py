@@ -361,6 +361,30 @@ def test_the_session_world_drives_the_plant_it_is_given(tmp_path):
     assert not (tmp_path / "grid.db").exists()  # refused before the store is opened
 
 
+def test_the_commands_run_as_child_processes_of_a_script(tmp_path):
+    from bcicore.errors import BcicoreError
+    from bcicore.live.processes import page_address, start_command, stop_command
+
+    done = start_command(["--help"], log=tmp_path / "help.log")  # this bcicore, any cwd
+    with pytest.raises(BcicoreError, match="exited with status 0 before writing"):
+        page_address(tmp_path / "none.url", done, timeout=120)
+    assert "usage: bcicore" in (tmp_path / "help.log").read_text()
+    stop_command(done)  # ended already: nothing to do
+    for module, extra in (("aiohttp", "app"), ("mne_lsl", "lsl")):
+        pytest.importorskip(module, reason=f"bcicore virtual-subject needs the {extra} extra")
+    url = tmp_path / "page.url"
+    waiting = start_command(["virtual-subject", "--url-file", str(url), "--name",
+                             f"vs-{os.getpid()}-children"], log=tmp_path / "vs.log")
+    try:
+        with pytest.raises(BcicoreError, match="no page address"):
+            page_address(url, waiting, timeout=0.5)
+        url.write_text("http://127.0.0.1:1/?token=x\n")
+        assert page_address(url, waiting, timeout=120) == "http://127.0.0.1:1/?token=x"
+    finally:
+        stop_command(waiting)
+    assert waiting.poll() is not None
+
+
 class _Page:
     """The page server's side of a calibration driver, for the driver's own logic (the
     real server and page run in tests/test_live_e2e.py)."""

@@ -13,10 +13,7 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -26,6 +23,7 @@ pytest.importorskip("pymunk", reason="the session's robot needs the robot extra 
 
 from bcicore.app.browser import Browser, find_chromium  # noqa: E402
 from bcicore.errors import ValidationError  # noqa: E402
+from bcicore.live.processes import page_address, start_command, stop_command  # noqa: E402
 from bcicore.live.session import replay_session  # noqa: E402
 from bcicore.persistence import load_decoder  # noqa: E402
 from bcicore.stream.recording import read_events, read_recording  # noqa: E402
@@ -33,57 +31,31 @@ from bcicore.stream.recording import read_events, read_recording  # noqa: E402
 pytestmark = pytest.mark.skipif(find_chromium() is None,
                                 reason="needs Chromium: apt-get install -y chromium")
 
-_MAIN = "import sys; from bcicore.cli import main; sys.exit(main(sys.argv[1:]))"
-_SRC = str(Path(__file__).resolve().parents[1] / "src")
-
-
-def _bcicore(*argv: str, log: Path) -> subprocess.Popen:
-    env = dict(os.environ, OMP_NUM_THREADS="1",
-               PYTHONPATH=os.pathsep.join([_SRC, os.environ.get("PYTHONPATH", "")]))
-    return subprocess.Popen([sys.executable, "-c", _MAIN, *argv], env=env,
-                            stdout=log.open("w"), stderr=subprocess.STDOUT)
-
-
-def _wait_file(path: Path, proc: subprocess.Popen, timeout: float) -> str:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if path.is_file() and path.read_text().strip():
-            return path.read_text().strip()
-        assert proc.poll() is None, f"exited with {proc.returncode}"
-        time.sleep(0.2)
-    raise AssertionError(f"{path} did not appear within {timeout} s")
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-
 
 def test_calibrate_then_a_session_with_the_virtual_subject(tmp_path):
     stream = f"vs-{os.getpid()}"
     cal, ses = tmp_path / "calibration", tmp_path / "session"
     store = tmp_path / "skills.db"
     url_cal, url_ses = tmp_path / "cal.url", tmp_path / "ses.url"
-    subject = _bcicore("virtual-subject", "--url-file", str(url_cal), "--snr", "1.0",
-                       "--name", stream, "--seed", "3", log=tmp_path / "vs1.log")
+    subject = start_command(["virtual-subject", "--url-file", str(url_cal), "--snr", "1.0",
+                             "--name", stream, "--seed", "3"], log=tmp_path / "vs1.log")
+    calib = None
     try:
-        calib = _bcicore("calibrate", "--stream", stream, "--out", str(cal), "--port", "0",
-                         "--url-file", str(url_cal), "--trials-per-class", "3",
-                         "--duration", "3", "--pause", "1", "--cue", "0.5", "--folds", "3",
-                         "--stall-timeout", "10",
-                         "--marker-name", f"{stream}-cal", log=tmp_path / "cal.log")
+        calib = start_command(["calibrate", "--stream", stream, "--out", str(cal),
+                               "--port", "0", "--url-file", str(url_cal),
+                               "--trials-per-class", "3", "--duration", "3", "--pause", "1",
+                               "--cue", "0.5", "--folds", "3", "--stall-timeout", "10",
+                               "--marker-name", f"{stream}-cal"], log=tmp_path / "cal.log")
         with Browser() as browser:
-            page = browser.new_page(_wait_file(url_cal, calib, 120))
+            page = browser.new_page(page_address(url_cal, calib, 120))
             page.wait_for("window.bcicoreApp && bcicoreApp.role === 'controller'", timeout=60)
             page.wait_for("bcicoreApp.screen && bcicoreApp.screen.calibration", timeout=120)
             assert calib.wait(900) == 0, (tmp_path / "cal.log").read_text()[-3000:]
             page.close()
     finally:
-        _stop(subject)
+        if calib is not None:
+            stop_command(calib)  # a failed wait leaves no command behind
+        stop_command(subject)
     summary = json.loads((cal / "calibration.json").read_text())
     assert summary["trials_used"] == 12 and summary["trials_page_onset"] >= 10
     assert summary["cv_accuracy"] >= 0.5  # 4 classes: chance 0.25; an SNR-1 subject
@@ -96,17 +68,20 @@ def test_calibrate_then_a_session_with_the_virtual_subject(tmp_path):
     with pytest.raises(ValidationError):
         load_decoder(cal / "decoder", sfreq=256.0, ch_names=raw.ch_names[::-1])
 
-    subject = _bcicore("virtual-subject", "--url-file", str(url_ses), "--snr", "1.0",
-                       "--name", stream, "--seed", "3", "--task", "session",
-                       log=tmp_path / "vs2.log")
+    subject = start_command(["virtual-subject", "--url-file", str(url_ses), "--snr", "1.0",
+                             "--name", stream, "--seed", "3", "--task", "session"],
+                            log=tmp_path / "vs2.log")
+    session = None
     try:
-        session = _bcicore("session", "--stream", stream, "--decoder", str(cal / "decoder"),
-                           "--out", str(ses), "--store", str(store), "--port", "0",
-                           "--url-file", str(url_ses), "--duration", "60",
-                           "--marker-name", f"{stream}-ses", "--replay-check",
-                           log=tmp_path / "ses.log")
+        # the robot as a plant plugin with its parameters (the default's, said out loud)
+        session = start_command(["session", "--stream", stream, "--decoder",
+                                 str(cal / "decoder"), "--out", str(ses), "--store",
+                                 str(store), "--port", "0", "--url-file", str(url_ses),
+                                 "--duration", "60", "--marker-name", f"{stream}-ses",
+                                 "--plant", "home", "--plant-param", "room=study1",
+                                 "--replay-check"], log=tmp_path / "ses.log")
         with Browser() as browser:
-            page = browser.new_page(_wait_file(url_ses, session, 120))
+            page = browser.new_page(page_address(url_ses, session, 120))
             page.wait_for("window.bcicoreApp && bcicoreApp.role === 'controller'", timeout=60)
             page.wait_for("bcicoreApp.screen && bcicoreApp.screen.menu", timeout=60)
             # the virtual subject selects: the menu moves on from the top screen
@@ -118,9 +93,15 @@ def test_calibrate_then_a_session_with_the_virtual_subject(tmp_path):
             page.close()  # the controlling tab closes: the robot stops
             assert session.wait(600) == 0, (tmp_path / "ses.log").read_text()[-3000:]
     finally:
-        _stop(subject)
+        if session is not None:
+            stop_command(session)
+        stop_command(subject)
     out = json.loads((ses / "session.json").read_text())
     assert out["selections"] >= 1 and out["decisions"] > 50
+    plant = {"name": "home", "params": {"room": "study1"}, "room": "study1"}
+    assert out["plant"] == plant
+    sidecar = json.loads((ses / "recording" / "recording.json").read_text())
+    assert sidecar["protocol"]["plant"] == plant
     stops = [e["payload"] for e in read_events(ses / "recording", "safety")]
     reasons = [s.get("reason") for s in stops if s["event"] == "stopped"]
     assert "the controlling tab lost focus" in reasons
