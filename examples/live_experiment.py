@@ -151,14 +151,23 @@ def collect_subject(folder: Path, seed: int, snr: float) -> dict[str, Any]:
     return row
 
 
-def simulate_subject(seed: int, max_trial_time: float) -> list[dict[str, Any]]:
-    """The same user in the in-memory Study I: one training and one skill trial."""
+def simulate_subject(seed: int, max_trial_time: float, protocol: dict[str, float]
+                     ) -> list[dict[str, Any]]:
+    """The same user in the in-memory Study I: one training and one skill trial, with
+    what the live subject had: its calibration protocol (``protocol``: trials per class,
+    seconds of a trial and of its pause), the decoder ``bcicore calibrate`` fits by
+    default, and two-option screens on the first two stimuli (as the page shows them)."""
+    from bcicore.live.fitting import DEFAULT_DETECTOR, DEFAULT_DETECTOR_PARAMS
     from bcicore.simulate.stream_users import StreamUsers
     from bcicore_robot.studies import study1_user
 
-    # the Study I stream users: user `seed` is the same draw (accuracy, SNR) as live
+    users = StreamUsers(detector=(DEFAULT_DETECTOR, DEFAULT_DETECTOR_PARAMS), screens="first",
+                        calibration={"n_per_class": int(protocol["trials_per_class"]),
+                                     "duration": float(protocol["duration"]),
+                                     "pause": float(protocol["pause"])})
+    # user `seed` is the same draw (accuracy, SNR) as live
     res = study1_user(seed, n_train=1, n_test=1, max_trial_time=max_trial_time,
-                      make_selector=StreamUsers())
+                      make_selector=users)
     return [*res["train"], *res["hierarchical"]]
 
 
@@ -263,6 +272,8 @@ def main(argv: list[str] | None = None) -> int:
     from bcicore.simulate.stream_users import StreamUsers
 
     users = StreamUsers()
+    protocol = {"trials_per_class": args.trials_per_class, "duration": args.duration,
+                "pause": args.pause, "day1_trials": 2, "day2_trials": 1}
     work = Path(args.workdir or tempfile.mkdtemp(prefix="bcicore-live-"))
     rows, sims = [], []
     t0 = time.monotonic()
@@ -277,14 +288,14 @@ def main(argv: list[str] | None = None) -> int:
                     rows.append(row)
         args.merge = [str(top) for top in args.collect]
         sims = [] if args.no_simulation else [
-            simulate_subject(r["seed"], args.max_trial_time) for r in rows]
+            simulate_subject(r["seed"], args.max_trial_time, protocol) for r in rows]
         args.subjects, args.seed = len(rows), min(r["seed"] for r in rows)
         wall = None
     elif args.merge:
         runs = [json.loads(Path(f).read_text()) for f in args.merge]
         rows = [r for run in runs for r in run["rows"]]
         sims = [] if args.no_simulation else [
-            simulate_subject(r["seed"], args.max_trial_time) for r in rows]
+            simulate_subject(r["seed"], args.max_trial_time, protocol) for r in rows]
         args.subjects = len(rows)
         args.seed = min(r["seed"] for r in rows)
         wall = sum(run.get("wall_seconds", 0.0) for run in runs)
@@ -297,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
             row["accuracy_drawn"] = acc
             rows.append(row)
             if not args.no_simulation:
-                sims.append(simulate_subject(seed, args.max_trial_time))
+                sims.append(simulate_subject(seed, args.max_trial_time, protocol))
             print(f"subject {seed} done after {time.monotonic() - t0:.0f} s", flush=True)
     out = summarize(rows, sims, args.paradigm)
     out["command"] = (f"python examples/live_experiment.py --paradigm ssvep --subjects "
@@ -306,8 +317,7 @@ def main(argv: list[str] | None = None) -> int:
                       + (f" (subjects of {' '.join(args.merge)}, joined with --collect or "
                          "--merge)" if args.merge else ""))
     out["wall_seconds"] = wall if args.merge else time.monotonic() - t0
-    out["protocol"] = {"trials_per_class": args.trials_per_class, "duration": args.duration,
-                       "pause": args.pause, "day1_trials": 2, "day2_trials": 1}
+    out["protocol"] = protocol
     text = json.dumps(out, indent=1, default=str)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

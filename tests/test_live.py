@@ -435,3 +435,16 @@ def test_an_amplifier_unplugged_mid_calibration_stops_the_trials_and_says_so():
     assert 0 < result.n_shown < protocol.n_trials  # the trials shown until then
     assert page.updates[-1].messages[0]["calibration"]["phase"] == "done"
     assert [e["kind"] for e in page.events[:2]] == ["cue", "flicker"]
+
+
+def test_calibrate_fits_the_self_paced_configuration_by_default(capsys):
+    # the live decoder is the one the self-paced evaluation and the simulated users run
+    from bcicore.cli import build_parser
+    from bcicore.live.fitting import DEFAULT_DETECTOR, DEFAULT_DETECTOR_PARAMS
+    from bcicore.simulate.stream_users import DEFAULT_DETECTOR as EVALUATED
+
+    assert (DEFAULT_DETECTOR, DEFAULT_DETECTOR_PARAMS) == EVALUATED
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["calibrate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert all(f"{k}={v}" in text for k, v in DEFAULT_DETECTOR_PARAMS.items())

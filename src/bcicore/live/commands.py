@@ -81,8 +81,9 @@ def add_live_parsers(sub: Any) -> None:
     cp.add_argument("--detector", default="ssvep-cca-lr",
                     help="detector plugin fitted on the recording")
     cp.add_argument("--param", type=parse_param, action="append", default=[],
-                    metavar="KEY=VALUE", help="further detector parameter (JSON value), "
-                    "repeatable")
+                    metavar="KEY=VALUE", help="detector parameter (JSON value), repeatable; "
+                    "ssvep-cca-lr defaults to window=2.0 (the self-paced configuration "
+                    "docs/self_paced.md evaluates)")
     cp.add_argument("--policy", default="evidence", help="selection policy plugin")
     cp.add_argument("--folds", type=int, default=4, help="folds of the nested "
                     "cross-validation (every class needs at least this many trials)")

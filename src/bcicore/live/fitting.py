@@ -25,14 +25,19 @@ import numpy as np
 from .. import plugins
 from ..errors import ValidationError
 from ..evaluation.selfpaced import nested_calibration
+from ..simulate.stream_users import DEFAULT_DETECTOR as SELF_PACED_DETECTOR
 from ..stream.recording import read_recording
 from .calibrate import CalibrationProtocol, Trials, calibration_trials
 
 __all__ = ["CalibrationFit", "fit_calibration", "wilson_interval", "write_report",
-           "DEFAULT_DETECTOR", "DEFAULT_POLICY"]
+           "DEFAULT_DETECTOR", "DEFAULT_DETECTOR_PARAMS", "DEFAULT_POLICY"]
 
 #: The strongest registered SSVEP detector (84 % on ssvep-exo, 4 classes; NOTES.md).
 DEFAULT_DETECTOR = "ssvep-cca-lr"
+#: Its parameters by default: the self-paced configuration the closed-loop studies and
+#: docs/self_paced.md evaluate (the simulated users of a live experiment run it too).
+DEFAULT_DETECTOR_PARAMS: dict = dict(SELF_PACED_DETECTOR[1]) \
+    if SELF_PACED_DETECTOR[0] == DEFAULT_DETECTOR else {}
 #: The policy that accumulates the detector's posteriors (issue 22's self-paced one).
 DEFAULT_POLICY = "evidence"
 
@@ -118,7 +123,8 @@ def fit_calibration(folder, protocol: CalibrationProtocol, detector: str = DEFAU
         raise ValidationError("trials", f"at least {max(2, n_folds)} complete trials of "
                               f"every class for a {n_folds}-fold fit", f"{have} "
                               f"({len(trials.onsets)} complete of {trials.n_cued} cued)")
-    params = {"freqs": tuple(protocol.freqs), **dict(detector_params or {})}
+    defaults = DEFAULT_DETECTOR_PARAMS if detector == DEFAULT_DETECTOR else {}
+    params = {"freqs": tuple(protocol.freqs), **defaults, **dict(detector_params or {})}
 
     def make():
         return plugins.create("detector", detector, sfreq=sf, **params)

@@ -70,7 +70,8 @@ def _detector_factory(detector, freqs, sfreq):
 
 
 def calibrate(sessions: Sequence, freqs, sfreq: float = 256.0,
-              detector=DEFAULT_DETECTOR, policy=DEFAULT_POLICY, n_folds: int = 8):
+              detector=DEFAULT_DETECTOR, policy=DEFAULT_POLICY, n_folds: int = 8,
+              duration: float = 5.0):
     """Detector fitted on ``sessions`` and policy fitted on their nested streams.
 
     Parameters
@@ -82,6 +83,8 @@ def calibrate(sessions: Sequence, freqs, sfreq: float = 256.0,
     detector, policy : (plugin name, parameters)
     n_folds : int
         Folds of the nested calibration (at most the trials of the rarest class).
+    duration : float
+        Seconds of each calibration trial fitted on (from its cue).
 
     Returns
     -------
@@ -89,12 +92,13 @@ def calibrate(sessions: Sequence, freqs, sfreq: float = 256.0,
     """
     make = _detector_factory(detector, freqs, sfreq)
     pol = plugins.create("selection", policy[0], **policy[1])
-    records, layouts = zip(*nested_calibration(make, list(sessions), n_folds=n_folds))
+    records, layouts = zip(*nested_calibration(make, list(sessions), n_folds=n_folds,
+                                               tmax=duration))
     pol.fit(records, layouts)
     # which stimuli the user's detector confuses, out of fold on the calibration session
     pol.calibration_["stimulus_confusion"] = stimulus_confusion(
         records, layouts, freqs).round(4).tolist()
-    X, y = zip(*(s.epochs(0.0, 5.0) for s in sessions))
+    X, y = zip(*(s.epochs(0.0, duration) for s in sessions))
     return make().fit(np.concatenate(X), np.concatenate(y)), pol
 
 
@@ -138,8 +142,12 @@ def screen_stimuli_from_confusion(confusion) -> dict[int, tuple[int, int]]:
 
 def calibrate_synthetic_user(snr: float, freqs=(13.0, 17.0, 21.0), n_per_class: int = 8,
                              n_folds: int = 4, detector=DEFAULT_DETECTOR,
-                             policy=DEFAULT_POLICY, random_state=None):
+                             policy=DEFAULT_POLICY, random_state=None, duration: float = 5.0,
+                             pause: float = 1.5):
     """Calibrate detector and policy on a synthetic user's calibration session.
+
+    The session holds ``n_per_class`` trials of every class (rest included) of
+    ``duration`` s, each followed by ``pause`` s (:func:`attention_session`).
 
     ``random_state`` seeds the user (its phases); the calibration session's noise is
     drawn from it too. Returns ``(detector, policy, user_seed)``: pass ``user_seed`` to
@@ -148,9 +156,10 @@ def calibrate_synthetic_user(snr: float, freqs=(13.0, 17.0, 21.0), n_per_class: 
     seed = np.random.SeedSequence(random_state)
     user_seed, cal_seed = (int(s.generate_state(1)[0]) for s in seed.spawn(2))
     stream = SyntheticSSVEPStream(freqs, snr=snr, random_state=user_seed, noise_state=cal_seed)
-    session = attention_session(stream, n_per_class=n_per_class, random_state=cal_seed)
+    session = attention_session(stream, n_per_class=n_per_class, duration=duration,
+                                pause=pause, random_state=cal_seed)
     det, pol = calibrate([session], freqs, stream.sfreq, detector, policy,
-                         n_folds=min(n_folds, n_per_class))
+                         n_folds=min(n_folds, n_per_class), duration=duration)
     return det, pol, user_seed
 
 
@@ -296,13 +305,18 @@ class StreamUsers:
         out on ssvep-exo subjects 1-8: docs/robot.md §5.4).
     max_wait : float or None
         :class:`~bcicore.stream.selector.StreamSelector` ``max_wait`` (default 10 s).
+    calibration : dict or None
+        The synthetic users' calibration protocol: ``n_per_class`` (default 8),
+        ``duration`` (s of a trial, 5.0), ``pause`` (s after it, 1.5), as
+        :func:`calibrate_synthetic_user` takes them (a live calibration's protocol, to
+        simulate the same users as a live experiment does).
     """
 
     def __init__(self, eeg: str = "synthetic", subject: int | None = None,
                  mean: float = 0.775, sd: float = 0.10, detector=DEFAULT_DETECTOR,
                  policy=DEFAULT_POLICY, blank="rest", data_path=None, step: float = 0.25,
                  curve: dict | None = None, screens: str = "calibrated", hold: float = 1.0,
-                 max_wait: float | None = 10.0):
+                 max_wait: float | None = 10.0, calibration: dict | None = None):
         if eeg not in ("synthetic", "real"):
             raise ValidationError("eeg", "'synthetic' or 'real'", eeg)
         if eeg == "real" and (isinstance(subject, bool) or not isinstance(subject, int)
@@ -312,6 +326,12 @@ class StreamUsers:
         if screens not in ("calibrated", "first"):
             raise ValidationError("screens", "'calibrated' or 'first'", screens)
         self.screens = screens
+        known = {"n_per_class", "duration", "pause"}
+        if calibration is not None and (not isinstance(calibration, dict)
+                                        or not set(calibration) <= known):
+            raise ValidationError("calibration", f"None or a dict of {sorted(known)}",
+                                  calibration)
+        self.calibration = None if calibration is None else dict(calibration)
         if not (isinstance(hold, int | float) and not isinstance(hold, bool)
                 and math.isfinite(hold) and hold >= 0):
             raise ValidationError("hold", "non-negative seconds", hold)
@@ -363,7 +383,8 @@ class StreamUsers:
             accuracy, snr = self.draw(seed)
             calibrated = calibrate_synthetic_user(snr, detector=self.detector,
                                                   policy=self.policy,
-                                                  random_state=[int(seed), 1])
+                                                  random_state=[int(seed), 1],
+                                                  **(self.calibration or {}))
             self._cache[key] = (accuracy, snr, calibrated)
         accuracy, snr, calibrated = self._cache[key]
         sel = synthetic_stream_selector(snr, calibrated=calibrated, blank=self.blank,
