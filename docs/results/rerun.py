@@ -64,9 +64,10 @@ KNOWN: dict[str, str] = {
                              "the same figures as b56b279 does here",
     "nao_gestures": "one IK error differs by 3e-9 relative (1.5e-12 rad): floating-point "
                     "noise of the iterative solver; equal at --rtol 1e-8",
-    "fuzz": "policies keyed on the class index (issue 20) accept labels they refused "
-            "(selection ok 28 -> 40); 10 of 295 plant cases now raise ValidationError "
-            "instead of PlantError (both bcicore errors, as the suite asks)",
+    "fuzz": "regenerated 2026-12-24: the counts follow what is registered (plant:grid "
+            "added: 18 plugins, 182 parameters) and the policies keyed on the class index "
+            "(issue 20: selection ok 28 -> 41); every outcome is still ok or a bcicore "
+            "error, as the suite asks",
 }
 
 #: Keys whose values describe the run, not the method's figures.
