@@ -10,6 +10,14 @@ page draws and which a read-only tab (the virtual subject) follows. The page pub
 the onset of each flicker (``ssvep_start``, with the trial's screen number) and its end
 (``ssvep_stop``) as LSL markers; the driver (:mod:`bcicore.live.calibrate`) publishes the
 cue itself.
+
+:class:`P300CalibrationGrid` is the P300 copy-spelling calibration: the 4x4
+:class:`~bcicore.app.screens.P300Grid` with one cued cell per sequence. The grid stays
+paused but for one flash schedule a sequence (:meth:`P300CalibrationGrid.flash`: the
+server's flash loop plays exactly one schedule and the grid pauses again); its ``grid``
+messages carry ``calibration`` (``trial``, ``n_trials``, ``phase``, ``cue``: the cued
+label, ``cell``: its row and column) and the page frames the cued cell. The page publishes
+every flash's frame-exact onset (``{"kind": "flash", "id", "index", "code"}``).
 """
 
 from __future__ import annotations
@@ -18,9 +26,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from ..errors import ValidationError
-from .screens import SsvepScreens, Update
+from .screens import P300Grid, SsvepScreens, Update
 
-__all__ = ["CalibrationScreens", "PHASES"]
+__all__ = ["CalibrationScreens", "P300CalibrationGrid", "PHASES"]
 
 PHASES = ("cue", "flicker", "pause", "done")
 
@@ -108,3 +116,76 @@ class CalibrationScreens(SsvepScreens):
 
     def key(self, key: str) -> Update | None:
         return None  # the driver paces the trials; keys change nothing
+
+
+class P300CalibrationGrid(P300Grid):
+    """Cued P300 sequences: the cue names a cell, then one schedule of flashes plays.
+
+    Parameters
+    ----------
+    grid, n_repetitions, flash_duration, isi, min_gap, random_state :
+        As :class:`~bcicore.app.screens.P300Grid` (one sequence's schedule).
+    """
+
+    def __init__(self, grid: Any = None, n_repetitions: int = 3,
+                 flash_duration: float = 0.1, isi: float = 0.1, min_gap: float = 0.6,
+                 random_state: Any = None):
+        super().__init__(grid, n_repetitions, flash_duration, isi, min_gap, random_state,
+                         feedback=0.0, decision_timeout=0.0)
+        self.paused = True
+        self.trial = 0
+        self.n_trials = 0
+        self.phase = "cue"
+        self.cue_label: str | None = None
+
+    def grid_message(self) -> dict[str, Any]:
+        msg = super().grid_message()
+        label = self.cue_label
+        msg["title"] = ("Calibration done: thank you" if self.phase == "done" else
+                        f"Look at {label} and count its flashes" if label else
+                        "Calibration")
+        msg["calibration"] = {"trial": self.trial, "n_trials": self.n_trials,
+                              "phase": self.phase, "cue": label,
+                              "cell": None if label is None
+                              else list(self.grid.position(label))}
+        return msg
+
+    def _phase(self, phase: str) -> Update:
+        self.phase = phase
+        return Update([self.grid_message()])
+
+    def cue(self, trial: int, n_trials: int, label: str) -> Update:
+        """Sequence ``trial`` (1-based) of ``n_trials`` is announced: cell ``label``."""
+        self.grid.position(label)  # raises ValidationError for a label not in the grid
+        self.trial, self.n_trials, self.cue_label = int(trial), int(n_trials), label
+        self.paused = True
+        return self._phase("cue")
+
+    def flash(self) -> Update:
+        """Play one schedule (the server's flash loop draws it: :meth:`new_schedule`)."""
+        self.paused = False
+        return self._phase("flash")
+
+    def new_schedule(self) -> dict[str, Any]:
+        msg = super().new_schedule()
+        self.paused = True  # one schedule a sequence: the loop waits for the next flash()
+        return msg
+
+    def pause(self) -> Update:
+        return self._phase("pause")
+
+    def done(self) -> Update:
+        self.cue_label = None
+        self.paused = True
+        return self._phase("done")
+
+    def decision(self, decision: Any) -> Update | None:
+        self.n_ignored += 1  # nothing is selected in a calibration
+        return None
+
+    def selection(self, selection: Any) -> Update | None:
+        self.n_ignored += 1
+        return None
+
+    def key(self, key: str) -> Update | None:
+        return None  # the driver paces the sequences; keys change nothing

@@ -246,6 +246,7 @@ class P300Grid:
         self.refresh_rate: float | None = None
         self.schedule: FlashSchedule | None = None
         self.schedule_id = 0
+        self.played = 0  # the last schedule the controlling page played to its end
         self.cursor = (0, 0)
         self.paused = False
         self.last: dict[str, Any] | None = None

@@ -487,6 +487,7 @@ class AppServer:
         elif kind == "flashes_done" and isinstance(self.screens, P300Grid) \
                 and data["id"] == self.screens.schedule_id:  # only the schedule playing
             self._flashes_done[data["id"]] = clock()
+            self.screens.played = data["id"]
 
     def _onset(self, client: Client, data: dict[str, Any]) -> None:
         page_ms = data["t"]

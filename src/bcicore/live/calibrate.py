@@ -25,6 +25,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,8 +35,9 @@ from ..app.markers import clock as server_clock
 from ..errors import StreamTimeoutError, ValidationError
 from ..stream.recording import read_markers, read_timestamps
 
-__all__ = ["CalibrationProtocol", "CalibrationResult", "run_trials", "calibration_trials",
-           "Trials"]
+__all__ = ["CalibrationProtocol", "CalibrationResult", "run_trials", "drive_trials",
+           "calibration_trials", "marker_code", "recording_sfreq", "Trials",
+           "check_seconds", "sleep_unless"]
 
 logger = logging.getLogger("bcicore.live")
 
@@ -73,10 +75,7 @@ class CalibrationProtocol:
             raise ValidationError("freqs", "positive frequencies in Hz", self.freqs)
         check_int(self.n_per_class, "n_per_class", 1)
         check_positive(self.duration, "duration")
-        for name in ("pause", "cue"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise ValidationError(name, "non-negative seconds", v)
+        check_seconds(self, ("pause", "cue"))
 
     @property
     def classes(self) -> list[int | None]:
@@ -109,7 +108,17 @@ class CalibrationResult:
     cues: list[dict[str, Any]] = field(default_factory=list)
 
 
-def _sleep(seconds: float, stop: threading.Event) -> None:
+def check_seconds(protocol: Any, names: tuple[str, ...]) -> None:
+    """Refuse a protocol whose attributes ``names`` are not non-negative seconds."""
+    for name in names:
+        v = getattr(protocol, name)
+        if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
+                                       and v >= 0):
+            raise ValidationError(name, "non-negative seconds", v)
+
+
+def sleep_unless(seconds: float, stop: threading.Event) -> None:
+    """Wait ``seconds``, or less once ``stop`` is set."""
     if seconds > 0:
         stop.wait(seconds)
 
@@ -134,6 +143,52 @@ def run_trials(server: Any, screens: Any, protocol: CalibrationProtocol, *,
         ``on_trial(trial, n_trials, cue)`` as each trial starts (progress).
     """
     now = clock or server_clock
+    order = protocol.order()
+
+    def play(k: int, index: int | None, stop: threading.Event,
+             result: CalibrationResult) -> None:
+        if on_trial is not None:
+            on_trial(k, len(order), index)
+        freq = 0.0 if index is None else protocol.freqs[index]
+        cue = {"kind": "cue", "trial": k, "cue": index, "freq": freq}
+        server.push(screens.cue(k, len(order), index))
+        server.markers.push(cue, now())
+        result.cues.append(cue)
+        sleep_unless(protocol.cue, stop)
+        if stop.is_set():
+            return
+        server.push(screens.flicker())
+        server.markers.push({"kind": "flicker", "trial": k, "freq": freq}, now())
+        sleep_unless(protocol.duration, stop)
+        server.push(screens.pause())
+        result.n_shown = k
+        sleep_unless(protocol.pause, stop)
+
+    return drive_trials(server, screens, order, play, source=source, markers=markers,
+                        page_timeout=page_timeout)
+
+
+def drive_trials(server: Any, screens: Any, order: list[Any],
+                 play: Callable[[int, Any, threading.Event, CalibrationResult], None], *,
+                 source: Any = None, markers: Any = None,
+                 page_timeout: float = 60.0) -> CalibrationResult:
+    """Run a calibration's trials on the page while a thread records the streams.
+
+    What every calibration shares (SSVEP trials, P300 sequences): wait for a controlling
+    tab whose clock is synchronised, call ``play(trial, item, stop, result)`` for every
+    item of ``order`` (1-based trials; ``play`` returns early once ``stop`` is set and
+    counts complete trials in ``result.n_shown``), and show the page's ``done`` screen at
+    the end. A background thread reads ``source`` and ``markers`` (a recorder's tees:
+    reading records) all along; a stalled stream sets ``stop`` and ends the run at the
+    next phase (``stopped="eeg stalled: ..."``), Ctrl-C ends it the same way
+    (``stopped="interrupted"``).
+
+    Raises
+    ------
+    StreamTimeoutError
+        No controlling tab within ``page_timeout`` s, or the stream stalled before the
+        first trial.
+    """
     result = CalibrationResult()
     stop = threading.Event()
     stalled: list[str] = []
@@ -156,7 +211,6 @@ def run_trials(server: Any, screens: Any, protocol: CalibrationProtocol, *,
 
     pumper = threading.Thread(target=pump, name="bcicore-calibration-recorder", daemon=True)
     pumper.start()
-    order = protocol.order()
     try:
         end = time.monotonic() + page_timeout
         while not server.controller_state()["synced"]:
@@ -166,25 +220,10 @@ def run_trials(server: Any, screens: Any, protocol: CalibrationProtocol, *,
                     f"{server.url} in a browser" if not stop.is_set() else
                     f"the EEG stream stalled before the first trial: {stalled[0]}")
             time.sleep(0.05)
-        for k, index in enumerate(order, start=1):
+        for k, item in enumerate(order, start=1):
             if stop.is_set():
                 break
-            if on_trial is not None:
-                on_trial(k, len(order), index)
-            freq = 0.0 if index is None else protocol.freqs[index]
-            cue = {"kind": "cue", "trial": k, "cue": index, "freq": freq}
-            server.push(screens.cue(k, len(order), index))
-            server.markers.push(cue, now())
-            result.cues.append(cue)
-            _sleep(protocol.cue, stop)
-            if stop.is_set():
-                break
-            server.push(screens.flicker())
-            server.markers.push({"kind": "flicker", "trial": k, "freq": freq}, now())
-            _sleep(protocol.duration, stop)
-            server.push(screens.pause())
-            result.n_shown = k
-            _sleep(protocol.pause, stop)
+            play(k, item, stop, result)
     except KeyboardInterrupt:
         result.stopped = "interrupted"
     finally:
@@ -213,7 +252,9 @@ class Trials:
     n_cued: int                 # trials cued (complete or not)
 
 
-def _code(marker: dict) -> dict | None:
+def marker_code(marker: dict) -> dict | None:
+    """The JSON object a recorded marker carries (the page's and the driver's events),
+    None for any other code."""
     code = marker.get("code")
     if isinstance(code, dict):
         return code
@@ -233,7 +274,7 @@ def calibration_trials(folder, duration: float) -> Trials:
     driver: dict[int, float] = {}
     page: dict[int, float] = {}
     for m in read_markers(folder):
-        code = _code(m)
+        code = marker_code(m)
         if code is None:
             continue
         kind, ts = code.get("kind"), float(m["timestamp"])
@@ -243,7 +284,7 @@ def calibration_trials(folder, duration: float) -> Trials:
             driver.setdefault(code["trial"], ts)
         elif kind == "ssvep_start" and isinstance(code.get("screen"), int):
             page.setdefault(code["screen"], ts)
-    n = int(round(duration * float(_sfreq(folder))))
+    n = int(round(duration * float(recording_sfreq(folder))))
     rows = []
     for k, freq in sorted(cues.items()):
         t = page.get(k, driver.get(k))
@@ -260,8 +301,7 @@ def calibration_trials(folder, duration: float) -> Trials:
                   np.asarray(cols[2], np.int64), np.asarray(cols[3], bool), len(cues))
 
 
-def _sfreq(folder) -> float:
-    from pathlib import Path
-
+def recording_sfreq(folder) -> float:
+    """Sampling rate (Hz) of a recording folder, from its sidecar."""
     with open(Path(folder) / "recording.json") as fh:
         return float(json.load(fh)["sfreq"])

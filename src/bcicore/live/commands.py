@@ -53,39 +53,71 @@ def add_live_parsers(sub: Any) -> None:
     fmt = _formatter()
     cp = sub.add_parser(
         "calibrate", formatter_class=fmt,
-        help="run a cued SSVEP calibration on the page, record it, fit and save the "
-             "decoder and the selection policy (needs the 'app' and 'lsl' extras)",
-        description="Cued SSVEP trials on the live page (cue: which tile, or rest = look "
-        "at the cross; flicker; pause). The EEG stream and the page's markers are "
-        "recorded as they arrive to OUT/recording (FIF + JSON sidecar); then the decoder "
-        "is fitted on the recording, the selection policy's operating point chosen by "
-        "nested cross-validation, both saved (OUT/decoder.json+npz, OUT/policy.json) and "
-        "a report written (OUT/report.html). Ctrl-C or a stalled stream stops it with the "
-        "recording readable.")
+        help="run a cued SSVEP or P300 calibration on the page, record it, fit and save "
+             "the decoder (and the SSVEP selection policy; needs the 'app' and 'lsl' "
+             "extras)",
+        description="SSVEP (default): cued trials on the live page (cue: which tile, or "
+        "rest = look at the cross; flicker; pause); the decoder is fitted on the "
+        "recording, the selection policy's operating point chosen by nested "
+        "cross-validation, both saved (OUT/decoder.json+npz, OUT/policy.json). P300 "
+        "(--paradigm p300): the seed's copy-spelling calibration on the 4x4 grid (a cued "
+        "cell, then --repetitions repetitions of every row and column flash, a pause; "
+        "--sequences cued cells); the p300-stream detector is fitted with a calibrated "
+        "--classifier, its AUC and selection accuracy vs repetitions cross-validated by "
+        "sequence, and saved (OUT/decoder.json+npz). Both: the EEG stream and the "
+        "page's markers are recorded as they arrive to OUT/recording (FIF + JSON "
+        "sidecar), a summary (OUT/calibration.json) and a report (OUT/report.html) "
+        "written. Ctrl-C (exit 130) or a stalled stream stops it with the recording "
+        "readable.")
+    cp.add_argument("--paradigm", choices=("ssvep", "p300"), default="ssvep",
+                    help="what is calibrated")
     _add_stream_options(cp)
     cp.add_argument("--out", required=True, metavar="FOLDER",
                     help="new folder for the recording, the decoder, the policy and the "
                          "report (created; must not hold a recording)")
     cp.add_argument("--freqs", type=float, nargs="+", default=[13.0, 17.0, 21.0],
-                    help="one tile per frequency (Hz)")
+                    help="ssvep: one tile per frequency (Hz)")
     cp.add_argument("--trials-per-class", type=int, default=8,
-                    help="trials of each class, rest included")
+                    help="ssvep: trials of each class, rest included")
     cp.add_argument("--no-rest", action="store_true",
-                    help="no rest trials (the selection policy then cannot be calibrated: "
-                         "rest trials measure false selections)")
-    cp.add_argument("--duration", type=float, default=5.0, help="seconds of flicker a trial")
-    cp.add_argument("--pause", type=float, default=3.0, help="seconds of pause after it")
+                    help="ssvep: no rest trials (the selection policy then cannot be "
+                         "calibrated: rest trials measure false selections)")
+    cp.add_argument("--duration", type=float, default=5.0,
+                    help="ssvep: seconds of flicker a trial")
+    cp.add_argument("--sequences", type=int, default=5,
+                    help="p300: cued cells, one sequence of flashes each")
+    cp.add_argument("--repetitions", type=int, default=3,
+                    help="p300: repetitions of every row and column flash in a sequence "
+                         "(also the saved detector's maximum)")
+    cp.add_argument("--flash-duration", type=float, default=0.1,
+                    help="p300: seconds a row or column is lit")
+    cp.add_argument("--isi", type=float, default=0.1,
+                    help="p300: seconds between two flashes")
+    cp.add_argument("--min-gap", type=float, default=0.6,
+                    help="p300: seconds between two flashes of one row or column at least")
+    cp.add_argument("--classifier", default=None,
+                    help="p300: classifier plugin (kind 'classifier') of the detector, "
+                         "calibrated to log-likelihood ratios (default: p300-ensemble, "
+                         "the strongest measured)")
+    cp.add_argument("--pause", type=float, default=None,
+                    help="seconds of pause after a trial's stimulation (default: 3 for "
+                         "ssvep, 1 for p300)")
     cp.add_argument("--cue", type=float, default=1.0, help="seconds the cue is shown "
-                    "before the flicker")
-    cp.add_argument("--seed", type=int, default=0, help="seed of the trial order")
-    cp.add_argument("--detector", default="ssvep-cca-lr",
-                    help="detector plugin fitted on the recording")
+                    "before the flicker or the flashes")
+    cp.add_argument("--seed", type=int, default=0,
+                    help="seed of the trial order (p300: the cued cells and the flash "
+                         "orders)")
+    cp.add_argument("--detector", default=None,
+                    help="ssvep: detector plugin fitted on the recording (default: "
+                         "ssvep-cca-lr; p300 fits p300-stream)")
     cp.add_argument("--param", type=parse_param, action="append", default=[],
-                    metavar="KEY=VALUE", help="further detector parameter (JSON value), "
-                    "repeatable")
-    cp.add_argument("--policy", default="evidence", help="selection policy plugin")
-    cp.add_argument("--folds", type=int, default=4, help="folds of the nested "
-                    "cross-validation (every class needs at least this many trials)")
+                    metavar="KEY=VALUE", help="ssvep: further detector parameter (JSON "
+                    "value), repeatable")
+    cp.add_argument("--policy", default="evidence",
+                    help="ssvep: selection policy plugin")
+    cp.add_argument("--folds", type=int, default=4, help="folds of the cross-validation "
+                    "(ssvep: every class needs at least this many trials; p300: folds by "
+                    "sequence, at least this many complete sequences)")
     add_page_options(cp)
     cp.add_argument("--stall-timeout", type=float, default=5.0,
                     help="seconds without EEG before the calibration stops (amplifier "
@@ -107,6 +139,9 @@ def add_live_parsers(sub: Any) -> None:
     src.add_argument("--url", help="the page's address with its token")
     src.add_argument("--url-file", metavar="PATH", help="read the address from this file "
                      "(waits for it: bcicore calibrate/session --url-file writes it)")
+    vp.add_argument("--paradigm", choices=("ssvep", "p300"), default="ssvep",
+                    help="what the subject's EEG responds to: flickering tiles, or the "
+                         "flashes of the P300 grid (its calibration)")
     vp.add_argument("--task", choices=("calibration", "session"), default="calibration",
                     help="what the subject does: attend cues, or use the menu to drive "
                          "the robot to the goal")
@@ -114,10 +149,17 @@ def add_live_parsers(sub: Any) -> None:
     vp.add_argument("--freqs", type=float, nargs="+", default=[13.0, 17.0, 21.0],
                     help="frequencies (Hz) the subject responds to (the page's)")
     vp.add_argument("--accuracy", type=float, default=0.775,
-                    help="the subject's 3-class detector accuracy (Study I's mean); sets "
-                         "its SNR")
+                    help="the subject's accuracy, which sets its SNR (default: %(default)s; "
+                         "ssvep: 3-class detector accuracy, Study I's mean; p300: "
+                         "selection accuracy at the seed's detector settings)")
     vp.add_argument("--snr", type=float, default=None,
-                    help="the subject's SSVEP SNR instead of --accuracy")
+                    help="the subject's SSVEP or P300 SNR instead of --accuracy")
+    vp.add_argument("--markers", default="bcicore-app",
+                    help="p300: prefix of the page's marker streams (bcicore calibrate "
+                         "--marker-name); the flashes are read from PREFIX-flashes")
+    vp.add_argument("--latency", type=float, default=0.3,
+                    help="p300: seconds each sample is published after its time stamp "
+                         "(an amplifier's buffer: the flash markers are in first)")
     vp.add_argument("--sfreq", type=float, default=256.0, help="sampling rate (Hz)")
     vp.add_argument("--channels", type=int, default=8, help="EEG channels")
     vp.add_argument("--chunk", type=int, default=8, help="samples per push")
@@ -201,66 +243,102 @@ def _write_url(path: str | None, url: str) -> None:
         os.replace(tmp, path)
 
 
-def run_calibrate(args: argparse.Namespace) -> int:
-    require_extra("calibrate", "app", "aiohttp")
-    require_extra("calibrate", "lsl", "mne_lsl")
-    from ..app.calibration import CalibrationScreens
+def _record_on_page(args: argparse.Namespace, screens: Any, protocol: Any, drive: Any,
+                    period: float, on_trial: Any) -> tuple[Any, list[str]]:
+    """Serve ``screens``, record the EEG and the page's markers to OUT/recording while
+    ``drive`` runs ``protocol`` on the page (what both calibrations share)."""
     from ..app.server import AppServer
-    from ..persistence import save_decoder, save_policy
     from ..stream.recorder import Recorder
     from ..stream.sources import LSLMarkerSource, LSLSource
-    from .calibrate import CalibrationProtocol, calibration_trials, run_trials
-    from .fitting import fit_calibration, write_report
 
-    protocol = CalibrationProtocol(tuple(args.freqs), args.trials_per_class,
-                                   not args.no_rest, args.duration, args.pause, args.cue,
-                                   args.seed)
     out = Path(args.out)
-    check_out_folder(out)
     source = LSLSource(args.stream, timeout=args.timeout, stall_timeout=args.stall_timeout)
-    server = AppServer(CalibrationScreens(protocol.freqs), host=args.host, port=args.port,
+    server = AppServer(screens, host=args.host, port=args.port,
                        marker_name=args.marker_name)
-    screens = server.screens
     markers = None
     try:
         url = server.start()
         _write_url(args.url_file, url)
         print(f"calibration page: {url}", flush=True)
         markers = LSLMarkerSource(f"{args.marker_name}-events", timeout=10.0)
-        period = protocol.cue + protocol.duration + protocol.pause
         with Recorder.for_source(out / "recording", source, protocol=protocol.to_dict(),
                                  expected_duration=protocol.n_trials * period) as rec:
             print(f"recording {source.name!r} ({len(source.ch_names)} channels at "
                   f"{source.sfreq:g} Hz) to {rec.folder}; {protocol.n_trials} trials of "
                   f"{period:g} s", flush=True)
-            result = run_trials(
-                server, screens, protocol, source=rec.tee(source),
-                markers=rec.tee_markers(markers), page_timeout=args.page_timeout,
-                on_trial=lambda k, n, c: print(f"trial {k}/{n}: "
-                                               f"{'rest' if c is None else protocol.freqs[c]}",
-                                               flush=True))
+            result = drive(server, screens, protocol, source=rec.tee(source),
+                           markers=rec.tee_markers(markers), page_timeout=args.page_timeout,
+                           on_trial=on_trial)
     finally:
         server.stop()
         source.close()
         if markers is not None:
             markers.close()
+    return result, list(source.ch_names)
+
+
+def _stopped(result: Any, kept: int, what: str, folder: Path) -> int | None:
+    """Exit status 130 for Ctrl-C, an error for a stalled run, None to go on fitting."""
+    if result.stopped is None:
+        return None
+    if result.stopped == "interrupted":
+        print("calibration interrupted: the recording is closed and readable; "
+              "nothing fitted", file=sys.stderr)
+        return 130
+    raise BcicoreError(f"calibration stopped after trial {result.n_shown}: "
+                       f"{result.stopped}; {kept} complete {what} kept in {folder} (run "
+                       f"the calibration again to fit)")
+
+
+def _check_paradigm_options(args: argparse.Namespace) -> None:
+    """Refuse an option of the other paradigm's calibration (instead of ignoring it)."""
+    if args.paradigm == "p300":
+        if args.detector not in (None, "p300-stream"):
+            raise ValidationError("--detector", "p300-stream (or nothing) with --paradigm "
+                                  "p300; its classifier is --classifier", args.detector)
+        if args.param:
+            raise ValidationError("--param", "no detector parameters with --paradigm p300 "
+                                  "(choose the --classifier)", dict(args.param))
+    elif args.classifier is not None:
+        raise ValidationError("--classifier", "--paradigm p300 (the SSVEP decoder is "
+                              "--detector)", args.classifier)
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    require_extra("calibrate", "app", "aiohttp")
+    require_extra("calibrate", "lsl", "mne_lsl")
+    _check_paradigm_options(args)
+    if args.paradigm == "p300":
+        return _run_calibrate_p300(args)
+    from ..app.calibration import CalibrationScreens
+    from ..persistence import save_decoder, save_policy
+    from .calibrate import CalibrationProtocol, calibration_trials, run_trials
+    from .fitting import DEFAULT_DETECTOR, fit_calibration, write_report
+
+    protocol = CalibrationProtocol(tuple(args.freqs), args.trials_per_class,
+                                   not args.no_rest, args.duration,
+                                   3.0 if args.pause is None else args.pause, args.cue,
+                                   args.seed)
+    out = Path(args.out)
+    check_out_folder(out)
+    screens = CalibrationScreens(protocol.freqs)
+    result, ch_names = _record_on_page(
+        args, screens, protocol, run_trials,
+        protocol.cue + protocol.duration + protocol.pause,
+        lambda k, n, c: print(f"trial {k}/{n}: {'rest' if c is None else protocol.freqs[c]}",
+                              flush=True))
     kept = calibration_trials(out / "recording", protocol.duration)
     print(f"{len(kept.onsets)} complete trials of {protocol.n_trials} recorded "
           f"({kept.page_onset.sum()} with the page's onset) in {out / 'recording'}",
           flush=True)
-    if result.stopped is not None:
-        if result.stopped == "interrupted":
-            print("calibration interrupted: the recording is closed and readable; "
-                  "nothing fitted", file=sys.stderr)
-            return 130
-        raise BcicoreError(f"calibration stopped after trial {result.n_shown}: "
-                           f"{result.stopped}; {len(kept.onsets)} complete trials kept in "
-                           f"{out / 'recording'} (run the calibration again to fit)")
+    status = _stopped(result, len(kept.onsets), "trials", out / "recording")
+    if status is not None:
+        return status
     t0 = time.monotonic()
-    fit = fit_calibration(out / "recording", protocol, args.detector, args.policy,
-                          args.folds, dict(args.param))
+    fit = fit_calibration(out / "recording", protocol, args.detector or DEFAULT_DETECTOR,
+                          args.policy, args.folds, dict(args.param))
     meta = {"calibration": str(out / "recording"), **fit.summary}
-    save_decoder(fit.detector, out / "decoder", ch_names=list(source.ch_names), meta=meta)
+    save_decoder(fit.detector, out / "decoder", ch_names=ch_names, meta=meta)
     save_policy(fit.policy, out / "policy", meta={"calibration": str(out / "recording")})
     write_report(out / "report.html", fit, protocol)
     fit.summary["fit_seconds"] = time.monotonic() - t0
@@ -270,6 +348,57 @@ def run_calibrate(args: argparse.Namespace) -> int:
           f"operating point {fit.summary['operating_point']}, expected "
           f"{fit.summary['expected_false_per_min']:.2f} false selections/min; saved "
           f"{out / 'decoder.json'}, {out / 'policy.json'}, {out / 'report.html'}",
+          flush=True)
+    return 0
+
+
+def _run_calibrate_p300(args: argparse.Namespace) -> int:
+    from .. import plugins
+    from ..app.calibration import P300CalibrationGrid
+    from ..persistence import save_decoder
+    from .calibrate_p300 import P300CalibrationProtocol, p300_flashes, run_sequences
+    from .fitting_p300 import DEFAULT_CLASSIFIER, fit_p300_calibration, write_p300_report
+
+    classifier = args.classifier or DEFAULT_CLASSIFIER
+    if classifier not in plugins.available("classifier"):
+        raise ValidationError("--classifier", "a registered classifier plugin: "
+                              + ", ".join(sorted(plugins.available("classifier"))),
+                              classifier)
+    protocol = P300CalibrationProtocol(args.sequences, args.repetitions, args.cue,
+                                       1.0 if args.pause is None else args.pause,
+                                       args.flash_duration, args.isi, args.min_gap,
+                                       args.seed)
+    if args.folds < 2 or args.folds > protocol.n_sequences:
+        raise ValidationError("--folds", f"2 to --sequences = {protocol.n_sequences} folds "
+                              "(the cross-validation holds out whole sequences)", args.folds)
+    out = Path(args.out)
+    check_out_folder(out)
+    screens = P300CalibrationGrid(protocol.grid, protocol.n_repetitions,
+                                  protocol.flash_duration, protocol.isi, protocol.min_gap,
+                                  random_state=protocol.random_state)
+    result, ch_names = _record_on_page(
+        args, screens, protocol, run_sequences, protocol.sequence_seconds,
+        lambda k, n, cell: print(f"sequence {k}/{n}: {cell}", flush=True))
+    flashes = p300_flashes(out / "recording", grid=protocol.grid)
+    n_seq = len(set(flashes.trial.tolist()))
+    print(f"{len(flashes.onsets)} flashes of {n_seq} sequences ({protocol.n_sequences} "
+          f"cued) recorded in {out / 'recording'}", flush=True)
+    status = _stopped(result, n_seq, "sequences", out / "recording")
+    if status is not None:
+        return status
+    t0 = time.monotonic()
+    fit = fit_p300_calibration(out / "recording", protocol, classifier, args.folds)
+    meta = {"calibration": str(out / "recording"), **fit.summary}
+    save_decoder(fit.detector, out / "decoder", ch_names=ch_names, meta=meta)
+    write_p300_report(out / "report.html", fit, protocol, fit.detector.sfreq)
+    fit.summary["fit_seconds"] = time.monotonic() - t0
+    (out / "calibration.json").write_text(json.dumps(fit.summary, indent=1))
+    s = fit.summary
+    lo, hi = s["cv_auc_ci95"]
+    reps = ", ".join(f"{k}: {v['accuracy']:.0%}" for k, v in
+                     s["accuracy_vs_repetitions"].items())
+    print(f"CV AUC {s['cv_auc']:.3f} (95 % CI {lo:.3f}-{hi:.3f}); selection accuracy by "
+          f"repetitions {reps}; saved {out / 'decoder.json'}, {out / 'report.html'}",
           flush=True)
     return 0
 
@@ -296,6 +425,8 @@ def run_virtual_subject(args: argparse.Namespace) -> int:
     require_extra("virtual-subject", "lsl", "mne_lsl")
     from .virtual_subject import VirtualSubject
 
+    if args.paradigm == "p300":
+        return _run_virtual_p300(args)
     attention = None
     if args.task == "session":
         from .session import load_world
@@ -396,4 +527,27 @@ def run_session(args: argparse.Namespace) -> int:
           f"{summary['latency_ms']['sample_to_command']['p99']} ms"
           + (f"; replay matches live: {summary['replay']['matches']}"
              if "replay" in summary else ""), flush=True)
+    return 0
+
+
+def _run_virtual_p300(args: argparse.Namespace) -> int:
+    from .virtual_p300 import P300VirtualSubject
+
+    if args.task != "calibration":
+        raise ValidationError("--task", "calibration with --paradigm p300 (the P300 "
+                              "session is not built yet)", args.task)
+    subject = P300VirtualSubject(_url_source(args), snr=args.snr, accuracy=args.accuracy,
+                                 markers=args.markers, latency=args.latency,
+                                 name=args.name, sfreq=args.sfreq,
+                                 n_channels=args.channels, chunk=args.chunk,
+                                 random_state=args.seed, log=args.log)
+    print(f"virtual subject (p300): SNR {subject.snr:.3f}, publishing {args.name!r} "
+          f"({args.channels} channels at {args.sfreq:g} Hz, {args.chunk} samples a push, "
+          f"{subject.latency:g} s behind), flashes from {subject.markers!r}", flush=True)
+    try:
+        subject.run(args.duration)
+    except KeyboardInterrupt:
+        pass
+    print(f"published {subject.n_samples} samples, {subject.n_flashes} flashes, "
+          f"{subject.n_switches} attention switches", flush=True)
     return 0

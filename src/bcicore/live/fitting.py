@@ -29,7 +29,7 @@ from ..stream.recording import read_recording
 from .calibrate import CalibrationProtocol, Trials, calibration_trials
 
 __all__ = ["CalibrationFit", "fit_calibration", "wilson_interval", "write_report",
-           "DEFAULT_DETECTOR", "DEFAULT_POLICY"]
+           "DEFAULT_DETECTOR", "DEFAULT_POLICY", "save_report"]
 
 #: The strongest registered SSVEP detector (84 % on ssvep-exo, 4 classes; NOTES.md).
 DEFAULT_DETECTOR = "ssvep-cca-lr"
@@ -230,9 +230,6 @@ def _window_figure(fit: CalibrationFit):
 def write_report(path, fit: CalibrationFit, protocol: CalibrationProtocol,
                  extra: dict | None = None) -> Path:
     """The calibration report as one HTML file (figures embedded)."""
-    import matplotlib.pyplot as plt
-    import mne
-
     s = fit.summary
     lo, hi = s["cv_accuracy_ci95"]
     rows = [("detector", s["detector"]), ("selection policy", s["policy"]),
@@ -245,14 +242,36 @@ def write_report(path, fit: CalibrationFit, protocol: CalibrationProtocol,
             ("expected target success", s["expected_target_success"]),
             ("expected median latency (s)", s["expected_latency_s"]),
             ("protocol", protocol.to_dict()), *(extra or {}).items()]
+    return save_report(path, rows, [
+        ("Per-class spectra", lambda: _spectra_figure(fit, protocol)),
+        ("Confusion matrix", lambda: _confusion_figure(fit)),
+        ("Accuracy vs window length", lambda: _window_figure(fit))])
+
+
+def save_report(path, rows: list[tuple[str, Any]], figures: list[tuple[str, Any]]) -> Path:
+    """A calibration report as one HTML file: a summary table, then the figures.
+
+    Parameters
+    ----------
+    path : path
+        The HTML file written.
+    rows : list of (str, object)
+        The summary table's rows (values shown as their ``str``).
+    figures : list of (str, callable)
+        Title and a function making the matplotlib figure (closed once added).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    import mne
+
     table = "<table>" + "".join(f"<tr><th style='text-align:left'>{html.escape(str(k))}"
                                 f"</th><td>{html.escape(str(v))}</td></tr>"
                                 for k, v in rows) + "</table>"
     report = mne.Report(title="bcicore calibration", verbose=False)
     report.add_html(table, title="Summary")
-    for title, make in (("Per-class spectra", lambda: _spectra_figure(fit, protocol)),
-                        ("Confusion matrix", lambda: _confusion_figure(fit)),
-                        ("Accuracy vs window length", lambda: _window_figure(fit))):
+    for title, make in figures:
         fig = make()
         report.add_figure(fig, title=title)
         plt.close(fig)

@@ -70,6 +70,7 @@ class PageView:
         self.reconnect = check_positive(reconnect, "reconnect")
         self.screen: dict[str, Any] | None = None
         self.plant: dict[str, Any] | None = None
+        self.grid: dict[str, Any] | None = None
         self.room: dict[str, Any] | None = None
         self.connected = False
         self.n_messages = 0
@@ -90,6 +91,13 @@ class PageView:
                                         name="bcicore-page-view", daemon=True)
         self._thread.start()
         return self
+
+    def _chunk(self) -> np.ndarray:
+        """The next ``chunk`` samples (n_channels, chunk) of what the subject attends."""
+        return self.eeg.read(self._attend(), self.chunk)
+
+    def _close(self) -> None:
+        """Release what :meth:`run` opened besides the outlet and the page view."""
 
     def stop(self) -> None:
         self._stop.set()
@@ -144,6 +152,8 @@ class PageView:
                     self.screen_time = time.monotonic()
                 self.screen = m
                 self.n_screens += 1
+            elif kind == "grid":  # the P300 page's state
+                self.grid = m
             elif kind == "plant":
                 self.plant = m
             elif kind == "room":
@@ -211,14 +221,13 @@ class VirtualSubject:
         if snr is None:
             if not (isinstance(accuracy, int | float) and 0 < accuracy < 1):
                 raise ValidationError("accuracy", "a fraction in (0, 1)", accuracy)
-            snr = float(np.asarray(snr_for_accuracy(accuracy)).ravel()[0])
+            snr = self._snr_for(accuracy)
         self.snr = float(snr)
         self.chunk = check_int(chunk, "chunk", 1)
         self.sfreq = check_positive(sfreq, "sfreq")
         self.name = str(name)
-        self.eeg = SyntheticSSVEPStream(freqs, snr=self.snr, sfreq=self.sfreq,
-                                        n_channels=check_int(n_channels, "n_channels", 1),
-                                        random_state=random_state)
+        self.eeg = self._make_eeg(freqs, check_int(n_channels, "n_channels", 1),
+                                  random_state)
         self.ch_names = list(self.eeg.ch_names)
         self._url = url
         self.view: PageView | None = None
@@ -233,6 +242,18 @@ class VirtualSubject:
         self._outlet: Any = None
         self._log = None if log is None else open(log, "a", buffering=1)  # noqa: SIM115
         self._t0 = 0.0
+        #: Seconds each sample is published after its time stamp (an amplifier's buffer).
+        self.latency = 0.0
+
+    log_key = "hz"  # what the log says was attended
+
+    @staticmethod
+    def _snr_for(accuracy: float) -> float:
+        return float(np.asarray(snr_for_accuracy(accuracy)).ravel()[0])
+
+    def _make_eeg(self, freqs: Any, n_channels: int, random_state: Any) -> Any:
+        return SyntheticSSVEPStream(freqs, snr=self.snr, sfreq=self.sfreq,
+                                    n_channels=n_channels, random_state=random_state)
 
     def _open(self) -> Any:
         try:
@@ -269,7 +290,7 @@ class VirtualSubject:
             self.attended = hz
             if self._log is not None:
                 t = self._t0 + self.n_samples / self.sfreq
-                self._log.write(json.dumps({"t": t, "hz": hz}) + "\n")
+                self._log.write(json.dumps({"t": t, self.log_key: hz}) + "\n")
         return hz
 
     def _attention(self) -> float | None:
@@ -302,22 +323,31 @@ class VirtualSubject:
                 if now >= end:
                     break
                 self._connect()
-                due = int((now - t0) * self.sfreq) - self.n_samples
+                due = int((now - self.latency - t0) * self.sfreq) - self.n_samples
                 while due >= self.chunk:  # behind (a busy machine): catch up, as a buffer
-                    x = self.eeg.read(self._attend(), self.chunk)
+                    x = self._chunk()
                     stamps = t0 + (self.n_samples + np.arange(self.chunk)) / self.sfreq
                     self._outlet.push_chunk(np.ascontiguousarray(x.T, dtype=np.float32),
                                             stamps)
                     self.n_samples += self.chunk
                     due -= self.chunk
-                wait = t0 + (self.n_samples + self.chunk) / self.sfreq - float(local_clock())
+                wait = t0 + self.latency + (self.n_samples + self.chunk) / self.sfreq \
+                    - float(local_clock())
                 self._stop.wait(max(0.0, min(wait, period)))
         finally:
+            self._close()
             if self.view is not None:
                 self.view.stop()
             if self._log is not None:
                 self._log.close()
             self._outlet = None
+
+    def _chunk(self) -> np.ndarray:
+        """The next ``chunk`` samples (n_channels, chunk) of what the subject attends."""
+        return self.eeg.read(self._attend(), self.chunk)
+
+    def _close(self) -> None:
+        """Release what :meth:`run` opened besides the outlet and the page view."""
 
     def stop(self) -> None:
         self._stop.set()

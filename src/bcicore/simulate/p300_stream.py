@@ -269,6 +269,25 @@ class SyntheticP300Stream(P300StreamSimulator):
         super().stop_trial()
         self._queue = [(s, c) for s, c in self._queue if s < self.n_samples]
 
+    def flash(self, sample: int, code: int) -> None:
+        """A flash this stream did not schedule (a page's): evoke its ERP at ``sample``.
+
+        The flash is a target when ``code`` is a row or column of the cell attended when
+        its sample is streamed. A flash whose onset was streamed already (a marker that
+        arrived late) adds the part of its ERP still to come.
+
+        Parameters
+        ----------
+        sample : int
+            Onset, in samples since the stream started.
+        code : int
+            Stimulus code (grid rows 1..R, columns R+1..R+C).
+        """
+        check_int(sample, "sample", 0)
+        check_int(code, "code", 1, self.grid.n_codes)
+        self._queue.append((int(sample), int(code)))
+        self._queue.sort()
+
     def _flashes_in(self, first: int, stop: int) -> list[FlashRecord]:
         out = [f for f in self._pending if first <= f.sample < stop]
         self._pending = [f for f in self._pending if f.sample >= stop]
@@ -288,7 +307,9 @@ class SyntheticP300Stream(P300StreamSimulator):
             self.flashes.append(rec)
             self._pending.append(rec)
             i = onset - first
-            self._overlay[:, i:i + self._erp_len] += self._erp(target)
+            erp = self._erp(target)[:, max(0, -i):]  # a late flash: what is still to come
+            j = max(0, i)
+            self._overlay[:, j:j + erp.shape[1]] += erp
         if not self._queue:
             self._trial = False  # the schedule is spent
         out = self.noise_std * x + self._overlay[:, :n]

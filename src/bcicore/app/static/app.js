@@ -208,7 +208,7 @@
   const p300 = { cells: [], plan: null, fk: 0, decodedLeft: 0 };
   function grid(m) {
     app.grid = m; app.refreshRate = m.refresh_rate || app.refreshRate;
-    $("title").textContent = "P300 command grid";
+    $("title").textContent = m.title || "P300 command grid";
     $("grid").classList.remove("hidden"); $("tiles").classList.add("hidden");
     const box = $("grid"); box.innerHTML = ""; p300.cells = [];
     box.style.gridTemplateColumns = "repeat(" + m.labels[0].length + ", 120px)";
@@ -217,6 +217,8 @@
       box.appendChild(el); p300.cells[r].push(el); }); });
     cursor(m.cursor); p300.lit = null;
     if (m.last) decision(m.last, true);
+    const cue = m.calibration && m.calibration.cell;  // a calibration: the cued cell framed
+    if (cue && p300.cells[cue[0]]) p300.cells[cue[0]][cue[1]].classList.add("cued");
   }
   function cursor(rc) {
     p300.cells.forEach((row, r) => row.forEach((el, c) => el.classList.toggle("cursor", r === rc[0] && c === rc[1])));
