@@ -242,3 +242,72 @@ def test_an_unwritable_out_and_a_p300_session_subject_exit_2(tmp_path):
         run = _bcicore(cmd)
         assert run.returncode == 2, run.stderr
         assert "Traceback" not in run.stderr and len(run.stderr.strip().splitlines()) == 1
+
+
+def test_the_p300_subject_answers_the_pages_flashes_of_the_cued_cell(tmp_path):
+    """A real page server (no browser: the test publishes the flash onsets as the page
+    would), the subject following it as a read-only tab, its EEG read over LSL: the
+    flashes of the cued cell's row and column carry the P300."""
+    pytest.importorskip("aiohttp", reason="the page needs the app extra")
+    pytest.importorskip("mne_lsl", reason="the EEG and the markers go over LSL")
+    import threading
+    import time
+
+    from bcicore.app.markers import clock
+    from bcicore.app.server import AppServer
+    from bcicore.live.virtual_p300 import P300VirtualSubject
+    from bcicore.stream.sources import LSLSource
+
+    tag = f"p3vs-{os.getpid()}"
+    screens = P300CalibrationGrid(random_state=0)
+    server = AppServer(screens, port=0, marker_name=tag)
+    url = server.start()
+    subject = P300VirtualSubject(url, snr=3.0, markers=tag, name=tag, random_state=1,
+                                 log=tmp_path / "attention.jsonl")
+    runner = threading.Thread(target=subject.run, args=(60.0,), daemon=True)
+    runner.start()
+    source = None
+    try:
+        source = LSLSource(tag, timeout=30.0, stall_timeout=30.0)
+        server.push(screens.cue(1, 1, "@FWRD"))
+        chunks, stamps = [], []
+
+        def read(seconds):
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                x, ts = source.read(timeout=0.2)
+                chunks.append(x)
+                stamps.append(ts)
+
+        read(4.0)  # the subject finds the page and the flash stream
+        assert subject.view is not None and subject.view.grid is not None
+        sched = FlashSchedule(screens.grid, 3, random_state=2)
+        onsets = []
+        start = clock() + 0.5
+        for j, (t, code) in enumerate(zip(sched.onsets, sched.codes)):
+            while clock() < start + t:
+                read(0.01)
+            onsets.append(clock())
+            server.markers.push({"kind": "flash", "id": 1, "index": j, "code": int(code)},
+                                onsets[-1])
+        read(2.0)
+    finally:
+        subject.stop()
+        runner.join(10.0)
+        if source is not None:
+            source.close()
+        server.stop()
+    assert subject.n_flashes == 24 and subject.n_samples > 0
+    assert subject.chunk == 8 and subject.sfreq == 256.0
+    data, ts = np.concatenate(chunks, axis=1), np.concatenate(stamps)
+    samples = np.searchsorted(ts, onsets)
+    from bcicore.p300 import epochs_from_events
+
+    X = epochs_from_events(data, 256.0, samples, 0.0, 0.6)
+    target = np.isin(sched.codes, screens.grid.codes_of("@FWRD"))
+    p3 = slice(int(0.25 * 256), int(0.42 * 256))
+    gap = X[target][:, -1, p3].mean() - X[~target][:, -1, p3].mean()
+    assert gap > 10e-6  # the subject's P3 (SNR 3 x 10 µV background) on the back channel
+    log = [json.loads(line) for line in (tmp_path / "attention.jsonl").read_text()
+           .splitlines()]
+    assert {"t", "cell"} <= set(log[-1]) and log[-1]["cell"] == "@FWRD"
