@@ -7,6 +7,10 @@ the virtual subject in a third process following the page as a read-only tab. Th
 calibration is short (3 trials per class of 3 s); the session runs ~50 s of wall-clock
 time with the robot in Study I's room and the skill store in SQLite. Nothing here asserts
 a time: the limits below are timeouts for a busy 2-core machine.
+
+The P300 calibration the same way (``bcicore calibrate --paradigm p300``, 4 cued cells x
+2 repetitions: 64 flashes, 16 of them targets), the P300 virtual subject answering the
+page's own flash onsets.
 """
 
 from __future__ import annotations
@@ -19,12 +23,13 @@ import pytest
 
 pytest.importorskip("aiohttp", reason="the page and the virtual subject need the app extra")
 pytest.importorskip("mne_lsl", reason="the EEG and the markers go over LSL (lsl extra)")
-pytest.importorskip("pymunk", reason="the session's robot needs the robot extra (pymunk)")
 
 from bcicore.app.browser import Browser, find_chromium  # noqa: E402
 from bcicore.errors import ValidationError  # noqa: E402
 from bcicore.live.processes import page_address, start_command, stop_command  # noqa: E402
 from bcicore.live.session import replay_session  # noqa: E402
+from bcicore.p300.calibration import CalibratedP300  # noqa: E402
+from bcicore.p300.online import P300StreamDetector  # noqa: E402
 from bcicore.persistence import load_decoder  # noqa: E402
 from bcicore.stream.recording import read_events, read_recording  # noqa: E402
 
@@ -33,6 +38,7 @@ pytestmark = pytest.mark.skipif(find_chromium() is None,
 
 
 def test_calibrate_then_a_session_with_the_virtual_subject(tmp_path):
+    pytest.importorskip("pymunk", reason="the session's robot needs the robot extra")
     stream = f"vs-{os.getpid()}"
     cal, ses = tmp_path / "calibration", tmp_path / "session"
     store = tmp_path / "skills.db"
@@ -112,3 +118,47 @@ def test_calibrate_then_a_session_with_the_virtual_subject(tmp_path):
     # the recording replays through the saved decoder to the live decisions, hop for hop
     assert out["replay"]["matches"], out["replay"]
     assert replay_session(ses / "recording", cal / "decoder")["matches"]
+
+
+def test_a_p300_calibration_on_the_page_with_the_virtual_subject(tmp_path):
+    stream = f"vs3-{os.getpid()}"
+    cal, url = tmp_path / "calibration", tmp_path / "cal.url"
+    subject = start_command(["virtual-subject", "--paradigm", "p300", "--url-file",
+                             str(url), "--snr", "2.0", "--name", stream, "--markers",
+                             f"{stream}-cal", "--seed", "3"], log=tmp_path / "vs.log")
+    calib = None
+    try:
+        calib = start_command(["calibrate", "--paradigm", "p300", "--stream", stream,
+                               "--out", str(cal), "--port", "0", "--url-file", str(url),
+                               "--sequences", "4", "--repetitions", "2", "--folds", "4",
+                               "--stall-timeout", "10", "--marker-name", f"{stream}-cal"],
+                              log=tmp_path / "cal.log")
+        with Browser() as browser:
+            page = browser.new_page(page_address(url, calib, 120))
+            page.wait_for("window.bcicoreApp && bcicoreApp.role === 'controller'", timeout=60)
+            page.wait_for("bcicoreApp.grid && bcicoreApp.grid.calibration", timeout=120)
+            assert calib.wait(900) == 0, (tmp_path / "cal.log").read_text()[-3000:]
+            page.close()
+    finally:
+        if calib is not None:
+            stop_command(calib)  # a failed wait leaves no command behind
+        stop_command(subject)
+    summary = json.loads((cal / "calibration.json").read_text())
+    print("P300 e2e summary:", json.dumps({k: summary[k] for k in (
+        "cv_auc", "cv_auc_ci95", "cv_auc_folds", "accuracy_vs_repetitions", "flashes_used",
+        "targets", "threshold")}))
+    assert summary["sequences_used"] == 4 and summary["flashes_used"] == 64
+    assert summary["targets"] == 16 and summary["classifier"] == "p300-ensemble"
+    assert summary["cv_auc"] >= 0.75  # chance 0.5; an SNR-2 subject
+    assert list(summary["accuracy_vs_repetitions"]) == ["1", "2"]
+    assert (cal / "report.html").stat().st_size > 10_000
+    raw = read_recording(cal / "recording")  # MNE reads it back, flashes annotated
+    assert raw.info["sfreq"] == 256.0 and len(raw.ch_names) == 8
+    flashes = [d for d in raw.annotations.description if '"kind":"flash"' in d]
+    assert len(flashes) == 64
+    sidecar = json.loads((cal / "recording" / "recording.json").read_text())
+    assert sidecar["protocol"]["paradigm"] == "p300"
+    saved = load_decoder(cal / "decoder", sfreq=256.0, ch_names=raw.ch_names)
+    assert isinstance(saved.detector, P300StreamDetector)
+    assert isinstance(saved.detector.classifier, CalibratedP300)
+    assert saved.detector.n_repetitions == 2

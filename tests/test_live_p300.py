@@ -67,7 +67,8 @@ def test_the_calibration_grid_cues_a_cell_and_plays_one_schedule_per_sequence():
     assert flashes["type"] == "flashes" and len(flashes["codes"]) == 16
     assert screens.paused  # one schedule: the loop waits for the next sequence
     assert screens.pause().messages[0]["calibration"]["phase"] == "pause"
-    assert screens.decision(Decision(label="@FWRD", scores=np.ones(16) / 16, time=1.0, confident=True)) is None
+    decided = Decision(label="@FWRD", scores=np.ones(16) / 16, time=1.0, confident=True)
+    assert screens.decision(decided) is None
     assert screens.selection(3) is None and screens.key("Enter") is None
     done = screens.done().messages[0]
     assert done["calibration"]["phase"] == "done" and done["calibration"]["cell"] is None

@@ -42,7 +42,27 @@ class _CueMenu:
         self.title = "Calibration"
 
 
-class CalibrationScreens(SsvepScreens):
+class _DriverPaced:
+    """What the calibration screens share: the driver paces them, so decisions,
+    selections and keys change nothing (inputs to select are counted as ignored)."""
+
+    n_ignored: int
+
+    def select(self, index: Any) -> Update | None:
+        self.n_ignored += 1  # nothing to select in a calibration
+        return None
+
+    def decision(self, decision: Any) -> Update | None:
+        return self.select(decision)
+
+    def selection(self, selection: Any) -> Update | None:
+        return self.select(selection)
+
+    def key(self, key: str) -> Update | None:
+        return None  # the driver paces the trials; keys change nothing
+
+
+class CalibrationScreens(_DriverPaced, SsvepScreens):
     """Cued SSVEP trials: every tile flickers, the cue says which one to look at.
 
     Parameters
@@ -110,15 +130,9 @@ class CalibrationScreens(SsvepScreens):
         self.cue_index = None
         return self._phase("done")
 
-    def select(self, index: int) -> Update | None:
-        self.n_ignored += 1  # nothing to select in a calibration
-        return None
-
-    def key(self, key: str) -> Update | None:
-        return None  # the driver paces the trials; keys change nothing
 
 
-class P300CalibrationGrid(P300Grid):
+class P300CalibrationGrid(_DriverPaced, P300Grid):
     """Cued P300 sequences: the cue names a cell, then one schedule of flashes plays.
 
     Parameters
@@ -178,14 +192,3 @@ class P300CalibrationGrid(P300Grid):
         self.cue_label = None
         self.paused = True
         return self._phase("done")
-
-    def decision(self, decision: Any) -> Update | None:
-        self.n_ignored += 1  # nothing is selected in a calibration
-        return None
-
-    def selection(self, selection: Any) -> Update | None:
-        self.n_ignored += 1
-        return None
-
-    def key(self, key: str) -> Update | None:
-        return None  # the driver paces the sequences; keys change nothing

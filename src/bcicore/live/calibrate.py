@@ -37,7 +37,7 @@ from ..stream.recording import read_markers, read_timestamps
 
 __all__ = ["CalibrationProtocol", "CalibrationResult", "run_trials", "drive_trials",
            "calibration_trials", "marker_code", "recording_sfreq", "Trials",
-           "check_seconds", "sleep_unless"]
+           "check_seconds", "sleep_unless", "show_cue"]
 
 logger = logging.getLogger("bcicore.live")
 
@@ -150,12 +150,9 @@ def run_trials(server: Any, screens: Any, protocol: CalibrationProtocol, *,
         if on_trial is not None:
             on_trial(k, len(order), index)
         freq = 0.0 if index is None else protocol.freqs[index]
-        cue = {"kind": "cue", "trial": k, "cue": index, "freq": freq}
-        server.push(screens.cue(k, len(order), index))
-        server.markers.push(cue, now())
-        result.cues.append(cue)
-        sleep_unless(protocol.cue, stop)
-        if stop.is_set():
+        if not show_cue(server, screens.cue(k, len(order), index),
+                        {"kind": "cue", "trial": k, "cue": index, "freq": freq},
+                        protocol.cue, stop, result, now):
             return
         server.push(screens.flicker())
         server.markers.push({"kind": "flicker", "trial": k, "freq": freq}, now())
@@ -166,6 +163,18 @@ def run_trials(server: Any, screens: Any, protocol: CalibrationProtocol, *,
 
     return drive_trials(server, screens, order, play, source=source, markers=markers,
                         page_timeout=page_timeout)
+
+
+def show_cue(server: Any, update: Any, cue: dict[str, Any], seconds: float,
+             stop: threading.Event, result: CalibrationResult,
+             now: Callable[[], float]) -> bool:
+    """Show a trial's cue screen, publish its marker, wait ``seconds``; False if the run
+    was stopped meanwhile."""
+    server.push(update)
+    server.markers.push(cue, now())
+    result.cues.append(cue)
+    sleep_unless(seconds, stop)
+    return not stop.is_set()
 
 
 def drive_trials(server: Any, screens: Any, order: list[Any],

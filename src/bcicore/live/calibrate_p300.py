@@ -33,6 +33,7 @@ from .calibrate import (
     drive_trials,
     marker_code,
     recording_sfreq,
+    show_cue,
     sleep_unless,
 )
 
@@ -140,11 +141,8 @@ def run_sequences(server: Any, screens: Any, protocol: P300CalibrationProtocol, 
             on_trial(k, len(order), label)
         cue = {"kind": "cue", "trial": k, "cell": label,
                "codes": list(protocol.grid.codes_of(label))}
-        server.push(screens.cue(k, len(order), label))
-        server.markers.push(cue, now())
-        result.cues.append(cue)
-        sleep_unless(protocol.cue, stop)
-        if stop.is_set():
+        if not show_cue(server, screens.cue(k, len(order), label), cue, protocol.cue, stop,
+                        result, now):
             return
         schedule = screens.schedule_id + 1  # the grid plays one schedule per flash()
         server.markers.push({"kind": "flashes", "trial": k, "schedule": schedule}, now())
@@ -225,7 +223,7 @@ def p300_flashes(folder, tmax: float = 0.6, n_codes: int | None = None,
         s = int(np.searchsorted(stamps, ts))
         if 0 < s and s + n <= stamps.size:
             kept.append((s, c, trial, index // per_rep, c in cues[trial][1]))
-    cols = list(zip(*kept)) if kept else [[]] * 5
+    cols: list[Any] = list(zip(*kept)) if kept else [()] * 5
     return Flashes(np.asarray(cols[0], np.int64), np.asarray(cols[1], np.int64),
                    np.asarray(cols[2], np.int64), np.asarray(cols[3], np.int64),
                    np.asarray(cols[4], bool), {k: v[0] for k, v in cues.items()},

@@ -140,17 +140,8 @@ class P300VirtualSubject(VirtualSubject):
         self.eeg.attend(self._attend())
         return self.eeg.read(self.chunk)[0]
 
-    def _attention(self) -> str | None:
-        assert self.view is not None
-        try:
-            label = self.attention(self.view)
-        except Exception:  # an attention model's bug must not stop the amplifier
-            logger.exception("attention failed; the subject attends no cell")
-            label = None
-        if label is not None and label not in self._cells:
-            self.n_unknown += 1
-            label = None  # a cell this subject's grid does not have
-        return label
+    def _known(self, label: Any) -> Any:
+        return label if label in self._cells else None
 
     def _close(self) -> None:
         self._stop.set()

@@ -92,13 +92,6 @@ class PageView:
         self._thread.start()
         return self
 
-    def _chunk(self) -> np.ndarray:
-        """The next ``chunk`` samples (n_channels, chunk) of what the subject attends."""
-        return self.eeg.read(self._attend(), self.chunk)
-
-    def _close(self) -> None:
-        """Release what :meth:`run` opened besides the outlet and the page view."""
-
     def stop(self) -> None:
         self._stop.set()
         if self._thread is not None:
@@ -234,7 +227,7 @@ class VirtualSubject:
         if not callable(url):
             self.view = PageView(url)
         self.attention = attention or calibration_attention
-        self.attended: float | None = None
+        self.attended: Any = None  # Hz (SSVEP), a cell label (P300), None: rest
         self.n_samples = 0
         self.n_switches = 0
         self.n_unknown = 0
@@ -275,7 +268,7 @@ class VirtualSubject:
             if url:
                 self.view = PageView(url).start()
 
-    def _attend(self) -> float | None:
+    def _attend(self) -> Any:
         if self.view is None:
             return None  # no page yet: the subject rests
         screen = self.view.screen
@@ -293,19 +286,25 @@ class VirtualSubject:
                 self._log.write(json.dumps({"t": t, self.log_key: hz}) + "\n")
         return hz
 
-    def _attention(self) -> float | None:
+    def _attention(self) -> Any:
         assert self.view is not None
         try:
-            hz = self.attention(self.view)
+            what = self.attention(self.view)
         except Exception:  # an attention model's bug must not stop the amplifier
             logger.exception("attention failed; the subject rests")
-            hz = None
-        if hz is not None and not np.isclose(self.eeg.freqs, hz, atol=1e-6).any():
-            self.n_unknown += 1
-            hz = None  # a stimulus this subject was not built for: no response
-        elif hz is not None:
-            hz = float(self.eeg.freqs[np.argmin(np.abs(self.eeg.freqs - hz))])
-        return hz
+            what = None
+        if what is None:
+            return None
+        known = self._known(what)
+        if known is None:
+            self.n_unknown += 1  # a stimulus this subject was not built for: no response
+        return known
+
+    def _known(self, hz: Any) -> Any:
+        """The stimulus ``hz`` as this subject's EEG knows it, None if it does not."""
+        if not np.isclose(self.eeg.freqs, hz, atol=1e-6).any():
+            return None
+        return float(self.eeg.freqs[np.argmin(np.abs(self.eeg.freqs - hz))])
 
     def run(self, duration: float | None = None) -> None:
         """Follow the page and publish EEG for ``duration`` s (None: until :meth:`stop`)."""

@@ -278,10 +278,9 @@ class SyntheticP300Stream(P300StreamSimulator):
 
         Parameters
         ----------
-        sample : int
-            Onset, in samples since the stream started.
-        code : int
-            Stimulus code (grid rows 1..R, columns R+1..R+C).
+        sample, code : int
+            As :class:`FlashRecord`'s: the onset (samples since the stream started) and
+            the row or column flashed.
         """
         check_int(sample, "sample", 0)
         check_int(code, "code", 1, self.grid.n_codes)
