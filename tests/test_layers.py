@@ -24,11 +24,11 @@ ALLOWED = Counter({
     ("cli.py", ".app.cli"): 1, ("cli.py", ".replay"): 2, ("cli.py", ".p300.speller"): 1,
     ("cli.py", ".stream.runner"): 1, ("cli.py", ".stream.sources"): 1,
     # the live commands' handlers: their parsers are part of `bcicore --help` (core only)
-    ("live/commands.py", "..app.calibration"): 1, ("live/commands.py", "..app.server"): 1,
-    ("live/commands.py", "..persistence"): 2, ("live/commands.py", "..stream.recorder"): 2,
-    ("live/commands.py", "..stream.sources"): 2, ("live/commands.py", ".calibrate"): 1,
-    ("live/commands.py", ".fitting"): 1, ("live/commands.py", ".virtual_subject"): 1,
-    ("live/commands.py", ".session"): 2,
+    # (calibrate: one module, bcicore.live.calibrate_command, imports the rest at its top)
+    ("live/commands.py", ".calibrate_command"): 1,
+    ("live/commands.py", "..persistence"): 1, ("live/commands.py", "..stream.recorder"): 1,
+    ("live/commands.py", "..stream.sources"): 1, ("live/commands.py", ".virtual_subject"): 1,
+    ("live/commands.py", ".virtual_p300"): 1, ("live/commands.py", ".session"): 2,
 })
 
 

@@ -37,31 +37,38 @@ pytestmark = pytest.mark.skipif(find_chromium() is None,
                                 reason="needs Chromium: apt-get install -y chromium")
 
 
-def test_calibrate_then_a_session_with_the_virtual_subject(tmp_path):
-    pytest.importorskip("pymunk", reason="the session's robot needs the robot extra")
-    stream = f"vs-{os.getpid()}"
-    cal, ses = tmp_path / "calibration", tmp_path / "session"
-    store = tmp_path / "skills.db"
-    url_cal, url_ses = tmp_path / "cal.url", tmp_path / "ses.url"
-    subject = start_command(["virtual-subject", "--url-file", str(url_cal), "--snr", "1.0",
-                             "--name", stream, "--seed", "3"], log=tmp_path / "vs1.log")
+def _calibrate_on_page(tmp_path, subject_argv, calibrate_argv, url_file, shown):
+    """The virtual subject and ``bcicore calibrate`` as child processes, the page in
+    Chromium (the controlling tab) until the calibration has ended with status 0."""
+    subject = start_command(subject_argv, log=tmp_path / "vs1.log")
     calib = None
     try:
-        calib = start_command(["calibrate", "--stream", stream, "--out", str(cal),
-                               "--port", "0", "--url-file", str(url_cal),
-                               "--trials-per-class", "3", "--duration", "3", "--pause", "1",
-                               "--cue", "0.5", "--folds", "3", "--stall-timeout", "10",
-                               "--marker-name", f"{stream}-cal"], log=tmp_path / "cal.log")
+        calib = start_command(calibrate_argv, log=tmp_path / "cal.log")
         with Browser() as browser:
-            page = browser.new_page(page_address(url_cal, calib, 120))
+            page = browser.new_page(page_address(url_file, calib, 120))
             page.wait_for("window.bcicoreApp && bcicoreApp.role === 'controller'", timeout=60)
-            page.wait_for("bcicoreApp.screen && bcicoreApp.screen.calibration", timeout=120)
+            page.wait_for(shown, timeout=120)
             assert calib.wait(900) == 0, (tmp_path / "cal.log").read_text()[-3000:]
             page.close()
     finally:
         if calib is not None:
             stop_command(calib)  # a failed wait leaves no command behind
         stop_command(subject)
+
+
+def test_calibrate_then_a_session_with_the_virtual_subject(tmp_path):
+    pytest.importorskip("pymunk", reason="the session's robot needs the robot extra")
+    stream = f"vs-{os.getpid()}"
+    cal, ses = tmp_path / "calibration", tmp_path / "session"
+    store = tmp_path / "skills.db"
+    url_cal, url_ses = tmp_path / "cal.url", tmp_path / "ses.url"
+    _calibrate_on_page(tmp_path, ["virtual-subject", "--url-file", str(url_cal), "--snr",
+                                  "1.0", "--name", stream, "--seed", "3"],
+                       ["calibrate", "--stream", stream, "--out", str(cal), "--port", "0",
+                        "--url-file", str(url_cal), "--trials-per-class", "3", "--duration",
+                        "3", "--pause", "1", "--cue", "0.5", "--folds", "3",
+                        "--stall-timeout", "10", "--marker-name", f"{stream}-cal"],
+                       url_cal, "bcicoreApp.screen && bcicoreApp.screen.calibration")
     summary = json.loads((cal / "calibration.json").read_text())
     assert summary["trials_used"] == 12 and summary["trials_page_onset"] >= 10
     assert summary["cv_accuracy"] >= 0.5  # 4 classes: chance 0.25; an SNR-1 subject
@@ -123,26 +130,14 @@ def test_calibrate_then_a_session_with_the_virtual_subject(tmp_path):
 def test_a_p300_calibration_on_the_page_with_the_virtual_subject(tmp_path):
     stream = f"vs3-{os.getpid()}"
     cal, url = tmp_path / "calibration", tmp_path / "cal.url"
-    subject = start_command(["virtual-subject", "--paradigm", "p300", "--url-file",
-                             str(url), "--snr", "2.0", "--name", stream, "--markers",
-                             f"{stream}-cal", "--seed", "3"], log=tmp_path / "vs.log")
-    calib = None
-    try:
-        calib = start_command(["calibrate", "--paradigm", "p300", "--stream", stream,
-                               "--out", str(cal), "--port", "0", "--url-file", str(url),
-                               "--sequences", "4", "--repetitions", "2", "--folds", "4",
-                               "--stall-timeout", "10", "--marker-name", f"{stream}-cal"],
-                              log=tmp_path / "cal.log")
-        with Browser() as browser:
-            page = browser.new_page(page_address(url, calib, 120))
-            page.wait_for("window.bcicoreApp && bcicoreApp.role === 'controller'", timeout=60)
-            page.wait_for("bcicoreApp.grid && bcicoreApp.grid.calibration", timeout=120)
-            assert calib.wait(900) == 0, (tmp_path / "cal.log").read_text()[-3000:]
-            page.close()
-    finally:
-        if calib is not None:
-            stop_command(calib)  # a failed wait leaves no command behind
-        stop_command(subject)
+    _calibrate_on_page(tmp_path, ["virtual-subject", "--paradigm", "p300", "--url-file",
+                                  str(url), "--snr", "2.0", "--name", stream, "--markers",
+                                  f"{stream}-cal", "--seed", "3"],
+                       ["calibrate", "--paradigm", "p300", "--stream", stream, "--out",
+                        str(cal), "--port", "0", "--url-file", str(url), "--sequences", "4",
+                        "--repetitions", "2", "--folds", "4", "--stall-timeout", "10",
+                        "--marker-name", f"{stream}-cal"],
+                       url, "bcicoreApp.grid && bcicoreApp.grid.calibration")
     summary = json.loads((cal / "calibration.json").read_text())
     print("P300 e2e summary:", json.dumps({k: summary[k] for k in (
         "cv_auc", "cv_auc_ci95", "cv_auc_folds", "accuracy_vs_repetitions", "flashes_used",
