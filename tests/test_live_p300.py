@@ -312,3 +312,93 @@ def test_the_p300_subject_answers_the_pages_flashes_of_the_cued_cell(tmp_path):
     log = [json.loads(line) for line in (tmp_path / "attention.jsonl").read_text()
            .splitlines()]
     assert {"t", "cell"} <= set(log[-1]) and log[-1]["cell"] == "@FWRD"
+
+
+class _GridPage:
+    """The page server as the P300 driver sees it: it plays every schedule the grid is
+    asked for at once (the real server and page run in tests/test_live_e2e.py)."""
+
+    url = "http://127.0.0.1:1/?token=x"
+
+    def __init__(self, screens, interrupt_at=None):
+        self.screens, self.interrupt_at = screens, interrupt_at
+        self.shown, self.events = [], []
+        self.markers = self  # push(event, t): the driver's markers
+
+    def controller_state(self):
+        return {"connected": True, "focused": True, "synced": True}
+
+    def push(self, update, t=None):
+        if t is not None:  # a marker
+            self.events.append(update)
+            return
+        self.shown.append(update.messages[0])
+        phase = update.messages[0].get("calibration", {}).get("phase")
+        if phase == "cue" and update.messages[0]["calibration"]["trial"] == \
+                self.interrupt_at:
+            raise KeyboardInterrupt
+        if phase == "flash":
+            self.screens.new_schedule()
+            self.screens.played = self.screens.schedule_id
+
+
+def test_a_stalled_amplifier_or_ctrl_c_ends_the_p300_run_with_the_recording_readable(
+        tmp_path):
+    """A real LSL outlet that stops sending mid-calibration, read through LSLSource into
+    the Recorder: the run stops and says why, the recording is closed and MNE reads it."""
+    pytest.importorskip("mne_lsl", reason="the EEG goes over LSL")
+    import threading
+    import time
+
+    from mne_lsl.lsl import StreamInfo, StreamOutlet, local_clock
+
+    from bcicore.live.calibrate_command import stopped_status
+    from bcicore.live.calibrate_p300 import run_sequences
+    from bcicore.stream.recording import read_recording
+    from bcicore.stream.sources import LSLSource
+
+    name = f"p3stall-{os.getpid()}"
+    info = StreamInfo(name, "EEG", 2, 256.0, "float32", f"{name}-uid")
+    outlet = StreamOutlet(info, chunk_size=8)
+    halt = threading.Event()
+
+    def amplifier(seconds):
+        t0, n = local_clock(), 0
+        while not halt.is_set() and local_clock() - t0 < seconds:
+            while n < (local_clock() - t0) * 256.0:
+                outlet.push_chunk(np.zeros((8, 2), np.float32) + 1e-6,
+                                  t0 + (n + np.arange(8)) / 256.0)
+                n += 8
+            time.sleep(0.01)
+
+    sender = threading.Thread(target=amplifier, args=(4.0,), daemon=True)
+    sender.start()
+    protocol = P300CalibrationProtocol(n_sequences=16, n_repetitions=1, cue=0.2,
+                                       pause=0.5)
+    screens = P300CalibrationGrid(n_repetitions=1, random_state=0)
+    screens.configure(60.0)
+    source = LSLSource(name, timeout=20.0, stall_timeout=1.0)
+    try:
+        with Recorder.for_source(tmp_path / "recording", source,
+                                 protocol=protocol.to_dict(), fsync=False) as rec:
+            result = run_sequences(_GridPage(screens), screens, protocol,
+                                   source=rec.tee(source), page_timeout=5)
+    finally:
+        halt.set()
+        source.close()
+    assert result.stopped.startswith("eeg stalled"), result.stopped
+    assert 0 < result.n_shown < protocol.n_sequences
+    with pytest.raises(Exception, match="eeg stalled"):
+        stopped_status(result, 0, "sequences", tmp_path / "recording")
+    raw = read_recording(tmp_path / "recording")  # closed and readable
+    assert raw.n_times > 256 and raw.info["sfreq"] == 256.0
+    # Ctrl-C at the second cue: the run ends "interrupted", the command exits 130
+    screens = P300CalibrationGrid(n_repetitions=1, random_state=0)
+    screens.configure(60.0)
+    page = _GridPage(screens, interrupt_at=2)
+    result = run_sequences(page, screens, P300CalibrationProtocol(cue=0.0, pause=0.0),
+                           page_timeout=5)
+    assert result.stopped == "interrupted" and result.n_shown == 1
+    assert page.shown[-1]["calibration"]["phase"] == "done"
+    assert [e["kind"] for e in page.events] == ["cue", "flashes"]  # sequence 1 only
+    assert stopped_status(result, 1, "sequences", tmp_path) == 130
