@@ -233,6 +233,17 @@ def test_bad_p300_calibration_options_exit_2_with_one_line(tmp_path, extra, word
     assert not (tmp_path / "out").exists()  # refused before anything is made
 
 
+@pytest.mark.parametrize("extra, word", [(["--latency", "0"], "latency"),
+                                         (["--accuracy", "0.99"], "accuracy"),
+                                         (["--snr", "nan"], "snr")])
+def test_a_bad_p300_subject_exits_2_with_one_line(extra, word):
+    run = _bcicore(["virtual-subject", "--paradigm", "p300", "--duration", "1", "--url",
+                    "http://127.0.0.1:1/?token=x", *extra])
+    assert run.returncode == 2, run.stderr
+    lines = [x for x in run.stderr.strip().splitlines() if "INFO|" not in x]
+    assert len(lines) == 1 and word in lines[0] and "Traceback" not in run.stderr
+
+
 def test_an_unwritable_out_and_a_p300_session_subject_exit_2(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
