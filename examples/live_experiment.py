@@ -312,8 +312,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"subject {seed} done after {time.monotonic() - t0:.0f} s", flush=True)
     out = summarize(rows, sims, args.paradigm)
     out["command"] = (f"python examples/live_experiment.py --paradigm ssvep --subjects "
-                      f"{args.subjects} --seed {args.seed} --json "
-                      "docs/results/live_experiment.json"
+                      f"{args.subjects} --seed {args.seed} --trials-per-class "
+                      f"{args.trials_per_class} --duration {args.duration:g} --pause "
+                      f"{args.pause:g} --json docs/results/live_experiment.json"
                       + (f" (subjects of {' '.join(args.merge)}, joined with --collect or "
                          "--merge)" if args.merge else ""))
     out["wall_seconds"] = wall if args.merge else time.monotonic() - t0
