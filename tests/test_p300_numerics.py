@@ -122,7 +122,7 @@ def test_karcher_mean_of_one_matrix_and_of_commuting_matrices():
 def test_tangent_space_fit_transform_equals_fit_then_transform():
     C = _spd(np.random.default_rng(3), 120, 8, 0.8)
     ts = TangentSpace()
-    fitted_vectors = ts._fit_apply(C)
+    fitted_vectors = ts.fit_apply(C)
     np.testing.assert_allclose(fitted_vectors, TangentSpace().fit(C).transform(C),
                                rtol=0, atol=1e-12)
     np.testing.assert_array_equal(fitted_vectors, ts.transform(C))
