@@ -62,6 +62,10 @@ KNOWN: dict[str, str] = {
                              "even at the commit that wrote it (b56b279): the closed loop is "
                              "chaotic across CPUs (docs/robot.md); main and this branch give "
                              "the same figures as b56b279 does here",
+    "study2_stream": "re-run 2026-12-24, not yet regenerated: success up (GP day 1 0.975 -> "
+                     "0.992), false selections per minute watching up (GP 0.12 -> 1.19, "
+                     "GRNN 0.11 -> 0.72): the closed-loop bounds (max_wait: about a quarter) "
+                     "and policy changes since Dec 15 (docs/robot.md section 6.1)",
     "nao_gestures": "one IK error differs by 3e-9 relative (1.5e-12 rad): floating-point "
                     "noise of the iterative solver; equal at --rtol 1e-8",
     "fuzz": "regenerated 2026-12-24: the counts follow what is registered (plant:grid "
