@@ -307,6 +307,13 @@ def test_third_party_detectors_store_through_the_persistent_protocol(tmp_path):
         _same(saved.detector.update(x), det.update(x))
         assert saved.plugin == "detector:test-mean-power" and saved.classes == ["left",
                                                                                  "right"]
+        # a file of the development format (get_state) is refused, naming what to do
+        doc = json.loads((tmp_path / "tp.json").read_text())
+        doc["state"] = {"plugin": "test-mean-power", "custom": {}, "arrays": []}
+        (tmp_path / "old.json").write_text(json.dumps(doc))
+        (tmp_path / "old.npz").write_bytes((tmp_path / "tp.npz").read_bytes())
+        with pytest.raises(DataFormatError, match="save the detector again"):
+            load_decoder(tmp_path / "old")
     finally:
         plugins._registry["detector"].pop("test-mean-power", None)
     with pytest.raises(DataFormatError, match="not registered"):  # the plugin is gone
