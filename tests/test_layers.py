@@ -17,9 +17,10 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "bcicore"
 
 #: (file relative to src/bcicore, imported module as written) -> how many times
 ALLOWED = Counter({
-    # the app extra (aiohttp) loads only with the handler that serves
+    # the app extra (aiohttp: .probe, .measure, .server) loads only with the handler that
+    # serves; .screens brings bcicore.p300's numba kernels, paid only by a page that is served
     ("app/cli.py", ".screens"): 1, ("app/cli.py", ".probe"): 1, ("app/cli.py", ".measure"): 1,
-    ("app/cli.py", "..errors"): 1, ("app/cli.py", ".server"): 1,
+    ("app/cli.py", ".server"): 1,
     # `bcicore --help` without extras and without seconds of numba/scikit-learn imports
     ("cli.py", ".app.cli"): 1, ("cli.py", ".replay"): 2, ("cli.py", ".p300.speller"): 1,
     ("cli.py", ".stream.runner"): 1, ("cli.py", ".stream.sources"): 1,

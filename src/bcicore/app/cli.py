@@ -35,6 +35,7 @@ import threading
 from typing import Any
 
 from .._cli_common import HelpFormatter, add_page_options, add_plant_options
+from ..errors import BcicoreError
 from .plant import grid_actions
 from .plant_factory import make_plant, parse_plant_params
 
@@ -173,8 +174,7 @@ def run_app(args: argparse.Namespace) -> int:
                          images=args.images)
         print(json.dumps(result, indent=2))
         return 0
-    from ..errors import BcicoreError
-    from .server import AppServer
+    from .server import AppServer  # aiohttp: the app extra
 
     try:
         plant = _plant(args)
