@@ -91,6 +91,10 @@ parser.add_argument("--min-thresholds", type=float, nargs="+", default=[0.0, 0.9
 parser.add_argument("--adapt-rest-trials", type=int, default=4,
                     help="also run the policy with the rest model adapted to the held-out "
                     "session on its first K rest trials (not scored then); 0: not run")
+parser.add_argument("--within-se", type=float, default=1.0,
+                    help="leave-one-subject-out choice: standard errors of the paired "
+                         "target-success difference within which the candidate with fewer "
+                         "false selections is preferred (0: the highest success)")
 parser.add_argument("--json", type=Path, default=None, help="write the results here")
 parser.add_argument("--from-json", type=Path, default=None,
                     help="skip the evaluation: draw figures and tables from this JSON")
@@ -243,6 +247,14 @@ def _key(margin, floor):
     return f"rest_margin={margin:g}, min_threshold={'None' if floor is None else f'{floor:g}'}"
 
 
+def _conservative(key):
+    """How readily a candidate selects, a priori: a wider rest margin, then a higher
+    threshold floor, selects less readily (larger = more conservative)."""
+    params = dict(part.split("=") for part in key.split(", "))
+    floor = params["min_threshold"]
+    return (float(params["rest_margin"]), 0.0 if floor == "None" else float(floor))
+
+
 def _margin_candidates(policy_name):
     factory = plugins.get_factory("selection", policy_name)
     params = factory().get_params()
@@ -295,29 +307,50 @@ def evaluate(policy_names):
     out = {name: summarize(name, per_policy[name]) for name in policy_names}
     if candidates and len(data) >= 2:
         out["loso"] = leave_one_subject_out({k: {s: v[0] for s, v in c.items()}
-                                             for k, c in per_candidate.items()}, default_key)
+                                             for k, c in per_candidate.items()}, default_key,
+                                            args.within_se)
     if adapted:
         out["adapt_rest"] = {**summarize(main_name, adapted),
                              "rest_trials": args.adapt_rest_trials}
     return out
 
 
-def leave_one_subject_out(summaries, default_key):
-    chosen = choose_leave_one_subject_out(summaries)
+def leave_one_subject_out(summaries, default_key, within_se):
+    chosen = choose_leave_one_subject_out(summaries, within_se=within_se,
+                                          conservative=_conservative)
     per_subject = {str(s): {**summaries[c][s], "chosen": c} for s, c in chosen.items()}
+    # how the figure depends on k: the same choice under other numbers of standard errors
+    sweep = {}
+    for k in (0.0, 0.5, 1.0, 1.5, 2.0, 3.0):
+        pick = choose_leave_one_subject_out(summaries, within_se=k,
+                                            conservative=_conservative)
+        rows = [summaries[c][s] for s, c in pick.items()]
+        sweep[f"{k:g}"] = {"target_success": float(np.mean([r["target_success"]
+                                                             for r in rows])),
+                           "false_per_min": float(np.mean([r["false_per_min"] for r in rows])),
+                           "max_subject_false_per_min": float(max(r["false_per_min"]
+                                                                  for r in rows))}
     rng = np.random.default_rng(0)
     out = {"rule": "for each subject, among the candidates whose results on the OTHER "
                    "subjects average <= 1.0 false selection / min of rest with none above "
-                   "2.0, the highest mean target success (else the lowest worst-subject "
-                   "false rate); the subject's own policy then fitted on its calibration "
-                   "session with the chosen candidate",
+                   "2.0, the most conservative (widest rest margin, then highest threshold "
+                   "floor) of those whose mean target success is within "
+                   f"{within_se:g} standard error(s) of the paired differences of the best "
+                   "one's (one-standard-error rule; else the lowest worst-subject false "
+                   "rate); the subject's own policy then fitted on its calibration session "
+                   "with the chosen candidate",
+           "within_se": within_se, "within_se_sweep": sweep,
            "default": default_key, "per_subject": per_subject,
            "candidates": {k: {"target_success": float(np.mean(
                [v["target_success"] for v in c.values()])),
                "false_per_min": float(np.mean([v["false_per_min"] for v in c.values()])),
                "max_subject_false_per_min": float(max(v["false_per_min"]
                                                       for v in c.values()))}
-               for k, c in summaries.items()}}
+               for k, c in summaries.items()},
+           # every candidate's result on every subject: the choice re-derives from these
+           # (--from-json --within-se K) without re-running the evaluation
+           "candidate_results": {k: {str(s): v for s, v in c.items()}
+                                 for k, c in summaries.items()}}
     for key in ("target_success", "false_per_min", "median_latency_s"):
         out[key], out[f"{key}_ci95"] = mean_ci([p[key] for p in per_subject.values()], rng)
     out["max_subject_false_per_min"] = float(max(p["false_per_min"]
@@ -362,6 +395,10 @@ if args.from_json is None:
         args.json.write_text(json.dumps(results, indent=1))
 else:
     results = json.loads(args.from_json.read_text())
+    stored = (results.get("loso") or {}).get("candidate_results")
+    if stored:  # the leave-one-subject-out choice again (this --within-se, this rule)
+        results["loso"] = leave_one_subject_out(stored, results["loso"]["default"],
+                                                args.within_se)
 
 print(f"{results['policy']} (nested within subject): target success "
       f"{results['target_success']:.3f} {results['target_success_ci95']}, "

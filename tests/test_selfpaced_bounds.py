@@ -337,6 +337,43 @@ def test_leave_one_subject_out_chooses_on_the_other_subjects():
     assert set(choose_leave_one_subject_out(worse).values()) == {"b"}
 
 
+def test_leave_one_subject_out_prefers_the_safer_of_candidates_it_cannot_tell_apart():
+    # "safe" is 0.01 below "best" on average but not on every subject (paired differences
+    # +0.1, -0.08, +0.1, -0.08, ...: far inside one standard error) and has fewer false
+    # selections: chosen. "worse" is 0.1 below on every subject: never, however safe.
+    subjects = range(1, 10)
+    best = {s: _summary(0.8, 1.0) for s in subjects}
+    safe = {s: _summary(0.7 if s % 2 else 0.88, 0.25) for s in subjects}
+    worse = {s: _summary(0.7, 0.0) for s in subjects}
+    summaries = {"best": best, "safe": safe, "worse": worse}
+    assert set(choose_leave_one_subject_out(summaries).values()) == {"safe"}
+    # k = 0: the highest mean success, as before the rule
+    assert set(choose_leave_one_subject_out(summaries, within_se=0).values()) == {"best"}
+    # without "safe", the consistently lower "worse" loses to "best" for every subject
+    del summaries["safe"]
+    assert set(choose_leave_one_subject_out(summaries).values()) == {"best"}
+    # a difference the same on every subject has no spread: certain, whatever k is
+    assert set(choose_leave_one_subject_out(summaries, within_se=1e6).values()) == {"best"}
+
+
+def test_leave_one_subject_out_breaks_a_tie_by_the_a_priori_order_not_by_noise():
+    # the development data's case (S02 left out): two designs with the same success on
+    # the other subjects; the looser one happened to make one false selection fewer there
+    subjects = range(1, 8)
+    loose = {s: _summary(0.8, 0.0 if s == 1 else 0.75) for s in subjects}
+    strict = {s: _summary(0.8, 0.75) for s in subjects}
+    summaries = {"loose": loose, "strict": strict}
+    assert set(choose_leave_one_subject_out(summaries).values()) == {"loose"}
+    order = {"loose": 0, "strict": 1}.__getitem__
+    picked = choose_leave_one_subject_out(summaries, conservative=order)
+    assert set(picked.values()) == {"strict"}
+    # the a-priori order never takes a design whose success is clearly lower
+    strict_lower = {s: _summary(0.7, 0.0) for s in subjects}
+    picked = choose_leave_one_subject_out({"loose": loose, "strict": strict_lower},
+                                          conservative=order)
+    assert set(picked.values()) == {"loose"}
+
+
 @settings(max_examples=40, deadline=None)
 @given(values=st.lists(st.tuples(st.floats(0, 1), st.floats(0, 4)), min_size=12,
                        max_size=12),
@@ -366,3 +403,5 @@ def test_leave_one_subject_out_bad_input_named():
         choose_leave_one_subject_out(good, max_false_per_min=0)
     with pytest.raises(ValidationError, match="max_subject_false_per_min"):
         choose_leave_one_subject_out(good, max_subject_false_per_min="2")
+    with pytest.raises(ValidationError, match="within_se"):
+        choose_leave_one_subject_out(good, within_se=-1)

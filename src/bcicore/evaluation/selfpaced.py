@@ -383,14 +383,33 @@ def summarize_subject(results: Sequence[SessionResult]) -> dict:
 
 def choose_leave_one_subject_out(summaries: Mapping[Any, Mapping[Any, dict]],
                                  max_false_per_min: float = 1.0,
-                                 max_subject_false_per_min: float = 2.0) -> dict:
+                                 max_subject_false_per_min: float = 2.0,
+                                 within_se: float = 1.0,
+                                 conservative: Callable[[Any], Any] | None = None) -> dict:
     """For each subject, the candidate design chosen on the other subjects only.
 
     Among the candidates whose results on the other subjects average at most
     ``max_false_per_min`` false selections per minute of rest with none above
-    ``max_subject_false_per_min``, the one with the highest mean target success (ties:
-    fewer false selections, then candidate order); when none qualifies, the one with the
-    lowest worst-subject, then mean, false rate.
+    ``max_subject_false_per_min``, the most conservative of those whose target success
+    cannot be told from the best one's: the "one-standard-error rule" (Hastie,
+    Tibshirani & Friedman, *The Elements of Statistical Learning*, 2nd ed., 2009,
+    section 7.10: the most regularised model within one standard error of the best),
+    with the standard error of the *paired* differences, since every candidate is
+    measured on the same subjects. With :math:`d_s = p^*_s - p_s` the best candidate's
+    minus this candidate's target success on other subject :math:`s` (:math:`n` of
+    them), a candidate is as good as the best when
+
+    .. math:: \\bar d \\le k \\, \\mathrm{sd}(d) / \\sqrt{n},
+
+    and of those the most conservative by the a-priori order ``conservative`` (a
+    design that selects less readily: a higher threshold, a wider rest margin), then the
+    one with the fewest false selections per minute (mean, then worst subject), then the
+    highest success, then candidate order, is chosen. The a-priori order decides before
+    the measured false rates do because those are counts of a few selections (80 s of
+    rest per subject: one selection is 0.75 / min): a tie broken by them is broken by
+    noise. With ``within_se=0`` only candidates as good as the best one are considered.
+    When no candidate qualifies, the one with the lowest worst-subject, then mean,
+    false rate.
 
     Parameters
     ----------
@@ -399,6 +418,12 @@ def choose_leave_one_subject_out(summaries: Mapping[Any, Mapping[Any, dict]],
         subjects for each candidate, at least two).
     max_false_per_min, max_subject_false_per_min : float
         The targets the choice must meet on the other subjects.
+    within_se : float
+        :math:`k`: standard errors of the paired success difference within which a
+        more conservative candidate is preferred to the best one (>= 0).
+    conservative : callable, optional
+        ``conservative(candidate)`` -> a sortable value, larger for a design that selects
+        less readily; default: no a-priori order (the measured false rate decides).
 
     Returns
     -------
@@ -407,6 +432,7 @@ def choose_leave_one_subject_out(summaries: Mapping[Any, Mapping[Any, dict]],
     """
     check_number(max_false_per_min, "max_false_per_min", 0.0, low_open=True)
     check_number(max_subject_false_per_min, "max_subject_false_per_min", 0.0, low_open=True)
+    check_number(within_se, "within_se", 0.0)
     if not isinstance(summaries, Mapping) or not summaries:
         raise ValidationError("summaries", "a non-empty mapping of candidate -> results "
                               "per subject", summaries)
@@ -421,16 +447,27 @@ def choose_leave_one_subject_out(summaries: Mapping[Any, Mapping[Any, dict]],
         raise ValidationError("summaries", "results of at least two subjects", subjects)
     chosen = {}
     for left_out in subjects:
-        best: tuple | None = None
-        for rank, c in enumerate(candidates):
-            others = [summaries[c][s] for s in subjects if s != left_out]
-            success = float(np.mean([o["target_success"] for o in others]))
-            false = np.array([o["false_per_min"] for o in others], dtype=np.float64)
-            ok = false.mean() <= max_false_per_min and false.max() <= max_subject_false_per_min
-            key = ((1, success, -false.mean(), -rank) if ok
-                   else (0, -false.max(), -false.mean(), -rank))
-            if best is None or key > best[0]:
-                best = (key, c)
-        assert best is not None
-        chosen[left_out] = best[1]
+        others = [s for s in subjects if s != left_out]
+        success = {c: np.array([summaries[c][s]["target_success"] for s in others],
+                               dtype=np.float64) for c in candidates}
+        false = {c: np.array([summaries[c][s]["false_per_min"] for s in others],
+                             dtype=np.float64) for c in candidates}
+        ok = [c for c in candidates if false[c].mean() <= max_false_per_min
+              and false[c].max() <= max_subject_false_per_min]
+        if not ok:
+            chosen[left_out] = min(candidates, key=lambda c: (
+                false[c].max(), false[c].mean(), candidates.index(c)))
+            continue
+        best = max(ok, key=lambda c: (success[c].mean(), -false[c].mean(),
+                                      -candidates.index(c)))
+        near = []
+        for c in ok:
+            d = success[best] - success[c]
+            se = float(d.std(ddof=1)) / np.sqrt(d.size) if d.size > 1 else 0.0
+            if d.mean() <= within_se * se + 1e-12:
+                near.append(c)
+        prior = (lambda c: 0) if conservative is None else conservative
+        chosen[left_out] = max(near, key=lambda c: (
+            prior(c), -false[c].mean(), -false[c].max(), success[c].mean(),
+            -candidates.index(c)))
     return chosen
