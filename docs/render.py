@@ -823,6 +823,18 @@ def _self_paced_candidates(d: dict):
                     for k, c in lo["candidates"].items()]
 
 
+def _self_paced_within_se(d: dict):
+    lo = d["loso"]
+    sweep = lo["within_se_sweep"]
+    header = ["k (standard errors)", *[f"{k}" + (" (used)" if float(k) == lo["within_se"]
+                                                 else "") for k in sweep]]
+    return header, [["target success", *[fmt(v["target_success"]) for v in sweep.values()]],
+                    ["false / min (mean)", *[fmt(v["false_per_min"], 2)
+                                             for v in sweep.values()]],
+                    ["worst subject false / min",
+                     *[fmt(v["max_subject_false_per_min"], 2) for v in sweep.values()]]]
+
+
 def _self_paced_curve(policy: str):
     def _view(d: dict):
         e = next(e for e in _self_paced_entries(d) if e["policy"] == policy)
@@ -834,6 +846,7 @@ def _self_paced_curve(policy: str):
 
 
 view("self_paced.json", "candidates")(_self_paced_candidates)
+view("self_paced.json", "within-se")(_self_paced_within_se)
 for _file in ("self_paced.json", "self_paced_window4.json"):
     view(_file, "summary")(_self_paced_summary)
     view(_file, "per-subject")(_self_paced_subjects)

@@ -104,15 +104,16 @@ def test_self_paced_nested_and_leave_one_subject_out_figures(ssvep_exo_path):
     assert success >= 0.80, report
     assert false <= 1.0, report
     assert max(s["false_per_min"] for s in nested) <= 2.0, report
-    chosen = choose_leave_one_subject_out(candidates)
+    # the example's rule: one standard error, the a-priori order wider margin, higher floor
+    chosen = choose_leave_one_subject_out(candidates,
+                                          conservative=lambda c: (c[0], c[1] or 0.0))
     loso = [candidates[chosen[s]][s] for s in range(1, 9)]
     loso_success = np.mean([s["target_success"] for s in loso])
     loso_false = np.mean([s["false_per_min"] for s in loso])
     report = [(chosen[s], round(p["target_success"], 3), round(p["false_per_min"], 2))
               for s, p in zip(range(1, 9), loso)]
-    # issue 22's targets: >= 0.80 and <= 1.0 / min on average are met; <= 2.0 on every
-    # subject is not (subject 02: 3 false selections in 80 s, docs/self_paced.md), so
-    # the worst subject is held at what docs/results/self_paced.json measured
+    # issue 22's targets, leave one subject out (docs/results/self_paced.json: 82.0 % at
+    # 0.56 / min, worst subject 1.50)
     assert loso_false <= 1.0, report
     assert loso_success >= 0.80, report
-    assert max(p["false_per_min"] for p in loso) <= 2.25, report
+    assert max(p["false_per_min"] for p in loso) <= 2.0, report

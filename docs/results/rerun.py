@@ -68,6 +68,19 @@ KNOWN: dict[str, str] = {
                      "and policy changes since Dec 15 (docs/robot.md section 6.1)",
     "nao_gestures": "one IK error differs by 3e-9 relative (1.5e-12 rad): floating-point "
                     "noise of the iterative solver; equal at --rtol 1e-8",
+    "self_paced": "re-run 2026-12-24 on b57cfe9: every figure equal but one: "
+                  "adapt_rest S06 n_unscored 10 -> 9 (a selection outside every scored "
+                  "window). Cause, bisected: 610ac53 (streaming detectors project each "
+                  "chunk in a fixed per-sample summation order) moves the threshold "
+                  "adapt_rest sets from a rest evidence value by 1.6e-14 "
+                  "(0.9910670867263539 -> ...699), and a comparison at equality flips. "
+                  "Regenerated the same day with the one-standard-error LOSO rule "
+                  "(issue 22): only loso changes (S02's choice)",
+    "self_paced_window4": "re-run 2026-12-24: every figure of the committed file equal; "
+                          "the run adds the adapt_rest section, which the committed file "
+                          "predates",
+    "p300": "re-run 2026-12-24: every figure equal; only the calibration_s wall-clock "
+            "timings differ",
     "fuzz": "regenerated 2026-12-24: the counts follow what is registered (plant:grid "
             "added: 18 plugins, 182 parameters) and the policies keyed on the class index "
             "(issue 20: selection ok 28 -> 41); every outcome is still ok or a bcicore "
