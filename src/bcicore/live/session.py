@@ -43,21 +43,14 @@ from __future__ import annotations
 import importlib
 import logging
 import math
-import threading
-import time
-from collections.abc import Callable
 from typing import Any
-
-import numpy as np
 
 from ..app.markers import clock
 from ..app.screens import Update
 from ..app.server import AppServer
 from ..app.session_screens import SessionScreens
 from ..errors import ValidationError
-from ..persistence import load_decoder
-from ..stream.recording import read_events, read_recording, read_timestamps
-from ..stream.runner import OnlineRunner
+from .session_base import SessionBase, replay_decisions
 
 __all__ = ["LiveSession", "replay_session", "load_world", "DEFAULT_WORLD"]
 
@@ -100,7 +93,7 @@ class _WorldPlant:
         return getattr(self._session.world.plant, name)
 
 
-class LiveSession:
+class LiveSession(SessionBase):
     """A live hierarchical session (see the module).
 
     Parameters
@@ -132,9 +125,8 @@ class LiveSession:
         if not freqs:
             raise ValidationError("detector", "an SSVEP detector with target freqs",
                                   type(detector).__name__)
-        self.source, self.detector, self.policy, self.world = source, detector, policy, world
-        self.recorder, self.markers = recorder, markers
-        self.stall, self.quality = float(stall), float(quality)
+        self._init_base(source, recorder, markers, stall, quality)
+        self.detector, self.policy, self.world = detector, policy, world
         self.max_blank = float(max_blank)
         self._blank_since: float | None = None
         self.screens = SessionScreens(menu=world.menu, freqs=freqs, feedback=feedback,
@@ -145,45 +137,13 @@ class LiveSession:
                                 plant_rate=plant_rate)
         if recorder is not None:
             recorder.attach(world.bus, {"menu.*": "commands"})
-        self.halted: str | None = None
-        self._was_walking = False
-        self._last_eeg: float | None = None
-        self._bad_since: float | None = None
-        self._seen_controller = False
         self._seen_screen = self.screens.screen
         self._logged_screen = -1
         self._n_trials = len(world.trials)
-        self._trial_selections = 0
-        self._next_pose = 0.0
-        self.n_decisions = 0
-        self.n_selections = 0
-        self.n_halts = 0
-        self.sample_to_command: list[float] = []  # s: newest sample -> selection posted
-        self.selections: list[dict[str, Any]] = []
-        self._stop = threading.Event()
-        self._runner: Any = None
 
     # ------------------------------------------------------------------ runner thread
-    def _log(self, stream: str, payload: Any, t: float | None = None) -> None:
-        if self.recorder is not None:
-            try:
-                self.recorder.log(stream, payload, time=t)
-            except Exception:  # a closed recorder (the end): the session still stops
-                logger.debug("event %s not recorded", stream)
-
     def _on_decision(self, live: Any) -> None:
-        now = time.monotonic()
-        self._last_eeg = now
-        self.n_decisions += 1
-        scores = np.asarray(live.scores, dtype=float)
-        if np.isfinite(scores).all():
-            self._bad_since = None
-        elif self._bad_since is None:
-            self._bad_since = now
-        self._log("decisions", {"time": live.time, "label": live.label,
-                                "confident": bool(live.confident), "segment": live.segment,
-                                "timestamp": live.timestamp, "scores": scores},
-                  live.timestamp)
+        now = self._note_decision(live)
         if self._blank_since is not None:  # the pause after a selection
             if live.label is None or now - self._blank_since > self.max_blank:
                 self._blank_since = None
@@ -219,12 +179,7 @@ class LiveSession:
 
     def _on_select(self, index: int, label: str) -> None:
         self.n_selections += 1
-        if self.halted is not None:  # a selection resumes after a safety stop
-            self._log("safety", {"event": "resumed", "after": self.halted,
-                                 "selection": label})
-            self.halted = None
-            self.screens.resume()
-            self.world.resume(self._was_walking)
+        self._resume_on_selection(label)
 
     def _on_command(self, command: Any) -> None:
         self.world.execute(command)
@@ -234,102 +189,23 @@ class LiveSession:
             self._logged_screen = self.screens.screen
             self._log("screens", self._screen_row())
 
-    def _halt(self, reason: str) -> None:
-        if self.halted is None:  # a new stop: what the robot did before it
-            self.n_halts += 1
-            self._was_walking = bool(self.world.walking)
-        self.halted = reason
-        self.world.halt()
-        self._log("safety", {"event": "stopped", "reason": reason,
-                             "pose": self.world.pose()})
-        logger.warning("robot stopped: %s", reason)
-        self.server.push(self.screens.halt(reason))
-
-    def _safety(self) -> str | None:
-        now = time.monotonic()
-        if self.screens.emergency:
-            self.screens.emergency = False
-            return "emergency key"
-        if self._last_eeg is not None and now - self._last_eeg > self.stall:
-            return f"EEG stalled ({now - self._last_eeg:.1f} s without a decision)"
-        if self._bad_since is not None and now - self._bad_since > self.quality:
-            return f"EEG quality failed for {now - self._bad_since:.1f} s"
-        state = self.server.controller_state()
-        if state["connected"]:
-            self._seen_controller = True
-        if self._seen_controller and not state["connected"]:
-            return "the controlling tab closed"
-        if state["connected"] and not state["focused"]:
-            return "the controlling tab lost focus"
-        return None
-
     def _tick(self, dt: float) -> None:
-        reason = self._safety()
-        if reason is not None and reason.split(" (")[0] != (self.halted or "").split(" (")[0]:
-            self._halt(reason)  # a new stop, or a new reason while stopped (logged)
-        if self.halted is not None:
+        if self._check_safety():
             return  # the world stands still until a selection
         changed = self.world.advance(dt)
-        if len(self.world.trials) != self._n_trials:  # a trial ended (here or by a command)
-            self._n_trials = len(self.world.trials)
-            trial = self.world.trials[-1]
-            trial["selections"] = self.n_selections - self._trial_selections
-            self._trial_selections = self.n_selections
-            self._log("trials", trial)
+        if self._note_trials():  # a trial ended (here or by a command)
             changed = True
         if changed:
             self.screens.screen += 1  # a new screen (interrupt, next trial): the page
             # redraws it, the policy voids its evidence
             self.server.push(Update([self.screens.screen_message()]))
         self._after_change()
-        now = time.monotonic()
-        if now >= self._next_pose:
-            self._next_pose = now + 0.5
-            self._log("poses", self.world.pose())
+        self._log_pose()
 
     # ------------------------------------------------------------------ running
-    def start(self) -> str:
-        """Serve the page and start the runner; returns the page's address."""
-        url = self.server.start()
-        source = self.source if self.recorder is None else self.recorder.tee(self.source)
-        markers = self.markers
-        if markers is not None and self.recorder is not None:
-            markers = self.recorder.tee_markers(markers)
-        self._runner = OnlineRunner(source, self.detector, self._on_decision,
-                                    markers=markers)
-        self._runner.start()
-        return url
-
-    def run(self, duration: float | None = None,
-            until: Callable[[LiveSession], bool] | None = None) -> None:
-        """Wait ``duration`` s (None: until :meth:`stop`) or until ``until(self)``."""
-        end = math.inf if duration is None else time.monotonic() + float(duration)
-        while not self._stop.is_set() and time.monotonic() < end:
-            if until is not None and until(self):
-                break
-            if self._runner is not None and not self._runner.running:
-                logger.warning("the runner ended (the stream is gone for good)")
-                break
-            self._stop.wait(0.1)
-
-    def stop(self) -> None:
-        self._stop.set()
-
     def close(self) -> dict[str, Any]:
         """Stop everything; returns the session's figures."""
-        if self._runner is not None:
-            self._runner.stop()
-            try:
-                self._runner.join(5.0)
-            except Exception:
-                logger.exception("the runner ended with an error")
-        paint = [r["painted_ms"] for r in list(self.server.latencies)
-                 if r.get("source") == "selection" and "painted_ms" in r]
-        self.server.stop()
-        s2c = 1e3 * np.asarray([v for v in self.sample_to_command if math.isfinite(v)])
-        return {"decisions": self.n_decisions, "selections": self.n_selections,
-                "halts": self.n_halts, "trials": list(self.world.trials),
-                "sample_to_command_ms": s2c.tolist(), "command_to_paint_ms": paint}
+        return self._close_runner()
 
 
 def replay_session(folder, decoder, chunk: int = 8) -> dict[str, Any]:
@@ -344,36 +220,4 @@ def replay_session(folder, decoder, chunk: int = 8) -> dict[str, Any]:
         ``n_live``, ``n_replay``, ``matches`` (same number, and every decision with the
         same time, segment, label and confidence), ``first_mismatch`` (index or None).
     """
-    raw = read_recording(folder)
-    data, stamps = raw.get_data(), read_timestamps(folder)
-    saved = load_decoder(decoder, sfreq=float(raw.info["sfreq"]), ch_names=raw.ch_names)
-
-    class _Recorded:
-        sfreq = float(raw.info["sfreq"])
-        ch_names = list(raw.ch_names)
-
-        def read(self, timeout=None):  # never read: the replay calls process()
-            raise NotImplementedError
-
-        def close(self):
-            pass
-
-    got: list[Any] = []
-    runner = OnlineRunner(_Recorded(), saved.detector, got.append)
-    n = min(data.shape[1], stamps.size)
-    for a in range(0, n, chunk):
-        runner.process(data[:, a:a + chunk], stamps[a:a + chunk])
-    runner.close()
-    live = [e["payload"] for e in read_events(folder, "decisions")]
-
-    def key(time_: float, segment: int, label: Any, confident: bool) -> tuple:
-        lab = None if label is None else round(float(label), 6)
-        return (round(float(time_), 6), int(segment), lab, bool(confident))
-
-    want = [key(d["time"], d["segment"], d["label"], d["confident"]) for d in live]
-    have = [key(d.time, d.segment, d.label, d.confident) for d in got[:len(want)]]
-    mismatch = next((i for i, (x, y) in enumerate(zip(want, have)) if x != y), None)
-    if mismatch is None and len(have) < len(want):
-        mismatch = len(have)
-    return {"n_live": len(want), "n_replay": len(got), "matches": mismatch is None and
-            len(want) > 0, "first_mismatch": mismatch}
+    return replay_decisions(folder, decoder, chunk)

@@ -19,6 +19,12 @@ user still attended the decided target): they are dropped, never carried into th
 selection, and counted in ``n_dropped_flashes``. So chunks must be shorter than the pause
 the application makes between selections (an epoch length less), which any live stream
 and any replay in chunks of a fraction of a second are.
+
+A page that flashes on after a decision (it plays each selection's schedule to its end)
+tags every flash with its schedule: a marker code may be a pair ``(group, code)``. Once
+flashes of a group gave a decision, the group's later flashes are dropped too (counted
+in ``n_dropped_flashes``), wherever the chunks fall, so that they never start the next
+selection.
 """
 
 from __future__ import annotations
@@ -129,6 +135,7 @@ class P300StreamDetector:
         self.n_ignored_events = 0
         self.n_bad_epochs = 0
         self.n_dropped_flashes = 0
+        self._decided_groups: set = set()  # kept across reset(): a page's schedules
         self.reset()
 
     def score_epochs(self, epochs) -> np.ndarray:
@@ -143,11 +150,12 @@ class P300StreamDetector:
         self._bad = np.zeros(0, dtype=bool)
         self._buf_start = 0  # absolute index of self._buf[:, 0]
         self.n_samples = 0  # samples received since reset
-        # [epoch start sample, code, samples received when its epoch was complete]
-        self._pending: list[list[int]] = []
+        # [epoch start sample, code, samples received when its epoch was complete, group]
+        self._pending: list[list] = []
         if self._monitor is not None:
             self._monitor.reset()
         self._decided_at = -1  # sample count when the last decision was returned
+        self._groups: set = set()  # groups of the flashes in the decoder
         self.decoder.reset()
 
     def _add_event(self, event) -> None:
@@ -156,6 +164,12 @@ class P300StreamDetector:
         except (TypeError, ValueError):
             raise ValidationError("events", "(sample, code) pairs", event) from None
         check_int(sample, "events", minimum=-sys.maxsize)  # sample index since reset
+        group = None
+        if isinstance(code, tuple) and len(code) == 2:  # (group, code): a page's schedule
+            group, code = code
+            if group in self._decided_groups:
+                self.n_dropped_flashes += 1
+                return
         try:
             check_int(code, "code", 1, self.grid.n_codes)
         except ValidationError:  # a code the grid does not have: ignored, wherever it is
@@ -165,7 +179,7 @@ class P300StreamDetector:
             return
         # a flash whose epoch start is still buffered
         check_int(sample, "events", minimum=self._buf_start - self.start)
-        self._pending.append([int(sample) + self.start, int(code), -1])
+        self._pending.append([int(sample) + self.start, int(code), -1, group])
 
     def update(self, chunk, events=None) -> list[Decision]:
         """Append ``chunk`` ``(n_channels, n_samples)`` and its flash markers.
@@ -191,7 +205,7 @@ class P300StreamDetector:
             self._monitor = quality_monitor(self.quality, int(self.n_channels), self.sfreq)
         for event in as_list(events, "events", "a sequence of (sample, code) pairs"):
             self._add_event(event)
-        self._pending.sort()
+        self._pending.sort(key=lambda p: p[:3])
         flags = self._monitor.update(x, rails)
         bad = flags.onset_bad | ~np.isfinite(x).all(axis=0)
         if flags.back and self._bad.size:  # a run recognised now began in earlier chunks
@@ -213,11 +227,15 @@ class P300StreamDetector:
             if good:
                 epochs = np.stack([self._epoch(p[0]) for p in good])
                 scores = np.asarray(self._score(epochs), dtype=np.float64)
-                for (first, code, complete), score in zip(good, scores, strict=True):
-                    if first - self.start < self._decided_at:
+                for (first, code, complete, group), score in zip(good, scores,
+                                                                 strict=True):
+                    if first - self.start < self._decided_at \
+                            or (group is not None and group in self._decided_groups):
                         self.n_dropped_flashes += 1
                         continue
                     self.decoder.update(code, score)
+                    if group is not None:
+                        self._groups.add(group)
                     done = self.decoder.should_stop() or (
                         self.decoder.n_repetitions >= self.n_repetitions)
                     if done:
@@ -239,6 +257,8 @@ class P300StreamDetector:
         post = self.decoder.posterior()
         r, c = np.unravel_index(int(np.argmax(post)), post.shape)
         best = float(post[r, c])
+        self._decided_groups |= self._groups
+        self._groups = set()
         confident = best > DECISIVE and (self.threshold is None or best >= self.threshold)
         self.decoder.reset()
         return Decision(label=self.grid.label(int(r), int(c)), scores=post.ravel(),

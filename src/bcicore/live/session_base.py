@@ -1,0 +1,277 @@
+"""What the live sessions (SSVEP menu, P300 grid) share: the safety rules, the event log,
+the runner, the run loop and the replay of a recording.
+
+:class:`SessionBase` is the common part of :class:`~bcicore.live.session.LiveSession` and
+:class:`~bcicore.live.session_p300.LiveP300Session`. A subclass sets ``world``,
+``screens`` (with ``emergency``, ``halt(reason) -> Update`` and ``resume()``),
+``server`` and ``detector`` before the page is served, and steps the world from the
+page server's thread, calling :meth:`_check_safety` first.
+
+Safety (checked every world step, before the world moves): the robot stops, the page
+says why, and the world stands still while no decision arrived for ``stall`` s, the
+decisions' windows were bad for more than ``quality`` s, no controlling tab is
+connected (or it lost the focus or was hidden), or Escape was pressed; it resumes only
+on a selection (:meth:`_resume_on_selection`).
+
+:func:`replay_decisions` runs a recording's samples (and its markers, for a detector that
+needs them) through a saved decoder in the live runner and compares the decisions with
+those the session logged.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import numpy as np
+
+from ..persistence import load_decoder
+from ..stream.recording import read_events, read_recording, read_timestamps
+from ..stream.runner import OnlineRunner
+from ..stream.sources import Marker
+
+__all__ = ["SessionBase", "replay_decisions", "RecordedMarkers"]
+
+logger = logging.getLogger("bcicore.live")
+
+
+class SessionBase:
+    """The shared part of a live session (see the module)."""
+
+    world: Any
+    screens: Any
+    server: Any
+    detector: Any
+
+    def _init_base(self, source: Any, recorder: Any, markers: Any, stall: float,
+                   quality: float) -> None:
+        self.source, self.recorder, self.markers = source, recorder, markers
+        self.stall, self.quality = float(stall), float(quality)
+        self.halted: str | None = None
+        self._was_walking = False
+        self._last_eeg: float | None = None
+        self._bad_since: float | None = None
+        self._seen_controller = False
+        self._next_pose = 0.0
+        self.n_decisions = 0
+        self.n_selections = 0
+        self.n_halts = 0
+        self.sample_to_command: list[float] = []  # s: newest sample -> selection posted
+        self.selections: list[dict[str, Any]] = []
+        self._n_trials = 0
+        self._trial_selections = 0
+        self._stop = threading.Event()
+        self._runner: Any = None
+
+    # ------------------------------------------------------------------ runner thread
+    def _log(self, stream: str, payload: Any, t: float | None = None) -> None:
+        if self.recorder is not None:
+            try:
+                self.recorder.log(stream, payload, time=t)
+            except Exception:  # a closed recorder (the end): the session still stops
+                logger.debug("event %s not recorded", stream)
+
+    def _note_decision(self, live: Any) -> float:
+        """Count and log one decision (EEG alive, window quality); returns the time."""
+        now = time.monotonic()
+        self._last_eeg = now
+        self.n_decisions += 1
+        scores = np.asarray(live.scores, dtype=float)
+        if np.isfinite(scores).all():
+            self._bad_since = None
+        elif self._bad_since is None:
+            self._bad_since = now
+        self._log("decisions", {"time": live.time, "label": live.label,
+                                "confident": bool(live.confident), "segment": live.segment,
+                                "timestamp": live.timestamp, "scores": scores},
+                  live.timestamp)
+        return now
+
+    # ------------------------------------------------------------------ server thread
+    def _resume_on_selection(self, label: Any) -> None:
+        """A selection resumes after a safety stop (the robot walks again if it did)."""
+        if self.halted is not None:
+            self._log("safety", {"event": "resumed", "after": self.halted,
+                                 "selection": label})
+            self.halted = None
+            self.screens.resume()
+            self.world.resume(self._was_walking)
+
+    def _halt(self, reason: str) -> None:
+        if self.halted is None:  # a new stop: what the robot did before it
+            self.n_halts += 1
+            self._was_walking = bool(self.world.walking)
+        self.halted = reason
+        self.world.halt()
+        self._log("safety", {"event": "stopped", "reason": reason,
+                             "pose": self.world.pose()})
+        logger.warning("robot stopped: %s", reason)
+        self.server.push(self.screens.halt(reason))
+
+    def _safety(self) -> str | None:
+        now = time.monotonic()
+        if self.screens.emergency:
+            self.screens.emergency = False
+            return "emergency key"
+        if self._last_eeg is not None and now - self._last_eeg > self.stall:
+            return f"EEG stalled ({now - self._last_eeg:.1f} s without a decision)"
+        if self._bad_since is not None and now - self._bad_since > self.quality:
+            return f"EEG quality failed for {now - self._bad_since:.1f} s"
+        state = self.server.controller_state()
+        if state["connected"]:
+            self._seen_controller = True
+        if self._seen_controller and not state["connected"]:
+            return "the controlling tab closed"
+        if state["connected"] and not state["focused"]:
+            return "the controlling tab lost focus"
+        return None
+
+    def _check_safety(self) -> bool:
+        """Stop the robot for a new reason (or log a new one while stopped); True while
+        it stands (the world must not move)."""
+        reason = self._safety()
+        if reason is not None and reason.split(" (")[0] != (self.halted or "").split(" (")[0]:
+            self._halt(reason)
+        return self.halted is not None
+
+    def _note_trials(self) -> bool:
+        """Log a trial the world ended (with its selections); True when one did."""
+        if len(self.world.trials) == self._n_trials:
+            return False
+        self._n_trials = len(self.world.trials)
+        trial = self.world.trials[-1]
+        trial["selections"] = self.n_selections - self._trial_selections
+        self._trial_selections = self.n_selections
+        self._log("trials", trial)
+        return True
+
+    def _log_pose(self) -> None:
+        now = time.monotonic()
+        if now >= self._next_pose:
+            self._next_pose = now + 0.5
+            self._log("poses", self.world.pose())
+
+    # ------------------------------------------------------------------ running
+    def _on_decision(self, live: Any) -> None:  # pragma: no cover - the subclasses'
+        raise NotImplementedError
+
+    def start(self) -> str:
+        """Serve the page and start the runner; returns the page's address."""
+        url = self.server.start()
+        source = self.source if self.recorder is None else self.recorder.tee(self.source)
+        markers = self.markers
+        if markers is not None and self.recorder is not None:
+            markers = self.recorder.tee_markers(markers)
+        self._runner = OnlineRunner(source, self.detector, self._on_decision,
+                                    markers=self._runner_markers(markers))
+        self._runner.start()
+        return url
+
+    def _runner_markers(self, markers: Any) -> Any:
+        """The marker source the runner reads (the recorded one, or what it becomes)."""
+        return markers
+
+    def run(self, duration: float | None = None,
+            until: Callable[[Any], bool] | None = None) -> None:
+        """Wait ``duration`` s (None: until :meth:`stop`) or until ``until(self)``."""
+        end = math.inf if duration is None else time.monotonic() + float(duration)
+        while not self._stop.is_set() and time.monotonic() < end:
+            if until is not None and until(self):
+                break
+            if self._runner is not None and not self._runner.running:
+                logger.warning("the runner ended (the stream is gone for good)")
+                break
+            self._stop.wait(0.1)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def _close_runner(self) -> dict[str, Any]:
+        """Stop the runner and the page server; the figures both sessions report."""
+        if self._runner is not None:
+            self._runner.stop()
+            try:
+                self._runner.join(5.0)
+            except Exception:
+                logger.exception("the runner ended with an error")
+        paint = [r["painted_ms"] for r in list(self.server.latencies)
+                 if r.get("source") == "selection" and "painted_ms" in r]
+        self.server.stop()
+        s2c = 1e3 * np.asarray([v for v in self.sample_to_command if math.isfinite(v)])
+        return {"decisions": self.n_decisions, "selections": self.n_selections,
+                "halts": self.n_halts, "trials": list(self.world.trials),
+                "sample_to_command_ms": s2c.tolist(), "command_to_paint_ms": paint}
+
+
+class RecordedMarkers:
+    """Markers of a recording as a marker source: all of them at the first read (the
+    runner places each on its sample as the samples come)."""
+
+    def __init__(self, markers: Iterable[Marker]):
+        self._markers = list(markers)
+
+    def read(self, timeout: float | None = 0.0) -> list[Marker]:
+        out, self._markers = self._markers, []
+        return out
+
+    def close(self) -> None:
+        self._markers = []
+
+
+def replay_decisions(folder, decoder, chunk: int = 8, markers: Any = None,
+                     detector: Callable[[Any], Any] | None = None) -> dict[str, Any]:
+    """Run a session's recording through ``decoder`` and compare with its live decisions.
+
+    The recorded samples go through an :class:`~bcicore.stream.runner.OnlineRunner`
+    (its quality hold and gap handling included) with their recorded time stamps, and
+    ``markers`` (a marker source, e.g. :class:`RecordedMarkers`) when the detector needs
+    them. ``detector(saved_detector)`` may wrap the saved detector as the session did.
+
+    Returns
+    -------
+    dict
+        ``n_live``, ``n_replay``, ``matches`` (same number, and every decision with the
+        same time, segment, label and confidence), ``first_mismatch`` (index or None),
+        and ``replayed``: the replayed decisions (label, time, confident).
+    """
+    raw = read_recording(folder)
+    data, stamps = raw.get_data(), read_timestamps(folder)
+    saved = load_decoder(decoder, sfreq=float(raw.info["sfreq"]), ch_names=raw.ch_names)
+    det = saved.detector if detector is None else detector(saved.detector)
+
+    class _Recorded:
+        sfreq = float(raw.info["sfreq"])
+        ch_names = list(raw.ch_names)
+
+        def read(self, timeout=None):  # never read: the replay calls process()
+            raise NotImplementedError
+
+        def close(self):
+            pass
+
+    got: list[Any] = []
+    runner = OnlineRunner(_Recorded(), det, got.append, markers=markers)
+    n = min(data.shape[1], stamps.size)
+    for a in range(0, n, chunk):
+        runner.process(data[:, a:a + chunk], stamps[a:a + chunk])
+    runner.close()
+    live = [e["payload"] for e in read_events(folder, "decisions")]
+
+    def key(time_: float, segment: int, label: Any, confident: bool) -> tuple:
+        lab = None if label is None else (label if isinstance(label, str)
+                                          else round(float(label), 6))
+        return (round(float(time_), 6), int(segment), lab, bool(confident))
+
+    want = [key(d["time"], d["segment"], d["label"], d["confident"]) for d in live]
+    have = [key(d.time, d.segment, d.label, d.confident) for d in got[:len(want)]]
+    mismatch = next((i for i, (x, y) in enumerate(zip(want, have)) if x != y), None)
+    if mismatch is None and len(have) < len(want):
+        mismatch = len(have)
+    return {"n_live": len(want), "n_replay": len(got), "matches": mismatch is None and
+            len(want) > 0, "first_mismatch": mismatch,
+            "replayed": [{"label": d.label, "time": d.time, "confident": bool(d.confident)}
+                         for d in got]}
