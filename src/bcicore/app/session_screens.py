@@ -11,15 +11,22 @@ confirmation, page, known tasks, the robot's walking speed), which is what a rea
 tab (the virtual subject) follows, and ``halted``: why the robot stopped (None while it
 runs). The Escape key of the controlling tab is the emergency stop (:attr:`emergency` is
 set; the session stops the robot); the digits select as in the plain menu.
+
+:class:`P300SessionGrid` is the :class:`~bcicore.app.screens.P300Grid` of a live P300
+session: the same safety stop and emergency key; its grid messages carry ``halted``, a
+title saying what the robot does (or why it stopped) and ``robot``: the world's status
+(busy, the command it carries out, the commands carried out so far), which a read-only
+tab (the virtual subject) follows.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
-from .screens import SsvepScreens, Update
+from .screens import P300Grid, SsvepScreens, Update
 
-__all__ = ["SessionScreens", "EMERGENCY_KEYS"]
+__all__ = ["SessionScreens", "P300SessionGrid", "EMERGENCY_KEYS"]
 
 #: Keys of the controlling tab that stop the robot at once.
 EMERGENCY_KEYS = ("Escape",)
@@ -80,4 +87,48 @@ class SessionScreens(SsvepScreens):
             return None  # the session stops the robot and shows why
         if key == " ":
             return None  # no pause of the flicker in a session: the runner must see it
+        return super().key(key)
+
+
+class P300SessionGrid(P300Grid):
+    """The grid of a live P300 session (see the module); parameters as P300Grid's, plus
+    ``status``: ``status() -> dict`` of the robot, put in every grid message."""
+
+    def __init__(self, *args: Any, status: Callable[[], dict[str, Any]] | None = None,
+                 **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.status = status
+        self.halted: str | None = None
+        self.emergency = False
+
+    def grid_message(self) -> dict[str, Any]:
+        msg = super().grid_message()
+        robot = self.status() if self.status is not None else None
+        msg["robot"] = robot
+        msg["halted"] = self.halted
+        if self.halted is not None:
+            msg["title"] = f"Robot stopped: {self.halted}. Select a cell to resume"
+        elif robot and robot.get("busy"):
+            msg["title"] = f"Robot busy: {robot.get('command')} (a selection now is dropped)"
+        else:
+            msg["title"] = "Select the robot's next command"
+        return msg
+
+    def halt(self, reason: str) -> Update:
+        """The robot stopped for ``reason``: the page says so (the flashes go on: a
+        selection resumes)."""
+        self.halted = reason
+        return Update([self.grid_message(), {"type": "warning",
+                                             "message": f"robot stopped: {reason}"}])
+
+    def resume(self) -> None:
+        self.halted = None
+        self.emergency = False
+
+    def key(self, key: str) -> Update | None:
+        if key in EMERGENCY_KEYS:
+            self.emergency = True
+            return None  # the session stops the robot and shows why
+        if key == " ":
+            return None  # no pause of the flashes in a session: the runner must see them
         return super().key(key)

@@ -22,7 +22,6 @@ from .._cli_common import (
     require_extra,
 )
 from ..app.plant_factory import make_plant, parse_plant_params
-from ..errors import ValidationError
 from .folders import check_out_folder, write_url
 
 __all__ = ["add_live_parsers", "run_calibrate", "run_virtual_subject", "run_session",
@@ -32,6 +31,17 @@ __all__ = ["add_live_parsers", "run_calibrate", "run_virtual_subject", "run_sess
 #: configuration as an entry point is: bcicore never imports the robot package).
 WORLD = "bcicore_robot.live:LiveNavigation"
 ATTENTION = "bcicore_robot.live:PlannerAttention"
+#: Their P300 counterparts: the grid robot's world and the Fig. 4 user.
+GRID_WORLD = "bcicore_robot.live_grid:LiveGrid"
+GRID_ATTENTION = "bcicore_robot.live_grid:GridTaskAttention"
+
+
+class _Default(str):
+    """A default value that can be told from the same value given on the command line
+    (``--plant``: ``home`` for the SSVEP session, ``grid`` for the P300 one)."""
+
+
+_HOME = _Default("home")
 
 
 def _formatter() -> Any:
@@ -141,10 +151,11 @@ def add_live_parsers(sub: Any) -> None:
                      "(waits for it: bcicore calibrate/session --url-file writes it)")
     vp.add_argument("--paradigm", choices=("ssvep", "p300"), default="ssvep",
                     help="what the subject's EEG responds to: flickering tiles, or the "
-                         "flashes of the P300 grid (its calibration)")
+                         "flashes of the P300 grid")
     vp.add_argument("--task", choices=("calibration", "session"), default="calibration",
-                    help="what the subject does: attend cues, or use the menu to drive "
-                         "the robot to the goal")
+                    help="what the subject does: attend cues, or (ssvep) use the menu to "
+                         "drive the robot to the goal, (p300) select the grid commands of "
+                         "the Fig. 4 task in order, correcting the robot's errors")
     vp.add_argument("--name", default="bcicore-virtual", help="LSL stream name")
     vp.add_argument("--freqs", type=float, nargs="+", default=[13.0, 17.0, 21.0],
                     help="frequencies (Hz) the subject responds to (the page's)")
@@ -168,8 +179,9 @@ def add_live_parsers(sub: Any) -> None:
                     help="stop after this many seconds (default: until Ctrl-C)")
     vp.add_argument("--log", default=None, metavar="PATH",
                     help="append every change of attention here (JSON lines: LSL time, Hz)")
-    vp.add_argument("--attention", default=ATTENTION, metavar="MODULE:ATTR",
-                    help="--task session: the user model (a callable of the page view)")
+    vp.add_argument("--attention", default=None, metavar="MODULE:ATTR",
+                    help="--task session: the user model (a callable of the page view; "
+                         f"default: {ATTENTION}, with --paradigm p300 {GRID_ATTENTION})")
     vp.add_argument("--selection-time", type=float, default=4.0,
                     help="--task session: seconds the user expects a selection to take")
     vp.set_defaults(func=run_virtual_subject)
@@ -185,21 +197,34 @@ def add_live_parsers(sub: Any) -> None:
         "skill store (day 2: the same command and store). Everything is recorded in OUT. "
         "The robot stops (and the page says why) when the EEG stalls or its quality fails "
         "for more than --stall/--quality s, when the controlling tab closes or loses "
-        "focus, or on Escape; it resumes on the next selection.")
+        "focus, or on Escape; it resumes on the next selection. --paradigm p300: the 4x4 "
+        "grid of the robot's commands flashes (one schedule of the decoder's repetitions "
+        "a selection), the page's flash onsets and the EEG go to the saved P300 decoder "
+        "(bcicore calibrate --paradigm p300), each decided cell is a command the grid "
+        "robot (--plant grid) carries out in real time; a cell decided while the robot is "
+        "busy is dropped and counted (no stacking). Same safety stops and recording.")
+    sp.add_argument("--paradigm", choices=("ssvep", "p300"), default="ssvep",
+                    help="ssvep: the hierarchical menu's flickering tiles and a navigation "
+                         "robot; p300: the command grid's flashes and the grid robot")
     sp.add_argument("--decoder", required=True, metavar="PATH",
                     help="saved decoder (bcicore calibrate's OUT/decoder)")
     sp.add_argument("--policy", default=None, metavar="PATH",
-                    help="saved selection policy (default: policy.json beside the decoder)")
+                    help="ssvep: saved selection policy (default: policy.json beside the "
+                         "decoder)")
     _add_stream_options(sp)
     sp.add_argument("--out", required=True, metavar="FOLDER",
                     help="new folder for the session's recording and summary")
     sp.add_argument("--store", required=True, metavar="PATH",
-                    help="skill store (SQLite file; the same one on day 2)")
+                    help="skill store (SQLite file; the same one on day 2; p300: the "
+                         "robot's learned gestures)")
     # the robot is a plant plugin with its own parameters (the room of 'home'): the core
     # names no room, the world drives whatever navigation plant it is given
-    add_plant_options(sp, default="home")
-    sp.add_argument("--world", default=WORLD, metavar="MODULE:ATTR",
-                    help="the robot side of the session (it drives the --plant)")
+    add_plant_options(sp, default=_HOME)
+    plant_action = next(a for a in sp._actions if a.dest == "plant")
+    plant_action.help = f"{plant_action.help} (--paradigm p300: grid)"
+    sp.add_argument("--world", default=None, metavar="MODULE:ATTR",
+                    help="the robot side of the session (it drives the --plant; default: "
+                         f"{WORLD}, with --paradigm p300 {GRID_WORLD})")
     sp.add_argument("--trials", type=int, default=None,
                     help="end after this many trials (default: until Ctrl-C)")
     sp.add_argument("--duration", type=float, default=None,
@@ -214,6 +239,14 @@ def add_live_parsers(sub: Any) -> None:
                     help="seconds without a decision before the robot stops")
     sp.add_argument("--quality", type=float, default=1.0,
                     help="seconds of bad EEG windows before the robot stops")
+    sp.add_argument("--flash-duration", type=float, default=0.1,
+                    help="p300: seconds a row or column is lit (as calibrated)")
+    sp.add_argument("--isi", type=float, default=0.1,
+                    help="p300: seconds between two flashes (as calibrated)")
+    sp.add_argument("--min-gap", type=float, default=0.6,
+                    help="p300: seconds between two flashes of one row or column at least")
+    sp.add_argument("--feedback", type=float, default=1.0,
+                    help="p300: seconds the decoded cell is shown before the next flashes")
     add_page_options(sp)
     sp.add_argument("--replay-check", action="store_true",
                     help="at the end, replay the recording through the decoder and report "
@@ -258,7 +291,8 @@ def run_virtual_subject(args: argparse.Namespace) -> int:
         from .session import load_world
 
         require_extra("virtual-subject --task session", "robot", "pymunk")
-        attention = load_world(args.attention, selection_time=args.selection_time)
+        attention = load_world(args.attention or ATTENTION,
+                               selection_time=args.selection_time)
     subject = VirtualSubject(_url_source(args), freqs=tuple(args.freqs), snr=args.snr,
                              accuracy=args.accuracy, attention=attention, name=args.name,
                              sfreq=args.sfreq, n_channels=args.channels, chunk=args.chunk,
@@ -275,24 +309,25 @@ def run_virtual_subject(args: argparse.Namespace) -> int:
     return 0
 
 
-def _percentiles(values: list[float]) -> dict[str, float | None]:
-    import numpy as np
-
-    v = np.asarray([x for x in values if x == x], dtype=float)
-    if not v.size:
-        return {"p50": None, "p99": None, "n": 0}
-    return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)),
-            "n": int(v.size)}
-
-
 def run_session(args: argparse.Namespace) -> int:
     require_extra("session", "app", "aiohttp")
     require_extra("session", "lsl", "mne_lsl")
     require_extra("session", "robot", "pymunk")
+    if args.paradigm == "p300":
+        from .session_p300_command import run_p300_session
+
+        plant = "grid" if isinstance(args.plant, _Default) else args.plant
+        return run_p300_session(args, plant, args.world or GRID_WORLD)
     from ..persistence import load_decoder, load_policy
     from ..stream.recorder import Recorder
     from ..stream.sources import LSLMarkerSource, LSLSource
-    from .session import LiveSession, load_world, replay_session
+    from .session import (
+        LiveSession,
+        check_decoder_paradigm,
+        load_world,
+        percentiles,
+        replay_session,
+    )
 
     # the robot first: a bad --plant or --plant-param is refused before anything is made
     params = parse_plant_params(args.plant_param)
@@ -301,11 +336,13 @@ def run_session(args: argparse.Namespace) -> int:
     robot = {"name": args.plant, "params": params, "room": room}
     out = Path(args.out)
     check_out_folder(out)
+    check_decoder_paradigm(args.decoder, "ssvep")  # a P300 decoder: refused here
     policy_path = Path(args.policy) if args.policy else \
         Path(args.decoder).with_suffix("").parent / "policy.json"
     policy = load_policy(policy_path)  # a foreign or corrupt file: refused here
     # a plant the world cannot drive is refused here, before waiting for the stream
-    world = load_world(args.world, plant=plant, store=args.store, random_state=args.seed,
+    world = load_world(args.world or WORLD, plant=plant, store=args.store,
+                       random_state=args.seed,
                        max_trial_time=args.max_trial_time)
     source = None
     live = None
@@ -342,8 +379,8 @@ def run_session(args: argparse.Namespace) -> int:
             source.close()
         world.close()
     summary["plant"] = robot
-    summary["latency_ms"] = {"sample_to_command": _percentiles(summary["sample_to_command_ms"]),
-                             "command_to_paint": _percentiles(summary["command_to_paint_ms"])}
+    summary["latency_ms"] = {"sample_to_command": percentiles(summary["sample_to_command_ms"]),
+                             "command_to_paint": percentiles(summary["command_to_paint_ms"])}
     if args.replay_check:
         summary["replay"] = replay_session(out / "recording", args.decoder)
     (out / "session.json").write_text(json.dumps(summary, indent=1, default=str))
@@ -357,12 +394,14 @@ def run_session(args: argparse.Namespace) -> int:
 
 
 def _run_virtual_p300(args: argparse.Namespace) -> int:
-    from .virtual_p300 import P300VirtualSubject
+    from .virtual_p300 import P300VirtualSubject, session_attention
 
-    if args.task != "calibration":
-        raise ValidationError("--task", "calibration with --paradigm p300 (the P300 "
-                              "session is not built yet)", args.task)
+    attention = None
+    if args.task == "session":
+        require_extra("virtual-subject --task session", "robot", "pymunk")
+        attention = session_attention(args.attention or GRID_ATTENTION)
     subject = P300VirtualSubject(_url_source(args), snr=args.snr, accuracy=args.accuracy,
+                                 attention=attention,
                                  markers=args.markers, latency=args.latency,
                                  name=args.name, sfreq=args.sfreq,
                                  n_channels=args.channels, chunk=args.chunk,

@@ -50,9 +50,11 @@ from ..app.screens import Update
 from ..app.server import AppServer
 from ..app.session_screens import SessionScreens
 from ..errors import ValidationError
-from .session_base import SessionBase, replay_decisions
+from .session_base import SessionBase, percentiles, replay_decisions
+from .session_p300 import check_decoder_paradigm
 
-__all__ = ["LiveSession", "replay_session", "load_world", "DEFAULT_WORLD"]
+__all__ = ["LiveSession", "replay_session", "load_world", "DEFAULT_WORLD", "percentiles",
+           "check_decoder_paradigm"]
 
 logger = logging.getLogger("bcicore.live")
 

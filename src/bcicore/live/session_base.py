@@ -34,9 +34,18 @@ from ..stream.recording import read_events, read_recording, read_timestamps
 from ..stream.runner import OnlineRunner
 from ..stream.sources import Marker
 
-__all__ = ["SessionBase", "replay_decisions", "RecordedMarkers"]
+__all__ = ["SessionBase", "replay_decisions", "RecordedMarkers", "percentiles"]
 
 logger = logging.getLogger("bcicore.live")
+
+
+def percentiles(values: list[float]) -> dict[str, float | None]:
+    """p50 and p99 of the finite ``values`` (None when there are none)."""
+    v = np.asarray([x for x in values if x == x], dtype=float)
+    if not v.size:
+        return {"p50": None, "p99": None, "n": 0}
+    return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)),
+            "n": int(v.size)}
 
 
 class SessionBase:

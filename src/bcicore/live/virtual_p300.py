@@ -13,7 +13,11 @@ its time stamp (an amplifier's buffer; the stamps stay the acquisition times); a
 later than that still adds the part of its ERP to come.
 
 Attention (:func:`p300_calibration_attention`): the cued cell of the calibration grid
-from its cue to the end of its pause, no cell otherwise.
+from its cue to the end of its pause, no cell otherwise. In a session
+(:func:`session_attention`): a user model built by name (``"module:attribute"``; the
+robot package's Fig. 4 user, ``bcicore_robot.live_grid:GridTaskAttention``, by default
+of ``bcicore virtual-subject --paradigm p300 --task session``) that follows the page's
+grid messages and names the cell it attends.
 """
 
 from __future__ import annotations
@@ -26,12 +30,13 @@ from typing import Any
 import numpy as np
 
 from .._validation import check_positive
-from ..errors import BcicoreError
+from ..errors import BcicoreError, ValidationError
 from ..simulate.p300_stream import SyntheticP300Stream, snr_for_selection_accuracy
 from ..stream.sources import LSLMarkerSource
+from .session import load_world
 from .virtual_subject import PageView, VirtualSubject
 
-__all__ = ["P300VirtualSubject", "p300_calibration_attention"]
+__all__ = ["P300VirtualSubject", "p300_calibration_attention", "session_attention"]
 
 logger = logging.getLogger("bcicore.live")
 
@@ -44,6 +49,16 @@ def p300_calibration_attention(view: PageView) -> str | None:
         return None
     cue = calib.get("cue")
     return cue if isinstance(cue, str) else None
+
+
+def session_attention(target: str, **params: Any) -> Any:
+    """The session's user model ``"module:attribute"`` built with ``params``: a callable
+    ``attention(view) -> cell label or None`` (ValidationError naming a bad target)."""
+    attention = load_world(target, **params)
+    if not callable(attention):
+        raise ValidationError("--attention", "a callable of the page view (a user model)",
+                              type(attention).__name__)
+    return attention
 
 
 class P300VirtualSubject(VirtualSubject):
