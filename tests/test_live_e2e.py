@@ -10,7 +10,9 @@ a time: the limits below are timeouts for a busy 2-core machine.
 
 The P300 calibration the same way (``bcicore calibrate --paradigm p300``, 4 cued cells x
 2 repetitions: 64 flashes, 16 of them targets), the P300 virtual subject answering the
-page's own flash onsets.
+page's own flash onsets; then the live P300 session (``bcicore session --paradigm
+p300``, ~60 s): the virtual subject selects the Fig. 4 task's commands, the grid robot
+carries them out.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from bcicore.app.browser import Browser, find_chromium  # noqa: E402
 from bcicore.errors import ValidationError  # noqa: E402
 from bcicore.live.processes import page_address, start_command, stop_command  # noqa: E402
 from bcicore.live.session import replay_session  # noqa: E402
+from bcicore.live.session_p300 import replay_p300_session  # noqa: E402
 from bcicore.p300.calibration import CalibratedP300  # noqa: E402
 from bcicore.p300.online import P300StreamDetector  # noqa: E402
 from bcicore.persistence import load_decoder  # noqa: E402
@@ -157,3 +160,77 @@ def test_a_p300_calibration_on_the_page_with_the_virtual_subject(tmp_path):
     assert isinstance(saved.detector, P300StreamDetector)
     assert isinstance(saved.detector.classifier, CalibratedP300)
     assert saved.detector.n_repetitions == 2
+
+
+def test_a_p300_calibration_then_a_p300_session_with_the_virtual_subject(tmp_path):
+    pytest.importorskip("pymunk", reason="the grid robot needs the robot extra")
+    stream = f"vs4-{os.getpid()}"
+    cal, ses = tmp_path / "calibration", tmp_path / "session"
+    url_cal, url_ses = tmp_path / "cal.url", tmp_path / "ses.url"
+    _calibrate_on_page(tmp_path, ["virtual-subject", "--paradigm", "p300", "--url-file",
+                                  str(url_cal), "--snr", "2.0", "--name", stream, "--markers",
+                                  f"{stream}-cal", "--seed", "4"],
+                       ["calibrate", "--paradigm", "p300", "--stream", stream, "--out",
+                        str(cal), "--port", "0", "--url-file", str(url_cal), "--sequences",
+                        "4", "--repetitions", "2", "--folds", "4", "--stall-timeout", "10",
+                        "--marker-name", f"{stream}-cal"],
+                       url_cal, "bcicoreApp.grid && bcicoreApp.grid.calibration")
+    assert json.loads((cal / "calibration.json").read_text())["sequences_used"] == 4
+
+    subject = start_command(["virtual-subject", "--paradigm", "p300", "--task", "session",
+                             "--url-file", str(url_ses), "--snr", "2.0", "--name", stream,
+                             "--markers", f"{stream}-ses", "--seed", "4",
+                             "--log", str(tmp_path / "attention.jsonl")],
+                            log=tmp_path / "vs2.log")
+    session = None
+    try:
+        session = start_command(["session", "--paradigm", "p300", "--stream", stream,
+                                 "--decoder", str(cal / "decoder"), "--out", str(ses),
+                                 "--store", str(tmp_path / "gestures.db"), "--port", "0",
+                                 "--url-file", str(url_ses), "--duration", "60",
+                                 "--marker-name", f"{stream}-ses", "--stall", "3",
+                                 "--quality", "3", "--replay-check"],
+                                log=tmp_path / "ses.log")
+        with Browser() as browser:
+            page = browser.new_page(page_address(url_ses, session, 300))
+            page.wait_for("window.bcicoreApp && bcicoreApp.role === 'controller'", timeout=60)
+            page.wait_for("bcicoreApp.grid && bcicoreApp.grid.robot", timeout=60)
+            # the virtual subject selects: the robot carries a command out
+            page.wait_for("bcicoreApp.grid.robot.executed >= 1", timeout=180)
+            page.evaluate("document.dispatchEvent(new KeyboardEvent('keydown', "
+                          "{key: 'Escape'}))")  # the emergency key: the robot stops
+            page.wait_for("bcicoreApp.grid.halted === 'emergency key'", timeout=60)
+            # the next selection resumes
+            page.wait_for("bcicoreApp.grid.halted === null", timeout=120)
+            assert session.wait(600) == 0, (tmp_path / "ses.log").read_text()[-3000:]
+            page.close()
+    finally:
+        if session is not None:
+            stop_command(session)
+        stop_command(subject)
+    out = json.loads((ses / "session.json").read_text())
+    commands = [e["payload"]["data"] for e in read_events(ses / "recording", "commands")]
+    carried = [c for c in commands if c["accepted"]]
+    correct = sum(c["correct"] for c in carried) / max(1, len(carried))
+    print("P300 session e2e:", json.dumps({
+        "selections": out["selections"], "decisions": out["decisions"],
+        "unconfident": out["unconfident"], "executed": out["executed"],
+        "dropped": out["dropped"], "correct_fraction": correct, "halts": out["halts"],
+        "latency_ms": out["latency_ms"], "replay": out["replay"],
+        "commands": [(c["label"], c["intended"], c["accepted"]) for c in commands]}))
+    assert out["selections"] >= 3 and out["selections"] == len(commands)
+    assert out["executed"] + out["dropped"] == len(commands) and out["executed"] >= 2
+    assert correct >= 0.5  # chance 1/16; an SNR-2 subject, 2 repetitions
+    stops = [e["payload"] for e in read_events(ses / "recording", "safety")]
+    assert any(s.get("reason") == "emergency key" for s in stops if s["event"] == "stopped")
+    assert any(s["event"] == "resumed" for s in stops)
+    for name in ("decisions", "selections", "commands", "poses"):
+        assert read_events(ses / "recording", name), name
+    raw = read_recording(ses / "recording")  # MNE reads it back, flashes annotated
+    assert raw.info["sfreq"] == 256.0 and raw.n_times > 256 * 30
+    assert sum('"kind":"flash"' in d for d in raw.annotations.description) > 100
+    sidecar = json.loads((ses / "recording" / "recording.json").read_text())
+    assert sidecar["protocol"]["paradigm"] == "p300"
+    # the recording replays through the saved decoder to the live selections
+    assert out["replay"]["matches"], out["replay"]
+    assert replay_p300_session(ses / "recording", cal / "decoder")["matches"]

@@ -34,7 +34,8 @@ from ..stream.recording import read_events, read_recording, read_timestamps
 from ..stream.runner import OnlineRunner
 from ..stream.sources import Marker
 
-__all__ = ["SessionBase", "replay_decisions", "RecordedMarkers", "percentiles"]
+__all__ = ["SessionBase", "replay_decisions", "RecordedMarkers", "percentiles",
+           "Heartbeat"]
 
 logger = logging.getLogger("bcicore.live")
 
@@ -48,8 +49,31 @@ def percentiles(values: list[float]) -> dict[str, float | None]:
             "n": int(v.size)}
 
 
+class Heartbeat:
+    """A source whose every chunk read is handed to ``on_chunk(x)`` first (a session's
+    EEG liveness and sample check, for detectors that decide seldom)."""
+
+    def __init__(self, source: Any, on_chunk: Callable[[np.ndarray], None]):
+        self.source, self.on_chunk = source, on_chunk
+
+    def read(self, timeout: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        x, ts = self.source.read(timeout=timeout)
+        if np.size(x):
+            self.on_chunk(np.asarray(x))
+        return x, ts
+
+    def __getattr__(self, name: str) -> Any:  # sfreq, ch_names, reconnect, ...
+        return getattr(self.source, name)
+
+    def close(self) -> None:
+        self.source.close()
+
+
 class SessionBase:
     """The shared part of a live session (see the module)."""
+
+    #: What a stall is the absence of (the SSVEP detector decides every hop).
+    stall_what = "a decision"
 
     world: Any
     screens: Any
@@ -127,7 +151,7 @@ class SessionBase:
             self.screens.emergency = False
             return "emergency key"
         if self._last_eeg is not None and now - self._last_eeg > self.stall:
-            return f"EEG stalled ({now - self._last_eeg:.1f} s without a decision)"
+            return f"EEG stalled ({now - self._last_eeg:.1f} s without {self.stall_what})"
         if self._bad_since is not None and now - self._bad_since > self.quality:
             return f"EEG quality failed for {now - self._bad_since:.1f} s"
         state = self.server.controller_state()
@@ -175,10 +199,14 @@ class SessionBase:
         markers = self.markers
         if markers is not None and self.recorder is not None:
             markers = self.recorder.tee_markers(markers)
-        self._runner = OnlineRunner(source, self.detector, self._on_decision,
-                                    markers=self._runner_markers(markers))
+        self._runner = OnlineRunner(self._runner_source(source), self.detector,
+                                    self._on_decision, markers=self._runner_markers(markers))
         self._runner.start()
         return url
+
+    def _runner_source(self, source: Any) -> Any:
+        """The EEG source the runner reads (the recorded one, or what it becomes)."""
+        return source
 
     def _runner_markers(self, markers: Any) -> Any:
         """The marker source the runner reads (the recorded one, or what it becomes)."""

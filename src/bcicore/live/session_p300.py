@@ -34,8 +34,11 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections.abc import Iterable
 from typing import Any
+
+import numpy as np
 
 from ..app.markers import clock
 from ..app.plant import grid_actions
@@ -49,7 +52,7 @@ from ..persistence import load_decoder
 from ..stream.recording import read_events, read_markers
 from ..stream.sources import Marker
 from .calibrate import marker_code
-from .session_base import RecordedMarkers, SessionBase, replay_decisions
+from .session_base import Heartbeat, RecordedMarkers, SessionBase, replay_decisions
 
 __all__ = ["LiveP300Session", "replay_p300_session", "DEFAULT_GRID_WORLD", "FlashEvents",
            "flash_markers", "check_p300_detector", "check_decoder_paradigm",
@@ -207,8 +210,23 @@ class LiveP300Session(SessionBase):
             recorder.attach(world.bus, {"grid.*": "commands"})
         self.n_unconfident = 0
 
+    #: A P300 detector decides once a selection: the EEG is alive while samples come.
+    stall_what = "EEG samples"
+
+    def _runner_source(self, source: Any) -> Any:
+        return Heartbeat(source, self._on_chunk)
+
     def _runner_markers(self, markers: Any) -> Any:
         return None if markers is None else FlashEvents(markers)
+
+    def _on_chunk(self, x: Any) -> None:
+        """EEG arrived (the stall rule); non-finite samples start the quality clock."""
+        now = time.monotonic()
+        self._last_eeg = now
+        if np.isfinite(x).all():
+            self._bad_since = None
+        elif self._bad_since is None:
+            self._bad_since = now
 
     # ------------------------------------------------------------------ runner thread
     def _on_decision(self, live: Any) -> None:

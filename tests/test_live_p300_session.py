@@ -1,0 +1,237 @@
+"""The live P300 session's parts with real components: the detector's schedule groups,
+the page's flashes as the detector's markers, the grid robot's world in wall-clock time
+(no stacking, the drawn walk, the task), the Fig. 4 user following the page, and what is
+refused (the other paradigm's decoder, a world or a plant that is no grid robot).
+
+The whole session (page in Chromium, LSL, the virtual subject in another process) is
+tests/test_live_e2e.py's."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from bcicore import plugins
+from bcicore.cli import build_parser
+from bcicore.errors import ValidationError
+from bcicore.p300.calibration import CalibratedP300
+from bcicore.p300.online import P300StreamDetector
+from bcicore.persistence import save_decoder
+from bcicore.protocols import StreamEvent
+from bcicore.simulate import ssvep_session
+from bcicore.simulate.p300 import p300_session
+
+pytest.importorskip("aiohttp", reason="the session's page needs the app extra")
+
+from bcicore.app.session_screens import P300SessionGrid  # noqa: E402
+from bcicore.interface.menu import Command  # noqa: E402
+from bcicore.live.session import load_world  # noqa: E402
+from bcicore.live.session_p300 import (  # noqa: E402
+    LiveP300Session,
+    check_decoder_paradigm,
+    flash_markers,
+)
+
+SF = 250.0
+
+
+@pytest.fixture(scope="module")
+def p300():
+    train = p300_session(6, n_repetitions=5, amplitude=0.8, random_state=0)
+    test = p300_session(3, n_repetitions=5, amplitude=0.8, random_state=5)
+    X, y = train.epochs()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        clf = CalibratedP300(plugins.create("classifier", "xdawn-lda",
+                                            sfreq=train.sfreq)).fit(X, y)
+    return clf, test
+
+
+def _events(test, group_of):
+    return [(int(o), int(c), group_of(i)) for i, (o, c) in
+            enumerate(zip(test.onsets.tolist(), test.codes.tolist(), strict=True))]
+
+
+def _run(det, test, events, chunk=25):
+    out, pending = [], list(events)
+    for start in range(0, test.data.shape[1], chunk):
+        stop = min(start + chunk, test.data.shape[1])
+        batch = []
+        while pending and pending[0][0] < stop:
+            o, c, g = pending.pop(0)
+            batch.append(StreamEvent(o, c if g is None else (g, c)))
+        out += det.update(test.data[:, start:stop], batch)
+    return out
+
+
+def test_the_flashes_of_a_decided_schedule_never_start_the_next_selection(p300):
+    clf, test = p300
+    # every character's flashes are one schedule; the detector stops after 2 of its 5
+    # repetitions, so 3 repetitions of each schedule come after its decision
+    group = test.groups.tolist()
+    plain = P300StreamDetector(clf, test.grid, test.sfreq, n_repetitions=2)
+    tagged = P300StreamDetector(clf, test.grid, test.sfreq, n_repetitions=2)
+    untagged = _run(plain, test, _events(test, lambda i: None))
+    decided = _run(tagged, test, _events(test, lambda i: group[i]))
+    # one decision a schedule: the flashes after it are dropped, counted
+    assert [d.label for d in decided] == test.target_text
+    per_char = len(test.codes) // len(test.target_text)
+    n_codes = test.grid.n_codes
+    assert tagged.n_dropped_flashes == len(test.target_text) * (per_char - 2 * n_codes)
+    # without the tags the rest of a schedule makes selections of its own
+    assert len(untagged) > len(decided)
+    # a reset (a gap) keeps the decided schedules decided
+    tagged.reset()
+    assert tagged.update(test.data[:, :10], [StreamEvent(0, (group[0], 1))]) == []
+    assert tagged.n_dropped_flashes == len(test.target_text) * (per_char - 2 * n_codes) + 1
+
+
+def test_the_page_flashes_become_the_detectors_markers_once_each():
+    def ev(**kw):
+        return json.dumps(kw, separators=(",", ":"))
+
+    raw = [{"timestamp": 1.0, "code": ev(kind="flash", id=3, index=0, code=5)},
+           {"timestamp": 1.0, "code": ev(kind="flash", id=3, index=0, code=5)},  # again
+           {"timestamp": 1.2, "code": ev(kind="flash", id=3, index=1, code=2)},
+           {"timestamp": 1.3, "code": ev(kind="screen", id=3)},
+           {"timestamp": 1.4, "code": "not json"},
+           {"timestamp": 1.5, "code": 7}]
+    got = flash_markers(raw)
+    assert [(m.timestamp, m.code) for m in got] == [(1.0, (3, 5)), (1.2, (3, 2))]
+    assert flash_markers([(1.6, ev(kind="flash", id=4, index=0, code=1))]) \
+        [0].code == (4, 1)  # live markers are (timestamp, code) pairs
+
+
+def _world(tmp_path, **kw):
+    pytest.importorskip("pymunk", reason="the grid robot needs the robot extra")
+    return load_world("bcicore_robot.live_grid:LiveGrid", store=str(tmp_path / "g.db"),
+                      **kw)
+
+
+def _cmd(label):
+    return Command("robot", {"label": label})
+
+
+def test_the_grid_world_carries_one_command_at_a_time_in_wall_clock_time(tmp_path):
+    world = _world(tmp_path)
+    try:
+        x0, y0, h0 = world.drawn_pose()
+        world.execute(_cmd("@FWRD"))  # 0.6 m at 0.15 m/s: busy 4 s
+        assert world.busy and world.walking
+        world.execute(_cmd("@TRHT"))  # while busy: dropped, counted, not queued
+        assert (world.n_executed, world.n_dropped) == (1, 1)
+        world.advance(2.0)  # half-way along on the page
+        x, y, _ = world.drawn_pose()
+        assert 0.2 < x - x0 < 0.4 and abs(y - y0) < 1e-6
+        assert world.advance(2.1) is True  # the command ended: the page's status changes
+        assert not world.busy and world.drawn_pose()[0] - x0 == pytest.approx(0.6, abs=0.02)
+        world.execute(_cmd("@TRHT"))
+        world.advance(0.5)
+        assert -np.pi / 4 < world.drawn_pose()[2] - h0 < 0  # turning
+        status = world.status()
+        assert status["executed"] == 2 and status["recent"] == ["@FWRD", "@TRHT"]
+        assert status["next"] == "@FWRD" and status["progress"] == 2
+        # the task's commands, gestures included, one after another end the task
+        for label in world.task.commands[2:]:
+            world.advance(10.0)
+            world.execute(_cmd(label))
+        assert len(world.trials) == 1 and world.trials[0]["success"]
+        assert world.trials[0]["steps_done"] == len(world.task.commands)
+    finally:
+        world.close()
+
+
+def test_the_fig4_user_follows_the_page_and_corrects_the_robot(tmp_path):
+    pytest.importorskip("pymunk", reason="the grid robot needs the robot extra")
+    from bcicore_robot.live_grid import GridTaskAttention
+
+    world = _world(tmp_path)
+    user = GridTaskAttention()
+    view = SimpleNamespace(grid=None)
+    try:
+        assert user(view) is None  # no page yet
+        view.grid = {"robot": world.status()}
+        assert user(view) == "@FWRD"
+        world.execute(_cmd("@TRNL"))  # a wrong turn: undone first
+        view.grid = {"robot": world.status()}
+        assert user(view) == "@TRHT"
+        world.advance(5.0)
+        world.execute(_cmd("@TRHT"))
+        view.grid = {"robot": world.status()}
+        assert user(view) == "@FWRD" == world.status()["next"]
+    finally:
+        world.close()
+
+
+def test_the_grid_world_refuses_a_plant_that_is_no_grid_robot(tmp_path):
+    pytest.importorskip("pymunk", reason="the plants need the robot extra")
+    plant = plugins.create("plant", "home")
+    with pytest.raises(ValidationError, match="plant: expected a GridRobot.*got HomePlant"):
+        _world(tmp_path, plant=plant)
+    with pytest.raises(ValidationError, match="task"):
+        _world(tmp_path, task="nowhere")
+
+
+@pytest.fixture(scope="module")
+def ssvep_detector():
+    session = ssvep_session((13.0, 17.0, 21.0), n_per_class=4, snr=0.6, random_state=1)
+    X, y = session.epochs(0.0, 5.0)
+    return plugins.create("detector", "ssvep-cca-lr", sfreq=256.0, freqs=(13.0, 17.0, 21.0),
+                          window=(1.0, 2.0), Cs=(0.01, 0.1)).fit(X, y)
+
+
+def test_a_decoder_of_the_other_paradigm_is_refused_naming_both(tmp_path, p300,
+                                                                 ssvep_detector):
+    clf, test = p300
+    names = [f"EEG{i:02d}" for i in range(test.data.shape[0])]
+    p300_path = save_decoder(P300StreamDetector(clf, test.grid, test.sfreq),
+                             tmp_path / "p300", ch_names=names)
+    ssvep_path = save_decoder(ssvep_detector, tmp_path / "ssvep", ch_names=names)
+    check_decoder_paradigm(p300_path, "p300")
+    check_decoder_paradigm(ssvep_path, "ssvep")
+    with pytest.raises(ValidationError, match=r"--decoder: expected a P300 decoder.*got "
+                       r".*an SSVEP decoder"):
+        check_decoder_paradigm(ssvep_path, "p300")
+    with pytest.raises(ValidationError, match=r"--decoder: expected an SSVEP decoder.*got "
+                       r"a P300 decoder"):
+        check_decoder_paradigm(p300_path, "ssvep")
+    with pytest.raises(ValidationError, match="detector: expected a P300 decoder"):
+        LiveP300Session(None, ssvep_detector, object())
+    with pytest.raises(ValidationError, match="world: expected a grid session's world"):
+        LiveP300Session(None, P300StreamDetector(clf, test.grid, test.sfreq), object())
+
+
+def test_the_session_grid_says_why_the_robot_stopped_and_takes_escape():
+    status = {"busy": True, "command": "@FWRD", "executed": 1}
+    grid = P300SessionGrid(status=lambda: status)
+    assert "busy: @FWRD" in grid.grid_message()["title"]
+    assert grid.key("Escape") is None and grid.emergency
+    assert grid.key(" ") is None and not grid.paused  # no pause of the flashes
+    update = grid.halt("emergency key")
+    msg = update.messages[0]
+    assert msg["halted"] == "emergency key" and "stopped: emergency key" in msg["title"]
+    assert msg["robot"] == status
+    grid.resume()
+    assert grid.grid_message()["halted"] is None and not grid.emergency
+
+
+def test_the_p300_session_and_subject_options(capsys):
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    text = " ".join(sub.choices["session"].format_help().split())
+    assert "--paradigm {ssvep,p300}" in text and "(default: home)" in text
+    assert "(--paradigm p300: grid)" in text and "--flash-duration" in text
+    args = parser.parse_args(["session", "--paradigm", "p300", "--decoder", "d", "--out",
+                              "o", "--store", "s"])
+    assert args.paradigm == "p300" and args.plant == "home" and args.world is None
+    args = parser.parse_args(["session", "--decoder", "d", "--out", "o", "--store", "s"])
+    assert args.paradigm == "ssvep"  # the SSVEP default unchanged
+    args = parser.parse_args(["virtual-subject", "--paradigm", "p300", "--task", "session",
+                              "--url", "http://127.0.0.1:1/?token=x"])
+    assert (args.paradigm, args.task, args.attention) == ("p300", "session", None)
+    for action in sub.choices["session"]._actions:
+        assert action.help, action.dest  # every option says what it does
