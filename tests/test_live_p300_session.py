@@ -170,7 +170,7 @@ def test_the_fig4_user_follows_the_page_and_corrects_the_robot(tmp_path):
 def test_the_grid_world_refuses_a_plant_that_is_no_grid_robot(tmp_path):
     pytest.importorskip("pymunk", reason="the plants need the robot extra")
     plant = plugins.create("plant", "home")
-    with pytest.raises(ValidationError, match="plant: expected a GridRobot.*got HomePlant"):
+    with pytest.raises(ValidationError, match="plant: expected a GridRobot.*got 'HomePlant'"):
         _world(tmp_path, plant=plant)
     with pytest.raises(ValidationError, match="task"):
         _world(tmp_path, task="nowhere")
@@ -188,16 +188,16 @@ def test_a_decoder_of_the_other_paradigm_is_refused_naming_both(tmp_path, p300,
                                                                  ssvep_detector):
     clf, test = p300
     names = [f"EEG{i:02d}" for i in range(test.data.shape[0])]
-    p300_path = save_decoder(P300StreamDetector(clf, test.grid, test.sfreq),
-                             tmp_path / "p300", ch_names=names)
-    ssvep_path = save_decoder(ssvep_detector, tmp_path / "ssvep", ch_names=names)
+    p300_path, ssvep_path = tmp_path / "p300", tmp_path / "ssvep"
+    save_decoder(P300StreamDetector(clf, test.grid, test.sfreq), p300_path, ch_names=names)
+    save_decoder(ssvep_detector, ssvep_path, ch_names=names)
     check_decoder_paradigm(p300_path, "p300")
     check_decoder_paradigm(ssvep_path, "ssvep")
     with pytest.raises(ValidationError, match=r"--decoder: expected a P300 decoder.*got "
                        r".*an SSVEP decoder"):
         check_decoder_paradigm(ssvep_path, "p300")
     with pytest.raises(ValidationError, match=r"--decoder: expected an SSVEP decoder.*got "
-                       r"a P300 decoder"):
+                       r"'a P300 decoder"):
         check_decoder_paradigm(p300_path, "ssvep")
     with pytest.raises(ValidationError, match="detector: expected a P300 decoder"):
         LiveP300Session(None, ssvep_detector, object())
