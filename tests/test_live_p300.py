@@ -244,13 +244,13 @@ def test_a_bad_p300_subject_exits_2_with_one_line(extra, word):
     assert len(lines) == 1 and word in lines[0] and "Traceback" not in run.stderr
 
 
-def test_an_unwritable_out_and_a_p300_session_subject_exit_2(tmp_path):
+def test_an_unwritable_out_and_a_p300_session_subject_without_a_user_model_exit_2(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     for cmd in (["calibrate", "--paradigm", "p300", "--out", str(blocker / "cal"),
                  "--timeout", "0.5"],
                 ["virtual-subject", "--paradigm", "p300", "--task", "session", "--url",
-                 "http://127.0.0.1:1/?token=x"]):
+                 "http://127.0.0.1:1/?token=x", "--attention", "bcicore:NoSuchUser"]):
         run = _bcicore(cmd)
         assert run.returncode == 2, run.stderr
         assert "Traceback" not in run.stderr and len(run.stderr.strip().splitlines()) == 1
