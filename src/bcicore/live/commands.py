@@ -236,9 +236,11 @@ def add_live_parsers(sub: Any) -> None:
                     help="seconds after which a trial fails (timeout) and the robot is "
                          "put back at the start")
     sp.add_argument("--stall", type=float, default=1.0,
-                    help="seconds without a decision before the robot stops")
+                    help="seconds without a decision (p300: without EEG samples) before "
+                         "the robot stops")
     sp.add_argument("--quality", type=float, default=1.0,
-                    help="seconds of bad EEG windows before the robot stops")
+                    help="seconds of bad EEG windows (p300: non-finite samples) before "
+                         "the robot stops")
     sp.add_argument("--flash-duration", type=float, default=0.1,
                     help="p300: seconds a row or column is lit (as calibrated)")
     sp.add_argument("--isi", type=float, default=0.1,
