@@ -26,10 +26,11 @@ Safety, threads and recording are those of the SSVEP session
 when no EEG sample arrived for ``stall`` s (a P300 detector decides only once a
 selection: the samples, not the decisions, say the EEG is alive), the samples were
 non-finite for ``quality`` s, the controlling tab closed or lost the focus, or on
-Escape; the flashes go on and a selection resumes. Recorded: the EEG, the page's markers, and the event streams
-``decisions``, ``selections``, ``commands``, ``poses``, ``safety`` and ``trials``;
-:func:`replay_p300_session` re-runs the recording (EEG and recorded flashes) through the
-saved decoder and compares the decisions and the selections with the live ones.
+Escape; the flashes go on and a selection resumes. Recorded: the EEG, the page's
+markers, and the event streams ``decisions``, ``selections``, ``commands``, ``poses``,
+``safety`` and ``trials``; :func:`replay_p300_session` re-runs the recording (EEG and
+recorded flashes) through the saved decoder and compares the decisions and the
+selections with the live ones.
 """
 
 from __future__ import annotations
