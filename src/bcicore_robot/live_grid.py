@@ -274,7 +274,7 @@ class GridTaskAttention:
         The task (``"fig4"``).
     """
 
-    def __init__(self, task: str | GridTask = "fig4", **_ignored: Any):
+    def __init__(self, task: str | GridTask = "fig4"):
         self.task = TASKS[task] if isinstance(task, str) else task
         if not isinstance(self.task, GridTask):
             raise ValidationError("task", f"one of {sorted(TASKS)} or a GridTask", task)
