@@ -274,8 +274,11 @@ def test_the_p300_subject_answers_the_pages_flashes_of_the_cued_cell(tmp_path):
     screens = P300CalibrationGrid(random_state=0)
     server = AppServer(screens, port=0, marker_name=tag)
     url = server.start()
+    # latency 1 s: every flash marker is in before its response is published even on a
+    # busy machine (a marker later than the latency loses the part of its ERP before
+    # it: the 0.3 s default missed the P3 gap by 3 % under a load average of 4.8)
     subject = P300VirtualSubject(url, snr=3.0, markers=tag, name=tag, random_state=1,
-                                 log=tmp_path / "attention.jsonl")
+                                 latency=1.0, log=tmp_path / "attention.jsonl")
     runner = threading.Thread(target=subject.run, args=(60.0,), daemon=True)
     runner.start()
     source = None
@@ -302,7 +305,7 @@ def test_the_p300_subject_answers_the_pages_flashes_of_the_cued_cell(tmp_path):
             onsets.append(clock())
             server.markers.push({"kind": "flash", "id": 1, "index": j, "code": int(code)},
                                 onsets[-1])
-        read(2.0)
+        read(3.0)  # the last epoch, published 1 s late
     finally:
         subject.stop()
         runner.join(10.0)
