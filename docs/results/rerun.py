@@ -62,10 +62,25 @@ KNOWN: dict[str, str] = {
                              "even at the commit that wrote it (b56b279): the closed loop is "
                              "chaotic across CPUs (docs/robot.md); main and this branch give "
                              "the same figures as b56b279 does here",
-    "study2_stream": "re-run 2026-12-24, not yet regenerated: success up (GP day 1 0.975 -> "
-                     "0.992), false selections per minute watching up (GP 0.12 -> 1.19, "
-                     "GRNN 0.11 -> 0.72): the closed-loop bounds (max_wait: about a quarter) "
-                     "and policy changes since Dec 15 (docs/robot.md section 6.1)",
+    "study2_stream": "regenerated 2026-12-24: success up (GP 0.989 -> 0.994), false "
+                     "selections per minute watching up (GP 0.12 -> 1.19, GRNN 0.11 -> "
+                     "0.72). Bisected (8 users) to 604b1fb, the loop's bounds; one factor "
+                     "off at a time: the re-planning user (replan) makes nearly all of "
+                     "them (1.32 -> 0.04 / min without it), hold none, max_wait a quarter "
+                     "(docs/robot.md section 6.1)",
+    "study1_stream_synthetic": "regenerated 2026-12-24: the file was of Dec 15, before "
+                               "the loop's bounds (604b1fb); the re-run differs as Study "
+                               "II does (closed-loop false selections 27 -> 269, the "
+                               "re-planning user) and in the steering figures",
+    "grid_session": "regenerated 2026-12-24: bisected to 5cefb3e (issue 19: a P300 "
+                    "epoch scored only after the quality monitor's 125 ms lookahead, "
+                    "confident only when the posterior is decisive); seed run 18 -> 20 "
+                    "selections, accuracy 0.778 -> 0.750, 40/40 users complete "
+                    "(docs/grid_session.md)",
+    "study_stream_snr": "re-run 2026-12-24: equal (only the commands, with their "
+                        "redirected paths, differed: now ignored)",
+    "ssvep": "re-run 2026-12-24: equal",
+    "study1_accuracy_model": "re-run 2026-12-24: equal",
     "nao_gestures": "one IK error differs by 3e-9 relative (1.5e-12 rad): floating-point "
                     "noise of the iterative solver; equal at --rtol 1e-8",
     "self_paced": "re-run 2026-12-24 on b57cfe9: every figure equal but one: "
@@ -88,9 +103,9 @@ KNOWN: dict[str, str] = {
 }
 
 #: Keys whose values describe the run, not the method's figures.
-IGNORED_KEYS = {"command", "date", "tests", "numpy", "scipy", "sklearn", "machine", "cpus",
-                "python", "platform", "versions", "elapsed_s", "wall_s", "seconds",
-                "time_s_wall", "duration_s"}
+IGNORED_KEYS = {"command", "commands", "date", "tests", "numpy", "scipy", "sklearn",
+                "machine", "cpus", "python", "platform", "versions", "elapsed_s", "wall_s",
+                "seconds", "time_s_wall", "duration_s"}
 #: Keys that hold wall-clock measurements inside otherwise comparable files.
 TIMING = re.compile(r"(^|_)(ms|us|wall|elapsed|latency|cost|per_s|fit_s|seconds|runtime)"
                     r"($|_)")
