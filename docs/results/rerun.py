@@ -91,9 +91,10 @@ KNOWN: dict[str, str] = {
                   "(0.9910670867263539 -> ...699), and a comparison at equality flips. "
                   "Regenerated the same day with the one-standard-error LOSO rule "
                   "(issue 22): only loso changes (S02's choice)",
-    "self_paced_window4": "re-run 2026-12-24: every figure of the committed file equal; "
-                          "the run adds the adapt_rest section, which the committed file "
-                          "predates",
+    "self_paced_window4": "regenerated 2026-12-24: the file was of the earlier fit rule "
+                          "(point estimate of the false rate, no floor or margin: 168 "
+                          "settings per fit, now 192); nested 78.4 % at 1.97 / min -> "
+                          "66.1 % at 0.66 / min; adds loso and adapt_rest",
     "p300": "re-run 2026-12-24: every figure equal; only the calibration_s wall-clock "
             "timings differ",
     "fuzz": "regenerated 2026-12-24: the counts follow what is registered (plant:grid "
@@ -218,8 +219,11 @@ def main(argv: list[str] | None = None) -> int:
         r = results[-1]
         print(f"{name}: {r['status']}" + (f" ({r['seconds']} s)" if "seconds" in r else ""),
               flush=True)
-        for d in r.get("differences", [])[:40]:
+        diffs = r.get("differences", [])
+        for d in diffs[:40]:
             print("   ", d)
+        if len(diffs) > 40:  # the rest in --json: a difference is never silently dropped
+            print(f"    ... and {len(diffs) - 40} more")
         if r["status"] == "failed":
             print(r["stderr"])
     if args.json:
