@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import example, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from sklearn.linear_model import LogisticRegression
 from sklearn.metrics import roc_auc_score
@@ -27,6 +27,9 @@ def _problem(n=300, d=12, seed=0):
        avg_start=st.integers(0, 4), alpha=st.floats(1e-5, 1.0), eta0=st.floats(1e-3, 2.0),
        seed=st.integers(0, 1000))
 @example(n=52, d=6, n_epochs=3, avg_start=3, alpha=0.0078125, eta0=1.0, seed=0)
+@example(n=52, d=4, n_epochs=4, avg_start=0, alpha=0.00390625, eta0=2.0, seed=0)
+@example(n=39, d=13, n_epochs=4, avg_start=4, alpha=5.6574946521982934e-05,
+         eta0=0.9649425640104738, seed=963)
 def test_kernel_matches_numpy_reference(n, d, n_epochs, avg_start, alpha, eta0, seed):
     rng = np.random.default_rng(seed)
     X = rng.standard_normal((n, d)) * 3
@@ -34,10 +37,21 @@ def test_kernel_matches_numpy_reference(n, d, n_epochs, avg_start, alpha, eta0, 
     order = np.stack([rng.permutation(n) for _ in range(n_epochs)])
     w1, b1 = sgd_logistic_kernel(X, s, order, alpha, eta0, n_epochs, avg_start)
     w2, b2 = sgd_logistic_reference(X, s, order, alpha, eta0, n_epochs, avg_start)
-    # 1e-10 of the solution's scale: the two differ only by rounding (numba's exp and
-    # summation order), which SGD's steps carry on from sample to sample; an absolute
-    # 1e-10 failed on a 2.9-sized solution that differed by 1.1e-10 (3.7e-11 of it)
-    tol = 1e-10 * max(1.0, float(np.abs(w2).max()), abs(b2))
+    # The two differ only by rounding (numba's exp and summation order), which SGD's
+    # steps carry on from sample to sample and, with large steps, amplify: how much is
+    # measured on the reference itself, by moving its input one ulp. A fixed 1e-10 of
+    # the solution's scale failed on a fresh clone (eta0=2, 4 epochs: 4.7e-10 apart, while
+    # one ulp on X moved the reference by 6.9e-10); with 100x the measured sensitivity
+    # the worst of 2,000 random draws used 3 % of the tolerance. A wrong kernel (another
+    # step, averaging or order) differs by orders of magnitude more.
+    ulp = 2.0**-52
+    sensitivity = 0.0
+    for Xp, eta in ((X * (1 + ulp), eta0), (X * (1 - ulp), eta0), (X, eta0 * (1 + ulp))):
+        w3, b3 = sgd_logistic_reference(Xp, s, order, alpha, eta, n_epochs, avg_start)
+        sensitivity = max(sensitivity, float(np.abs(w3 - w2).max()), abs(b3 - b2))
+    scale = max(1.0, float(np.abs(w2).max()), abs(b2))
+    assume(sensitivity <= 1e-6 * scale)  # not chaotic: rounding cannot decide the result
+    tol = 1e-10 * scale + 100 * sensitivity
     assert np.abs(w1 - w2).max() <= tol and abs(b1 - b2) <= tol
 
 
