@@ -30,7 +30,7 @@ ALLOWED = Counter({
     ("live/commands.py", "..persistence"): 1, ("live/commands.py", "..stream.recorder"): 1,
     ("live/commands.py", "..stream.sources"): 1, ("live/commands.py", ".virtual_subject"): 1,
     ("live/commands.py", ".virtual_p300"): 1, ("live/commands.py", ".session"): 2,
-    ("live/commands.py", ".session_p300_command"): 1,
+    ("live/commands.py", ".session_p300_command"): 1, ("live/commands.py", ".session_cli"): 1,
 })
 
 

@@ -32,7 +32,38 @@ __all__ = ["SessionScreens", "P300SessionGrid", "EMERGENCY_KEYS"]
 EMERGENCY_KEYS = ("Escape",)
 
 
-class SessionScreens(SsvepScreens):
+class _SafetyStop:
+    """The safety stop and emergency key both sessions' screens share: ``halt`` shows
+    why the robot stopped (the stimuli go on: a selection resumes), Escape sets
+    :attr:`emergency`, and the space bar does not pause the stimuli (the runner must see
+    them). The screens say what their page message is (:meth:`_message`)."""
+
+    halted: str | None
+    emergency: bool
+
+    def _message(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def halt(self, reason: str) -> Update:
+        """The robot stopped for ``reason``: the page says so."""
+        self.halted = reason
+        return Update([self._message(), {"type": "warning",
+                                         "message": f"robot stopped: {reason}"}])
+
+    def resume(self) -> None:
+        self.halted = None
+        self.emergency = False
+
+    def key(self, key: str) -> Update | None:
+        if key in EMERGENCY_KEYS:
+            self.emergency = True
+            return None  # the session stops the robot and shows why
+        if key == " ":
+            return None  # no pause of the stimuli in a session: the runner must see them
+        return super().key(key)  # type: ignore[misc]
+
+
+class SessionScreens(_SafetyStop, SsvepScreens):
     """The session's menu screens (see the module); parameters as SsvepScreens', plus
     ``speed``: the robot's walking speed (m/s) the screen states for its users."""
 
@@ -70,27 +101,11 @@ class SessionScreens(SsvepScreens):
         msg["halted"] = self.halted
         return msg
 
-    def halt(self, reason: str) -> Update:
-        """The robot stopped for ``reason``: the page says so (and the flicker goes on:
-        a selection resumes)."""
-        self.halted = reason
-        return Update([self.screen_message(), {"type": "warning",
-                                               "message": f"robot stopped: {reason}"}])
-
-    def resume(self) -> None:
-        self.halted = None
-        self.emergency = False
-
-    def key(self, key: str) -> Update | None:
-        if key in EMERGENCY_KEYS:
-            self.emergency = True
-            return None  # the session stops the robot and shows why
-        if key == " ":
-            return None  # no pause of the flicker in a session: the runner must see it
-        return super().key(key)
+    def _message(self) -> dict[str, Any]:
+        return self.screen_message()
 
 
-class P300SessionGrid(P300Grid):
+class P300SessionGrid(_SafetyStop, P300Grid):
     """The grid of a live P300 session (see the module); parameters as P300Grid's, plus
     ``status``: ``status() -> dict`` of the robot, put in every grid message."""
 
@@ -114,21 +129,5 @@ class P300SessionGrid(P300Grid):
             msg["title"] = "Select the robot's next command"
         return msg
 
-    def halt(self, reason: str) -> Update:
-        """The robot stopped for ``reason``: the page says so (the flashes go on: a
-        selection resumes)."""
-        self.halted = reason
-        return Update([self.grid_message(), {"type": "warning",
-                                             "message": f"robot stopped: {reason}"}])
-
-    def resume(self) -> None:
-        self.halted = None
-        self.emergency = False
-
-    def key(self, key: str) -> Update | None:
-        if key in EMERGENCY_KEYS:
-            self.emergency = True
-            return None  # the session stops the robot and shows why
-        if key == " ":
-            return None  # no pause of the flashes in a session: the runner must see them
-        return super().key(key)
+    def _message(self) -> dict[str, Any]:
+        return self.grid_message()

@@ -9,8 +9,6 @@ and raises :class:`bcicore.cli.MissingExtraError` (exit status 3) when one is mi
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +20,7 @@ from .._cli_common import (
     require_extra,
 )
 from ..app.plant_factory import make_plant, parse_plant_params
-from .folders import check_out_folder, write_url
+from .folders import check_out_folder
 
 __all__ = ["add_live_parsers", "run_calibrate", "run_virtual_subject", "run_session",
            "check_out_folder"]
@@ -322,14 +320,9 @@ def run_session(args: argparse.Namespace) -> int:
         return run_p300_session(args, plant, args.world or GRID_WORLD)
     from ..persistence import load_decoder, load_policy
     from ..stream.recorder import Recorder
-    from ..stream.sources import LSLMarkerSource, LSLSource
-    from .session import (
-        LiveSession,
-        check_decoder_paradigm,
-        load_world,
-        percentiles,
-        replay_session,
-    )
+    from ..stream.sources import LSLSource
+    from .session import LiveSession, check_decoder_paradigm, load_world, replay_session
+    from .session_cli import serve_session, write_summary
 
     # the robot first: a bad --plant or --plant-param is refused before anything is made
     params = parse_plant_params(args.plant_param)
@@ -358,34 +351,13 @@ def run_session(args: argparse.Namespace) -> int:
             live = LiveSession(source, saved.detector, policy, world, recorder=rec,
                                stall=args.stall, quality=args.quality, host=args.host,
                                port=args.port, marker_name=args.marker_name)
-            live.markers = LSLMarkerSource(f"{args.marker_name}-events", timeout=10.0)
-            url = live.start()
-            write_url(args.url_file, url)
-            print(f"session page: {url}", flush=True)
-            want = args.trials
-
-            def done(s: Any) -> bool:
-                return want is not None and len(s.world.trials) >= want
-
-            try:
-                live.run(args.duration, until=done)
-            except KeyboardInterrupt:
-                print("session interrupted: the robot stops; the recording is kept",
-                      file=sys.stderr)
-            finally:
-                summary = live.close()
-                if live.markers is not None:
-                    live.markers.close()
+            summary = serve_session(live, args, "session page")
     finally:
         if source is not None:
             source.close()
         world.close()
-    summary["plant"] = robot
-    summary["latency_ms"] = {"sample_to_command": percentiles(summary["sample_to_command_ms"]),
-                             "command_to_paint": percentiles(summary["command_to_paint_ms"])}
-    if args.replay_check:
-        summary["replay"] = replay_session(out / "recording", args.decoder)
-    (out / "session.json").write_text(json.dumps(summary, indent=1, default=str))
+    write_summary(summary, robot, out, (lambda: replay_session(
+        out / "recording", args.decoder)) if args.replay_check else None)
     ok = sum(t["success"] for t in summary["trials"])
     print(f"{len(summary['trials'])} trials ({ok} successful), {summary['selections']} "
           f"selections, {summary['halts']} safety stops; sample->command p99 "

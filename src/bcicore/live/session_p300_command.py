@@ -10,19 +10,16 @@ montage before anything moves), then the page, the runner and the recording.
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from pathlib import Path
-from typing import Any
 
 from ..app.plant_factory import make_plant, parse_plant_params
 from ..errors import ValidationError
 from ..persistence import load_decoder
 from ..stream.recorder import Recorder
-from ..stream.sources import LSLMarkerSource, LSLSource
-from .folders import check_out_folder, write_url
+from ..stream.sources import LSLSource
+from .folders import check_out_folder
 from .session import load_world
-from .session_base import percentiles
+from .session_cli import serve_session, write_summary
 from .session_p300 import (
     LiveP300Session,
     check_decoder_paradigm,
@@ -69,34 +66,13 @@ def run_p300_session(args: argparse.Namespace, plant_name: str, world_target: st
                                    feedback=args.feedback, random_state=args.seed,
                                    host=args.host, port=args.port,
                                    marker_name=args.marker_name)
-            live.markers = LSLMarkerSource(f"{args.marker_name}-events", timeout=10.0)
-            url = live.start()
-            write_url(args.url_file, url)
-            print(f"P300 session page: {url}", flush=True)
-            want = args.trials
-
-            def done(s: Any) -> bool:
-                return want is not None and len(s.world.trials) >= want
-
-            try:
-                live.run(args.duration, until=done)
-            except KeyboardInterrupt:
-                print("session interrupted: the robot stops; the recording is kept",
-                      file=sys.stderr)
-            finally:
-                summary = live.close()
-                if live.markers is not None:
-                    live.markers.close()
+            summary = serve_session(live, args, "P300 session page")
     finally:
         if source is not None:
             source.close()
         world.close()
-    summary["plant"] = robot
-    summary["latency_ms"] = {"sample_to_command": percentiles(summary["sample_to_command_ms"]),
-                             "command_to_paint": percentiles(summary["command_to_paint_ms"])}
-    if args.replay_check:
-        summary["replay"] = replay_p300_session(out / "recording", args.decoder)
-    (out / "session.json").write_text(json.dumps(summary, indent=1, default=str))
+    write_summary(summary, robot, out, (lambda: replay_p300_session(
+        out / "recording", args.decoder)) if args.replay_check else None)
     print(f"{summary['selections']} selections ({summary['executed']} carried out, "
           f"{summary['dropped']} dropped: robot busy), {summary['decisions']} decisions, "
           f"{summary['halts']} safety stops; sample->command p99 "
