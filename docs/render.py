@@ -1443,6 +1443,40 @@ def _live_experiment(d: dict):
     ]
 
 
+@view("live_experiment_p300.json", "main")
+def _live_experiment_p300(d: dict):
+    def ci(v) -> str:
+        return "—" if not v or v[0] is None else f"{v[0]:.2f}-{v[1]:.2f}"
+
+    lat, sim, sel = d["latency_ms"], d["simulation"], d["selections"]
+
+    def p50_99(key: str) -> str:
+        return f"{fmt(lat[key]['p50'], 1)} / {fmt(lat[key]['p99'], 1)}"
+
+    header = ["figure", "live (wall clock)", "in-memory grid session, same users"]
+    return header, [
+        ["subjects / Fig. 4 task runs", f"{d['subjects']} / {d['trials']}",
+         f"{d['subjects']} / {sim['trials']}"],
+        ["task completed (95 % CI)", f"{pct(d['success_rate'])} ({ci(d['success_ci95'])})",
+         f"{pct(sim['success_rate'])} ({ci(sim['success_ci95'])})"],
+        ["selections per run: mean, median (95 % CI of the mean)",
+         f"{fmt(sel['mean'], 1)}, {fmt(sel['median'], 1)} ({ci(sel['ci95'])})",
+         f"{fmt(sim['selections_mean'], 1)} ({ci(sim['selections_ci95'])})"],
+        ["calibration CV AUC (mean)", fmt(d["calibration_accuracy"], 3), "—"],
+        ["selections the task wanted (all / carried out)",
+         f"{pct(d['online_accuracy'])} / {pct(d.get('online_accuracy_carried_out'))}", "—"],
+        ["false selections per minute attending no cell",
+         fmt(d["false_per_min_watching"], 2), "—"],
+        ["sample -> command p50 / p99 (ms)", p50_99("sample_to_command"), "—"],
+        ["epoch's last sample -> command p50 / p99 (ms)", p50_99("epoch_to_command"), "—"],
+        ["command -> painted frame p50 / p99 (ms)", p50_99("command_to_paint"), "—"],
+        ["replay of every session gives the live decisions", fmt(d["replay_matches_live"]),
+         "—"],
+        ["live agrees with the simulation (CIs overlap)", fmt(d["agrees_with_simulation"]),
+         "—"],
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true",

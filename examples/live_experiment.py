@@ -17,8 +17,9 @@
 # Writes `paradigm`, `subjects`, `success_rate`, `selections` (per trial: mean,
 # median, ci95), `false_per_min_watching`, `calibration_accuracy`, `online_accuracy`,
 # `latency_ms` (`sample_to_command`, `command_to_paint`: p50, p99),
-# `replay_matches_live`, `agrees_with_simulation` and the per-subject rows. Only
-# `--paradigm ssvep` is built (P300 exits with status 2).
+# `replay_matches_live`, `agrees_with_simulation` and the per-subject rows. With
+# `--paradigm p300`: the P300 calibration and one run of the Fig. 4 task (below), and
+# `latency_ms.epoch_to_command` beside `sample_to_command`.
 
 # %%
 from __future__ import annotations
@@ -55,9 +56,9 @@ def _phase(browser, argv: list[str], vs_argv: list[str], folder: Path, name: str
         stop_command(subject)
 
 
-def _attention(path: Path) -> tuple[np.ndarray, list]:
+def _attention(path: Path, key: str = "hz") -> tuple[np.ndarray, list]:
     rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    return np.array([r["t"] for r in rows]), [r["hz"] for r in rows]
+    return np.array([r["t"] for r in rows]), [r.get(key) for r in rows]
 
 
 def _score_selections(folder: Path, attention: Path, lag: float = 1.0) -> dict[str, Any]:
@@ -135,8 +136,113 @@ def run_subject(browser, seed: int, snr: float, folder: Path, args) -> dict[str,
     return row
 
 
-def collect_subject(folder: Path, seed: int, snr: float) -> dict[str, Any]:
+# %% [markdown]
+# ## P300: calibrate on the page, then the Fig. 4 task live
+#
+# The subject's selection accuracy is drawn from the same Study I distribution as the
+# SSVEP subjects' and turned into a P300 SNR
+# (:func:`bcicore.simulate.p300_stream.snr_for_selection_accuracy`, clipped to its
+# measured range). `bcicore calibrate --paradigm p300` (cued cells, `--sequences` of
+# `--repetitions`), then `bcicore session --paradigm p300 --trials 1`: one run of the
+# seed's Fig. 4 task on the 4x4 grid, the robot walking, speaking and gesturing. The
+# in-memory counterpart is `bcicore_robot.grid_setup.build_session` with the same SNR,
+# seed, calibration, classifier and repetitions, and the live rule for an unconfident
+# decision: the cells flash again (`unconfident="repeat"`), nothing is selected.
+
+# %%
+def p300_snr(accuracy: float) -> float:
+    from bcicore.simulate.p300_stream import SNR_ACCURACY_TABLE, snr_for_selection_accuracy
+
+    accs = [row[1] for row in SNR_ACCURACY_TABLE]
+    return snr_for_selection_accuracy(min(max(accuracy, accs[0]), accs[-1]))
+
+
+def _score_p300(folder: Path, attention: Path, lag: float = 1.0) -> dict[str, Any]:
+    """The session's commands against the task (each judged by the world against what
+    the task wanted next) and the minutes the subject attended no cell (task done)."""
+    from bcicore.stream.recording import read_events
+
+    commands = [e["payload"]["data"] for e in read_events(folder / "recording", "commands")]
+    times, cells = _attention(attention, key="cell")
+    sel = read_events(folder / "recording", "selections")
+    n_false = 0
+    for e in sel:
+        i = int(np.searchsorted(times, float(e["time"]) - lag, side="right")) - 1
+        n_false += i < 0 or cells[i] is None
+    dec = read_events(folder / "recording", "decisions")
+    t0, t1 = float(dec[0]["time"]), float(dec[-1]["time"])
+    edges = np.clip(np.append(times, t1), t0, t1)
+    watch = sum(edges[k + 1] - edges[k] for k in range(len(cells)) if cells[k] is None)
+    accepted = [c for c in commands if c.get("accepted")]
+    return {"n_target": len(commands) - n_false, "n_false": n_false,
+            "n_correct": sum(bool(c.get("correct")) for c in commands),
+            "n_accepted": len(accepted),
+            "n_accepted_correct": sum(bool(c.get("correct")) for c in accepted),
+            "watch_min": watch / 60.0}
+
+
+def run_subject_p300(browser, seed: int, snr: float, folder: Path, args) -> dict[str, Any]:
+    folder.mkdir(parents=True, exist_ok=True)
+    stream = f"vs-{os.getpid()}-{seed}"
+    # the subject's EEG is published --subject-latency s behind its time stamps so that
+    # every flash marker is in before the samples of its ERP are drawn (a marker later
+    # than that loses the ERP before it: a busy machine delays the page's onsets)
+    vs = ["virtual-subject", "--paradigm", "p300", "--snr", f"{snr:.6f}", "--seed",
+          str(seed), "--name", stream, "--latency", f"{args.subject_latency:g}"]
+    cal = folder / "calibration"
+    rc = _phase(browser, ["calibrate", "--paradigm", "p300", "--stream", stream, "--out",
+                          str(cal), "--sequences", str(args.sequences), "--repetitions",
+                          str(args.repetitions), "--folds", str(min(4, args.sequences)),
+                          "--stall-timeout", "10", "--marker-name", f"{stream}-cal"],
+                [*vs, "--markers", f"{stream}-cal"], folder, "calibrate", 1800)
+    row: dict[str, Any] = {"seed": seed, "snr": snr, "calibrate_rc": rc}
+    if rc != 0:
+        return row
+    row["calibration"] = json.loads((cal / "calibration.json").read_text())
+    out = folder / "day1"
+    rc = _phase(browser, ["session", "--paradigm", "p300", "--stream", stream, "--decoder",
+                          str(cal / "decoder"), "--out", str(out), "--store",
+                          str(folder / "gestures.db"), "--trials", "1", "--duration",
+                          str(args.max_session), "--marker-name", f"{stream}-ses",
+                          "--replay-check", "--seed", str(seed),
+                          "--max-trial-time", str(args.max_trial_time)],
+                [*vs, "--markers", f"{stream}-ses", "--task", "session"], folder, "day1",
+                args.max_session + 600)
+    day: dict[str, Any] = {"rc": rc}
+    if rc == 0:
+        day["session"] = json.loads((out / "session.json").read_text())
+        day["scored"] = _score_p300(out, folder / "day1-attention.jsonl")
+    row["day1"] = day
+    return row
+
+
+def simulate_subject_p300(seed: int, snr: float, max_trial_time: float,
+                          protocol: dict[str, Any]) -> list[dict[str, Any]]:
+    """The same user (seed, SNR) in the in-memory grid session, calibrated and decoded
+    as live: ``protocol``'s sequences and repetitions, the classifier ``bcicore
+    calibrate --paradigm p300`` fits by default, the calibration's repetitions online."""
+    from bcicore.live.fitting_p300 import DEFAULT_CARRY, DEFAULT_CLASSIFIER
+    from bcicore_robot.grid_setup import build_session, learn_gestures
+    from bcicore_robot.grid_user import FIG4_TASK
+
+    library = learn_gestures(":memory:", random_state=seed)
+    reps = int(protocol["repetitions"])
+    session, _ = build_session(FIG4_TASK, eeg="synthetic", snr=snr, gestures=library,
+                               random_state=seed, classifier=DEFAULT_CLASSIFIER,
+                               max_time=max_trial_time, unconfident="repeat",
+                               settings={"n_calibration": int(protocol["sequences"]),
+                                         "carry": DEFAULT_CARRY,
+                                         "calibration_repetitions": reps,
+                                         "n_repetitions": reps})
+    res = session.run()
+    return [{"success": bool(res.completed), "selections": int(res.selections),
+             "accuracy": float(res.accuracy), "time_s": float(res.time_s)}]
+
+
+def collect_subject(folder: Path, seed: int, snr: float, p300: bool = False
+                    ) -> dict[str, Any]:
     """The row of a subject from its folders (a run cut short keeps its finished days)."""
+    score = _score_p300 if p300 else _score_selections
     row: dict[str, Any] = {"seed": seed, "snr": snr}
     cal = folder / "calibration" / "calibration.json"
     if not cal.is_file():
@@ -146,8 +252,7 @@ def collect_subject(folder: Path, seed: int, snr: float) -> dict[str, Any]:
         out = folder / day / "session.json"
         if out.is_file():
             row[day] = {"rc": 0, "session": json.loads(out.read_text()),
-                        "scored": _score_selections(folder / day,
-                                                    folder / f"{day}-attention.jsonl")}
+                        "scored": score(folder / day, folder / f"{day}-attention.jsonl")}
     return row
 
 
@@ -172,7 +277,9 @@ def simulate_subject(seed: int, max_trial_time: float, protocol: dict[str, float
 
 
 def _trials_of(row: dict[str, Any]) -> list[dict[str, Any]]:
-    return [t for day in ("day1", "day2")
+    """Every task run of the subject; a P300 run's selections are its commands."""
+    return [{**t, "selections": t.get("selections", t.get("commands"))}
+            for day in ("day1", "day2")
             for t in row.get(day, {}).get("session", {}).get("trials", [])]
 
 
@@ -190,6 +297,8 @@ def summarize(rows: list[dict[str, Any]], sims: list[list[dict[str, Any]]],
            for v in r.get(d, {}).get("session", {}).get("sample_to_command_ms", [])]
     c2p = [v for r in rows for d in ("day1", "day2")
            for v in r.get(d, {}).get("session", {}).get("command_to_paint_ms", [])]
+    e2c = [v for r in rows for d in ("day1", "day2")
+           for v in r.get(d, {}).get("session", {}).get("epoch_to_command_ms", [])]
     replays = [r[d]["session"].get("replay", {}).get("matches", False) for r in rows
                for d in ("day1", "day2") if r.get(d, {}).get("session")]
     sim_trials = [t for s in sims for t in s]
@@ -201,7 +310,13 @@ def summarize(rows: list[dict[str, Any]], sims: list[list[dict[str, Any]]],
     def overlap(a, b) -> bool:
         return a is not None and b is not None and a[0] <= b[1] and b[0] <= a[1]
 
-    cal = [r["calibration"]["cv_accuracy"] for r in rows if "calibration" in r]
+    key = "cv_accuracy" if paradigm == "ssvep" else "cv_auc"
+    cal = [r["calibration"][key] for r in rows if "calibration" in r]
+    latency = {"sample_to_command": _pct(s2c), "command_to_paint": _pct(c2p)}
+    if paradigm == "p300":  # from the epoch's last sample: + lookahead + amplifier delay
+        latency["epoch_to_command"] = _pct(e2c)
+        n_ok = sum(s["n_accepted_correct"] for s in scored)
+        n_acc = sum(s["n_accepted"] for s in scored)
     return {
         "paradigm": paradigm, "subjects": len(rows),
         "trials": len(trials),
@@ -213,7 +328,10 @@ def summarize(rows: list[dict[str, Any]], sims: list[list[dict[str, Any]]],
         "calibration_accuracy": float(np.mean(cal)) if cal else None,
         "online_accuracy": (sum(s["n_correct"] for s in scored) / n_target
                             if n_target else None),
-        "latency_ms": {"sample_to_command": _pct(s2c), "command_to_paint": _pct(c2p)},
+        "calibration_metric": key,
+        **({"online_accuracy_carried_out": n_ok / n_acc if n_acc else None}
+           if paradigm == "p300" else {}),
+        "latency_ms": latency,
         "replay_matches_live": bool(replays) and all(replays),
         "simulation": {"trials": len(sim_trials),
                        "success_rate": float(np.mean(sim_success)) if sim_success else None,
@@ -240,7 +358,8 @@ def main(argv: list[str] | None = None) -> int:
                                 "calibrate and session as child processes).",
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--paradigm", choices=("ssvep", "p300"), default="ssvep",
-                   help="the paradigm (only ssvep is built)")
+                   help="ssvep: calibrate, Study I day 1 and day 2; p300: calibrate, "
+                        "the Fig. 4 task")
     p.add_argument("--subjects", type=int, default=3, help="virtual subjects")
     p.add_argument("--seed", type=int, default=0, help="first subject's seed")
     p.add_argument("--json", default=None, help="write the results here")
@@ -249,6 +368,13 @@ def main(argv: list[str] | None = None) -> int:
                    help="calibration trials per class (rest included)")
     p.add_argument("--duration", type=float, default=4.0, help="calibration flicker (s)")
     p.add_argument("--pause", type=float, default=2.0, help="calibration pause (s)")
+    p.add_argument("--sequences", type=int, default=5,
+                   help="p300: calibration sequences (cued cells)")
+    p.add_argument("--repetitions", type=int, default=3,
+                   help="p300: repetitions of every row and column flash in a sequence")
+    p.add_argument("--subject-latency", type=float, default=1.0,
+                   help="p300: seconds the virtual subject publishes its EEG behind its "
+                        "time stamps (its flash markers must arrive before)")
     p.add_argument("--max-session", type=float, default=900.0,
                    help="longest session (s of wall clock)")
     p.add_argument("--max-trial-time", type=float, default=300.0,
@@ -262,18 +388,28 @@ def main(argv: list[str] | None = None) -> int:
                    help="summarize the subjects of these earlier runs together (their "
                         "simulations are run again) instead of running subjects")
     args = p.parse_args(argv)
-    if args.paradigm != "ssvep":
-        print("live_experiment: the P300 calibration and session are not built yet",
-              file=sys.stderr)
-        return 2
     import tempfile
 
     from bcicore.app.browser import Browser
     from bcicore.simulate.stream_users import StreamUsers
 
     users = StreamUsers()
-    protocol = {"trials_per_class": args.trials_per_class, "duration": args.duration,
-                "pause": args.pause, "day1_trials": 2, "day2_trials": 1}
+    p300 = args.paradigm == "p300"
+    protocol: dict[str, Any] = (
+        {"paradigm": "p300", "sequences": args.sequences, "repetitions": args.repetitions,
+         "task": "fig4", "day1_trials": 1, "subject_latency": args.subject_latency,
+         "max_trial_time": args.max_trial_time}
+        if p300 else {"trials_per_class": args.trials_per_class, "duration": args.duration,
+                      "pause": args.pause, "day1_trials": 2, "day2_trials": 1})
+
+    def draw(seed: int) -> tuple[float, float]:
+        acc, snr = users.draw(seed)
+        return (acc, p300_snr(acc)) if p300 else (acc, snr)
+
+    def simulate(seed: int) -> list[dict[str, Any]]:
+        if p300:
+            return simulate_subject_p300(seed, draw(seed)[1], args.max_trial_time, protocol)
+        return simulate_subject(seed, args.max_trial_time, protocol)
     work = Path(args.workdir or tempfile.mkdtemp(prefix="bcicore-live-"))
     rows, sims = [], []
     t0 = time.monotonic()
@@ -282,39 +418,45 @@ def main(argv: list[str] | None = None) -> int:
         for top in args.collect:
             for sub in sorted(Path(top).glob("subject-*")):
                 seed = int(sub.name.split("-")[1])
-                row = collect_subject(sub, seed, users.draw(seed)[1])
+                row = collect_subject(sub, seed, draw(seed)[1], p300)
                 if "day1" in row:
                     row["accuracy_drawn"] = users.draw(seed)[0]
                     rows.append(row)
         args.merge = [str(top) for top in args.collect]
         sims = [] if args.no_simulation else [
-            simulate_subject(r["seed"], args.max_trial_time, protocol) for r in rows]
+            simulate(r["seed"]) for r in rows]
         args.subjects, args.seed = len(rows), min(r["seed"] for r in rows)
         wall = None
     elif args.merge:
         runs = [json.loads(Path(f).read_text()) for f in args.merge]
         rows = [r for run in runs for r in run["rows"]]
         sims = [] if args.no_simulation else [
-            simulate_subject(r["seed"], args.max_trial_time, protocol) for r in rows]
+            simulate(r["seed"]) for r in rows]
         args.subjects = len(rows)
         args.seed = min(r["seed"] for r in rows)
         wall = sum(run.get("wall_seconds", 0.0) for run in runs)
     with Browser() if not args.merge else _Nothing() as browser:
         for k in range(0 if args.merge else args.subjects):
             seed = args.seed + k
-            acc, snr = users.draw(seed)
+            acc, snr = draw(seed)
             print(f"subject {seed}: accuracy {acc:.3f}, SNR {snr:.3f}", flush=True)
-            row = run_subject(browser, seed, snr, work / f"subject-{seed:03d}", args)
+            row = (run_subject_p300 if p300 else run_subject)(
+                browser, seed, snr, work / f"subject-{seed:03d}", args)
             row["accuracy_drawn"] = acc
             rows.append(row)
             if not args.no_simulation:
-                sims.append(simulate_subject(seed, args.max_trial_time, protocol))
+                sims.append(simulate(seed))
             print(f"subject {seed} done after {time.monotonic() - t0:.0f} s", flush=True)
     out = summarize(rows, sims, args.paradigm)
-    out["command"] = (f"python examples/live_experiment.py --paradigm ssvep --subjects "
-                      f"{args.subjects} --seed {args.seed} --trials-per-class "
-                      f"{args.trials_per_class} --duration {args.duration:g} --pause "
-                      f"{args.pause:g} --json docs/results/live_experiment.json"
+    settings = (f"--sequences {args.sequences} --repetitions {args.repetitions} "
+                f"--subject-latency {args.subject_latency:g} --max-trial-time "
+                f"{args.max_trial_time:g}" if p300
+                else f"--trials-per-class {args.trials_per_class} --duration "
+                     f"{args.duration:g} --pause {args.pause:g}")
+    name = "live_experiment_p300" if p300 else "live_experiment"
+    out["command"] = (f"python examples/live_experiment.py --paradigm {args.paradigm} "
+                      f"--subjects {args.subjects} --seed {args.seed} {settings} "
+                      f"--json docs/results/{name}.json"
                       + (f" (subjects of {' '.join(args.merge)}, joined with --collect or "
                          "--merge)" if args.merge else ""))
     out["wall_seconds"] = wall if args.merge else time.monotonic() - t0

@@ -416,3 +416,27 @@ def test_a_stalled_amplifier_or_ctrl_c_ends_the_p300_run_with_the_recording_read
     assert page.shown[-1]["calibration"]["phase"] == "done"
     assert [e["kind"] for e in page.events] == ["cue", "flashes"]  # sequence 1 only
     assert stopped_status(result, 1, "sequences", tmp_path) == 130
+
+
+def test_the_p300_subject_takes_the_pages_layout_so_every_session_cell_can_be_attended():
+    """The session grid has ``*KNOCK`` where the seed's grid has ``CPOSE``: a subject
+    that kept its own layout rested at the Fig. 4 task's ``*KNOCK`` and the task could
+    never finish (seen in a live experiment)."""
+    from bcicore.live.virtual_p300 import P300VirtualSubject
+    from bcicore_robot.grid_user import SESSION_GRID
+
+    def wants_knock(view):
+        return "*KNOCK"
+
+    subject = P300VirtualSubject("http://127.0.0.1:1/?token=x", snr=1.0,
+                                 attention=wants_knock, random_state=0)
+    assert subject.view is not None
+    subject.view.grid = {"type": "grid", "labels": [list(r) for r in SESSION_GRID]}
+    assert subject._attend() == "*KNOCK"
+    assert subject.eeg.grid.position("*KNOCK") == (2, 1)
+    assert subject.n_unknown == 0
+    # a malformed or differently shaped layout from the page is not taken
+    subject.view.grid = {"type": "grid", "labels": [["A", "B"], ["C"]]}
+    assert subject._attend() == "*KNOCK"
+    subject.view.grid = {"type": "grid", "labels": [["A", "B"], ["C", "D"]]}
+    assert subject._attend() == "*KNOCK" and subject.eeg.grid.n_rows == 4

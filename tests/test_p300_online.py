@@ -105,3 +105,80 @@ def test_bad_samples_skipped_never_scored(trained):
     hit = sum(1 for s in test.onsets[:81] if s <= a + 9 and s + det.n_times > a)
     assert hit > 0 and det.n_bad_epochs == hit
     assert all(np.isfinite(d.scores).all() for d in out)
+
+
+
+def _by_repetition(det, test, n_reps, chunk=16):
+    """Character 1's repetitions one after the other, each cut from its first flash to
+    its last epoch's end (plus the quality lookahead): a schedule per repetition, as a
+    page flashes again after a decision; fed in chunks with their markers."""
+    idx = np.flatnonzero(test.groups == 0)
+    per = len(idx) // 5
+    decisions, fed = [], 0
+    for r in range(n_reps):
+        sel = idx[r * per:(r + 1) * per]
+        a, b = int(test.onsets[sel[0]]), int(test.onsets[sel[-1]]) + det.n_times + 64
+        pending = [(int(o) - a + fed, int(c)) for o, c in zip(test.onsets[sel],
+                                                                 test.codes[sel],
+                                                                 strict=True)]
+        for start in range(a, b, chunk):
+            stop = min(start + chunk, b)
+            events = []
+            while pending and pending[0][0] < fed + stop - a:
+                events.append(StreamEvent(*pending.pop(0)))
+            decisions += det.update(test.data[:, start:stop], events)
+        fed += b - a
+    return decisions, idx, per
+
+
+def _posterior(clf, test, sel):
+    Xt, _ = test.epochs()
+    dec = SpellerDecoder(test.grid)
+    dec.update(test.codes[sel], clf.decision_function(Xt[sel]))
+    return dec.posterior().ravel()
+
+
+def test_carry_builds_on_unconfident_decisions_and_the_last_needs_only_a_decisive_one(
+        trained):
+    clf, test = trained
+    # threshold 1: no decision passes it, so every one is unconfident unless it ends
+    # a carry; one repetition per decision, two carried: 3 repetitions per selection
+    det = P300StreamDetector(clf, test.grid, test.sfreq, n_repetitions=1, threshold=1.0,
+                             carry=2)
+    decisions, idx, per = _by_repetition(det, test, 5)
+    assert len(decisions) == 5
+    assert [d.confident for d in decisions] == [False, False, True, False, False]
+    for k, d in enumerate(decisions):  # 1, 2, 3 repetitions summed, then afresh: 1, 2
+        first = 0 if k < 3 else 3
+        np.testing.assert_allclose(d.scores, _posterior(clf, test, idx[first * per:
+                                                                       (k + 1) * per]),
+                                   rtol=1e-9, atol=1e-12)
+    assert decisions[2].label == test.target_text[0]
+    assert decisions[2].scores.max() > 0.5  # decisive: what made it confident
+
+
+def test_without_carry_an_undecided_user_never_gets_a_confident_decision(trained):
+    clf, test = trained
+    det = P300StreamDetector(clf, test.grid, test.sfreq, n_repetitions=1, threshold=1.0)
+    assert det.carry == 0
+    decisions, idx, per = _by_repetition(det, test, 5)
+    assert len(decisions) == 5 and not any(d.confident for d in decisions)
+    for k, d in enumerate(decisions):  # each repetition on its own
+        np.testing.assert_allclose(d.scores, _posterior(clf, test, idx[k * per:(k + 1) * per]),
+                                   rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValidationError) as err:
+        P300StreamDetector(clf, test.grid, test.sfreq, carry=-1)
+    assert err.value.argument == "carry"
+
+
+def test_reset_keeps_the_carried_evidence_only_when_asked(trained):
+    clf, test = trained
+    det = P300StreamDetector(clf, test.grid, test.sfreq, n_repetitions=1, threshold=1.0,
+                             carry=2)
+    assert [d.confident for d in _by_repetition(det, test, 1)[0]] == [False]
+    kept = det.decoder.sums.copy()
+    assert np.abs(kept).sum() > 0
+    det.reset(keep_carried=True)
+    np.testing.assert_array_equal(det.decoder.sums, kept)
+    det.reset()
+    assert not det.decoder.sums.any() and not det.decoder.counts.any()

@@ -112,15 +112,28 @@ def test_p300_decoder_round_trips_to_identical_selections(tmp_path, p300, which)
     plain, calibrated, test = p300
     clf = plain if which == "plain" else calibrated
     det = P300StreamDetector(clf, test.grid, test.sfreq, n_repetitions=5,
-                             threshold=0.9 if which == "calibrated" else None)
+                             threshold=0.9 if which == "calibrated" else None,
+                             carry=2 if which == "calibrated" else 0)
     names = [f"E{i}" for i in range(test.data.shape[0])]
     save_decoder(det, tmp_path / "p300", ch_names=names)
     saved = load_decoder(tmp_path / "p300", sfreq=test.sfreq, ch_names=names)
     new = saved.detector
     assert isinstance(new, P300StreamDetector) and type(new.classifier) is type(clf)
     assert new.calibrated == det.calibrated and new.threshold == det.threshold
+    assert new.carry == det.carry
     assert saved.classes == list(det.classes_)
     _same(_p300_decisions(new, test), _p300_decisions(det, test))
+
+
+def test_a_p300_decoder_written_before_carry_loads_without_it(tmp_path, p300):
+    plain, _, test = p300
+    det = P300StreamDetector(plain, test.grid, test.sfreq, n_repetitions=5, carry=3)
+    names = [f"E{i}" for i in range(test.data.shape[0])]
+    json_path, _ = save_decoder(det, tmp_path / "p300", ch_names=names)
+    doc = json.loads(json_path.read_text())
+    assert doc["state"]["params"].pop("carry") == 3  # an older file has no carry
+    json_path.write_text(json.dumps(doc))
+    assert load_decoder(json_path, sfreq=test.sfreq, ch_names=names).detector.carry == 0
 
 
 def test_a_stream_of_another_rate_or_montage_is_refused(tmp_path, ssvep):

@@ -201,7 +201,8 @@ def _p300_params(detector) -> dict:
     return _plain({"grid": [list(row) for row in detector.grid.labels],
                    "sfreq": detector.sfreq, "tmin": detector.tmin, "tmax": detector.tmax,
                    "n_repetitions": detector.n_repetitions,
-                   "threshold": detector.threshold, "on_bad": detector.on_bad},
+                   "threshold": detector.threshold, "on_bad": detector.on_bad,
+                   "carry": int(getattr(detector, "carry", 0))},
                   "P300StreamDetector")
 
 

@@ -11,7 +11,8 @@
   on which the classifier is trained (or, cross-fitted, the whole recording with one
   classifier per character trained on the others): no replayed flash was seen in
   training;
-* :func:`build_session`: all of it for a task.
+* :func:`build_session`: all of it for a task (:class:`ConfidentOnly`: the live
+  session's rule for unconfident decisions).
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ from .plants.navigation import HomePlant, Room
 from .speech import Speaker
 
 __all__ = ["task_plant", "task_robot", "learn_gestures", "synthetic_bci", "replay_bci",
-           "build_session", "GESTURE_COMMANDS"]
+           "build_session", "ConfidentOnly", "GESTURE_COMMANDS"]
 
 #: Gestures a grid session can play: the grid's ``*`` cells and the #HELLO gesture.
 GESTURE_COMMANDS = ("*WAVE", "*CLAP", "*SHAKE", "*KNOCK", "#HELLO")
@@ -167,12 +168,46 @@ def replay_bci(recording: P300Session, grid: CommandGrid, train_characters: int 
     return stream, detectors
 
 
+class ConfidentOnly:
+    """A P300 detector whose unconfident decisions are withheld: as the live session
+    (:class:`~bcicore.live.session_p300.LiveP300Session`), the grid flashes again instead
+    of selecting a cell the posterior does not back. In a :class:`GridSession` the
+    withheld decision ends its trial as lost (counted in ``aborted_trials``) about a
+    second after the epoch of its last flash, as the live page's 2 s decision timeout.
+
+    Parameters
+    ----------
+    detector : P300StreamDetector
+        Everything but :meth:`update` is the detector's.
+    """
+
+    def __init__(self, detector: P300StreamDetector):
+        if not isinstance(detector, P300StreamDetector):
+            raise ValidationError("detector", "a P300StreamDetector", type(detector).__name__)
+        self.detector = detector
+        self.n_withheld = 0
+
+    def reset(self) -> None:
+        """A new trial: the evidence an unconfident decision carried stays (``carry``)."""
+        self.detector.reset(keep_carried=True)
+
+    def update(self, chunk: Any, events: Any = ()) -> list:
+        decisions = self.detector.update(chunk, events)
+        kept = [d for d in decisions if d.confident and d.label is not None]
+        self.n_withheld += len(decisions) - len(kept)
+        return kept
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.detector, name)
+
+
 def build_session(task: GridTask = FIG4_TASK, eeg: str = "synthetic",
                   accuracy: float | None = 0.78, snr: float | None = None,
                   recording: P300Session | None = None, gestures: GestureLibrary | None = None,
                   layout: Sequence[Sequence[str]] = SESSION_GRID, random_state: int = 0,
                   speaker: Speaker | None = None, max_time: float = 1200.0,
-                  classifier: str | None = None, train_characters: int | None = 1
+                  classifier: str | None = None, train_characters: int | None = 1,
+                  settings: dict[str, Any] | None = None, unconfident: str = "select"
                   ) -> tuple[GridSession, dict]:
     """A ready-to-run :class:`GridSession` for ``task``; returns it and its settings.
 
@@ -183,18 +218,30 @@ def build_session(task: GridTask = FIG4_TASK, eeg: str = "synthetic",
         replayed (:func:`replay_bci`, ``train_characters`` there).
     gestures : GestureLibrary
         Needed when the task or the grid has gestures.
+    settings : dict, optional
+        Synthetic EEG only: override
+        :data:`~bcicore.simulate.p300_stream.CALIBRATION_SETTINGS` (e.g. the live
+        calibration's ``n_calibration``, ``calibration_repetitions`` and
+        ``n_repetitions``, so that a simulated user runs what a live one ran).
+    unconfident : {"select", "repeat"}
+        A decision the posterior does not back (not ``confident``): selected (the
+        seed's rule: the cell of largest posterior after the last repetition), or
+        withheld and the cell flashed again (:class:`ConfidentOnly`: the live rule).
     """
+    if unconfident not in ("select", "repeat"):
+        raise ValidationError("unconfident", "'select' or 'repeat'", unconfident)
     if eeg not in ("synthetic", "real"):
         raise ValidationError("eeg", "'synthetic' or 'real'", eeg)
     grid = CommandGrid(layout)
     info: dict[str, Any] = {"eeg": eeg, "seed": int(random_state)}
-    cls = str(classifier or CALIBRATION_SETTINGS["classifier"])
+    cls = str(classifier or (settings or {}).get("classifier")
+              or CALIBRATION_SETTINGS["classifier"])
     stream: Any
     detectors: Any
     if eeg == "synthetic":
         stream, detectors, used = synthetic_bci(
             grid, snr=snr, accuracy=None if snr is not None else accuracy,
-            random_state=random_state, classifier=cls)
+            random_state=random_state, **{**(settings or {}), "classifier": cls})
         info.update(snr=used, accuracy_target=None if snr is not None else accuracy)
     else:
         if recording is None:
@@ -205,6 +252,10 @@ def build_session(task: GridTask = FIG4_TASK, eeg: str = "synthetic",
                     replay_start_s=stream.start / stream.sfreq,
                     replay_s=stream.n_total / stream.sfreq)
     info["classifier"] = cls
+    if unconfident == "repeat":
+        detectors = ([ConfidentOnly(d) for d in detectors] if isinstance(detectors, list)
+                     else ConfidentOnly(detectors))
+    info["unconfident"] = unconfident
     info["thresholds"] = [d.threshold for d in (detectors if isinstance(detectors, list)
                                                  else [detectors])]
     user = GridUser(task.commands)

@@ -161,7 +161,8 @@ def _calibrate_p300(args: argparse.Namespace) -> int:
     if status is not None:
         return status
     t0 = time.monotonic()
-    fit = fit_p300_calibration(out / "recording", protocol, classifier, args.folds)
+    fit = fit_p300_calibration(out / "recording", protocol, classifier, args.folds,
+                               carry=args.carry)
     meta = {"calibration": str(out / "recording"), **fit.summary}
     save_decoder(fit.detector, out / "decoder", ch_names=ch_names, meta=meta)
     write_p300_report(out / "report.html", fit, protocol, fit.detector.sfreq)

@@ -95,7 +95,11 @@ def add_live_parsers(sub: Any) -> None:
                     help="p300: cued cells, one sequence of flashes each")
     cp.add_argument("--repetitions", type=int, default=3,
                     help="p300: repetitions of every row and column flash in a sequence "
-                         "(also the saved detector's maximum)")
+                         "(also the saved detector's repetitions per decision)")
+    cp.add_argument("--carry", type=int, default=2,
+                    help="p300: unconfident decisions in a row whose evidence the next "
+                         "flashes build on (the session selects only confident ones; 0: "
+                         "every decision starts afresh, a weak user may never select)")
     cp.add_argument("--flash-duration", type=float, default=0.1,
                     help="p300: seconds a row or column is lit")
     cp.add_argument("--isi", type=float, default=0.1,

@@ -38,11 +38,17 @@ from .calibrate_p300 import Flashes, P300CalibrationProtocol, p300_flashes
 from .fitting import save_report, wilson_interval
 
 __all__ = ["P300CalibrationFit", "fit_p300_calibration", "write_p300_report",
-           "DEFAULT_CLASSIFIER", "selection_accuracy"]
+           "DEFAULT_CLASSIFIER", "DEFAULT_CARRY", "selection_accuracy"]
 
 #: The strongest registered P300 classifier (mean AUC 0.953 on p300-unicorn S1-S3,
 #: docs/results/p300.json; docs/p300.md).
 DEFAULT_CLASSIFIER = "p300-ensemble"
+
+#: Unconfident decisions whose evidence the next flashes build on: the live session
+#: selects only confident decisions, and without carrying a user whose 3 repetitions
+#: never make a decisive posterior (accuracy 0.53 of the Study I draw, simulated: 95
+#: unconfident decisions and no selection in 600 s) could never select.
+DEFAULT_CARRY = 2
 
 
 @dataclass
@@ -85,8 +91,12 @@ def selection_accuracy(scores: np.ndarray, flashes: Flashes, protocol: Any,
 
 def fit_p300_calibration(folder, protocol: P300CalibrationProtocol,
                          classifier: str = DEFAULT_CLASSIFIER, n_folds: int = 4,
-                         tmin: float = 0.0, tmax: float = 0.6) -> P300CalibrationFit:
+                         tmin: float = 0.0, tmax: float = 0.6, carry: int = DEFAULT_CARRY
+                         ) -> P300CalibrationFit:
     """Fit the P300 detector on a calibration recording and cross-validate it.
+
+    ``carry``: the detector's unconfident decisions in a row whose evidence the next
+    flashes build on (:class:`~bcicore.p300.online.P300StreamDetector`).
 
     Raises
     ------
@@ -121,7 +131,7 @@ def fit_p300_calibration(folder, protocol: P300CalibrationProtocol,
         detector = train_detector(X, y, protocol.grid, sf, classifier=classifier,
                                   n_repetitions=protocol.n_repetitions,
                                   seconds_per_flash=protocol.flash_duration + protocol.isi,
-                                  pause=protocol.pause)
+                                  pause=protocol.pause, carry=carry)
     correct = selection_accuracy(scores, flashes, protocol, protocol.n_repetitions)
     n = correct.shape[0]
     by_reps = {}
@@ -139,6 +149,7 @@ def fit_p300_calibration(folder, protocol: P300CalibrationProtocol,
         "accuracy_vs_repetitions": by_reps,
         "chance": 1.0 / (protocol.grid.n_rows * protocol.grid.n_cols),
         "threshold": detector.threshold, "n_repetitions": detector.n_repetitions,
+        "carry": detector.carry,
     }
     return P300CalibrationFit(detector, flashes, X, scores, summary)
 

@@ -51,6 +51,9 @@ def write_summary(summary: dict[str, Any], robot: dict[str, Any], out: Path,
     summary["plant"] = robot
     summary["latency_ms"] = {"sample_to_command": percentiles(summary["sample_to_command_ms"]),
                              "command_to_paint": percentiles(summary["command_to_paint_ms"])}
+    if "epoch_to_command_ms" in summary:  # P300: from the epoch's last sample
+        summary["latency_ms"]["epoch_to_command"] = percentiles(
+            summary["epoch_to_command_ms"])
     if replay is not None:
         summary["replay"] = replay()
     (out / "session.json").write_text(json.dumps(summary, indent=1, default=str))

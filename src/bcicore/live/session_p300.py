@@ -212,6 +212,7 @@ class LiveP300Session(SessionBase):
         if recorder is not None:
             recorder.attach(world.bus, {"grid.*": "commands"})
         self.n_unconfident = 0
+        self.epoch_to_command: list[float] = []  # s: epoch's last sample -> command
 
     #: A P300 detector decides once a selection: the EEG is alive while samples come.
     stall_what = "EEG samples"
@@ -239,10 +240,18 @@ class LiveP300Session(SessionBase):
             return
         r, c = self.detector.grid.position(live.label)
         label = self.page_grid.label(r, c)  # the world's command at the decoded cell
-        latency = clock() - live.timestamp if math.isfinite(live.timestamp) else math.nan
+        now = clock()
+        # the decision used the samples up to the chunk that let the quality lookahead
+        # past the epoch: from that chunk's arrival to the command is bcicore's latency;
+        # from the epoch's last sample adds the lookahead (125 ms) and the amplifier's
+        # own delay (the virtual subject's 0.3 s buffer)
+        epoch = now - live.timestamp if math.isfinite(live.timestamp) else math.nan
+        latency = now - live.arrival if math.isfinite(live.arrival) else epoch
         self.sample_to_command.append(latency)
+        self.epoch_to_command.append(epoch)
         row = {"time": live.time, "decoded": live.label, "label": label, "cell": [r, c],
                "posterior": float(max(live.scores)), "sample_to_command_ms": 1e3 * latency,
+               "epoch_to_command_ms": 1e3 * epoch,
                "decision_latency_ms": 1e3 * float(live.latency)}
         self.selections.append(row)
         self._log("selections", row, live.timestamp)
@@ -273,7 +282,9 @@ class LiveP300Session(SessionBase):
                    commands=int(getattr(self.world, "n_commands", self.n_selections)),
                    executed=int(status.get("executed", 0)),
                    dropped=int(status.get("dropped", 0)),
-                   dropped_flashes=int(self.detector.n_dropped_flashes))
+                   dropped_flashes=int(self.detector.n_dropped_flashes),
+                   epoch_to_command_ms=[1e3 * v for v in self.epoch_to_command
+                                        if math.isfinite(v)])
         return out
 
 

@@ -31,6 +31,7 @@ import numpy as np
 
 from .._validation import check_positive
 from ..errors import BcicoreError, ValidationError
+from ..p300.speller import CommandGrid
 from ..simulate.p300_stream import SyntheticP300Stream, snr_for_selection_accuracy
 from ..stream.sources import LSLMarkerSource
 from .session import load_world
@@ -107,6 +108,7 @@ class P300VirtualSubject(VirtualSubject):
         self.markers = f"{markers}-flashes"
         self.n_flashes = 0
         self._cells = {lab for row in self.eeg.grid.labels for lab in row}
+        self._layout: Any = None  # the page's labels once seen
         self._flashes: deque[tuple[float, int]] = deque()
         self._reader: threading.Thread | None = None
 
@@ -156,7 +158,26 @@ class P300VirtualSubject(VirtualSubject):
         return self.eeg.read(self.chunk)[0]
 
     def _known(self, label: Any) -> Any:
+        self._follow_layout()
         return label if label in self._cells else None
+
+    def _follow_layout(self) -> None:
+        """Take the page's grid layout: a flash code lights cells by position, so the
+        subject's EEG must know the page's labels (the session's grid has ``*KNOCK``
+        where the seed's calibration grid has ``CPOSE``)."""
+        grid = None if self.view is None else self.view.grid
+        labels = grid.get("labels") if isinstance(grid, dict) else None
+        if not isinstance(labels, list) or labels == self._layout:
+            return
+        try:
+            layout = CommandGrid(labels)
+        except (BcicoreError, TypeError, ValueError):
+            return  # not a grid: keep the one we have
+        if (layout.n_rows, layout.n_cols) != (self.eeg.grid.n_rows, self.eeg.grid.n_cols):
+            return
+        self.eeg.grid = layout
+        self._layout = labels
+        self._cells = {lab for row in layout.labels for lab in row}
 
     def _close(self) -> None:
         self._stop.set()

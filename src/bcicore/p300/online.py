@@ -72,6 +72,15 @@ class P300StreamDetector:
     on_bad : {"raise", "skip"}
         Non-finite samples raise, or are kept out of every epoch: a flash whose epoch
         holds one is not scored (counted in ``n_bad_epochs``).
+    carry : int
+        Unconfident decisions in a row whose evidence the next flashes build on: after
+        such a decision the summed scores are kept (the page flashes the grid again) and
+        the next decision comes after ``n_repetitions`` more repetitions or the
+        threshold, whichever is first. The decision after ``carry`` carried ones is
+        confident when its posterior is decisive (the threshold only stops early), and
+        the one after it starts afresh. 0 (default, the seed's rule): every decision
+        starts afresh, so where unconfident decisions are not selected (the live
+        session) a user whose ``n_repetitions`` never pass the threshold never selects.
     quality : dict, optional
         Signal-quality settings (:data:`~bcicore.stream.quality.QUALITY_PARAMS`): a flash
         whose epoch holds a sample the
@@ -100,7 +109,8 @@ class P300StreamDetector:
 
     def __init__(self, classifier, grid: CommandGrid | None = None, sfreq: float = 250.0,
                  tmin: float = 0.0, tmax: float = 0.6, n_repetitions: int = 3,
-                 threshold: float | None = None, on_bad: str = "raise", quality=None):
+                 threshold: float | None = None, on_bad: str = "raise", quality=None,
+                 carry: int = 0):
         check_fitted(classifier, "classes_")
         if not (is_real(sfreq) and sfreq > 0):
             raise ValidationError("sfreq", "a positive sampling rate in Hz", sfreq)
@@ -109,6 +119,7 @@ class P300StreamDetector:
         check_number(sfreq, "sfreq", 0.0, 1e6, low_open=True)  # validation
         check_number(tmax - tmin, "tmax", 0.0, 60.0, low_open=True)
         check_int(n_repetitions, "n_repetitions", 1, 10_000)
+        check_int(carry, "carry", 0, 1_000)
         check_option(on_bad, "on_bad", _ON_BAD)
         check_number(threshold, "threshold", 0.0, 1.0, low_open=True, allow_none=True)
         if grid is not None and not isinstance(grid, CommandGrid):
@@ -121,6 +132,7 @@ class P300StreamDetector:
         self.start = int(round(tmin * self.sfreq))
         self.n_times = int(round((tmax - tmin) * self.sfreq))
         self.n_repetitions = int(n_repetitions)
+        self.carry = int(carry)
         self.threshold = threshold
         self.on_bad = on_bad
         self.quality = quality
@@ -144,8 +156,10 @@ class P300StreamDetector:
         its decision function otherwise."""
         return np.asarray(self._score(epochs), dtype=np.float64)
 
-    def reset(self) -> None:
-        """Forget samples, pending flashes and accumulated scores."""
+    def reset(self, keep_carried: bool = False) -> None:
+        """Forget samples, pending flashes and accumulated scores (``keep_carried``: all
+        but the scores an unconfident decision carried, see ``carry``)."""
+        carried = self._carried if keep_carried else 0
         self._buf = np.zeros((self.n_channels or 0, 0))
         self._bad = np.zeros(0, dtype=bool)
         self._buf_start = 0  # absolute index of self._buf[:, 0]
@@ -156,7 +170,9 @@ class P300StreamDetector:
             self._monitor.reset()
         self._decided_at = -1  # sample count when the last decision was returned
         self._groups: set = set()  # groups of the flashes in the decoder
-        self.decoder.reset()
+        self._carried = carried  # unconfident decisions whose evidence the decoder holds
+        if not carried:
+            self.decoder.reset()
 
     def _add_event(self, event) -> None:
         try:
@@ -237,7 +253,8 @@ class P300StreamDetector:
                     if group is not None:
                         self._groups.add(group)
                     done = self.decoder.should_stop() or (
-                        self.decoder.n_repetitions >= self.n_repetitions)
+                        self.decoder.n_repetitions
+                        >= self.n_repetitions * (1 + self._carried))
                     if done:
                         # flashes before the chunk that completed its epoch: this one's
                         self._decided_at = complete
@@ -259,8 +276,17 @@ class P300StreamDetector:
         best = float(post[r, c])
         self._decided_groups |= self._groups
         self._groups = set()
-        confident = best > DECISIVE and (self.threshold is None or best >= self.threshold)
-        self.decoder.reset()
+        # the decision that ends a carry needs only a decisive posterior: the threshold
+        # chose when to stop early (ITR-optimal: 0.999 for a weak user means "use every
+        # repetition"), and a user it never lets through would never select
+        last = self.carry > 0 and self._carried >= self.carry
+        confident = best > DECISIVE and (self.threshold is None or best >= self.threshold
+                                         or last)
+        if not confident and self._carried < self.carry:
+            self._carried += 1  # the next flashes add to this evidence
+        else:
+            self._carried = 0
+            self.decoder.reset()
         return Decision(label=self.grid.label(int(r), int(c)), scores=post.ravel(),
                         time=last_sample / self.sfreq, confident=bool(confident))
 

@@ -547,7 +547,7 @@ CALIBRATION_SETTINGS = {"classifier": "xdawn-lda", "n_calibration": 5,
 
 def train_detector(X, y, grid: CommandGrid, sfreq: float, classifier: str = "xdawn-lda",
                    n_repetitions: int = 5, threshold: float | str | None = "itr-optimal",
-                   seconds_per_flash: float = 0.2, pause: float = 1.0,
+                   seconds_per_flash: float = 0.2, pause: float = 1.0, carry: int = 0,
                    **_ignored) -> P300StreamDetector:
     """A :class:`~bcicore.p300.online.P300StreamDetector` trained on labelled epochs.
 
@@ -556,7 +556,8 @@ def train_detector(X, y, grid: CommandGrid, sfreq: float, classifier: str = "xda
     scores), so the posterior the detector stops on is calibrated. ``threshold``:
     a posterior, None (always ``n_repetitions``), or ``"itr-optimal"`` (the threshold
     with the best simulated Wolpaw ITR on the training data, for flashes
-    ``seconds_per_flash`` apart and ``pause`` s between selections).
+    ``seconds_per_flash`` apart and ``pause`` s between selections). ``carry``: the
+    detector's (unconfident decisions whose evidence the next flashes build on).
     """
     clf = CalibratedP300(plugins.create("classifier", classifier, sfreq=sfreq)).fit(X, y)
     stop: float | None
@@ -568,7 +569,7 @@ def train_detector(X, y, grid: CommandGrid, sfreq: float, classifier: str = "xda
     else:
         stop = threshold
     return P300StreamDetector(clf, grid, sfreq, n_repetitions=n_repetitions,
-                              threshold=stop)
+                              threshold=stop, carry=carry)
 
 
 def measure_selection_accuracy(snr: float, n_users: int = 10, n_trials: int = 16,

@@ -36,12 +36,19 @@ class LiveDecision(Decision):
         from one uninterrupted stretch of stream.
     latency : float
         Seconds from ``origin`` to delivery (NaN until delivered to ``on_decision``).
+    arrival : float
+        When the chunk that completed the decision was read, on the latency clock. A
+        detector that waits for samples after the one its ``time`` names (the P300
+        epoch's quality lookahead) decided on that chunk's newest sample: delivery minus
+        ``arrival`` is then the processing latency, delivery minus ``origin`` includes the
+        wait and the sender's own delay.
     """
 
     timestamp: float = math.nan
     origin: float = math.nan
     segment: int = 0
     latency: float = math.nan
+    arrival: float = math.nan
 
     @property
     def decision(self) -> Decision:

@@ -615,7 +615,7 @@ class OnlineRunner:
         if self._stamped and math.isfinite(stamp):
             ref = min(stamp, origin)
         live = LiveDecision(d.label, d.scores, d.time, d.confident, timestamp=stamp,
-                            origin=ref, segment=self._segment)
+                            origin=ref, segment=self._segment, arrival=origin)
         self.bus.publish(self.topic, live, time=stamp if math.isfinite(stamp) else None)
 
     def _deliver(self, event) -> None:
