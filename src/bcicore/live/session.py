@@ -50,7 +50,7 @@ from ..app.screens import Update
 from ..app.server import AppServer
 from ..app.session_screens import SessionScreens
 from ..errors import ValidationError
-from .session_base import SessionBase, percentiles, replay_decisions
+from .session_base import SessionBase, SessionPlant, percentiles, replay_decisions
 from .session_p300 import check_decoder_paradigm
 
 __all__ = ["LiveSession", "replay_session", "load_world", "DEFAULT_WORLD", "percentiles",
@@ -77,22 +77,6 @@ def load_world(target: str, **params: Any) -> Any:
                               "extra: pip install 'bcicore[robot]')",
                               f"{target} ({exc})") from None
     return obj(**params)
-
-
-class _WorldPlant:
-    """What the page server steps and draws: the world's plant, stepped by the session."""
-
-    def __init__(self, session: LiveSession):
-        self._session = session
-
-    def step(self, dt: float) -> None:
-        self._session._tick(dt)
-
-    def apply(self, command: str) -> None:
-        self._session.world.plant.apply(command)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._session.world.plant, name)
 
 
 class LiveSession(SessionBase):
@@ -134,7 +118,7 @@ class LiveSession(SessionBase):
         self.screens = SessionScreens(menu=world.menu, freqs=freqs, feedback=feedback,
                                       speed=float(getattr(world.plant, "speed", 0.25)))
         self.screens.on_select = self._on_select
-        self.server = AppServer(self.screens, plant=_WorldPlant(self), host=host, port=port,
+        self.server = AppServer(self.screens, plant=SessionPlant(self), host=host, port=port,
                                 on_command=self._on_command, marker_name=marker_name,
                                 plant_rate=plant_rate)
         if recorder is not None:

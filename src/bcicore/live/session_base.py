@@ -34,7 +34,7 @@ from ..stream.recording import read_events, read_recording, read_timestamps
 from ..stream.runner import OnlineRunner
 from ..stream.sources import Marker
 
-__all__ = ["SessionBase", "replay_decisions", "RecordedMarkers", "percentiles",
+__all__ = ["SessionBase", "SessionPlant", "replay_decisions", "RecordedMarkers", "percentiles",
            "Heartbeat"]
 
 logger = logging.getLogger("bcicore.live")
@@ -67,6 +67,21 @@ class Heartbeat:
 
     def close(self) -> None:
         self.source.close()
+
+
+class SessionPlant:
+    """What the page server steps and draws: the session's world plant, stepped by the
+    session (its ``_tick``: the safety check, then the world), everything else the
+    plant's own."""
+
+    def __init__(self, session: SessionBase):
+        self._session = session
+
+    def step(self, dt: float) -> None:
+        self._session._tick(dt)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._session.world.plant, name)
 
 
 class SessionBase:
@@ -162,6 +177,10 @@ class SessionBase:
         if state["connected"] and not state["focused"]:
             return "the controlling tab lost focus"
         return None
+
+    def _tick(self, dt: float) -> None:
+        """The page server's plant step (``SessionPlant``): each session's own."""
+        raise NotImplementedError
 
     def _check_safety(self) -> bool:
         """Stop the robot for a new reason (or log a new one while stopped); True while

@@ -55,7 +55,13 @@ from ..persistence import load_decoder
 from ..stream.recording import read_events, read_markers
 from ..stream.sources import Marker
 from .calibrate import marker_code
-from .session_base import Heartbeat, RecordedMarkers, SessionBase, replay_decisions
+from .session_base import (
+    Heartbeat,
+    RecordedMarkers,
+    SessionBase,
+    SessionPlant,
+    replay_decisions,
+)
 
 __all__ = ["LiveP300Session", "replay_p300_session", "DEFAULT_GRID_WORLD", "FlashEvents",
            "flash_markers", "check_p300_detector", "check_decoder_paradigm",
@@ -147,19 +153,6 @@ class FlashEvents:
         self.markers.close()
 
 
-class _GridPlant:
-    """What the page server steps and draws: the world's robot, stepped by the session."""
-
-    def __init__(self, session: LiveP300Session):
-        self._session = session
-
-    def step(self, dt: float) -> None:
-        self._session._tick(dt)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._session.world.plant, name)
-
-
 class LiveP300Session(SessionBase):
     """A live P300 grid session (see the module).
 
@@ -206,7 +199,7 @@ class LiveP300Session(SessionBase):
                                        decision_timeout=decision_timeout,
                                        actions=grid_actions(world.plant),
                                        status=world.status)
-        self.server = AppServer(self.screens, plant=_GridPlant(self), host=host, port=port,
+        self.server = AppServer(self.screens, plant=SessionPlant(self), host=host, port=port,
                                 on_command=self._on_command, marker_name=marker_name,
                                 plant_rate=plant_rate)
         if recorder is not None:

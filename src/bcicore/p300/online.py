@@ -159,7 +159,7 @@ class P300StreamDetector:
     def reset(self, keep_carried: bool = False) -> None:
         """Forget samples, pending flashes and accumulated scores (``keep_carried``: all
         but the scores an unconfident decision carried, see ``carry``)."""
-        carried = self._carried if keep_carried else 0
+        carried: int = getattr(self, "_carried", 0) if keep_carried else 0
         self._buf = np.zeros((self.n_channels or 0, 0))
         self._bad = np.zeros(0, dtype=bool)
         self._buf_start = 0  # absolute index of self._buf[:, 0]
