@@ -1270,6 +1270,19 @@ def _summary_rows(r: dict) -> list[list[str]]:
                      f"p99 latency {d['latency_ms']['p99']:.1f} ms, "
                      f"matches offline: {fmt(d['matches_offline'])}", "—",
                      "[online](docs/online.md)", _cmd(d)])
+    for name, what in (("live_experiment.json", "calibrate, Study I day 1 and day 2"),
+                       ("live_experiment_p300.json", "P300: calibrate, the Fig. 4 task")):
+        if name in r:
+            d = r[name]
+            lat = d["latency_ms"]["sample_to_command"]
+            rows.append([f"live experiment, {d['subjects']} virtual subjects in wall-clock "
+                         f"time ({what}; Chromium, LSL, SQLite)",
+                         f"success {pct(d['success_rate'])} (in memory, same users: "
+                         f"{pct(d['simulation']['success_rate'])}), sample -> command p99 "
+                         f"{fmt(lat['p99'], 1)} ms, replay = live: "
+                         f"{fmt(d['replay_matches_live'])}, agrees with the simulation: "
+                         f"{fmt(d['agrees_with_simulation'])}", "—",
+                         "[live](docs/live.md)", _cmd(d)])
     if "app.json" in r:
         d = r["app.json"]
         f, lat = d["ssvep_exo"], d["latency"]

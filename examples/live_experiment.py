@@ -364,10 +364,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0, help="first subject's seed")
     p.add_argument("--json", default=None, help="write the results here")
     p.add_argument("--workdir", default=None, help="keep every subject's folders here")
-    p.add_argument("--trials-per-class", type=int, default=4,
+    p.add_argument("--trials-per-class", type=int, default=8,
                    help="calibration trials per class (rest included)")
-    p.add_argument("--duration", type=float, default=4.0, help="calibration flicker (s)")
-    p.add_argument("--pause", type=float, default=2.0, help="calibration pause (s)")
+    p.add_argument("--duration", type=float, default=5.0, help="calibration flicker (s)")
+    p.add_argument("--pause", type=float, default=3.0, help="calibration pause (s)")
     p.add_argument("--sequences", type=int, default=5,
                    help="p300: calibration sequences (cued cells)")
     p.add_argument("--repetitions", type=int, default=3,
@@ -383,7 +383,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="skip the in-memory Study I of the same users")
     p.add_argument("--collect", nargs="+", default=None, metavar="DIR",
                    help="summarize the subject-SEED folders under these work folders "
-                        "(runs cut short: finished days count) instead of running subjects")
+                        "(runs cut short: finished days count) and the rows of these "
+                        "results JSON files instead of running subjects")
     p.add_argument("--merge", nargs="+", default=None, metavar="JSON",
                    help="summarize the subjects of these earlier runs together (their "
                         "simulations are run again) instead of running subjects")
@@ -416,12 +417,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.collect:
         rows = []
         for top in args.collect:
+            if top.endswith(".json"):  # an earlier run's results: its subjects' rows
+                rows += json.loads(Path(top).read_text())["rows"]
+                continue
             for sub in sorted(Path(top).glob("subject-*")):
                 seed = int(sub.name.split("-")[1])
                 row = collect_subject(sub, seed, draw(seed)[1], p300)
                 if "day1" in row:
                     row["accuracy_drawn"] = users.draw(seed)[0]
                     rows.append(row)
+        seen: set[int] = set()  # a subject once, from the first source that has it
+        rows = [r for r in rows if not (r["seed"] in seen or seen.add(r["seed"]))]
+        rows.sort(key=lambda r: r["seed"])
         args.merge = [str(top) for top in args.collect]
         sims = [] if args.no_simulation else [
             simulate(r["seed"]) for r in rows]
