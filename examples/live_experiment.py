@@ -431,14 +431,14 @@ def main(argv: list[str] | None = None) -> int:
         rows.sort(key=lambda r: r["seed"])
         args.merge = [str(top) for top in args.collect]
         sims = [] if args.no_simulation else [
-            simulate(r["seed"]) for r in rows]
+            r.get("simulation") or simulate(r["seed"]) for r in rows]
         args.subjects, args.seed = len(rows), min(r["seed"] for r in rows)
         wall = None
     elif args.merge:
         runs = [json.loads(Path(f).read_text()) for f in args.merge]
         rows = [r for run in runs for r in run["rows"]]
         sims = [] if args.no_simulation else [
-            simulate(r["seed"]) for r in rows]
+            r.get("simulation") or simulate(r["seed"]) for r in rows]
         args.subjects = len(rows)
         args.seed = min(r["seed"] for r in rows)
         wall = sum(run.get("wall_seconds", 0.0) for run in runs)
@@ -454,6 +454,8 @@ def main(argv: list[str] | None = None) -> int:
             if not args.no_simulation:
                 sims.append(simulate(seed))
             print(f"subject {seed} done after {time.monotonic() - t0:.0f} s", flush=True)
+    for row, sim in zip(rows, sims, strict=False):
+        row["simulation"] = sim  # the same user in memory: kept so a merge reuses it
     out = summarize(rows, sims, args.paradigm)
     settings = (f"--sequences {args.sequences} --repetitions {args.repetitions} "
                 f"--subject-latency {args.subject_latency:g} --max-trial-time "
