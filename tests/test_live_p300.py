@@ -221,6 +221,7 @@ def test_the_p300_options_parse_with_the_seeds_defaults():
 @pytest.mark.parametrize("extra, word", [
     (["--classifier", "no-such"], "--classifier"),
     (["--folds", "9"], "--folds"),
+    (["--carry", "-1"], "--carry"),
     (["--param", "a=1"], "--param"),
     (["--detector", "ssvep-cca-lr"], "--detector"),
 ])
