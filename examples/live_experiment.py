@@ -25,6 +25,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import sys
@@ -344,6 +345,32 @@ def summarize(rows: list[dict[str, Any]], sims: list[list[dict[str, Any]]],
     }
 
 
+def simulate_user(seed: int, p300: bool, max_trial_time: float,
+                  protocol: dict[str, Any]) -> list[dict[str, Any]]:
+    """The in-memory counterpart of one live subject (either paradigm)."""
+    if p300:
+        from bcicore.simulate.stream_users import StreamUsers
+
+        snr = p300_snr(StreamUsers().draw(seed)[0])  # as the live subject's
+        return simulate_subject_p300(seed, snr, max_trial_time, protocol)
+    return simulate_subject(seed, max_trial_time, protocol)
+
+
+def simulate_rows(rows: list[dict[str, Any]], simulate: Any, n_jobs: int
+                  ) -> list[list[dict[str, Any]]]:
+    """Each row's simulation: the one it kept, else run (``n_jobs`` processes)."""
+    todo = [r["seed"] for r in rows if not r.get("simulation")]
+    done: dict[int, Any] = {}
+    if n_jobs > 1 and len(todo) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(n_jobs) as pool:
+            done = dict(zip(todo, pool.map(simulate, todo), strict=True))
+    else:
+        done = {seed: simulate(seed) for seed in todo}
+    return [r.get("simulation") or done[r["seed"]] for r in rows]
+
+
 class _Nothing:
     def __enter__(self) -> None:
         return None
@@ -379,6 +406,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="longest session (s of wall clock)")
     p.add_argument("--max-trial-time", type=float, default=300.0,
                    help="a trial not done after this many seconds fails")
+    p.add_argument("--n-jobs", type=int, default=1,
+                   help="processes for the simulations of --collect and --merge")
     p.add_argument("--no-simulation", action="store_true",
                    help="skip the in-memory Study I of the same users")
     p.add_argument("--collect", nargs="+", default=None, metavar="DIR",
@@ -408,9 +437,7 @@ def main(argv: list[str] | None = None) -> int:
         return (acc, p300_snr(acc)) if p300 else (acc, snr)
 
     def simulate(seed: int) -> list[dict[str, Any]]:
-        if p300:
-            return simulate_subject_p300(seed, draw(seed)[1], args.max_trial_time, protocol)
-        return simulate_subject(seed, args.max_trial_time, protocol)
+        return simulate_user(seed, p300, args.max_trial_time, protocol)
     work = Path(args.workdir or tempfile.mkdtemp(prefix="bcicore-live-"))
     rows, sims = [], []
     t0 = time.monotonic()
@@ -430,15 +457,19 @@ def main(argv: list[str] | None = None) -> int:
         rows = [r for r in rows if not (r["seed"] in seen or seen.add(r["seed"]))]
         rows.sort(key=lambda r: r["seed"])
         args.merge = [str(top) for top in args.collect]
-        sims = [] if args.no_simulation else [
-            r.get("simulation") or simulate(r["seed"]) for r in rows]
+        sims = [] if args.no_simulation else simulate_rows(
+            rows, functools.partial(simulate_user, p300=p300,
+                                    max_trial_time=args.max_trial_time, protocol=protocol),
+            args.n_jobs)
         args.subjects, args.seed = len(rows), min(r["seed"] for r in rows)
         wall = None
     elif args.merge:
         runs = [json.loads(Path(f).read_text()) for f in args.merge]
         rows = [r for run in runs for r in run["rows"]]
-        sims = [] if args.no_simulation else [
-            r.get("simulation") or simulate(r["seed"]) for r in rows]
+        sims = [] if args.no_simulation else simulate_rows(
+            rows, functools.partial(simulate_user, p300=p300,
+                                    max_trial_time=args.max_trial_time, protocol=protocol),
+            args.n_jobs)
         args.subjects = len(rows)
         args.seed = min(r["seed"] for r in rows)
         wall = sum(run.get("wall_seconds", 0.0) for run in runs)
