@@ -1425,11 +1425,13 @@ def _fuzz_errors(d: dict):
     return header, rows
 
 
+def ci(v) -> str:
+    """A live experiment's bootstrap interval, as two decimals (a dash when none)."""
+    return "—" if not v or v[0] is None else f"{v[0]:.2f}-{v[1]:.2f}"
+
+
 @view("live_experiment.json", "main")
 def _live_experiment(d: dict):
-    def ci(v) -> str:
-        return "—" if not v or v[0] is None else f"{v[0]:.2f}-{v[1]:.2f}"
-
     lat, sim, sel = d["latency_ms"], d["simulation"], d["selections"]
     header = ["figure", "live (wall clock)", "in-memory Study I, same users"]
     return header, [
@@ -1458,9 +1460,6 @@ def _live_experiment(d: dict):
 
 @view("live_experiment_p300.json", "main")
 def _live_experiment_p300(d: dict):
-    def ci(v) -> str:
-        return "—" if not v or v[0] is None else f"{v[0]:.2f}-{v[1]:.2f}"
-
     lat, sim, sel = d["latency_ms"], d["simulation"], d["selections"]
 
     def p50_99(key: str) -> str:
