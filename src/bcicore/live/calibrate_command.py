@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import plugins
+from .._validation import check_int
 from ..app.calibration import CalibrationScreens, P300CalibrationGrid
 from ..app.server import AppServer
 from ..errors import BcicoreError, ValidationError
@@ -145,10 +146,7 @@ def _calibrate_p300(args: argparse.Namespace) -> int:
     if args.folds < 2 or args.folds > protocol.n_sequences:
         raise ValidationError("--folds", f"2 to --sequences = {protocol.n_sequences} folds "
                               "(the cross-validation holds out whole sequences)", args.folds)
-    if isinstance(args.carry, bool) or not isinstance(args.carry, int) \
-            or not 0 <= args.carry <= 1000:
-        raise ValidationError("--carry", "0 to 1000 unconfident decisions (checked before "
-                              "anything is recorded)", args.carry)
+    check_int(args.carry, "--carry", 0, 1000)  # the detector's range, before recording
     out = Path(args.out)
     check_out_folder(out)
     screens = P300CalibrationGrid(protocol.grid, protocol.n_repetitions,
