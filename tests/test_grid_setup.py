@@ -67,6 +67,9 @@ def test_bad_arguments_are_named():
     with pytest.raises(ValidationError) as err:
         build_session(WALKS, unconfident="sometimes")
     assert err.value.argument == "unconfident"
+    with pytest.raises(ValidationError) as err:  # settings a replay would not use
+        build_session(WALKS, eeg="real", settings={"n_repetitions": 2})
+    assert err.value.argument == "settings"
     with pytest.raises(ValidationError) as err:
         ConfidentOnly(object())
     assert err.value.argument == "detector"

@@ -232,6 +232,9 @@ def build_session(task: GridTask = FIG4_TASK, eeg: str = "synthetic",
         raise ValidationError("unconfident", "'select' or 'repeat'", unconfident)
     if eeg not in ("synthetic", "real"):
         raise ValidationError("eeg", "'synthetic' or 'real'", eeg)
+    if settings and eeg != "synthetic":  # a replay is decoded as replay_bci trains it
+        raise ValidationError("settings", "None with eeg='real' (calibration settings are "
+                              "for synthetic users)", sorted(settings))
     grid = CommandGrid(layout)
     info: dict[str, Any] = {"eeg": eeg, "seed": int(random_state)}
     cls = str(classifier or (settings or {}).get("classifier")
