@@ -19,7 +19,7 @@ from bcicore.replay import load_recording
 # in sys.modules is what importlib reports as absent (find_spec -> None, import fails)
 _WITHOUT_EXTRAS = textwrap.dedent("""
     import sys
-    for name in ("mne_lsl", "aiohttp"):
+    for name in ("mne_lsl", "aiohttp", "mne_bids", "pybv"):
         sys.modules[name] = None
     from bcicore.cli import main
     sys.exit(main(sys.argv[1:]))
@@ -33,7 +33,8 @@ def _bcicore_without_extras(*argv: str) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize("argv", [["--help"], ["replay", "--help"], ["run", "--help"],
                                   ["app", "--help"], ["calibrate", "--help"],
-                                  ["session", "--help"], ["virtual-subject", "--help"]])
+                                  ["session", "--help"], ["virtual-subject", "--help"],
+                                  ["bids", "--help"]])
 def test_help_works_without_any_extra(argv):
     out = _bcicore_without_extras(*argv)
     assert out.returncode == 0, out.stderr
@@ -48,6 +49,7 @@ def test_help_works_without_any_extra(argv):
     (["calibrate", "--out", "nowhere"], "app"),
     (["session", "--decoder", "d", "--out", "o", "--store", "s"], "app"),
     (["virtual-subject", "--url", "http://127.0.0.1:1/?token=x"], "app"),
+    (["bids", "nowhere", "--root", "r", "--subject", "01"], "bids"),
 ])
 def test_a_missing_extra_is_named_without_a_traceback(argv, extra):
     out = _bcicore_without_extras(*argv)

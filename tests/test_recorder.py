@@ -392,3 +392,26 @@ def test_a_disk_that_goes_away_keeps_the_data_in_memory_and_close_says_so(tmp_pa
     with pytest.raises(OSError):
         rec.close()  # the final write failed: said, not swallowed
     assert rec.closed
+
+
+def test_a_recorded_folder_is_served_by_replay_with_its_markers(tmp_path):
+    from bcicore.replay import load_recording
+
+    x = _signal(seconds=6.0)
+    samples, codes = [10, 300, 1000], ['{"kind":"cue","freq":13.0}', 2, "end"]
+    folder = tmp_path / "run"
+    _record_all(folder, x, samples, codes, segment_length=2.0)
+    rec = load_recording(folder)
+    assert rec.kind == "eeg" and rec.source == str(folder)
+    np.testing.assert_array_equal(rec.raw.get_data(), x)
+    assert rec.samples.tolist() == samples
+    assert rec.codes == ['{"kind":"cue","freq":13.0}', "2", "end"]
+    # a gap is not an event to serve
+    ts = 50.0 + np.arange(x.shape[1]) / SFREQ
+    ts[600:] += 0.5
+    gap = tmp_path / "gap"
+    with Recorder(gap, sfreq=SFREQ, ch_names=["a", "b", "c", "d"]) as r:
+        r.write(x, ts)
+    assert load_recording(gap).codes == []
+    with pytest.raises(DataNotFoundError):
+        load_recording(tmp_path)  # a folder, but not a recording

@@ -20,6 +20,10 @@
 ``bcicore virtual-subject --url-file PATH``
     A simulated person and amplifier that follow the page and publish EEG on LSL.
 
+``bcicore bids RECORDING --root ROOT --subject S``
+    A recording folder into a BIDS dataset (:mod:`bcicore.stream.bids`, the ``bids``
+    extra).
+
 Run ``bcicore replay -h`` / ``bcicore run -h`` for the options. ``bcicore`` and every
 ``--help`` work with the core install alone; a subcommand whose optional extra is missing
 says which extra to install and exits with status 3 (no traceback). Library logs (mne,
@@ -67,7 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "extra: pip install 'bcicore[lsl]').")
     rp.add_argument("recording", help="a .fif file (events from its annotations or the "
                     "-eve.fif beside it), a BCI2000 .dat run (or a run name such as "
-                    "eeg3_2), or synthetic / synthetic-ssvep / synthetic-p300")
+                    "eeg3_2), a folder bcicore recorded (its markers as they were sent), "
+                    "or synthetic / synthetic-ssvep / synthetic-p300")
     rp.add_argument("--name", default="bcicore-replay", help="EEG stream name "
                     "(default: %(default)s)")
     rp.add_argument("--source-id", default=None, help="LSL source id (default: the name)")
@@ -119,7 +124,47 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_app_parser(sub)
     add_live_parsers(sub)
+    _add_bids_parser(sub)
     return parser
+
+
+def _add_bids_parser(sub: Any) -> None:
+    """``bcicore bids``: a recording folder into a BIDS dataset (the ``bids`` extra)."""
+    bp = sub.add_parser("bids", help="write a recording (calibration or session) into a "
+                        "BIDS dataset (needs the 'bids' extra)", formatter_class=_Formatter,
+                        description="Write a folder recorded by bcicore calibrate or "
+                        "bcicore session into a BIDS dataset: the EEG as BrainVision, "
+                        "every page marker a row of _events.tsv (its fields as columns), "
+                        "the protocol in _eeg.json, the bcicore folder itself under "
+                        "sourcedata/ (needs the 'bids' extra: pip install 'bcicore[bids]').")
+    bp.add_argument("recording", help="the recording folder (e.g. OUT/recording of "
+                    "bcicore calibrate, or the session's recording/)")
+    bp.add_argument("--root", required=True, help="the BIDS dataset's root folder "
+                    "(created when missing; other subjects' files are kept)")
+    bp.add_argument("--subject", required=True, help="BIDS subject label (letters and "
+                    "digits, e.g. 01)")
+    bp.add_argument("--session", default=None, help="BIDS session label (e.g. 1 for day 1)")
+    bp.add_argument("--task", default=None, help="BIDS task label (default: paradigm and "
+                    "phase from the recording, e.g. ssvepcalibration, p300session)")
+    bp.add_argument("--run", default=None, help="BIDS run label")
+    bp.add_argument("--line-freq", type=float, default=None, help="mains frequency in Hz "
+                    "for PowerLineFrequency (default: n/a)")
+    bp.add_argument("--no-sourcedata", action="store_true", help="do not copy the bcicore "
+                    "folder (exact samples, decisions, event streams) under sourcedata/")
+    bp.add_argument("--overwrite", action="store_true", help="replace this subject/"
+                    "session/task/run's files if they exist")
+    bp.set_defaults(func=_bids)
+
+
+def _bids(args: argparse.Namespace) -> int:
+    require_extra("bids", "bids", "mne_bids", "pybv")
+    from .stream.bids import write_bids
+
+    out = write_bids(args.recording, args.root, subject=args.subject, session=args.session,
+                     task=args.task, run=args.run, line_freq=args.line_freq,
+                     sourcedata=not args.no_sourcedata, overwrite=args.overwrite)
+    print(out)
+    return 0
 
 
 def _add_app_parser(sub: Any) -> None:

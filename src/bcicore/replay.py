@@ -96,6 +96,20 @@ def _raw_array(data: np.ndarray, info):
                            verbose="error")
 
 
+def _recorded_folder(path: Path) -> Recording:
+    """A folder bcicore recorded: the page's markers (JSON text) are its events."""
+    from .stream.recording import GAP, read_recording
+
+    raw = read_recording(path)  # refuses a folder that is not a recording
+    ann = raw.annotations
+    keep = [i for i, d in enumerate(ann.description) if d != GAP]
+    samples = raw.time_as_index(ann.onset[keep], use_rounding=True, origin=ann.orig_time) \
+        if keep else np.zeros(0, dtype=np.int64)
+    # "eeg": markers are the page's, not the ssvep-exo codes 1-4 a calibration reads
+    return Recording(_raw_array(raw.get_data(), raw.info), np.asarray(samples, np.int64),
+                     [str(ann.description[i]) for i in keep], "eeg", str(path))
+
+
 def _fif_events(path: Path, raw) -> tuple[np.ndarray, list]:
     import mne
 
@@ -123,7 +137,10 @@ def load_recording(recording: str | os.PathLike, random_state=0) -> Recording:
     ----------
     recording : path or str
         A ``.fif`` file, a ``.dat`` file (or a run name such as ``"eeg3_2"`` found in
-        the p300-bci2000 folder), ``"synthetic"``/``"synthetic-ssvep"`` (an ssvep-exo-like
+        the p300-bci2000 folder), a folder written by
+        :class:`~bcicore.stream.recorder.Recorder` (a calibration's or a session's
+        ``recording/``: its segments joined, its markers served as they were sent, gaps
+        not), ``"synthetic"``/``"synthetic-ssvep"`` (an ssvep-exo-like
         session) or ``"synthetic-p300"`` (a copy-spelling session).
     random_state : int
         Seed of the synthetic sessions.
@@ -145,11 +162,14 @@ def load_recording(recording: str | os.PathLike, random_state=0) -> Recording:
         codes = [code_of[float(f)] for f in session.freqs]
         return Recording(session.raw, session.onsets, codes, "ssvep", name)
     path = Path(name)
+    if path.is_dir():
+        return _recorded_folder(path)
     if path.suffix == "" and not path.exists():
         path = dataset_path("p300-bci2000") / f"{path.name}.dat"
     if not path.is_file():
         raise DataNotFoundError(f"recording: {str(path)!r} does not exist (give a .fif or "
-                                f".dat file, or one of {list(SYNTHETIC)})")
+                                f".dat file, a folder bcicore recorded, or one of "
+                                f"{list(SYNTHETIC)})")
     if path.suffix.lower() == ".dat":
         s = load_bci2000(path)
         raw = s.recording.to_mne()  # type: ignore[attr-defined]
