@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 
 import numpy as np
 import pytest
@@ -27,6 +28,7 @@ pytest.importorskip("pybv", reason="the 'bids' extra (pybv) is not installed")
 from bcicore.stream.bids import bids_task, marker_columns, write_bids  # noqa: E402
 
 SFREQ = 256.0
+HOSTILE = re.compile("[\x00-\x1f\x7f\x85\u2028\u2029]")
 CUE = '{"kind":"cue","trial":1,"cue":2,"freq":21.0}'
 REST = '{"kind":"flicker","trial":2,"freq":0.0}'
 FLASH = '{"kind":"flash","id":1,"index":0,"code":7,"frame":0,"value":3}'
@@ -146,7 +148,8 @@ def test_a_killed_recording_is_exported_as_far_as_it_was_flushed(tmp_path):
 @pytest.mark.parametrize("kwargs, argument", [
     ({"subject": "0_1"}, "subject"), ({"subject": ""}, "subject"),
     ({"subject": None}, "subject"), ({"subject": "01", "session": "day 1"}, "session"),
-    ({"subject": "01", "run": -1}, "run"), ({"subject": "01", "task": "a-b"}, "task"),
+    ({"subject": "01", "run": -1}, "run"), ({"subject": "01", "run": "a"}, "run"),
+    ({"subject": "01", "run": "\u0663"}, "run"), ({"subject": "01", "task": "a-b"}, "task"),
     ({"subject": "01", "line_freq": 0}, "line_freq"),
     ({"subject": "01", "line_freq": "50"}, "line_freq"),
     ({"subject": True}, "subject"),
@@ -196,10 +199,32 @@ def test_what_is_not_a_recording_is_refused(tmp_path):
 def test_marker_columns_of_any_markers(texts):
     types, columns = marker_columns(texts)
     assert len(types) == len(texts)
-    assert columns["marker"] == texts
+    for text, cell in zip(texts, columns["marker"]):
+        if not text.strip():
+            assert cell == "n/a"  # BIDS has no empty cell
+        elif not HOSTILE.search(text):
+            assert cell == text  # kept as sent
     assert all(len(v) == len(texts) for v in columns.values())
     assert not {"onset", "duration", "trial_type", "value", "sample"} & set(columns)
-    assert all(isinstance(t, str) for t in types)
+    assert all(isinstance(t, str) and t.strip() for t in types)
+    cells = [*types, *columns, *(v for vs in columns.values() for v in vs)]
+    # nothing a marker holds can split a TSV row or cell
+    assert not any(isinstance(c, str) and HOSTILE.search(c) for c in cells)
+
+
+def test_hostile_markers_keep_one_row_each(tmp_path):
+    folder = tmp_path / "hostile"
+    codes = ["a\tb", "line\nbreak", "   ", '{"kind":"x\\ty","n\\nm":"\\r"}', "\u00e9\u2028"]
+    _record(folder, {"paradigm": "ssvep"}, codes=codes)
+    out = write_bids(folder, tmp_path / "ds", subject="01")
+    rows = _events(out)
+    assert [int(r["sample"]) for r in rows] == [100, 356, 612, 900, 1500]
+    assert [r["marker"] for r in rows][:2] == ["a\\tb", "line\\nbreak"]
+    assert rows[2]["trial_type"] == "n/a" and rows[3]["trial_type"] == "x\\ty"
+    # (FIF stores annotation text as Latin-1: the recording itself writes U+2028 as an
+    # XML character reference; what it holds is what BIDS gets)
+    assert rows[3]["n\\nm"] == "\\r"
+    assert rows[4]["marker"] == read_recording(folder).annotations.description[4]
 
 
 def test_the_task_label_of_a_protocol():

@@ -42,18 +42,33 @@ from .recording import SIDECAR, read_recording
 __all__ = ["write_bids", "bids_task", "marker_columns"]
 
 _LABEL = re.compile(r"^[A-Za-z0-9]+$")  # BIDS entity labels: letters and digits only
+_CONTROL = re.compile("[\x00-\x1f\x7f\x85\u2028\u2029]")  # what could break a TSV line
 #: Columns ``_events.tsv`` has already (a marker field of that name is ``marker_NAME``).
 _RESERVED = {"onset", "duration", "trial_type", "value", "sample", "marker"}
 
 
-def _check_label(value: Any, argument: str, optional: bool = True) -> str | None:
+def _check_label(value: Any, argument: str, optional: bool = True,
+                 index: bool = False) -> str | None:
     if value is None and optional:
         return None
     text = str(value) if isinstance(value, (str, int)) and not isinstance(value, bool) \
         else None
+    if index:  # BIDS run: a non-negative integer
+        if text is None or not text.isdigit() or not text.isascii():
+            raise ValidationError(argument, "a BIDS index (digits only)", value)
+        return text
     if text is None or not _LABEL.match(text):
         raise ValidationError(argument, "a BIDS label (letters and digits only)", value)
     return text
+
+
+def _cell(value: Any) -> Any:
+    """A value a TSV cell can hold: text without tabs or line breaks (JSON-escaped, so
+    the marker stays readable), never empty (BIDS writes ``n/a``)."""
+    if not isinstance(value, str):
+        return value
+    value = _CONTROL.sub(lambda m: json.dumps(m.group())[1:-1], value)
+    return value if value.strip() else "n/a"
 
 
 def bids_task(protocol: dict[str, Any]) -> str:
@@ -67,7 +82,7 @@ def bids_task(protocol: dict[str, Any]) -> str:
 
 def _trial_type(fields: dict[str, Any] | None, text: str) -> str:
     if fields is None:
-        return text  # a marker that is not a JSON object: its text is its type
+        return str(_cell(text))  # a marker that is not a JSON object: its text is its type
     kind = str(fields.get("kind", "marker"))
     if "freq" in fields:
         freq = fields["freq"]
@@ -75,7 +90,7 @@ def _trial_type(fields: dict[str, Any] | None, text: str) -> str:
             return f"{kind}/rest"
         if isinstance(freq, (int, float)):
             return f"{kind}/{float(freq):g}Hz"
-    return kind
+    return str(_cell(kind))
 
 
 def marker_columns(texts: list[str]) -> tuple[list[str], dict[str, list[Any]]]:
@@ -84,6 +99,8 @@ def marker_columns(texts: list[str]) -> tuple[list[str], dict[str, list[Any]]]:
     A marker that is a JSON object (what the page sends) gives one column per field
     (lists and objects as JSON text, missing fields ``n/a``); any other marker (an
     amplifier's integer code) is its own ``trial_type``. ``marker`` keeps the text.
+    Tabs, line breaks and other control characters are JSON-escaped (``\\t``) and an
+    empty text is ``n/a``, so that no marker can break the TSV.
     """
     parsed: list[dict[str, Any] | None] = []
     for text in texts:
@@ -97,16 +114,16 @@ def marker_columns(texts: list[str]) -> tuple[list[str], dict[str, list[Any]]]:
         for key in fields or ():
             if key not in names:
                 names.append(key)
-    columns: dict[str, list[Any]] = {"marker": list(texts)}
+    columns: dict[str, list[Any]] = {"marker": [_cell(t) for t in texts]}
     for key in names:
-        column = f"marker_{key}" if key in _RESERVED else str(key)
+        column = f"marker_{key}" if key in _RESERVED or not key.strip() else str(key)
         values = []
         for fields in parsed:
             v = (fields or {}).get(key)
             values.append("n/a" if v is None else
                           json.dumps(v, separators=(",", ":")) if isinstance(v, (list, dict))
-                          else v)
-        columns[column] = values
+                          else _cell(v))
+        columns[_cell(column)] = values
     return [_trial_type(f, t) for f, t in zip(parsed, texts)], columns
 
 
@@ -124,8 +141,10 @@ def write_bids(recording, root, *, subject, session=None, task=None, run=None,
         The BIDS dataset's root (created when missing; other subjects' files stay).
     subject : str
         The BIDS subject label (letters and digits: ``"01"``, ``"P3"``).
-    session, run : str or int, optional
-        The BIDS session and run labels.
+    session : str or int, optional
+        The BIDS session label (``"1"`` for day 1).
+    run : str or int, optional
+        The BIDS run index (digits).
     task : str, optional
         The task label; default :func:`bids_task` of the recording's protocol.
     line_freq : float, optional
@@ -159,7 +178,7 @@ def write_bids(recording, root, *, subject, session=None, task=None, run=None,
         raise MissingDependencyError(f"write_bids needs mne-bids and pybv ({exc}): "
                                      "pip install 'bcicore[bids]'") from None
     sub = _check_label(subject, "subject", optional=False)
-    ses, rn = _check_label(session, "session"), _check_label(run, "run")
+    ses, rn = _check_label(session, "session"), _check_label(run, "run", index=True)
     if line_freq is not None and not (isinstance(line_freq, (int, float))
                                       and not isinstance(line_freq, bool)
                                       and 0 < float(line_freq) < 1000):
