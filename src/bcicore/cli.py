@@ -146,7 +146,7 @@ def _add_bids_parser(sub: Any) -> None:
     bp.add_argument("--session", default=None, help="BIDS session label (e.g. 1 for day 1)")
     bp.add_argument("--task", default=None, help="BIDS task label (default: paradigm and "
                     "phase from the recording, e.g. ssvepcalibration, p300session)")
-    bp.add_argument("--run", default=None, help="BIDS run label")
+    bp.add_argument("--run", default=None, help="BIDS run index (digits)")
     bp.add_argument("--line-freq", type=float, default=None, help="mains frequency in Hz "
                     "for PowerLineFrequency (default: n/a)")
     bp.add_argument("--no-sourcedata", action="store_true", help="do not copy the bcicore "

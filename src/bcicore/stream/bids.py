@@ -30,6 +30,8 @@ BIDS format and facilitating their analysis. *Journal of Open Source Software*, 
 from __future__ import annotations
 
 import json
+import math
+import os
 import re
 import shutil
 from pathlib import Path
@@ -37,14 +39,18 @@ from typing import Any
 
 from .. import __version__
 from ..errors import MissingDependencyError, ValidationError
-from .recording import SIDECAR, read_recording
+from .recording import GAP, SIDECAR, read_recording
 
 __all__ = ["write_bids", "bids_task", "marker_columns"]
 
-_LABEL = re.compile(r"^[A-Za-z0-9]+$")  # BIDS entity labels: letters and digits only
+_LABEL = re.compile(r"[A-Za-z0-9]+")  # BIDS entity labels: letters and digits only
 _CONTROL = re.compile("[\x00-\x1f\x7f\x85\u2028\u2029]")  # what could break a TSV line
-#: Columns ``_events.tsv`` has already (a marker field of that name is ``marker_NAME``).
-_RESERVED = {"onset", "duration", "trial_type", "value", "sample", "marker"}
+#: Names a marker field cannot have as its column (a field of that name is
+#: ``marker_NAME``): the columns BIDS defines for ``_events.tsv``, this module's
+#: ``marker``, and the keys MNE keeps for itself in an annotation's extras.
+_RESERVED = {"onset", "duration", "trial_type", "value", "sample", "response_time",
+             "stim_file", "hed", "channel", "marker", "description", "ch_names",
+             "hed_string", "orig_time"}
 
 
 def _check_label(value: Any, argument: str, optional: bool = True,
@@ -54,10 +60,10 @@ def _check_label(value: Any, argument: str, optional: bool = True,
     text = str(value) if isinstance(value, (str, int)) and not isinstance(value, bool) \
         else None
     if index:  # BIDS run: a non-negative integer
-        if text is None or not text.isdigit() or not text.isascii():
+        if text is None or not (text.isascii() and text.isdigit()):
             raise ValidationError(argument, "a BIDS index (digits only)", value)
         return text
-    if text is None or not _LABEL.match(text):
+    if text is None or not _LABEL.fullmatch(text):
         raise ValidationError(argument, "a BIDS label (letters and digits only)", value)
     return text
 
@@ -83,25 +89,50 @@ def bids_task(protocol: dict[str, Any]) -> str:
 def _trial_type(fields: dict[str, Any] | None, text: str) -> str:
     if fields is None:
         return str(_cell(text))  # a marker that is not a JSON object: its text is its type
-    kind = str(fields.get("kind", "marker"))
-    if "freq" in fields:
-        freq = fields["freq"]
-        if freq is None or (isinstance(freq, (int, float)) and float(freq) == 0.0):
-            return f"{kind}/rest"
-        if isinstance(freq, (int, float)):
-            return f"{kind}/{float(freq):g}Hz"
-    return str(_cell(kind))
+    kind = fields.get("kind")
+    kind = str(_cell(kind)) if isinstance(kind, str) and kind.strip() else "marker"
+    freq = fields.get("freq", False) if "freq" in fields else False
+    if freq is None or (_is_number(freq) and float(freq) == 0.0):
+        return f"{kind}/rest"
+    if _is_number(freq) and math.isfinite(float(freq)):
+        return f"{kind}/{float(freq):g}Hz"
+    return kind
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _column_name(key: str, taken: set[str]) -> str:
+    """The column of marker field ``key``: escaped, out of the reserved names, unique."""
+    name = str(_cell(key))
+    if name.lower() in _RESERVED or not key.strip():
+        name = f"marker_{name if key.strip() else ''}"
+    base, k = name, 2
+    while name.lower() in taken or name.lower() in _RESERVED:
+        name, k = f"{base}_{k}", k + 1  # two fields that escape alike stay two columns
+    taken.add(name.lower())
+    return name
 
 
 def marker_columns(texts: list[str]) -> tuple[list[str], dict[str, list[Any]]]:
     """``trial_type`` and the extra columns of ``_events.tsv`` for markers ``texts``.
 
     A marker that is a JSON object (what the page sends) gives one column per field
-    (lists and objects as JSON text, missing fields ``n/a``); any other marker (an
-    amplifier's integer code) is its own ``trial_type``. ``marker`` keeps the text.
-    Tabs, line breaks and other control characters are JSON-escaped (``\\t``) and an
-    empty text is ``n/a``, so that no marker can break the TSV.
+    (lists and objects as JSON text, missing fields ``n/a``; a field named like a BIDS
+    column, or like another field once escaped, gets a name of its own: ``marker_value``,
+    ``a_2``); any other marker (an amplifier's integer code) is its own ``trial_type``.
+    ``marker`` keeps the text (``n/a`` on the recorder's ``BAD_gap`` rows, which no
+    marker sent). Tabs, line breaks and other control characters are JSON-escaped
+    (``\\t``) and an empty text is ``n/a``, so that no marker can break the TSV.
     """
+    parsed, names = _parse(texts)
+    types, columns, _ = _marker_table(texts, parsed, names)
+    return types, columns
+
+
+def _parse(texts: list[str]) -> tuple[list[dict[str, Any] | None], list[str]]:
+    """Each marker's fields (None: not a JSON object), and every field name once."""
     parsed: list[dict[str, Any] | None] = []
     for text in texts:
         try:
@@ -114,17 +145,43 @@ def marker_columns(texts: list[str]) -> tuple[list[str], dict[str, list[Any]]]:
         for key in fields or ():
             if key not in names:
                 names.append(key)
-    columns: dict[str, list[Any]] = {"marker": [_cell(t) for t in texts]}
+    return parsed, names
+
+
+def _marker_table(texts: list[str], parsed: list[dict[str, Any] | None], names: list[str]
+                  ) -> tuple[list[str], dict[str, list[Any]], dict[str, str]]:
+    """:func:`marker_columns`, and the field each column came from."""
+    columns: dict[str, list[Any]] = {"marker": [
+        "n/a" if t == GAP else _cell(t) for t in texts]}
+    origin: dict[str, str] = {}
+    taken = set(_RESERVED)
     for key in names:
-        column = f"marker_{key}" if key in _RESERVED or not key.strip() else str(key)
         values = []
         for fields in parsed:
             v = (fields or {}).get(key)
-            values.append("n/a" if v is None else
-                          json.dumps(v, separators=(",", ":")) if isinstance(v, (list, dict))
-                          else _cell(v))
-        columns[_cell(column)] = values
-    return [_trial_type(f, t) for f, t in zip(parsed, texts)], columns
+            values.append("n/a" if v is None or (isinstance(v, float) and math.isnan(v))
+                          else json.dumps(v, separators=(",", ":"))
+                          if isinstance(v, (list, dict)) else _cell(v))
+        column = _column_name(key, taken)
+        columns[column], origin[column] = values, key
+    return [_trial_type(f, t) for f, t in zip(parsed, texts)], columns, origin
+
+
+def _event_id(types: list[str]) -> dict[str, int]:
+    """``value`` of each ``trial_type``: an integer marker (an amplifier's code) keeps its
+    number; the other types are numbered from 1, skipping those codes."""
+    out: dict[str, int] = {}
+    for t in dict.fromkeys(types):
+        if t.isascii() and t.isdigit() and 0 < int(t) < 2**31 and str(int(t)) == t:
+            out[t] = int(t)
+    k = 1
+    for t in dict.fromkeys(types):
+        if t not in out:
+            while k in out.values():
+                k += 1
+            out[t] = k
+            k += 1
+    return out
 
 
 def write_bids(recording, root, *, subject, session=None, task=None, run=None,
@@ -153,7 +210,8 @@ def write_bids(recording, root, *, subject, session=None, task=None, run=None,
         Also copy the bcicore folder under ``root/sourcedata/`` (the exact samples, the
         decisions and the other event streams).
     overwrite : bool
-        Replace this subject/session/task/run's files if they exist.
+        Replace this subject/session/task/run's files if they exist (every old file of
+        it is removed first, so none is left beside the new export).
 
     Returns
     -------
@@ -163,8 +221,11 @@ def write_bids(recording, root, *, subject, session=None, task=None, run=None,
     Raises
     ------
     ValidationError
-        A label that is not a BIDS label, a bad ``line_freq``, or files that exist
-        without ``overwrite``.
+        A label that is not a BIDS label, a bad ``line_freq``, a ``root`` inside the
+        recording or that cannot be a folder, the export's own ``sourcedata`` copy as
+        ``recording``, or files of this subject/session/task/run that exist (EEG,
+        sidecars, the ``scans.tsv`` row, the ``sourcedata`` copy) without ``overwrite``:
+        all checked before anything is written.
     DataNotFoundError, DataFormatError
         ``recording`` is not a recording, or holds no EEG yet.
     MissingDependencyError
@@ -189,32 +250,55 @@ def write_bids(recording, root, *, subject, session=None, task=None, run=None,
     protocol = doc.get("protocol") or {}
     tsk = _check_label(task if task is not None else bids_task(protocol), "task",
                        optional=False)
+    root_path = Path(root)
     path = mne_bids.BIDSPath(subject=sub, session=ses, task=tsk, run=rn, datatype="eeg",
-                             root=Path(root))
-    if not overwrite and path.copy().update(suffix="eeg", extension=".vhdr").fpath.exists():
-        raise ValidationError("overwrite", f"True to replace {path.basename}'s files",
-                              overwrite)
+                             root=root_path)
+    target = root_path / "sourcedata" / f"sub-{sub}"
+    target = (target / f"ses-{ses}" if ses is not None else target) / "eeg" / path.basename
+    here, dest = folder.resolve(), root_path.resolve()
+    if dest == here or here in dest.parents:  # the copy would copy itself
+        raise ValidationError("root", "a folder outside the recording", str(root))
+    if sourcedata and (target.resolve() == here or target.resolve() in here.parents):
+        raise ValidationError("recording", "a folder other than this export's own "
+                              "sourcedata copy (it would be replaced)", str(recording))
+    # everything this export would replace, found before anything is written
+    eeg_dir = Path(path.directory)
+    existing = sorted(eeg_dir.glob(f"{path.basename}_*")) if eeg_dir.is_dir() else []
+    scans = mne_bids.BIDSPath(subject=sub, session=ses, suffix="scans", extension=".tsv",
+                              root=root_path).fpath
+    listed = scans.is_file() and f"{path.basename}_eeg" in scans.read_text(errors="replace")
+    copied = sourcedata and os.path.lexists(target)
+    if not overwrite and (existing or listed or copied):
+        what = [p.name for p in existing] + (["a row of " + scans.name] if listed else []) \
+            + ([str(target)] if copied else [])
+        raise ValidationError("overwrite", f"True to replace {', '.join(what)}", overwrite)
     try:
-        Path(root).mkdir(parents=True, exist_ok=True)
+        root_path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ValidationError("root", "a folder that can be written", f"{root} ({exc})") \
             from None
+    for old in existing:  # with overwrite: no file of the old export stays beside the new
+        old.unlink()
 
     ann = raw.annotations
     texts = [str(d) for d in ann.description]
     raw.info["line_freq"] = None if line_freq is None else float(line_freq)
-    descriptions = None
+    descriptions, event_id = None, None
     if texts:
         # one annotation a marker: its type the description, its fields the extras
         # (MNE-BIDS writes each extra as a column of _events.tsv)
-        types, columns = marker_columns(texts)
+        parsed, names = _parse(texts)
+        types, columns, origin = _marker_table(texts, parsed, names)
         extras = [{k: v[i] for k, v in columns.items()} for i in range(len(texts))]
         raw.set_annotations(mne.Annotations(ann.onset, ann.duration, types,
                                             orig_time=ann.orig_time, extras=extras))
-        descriptions = {c: ("the marker as the page sent it (JSON text)" if c == "marker"
-                            else f"field {c.removeprefix('marker_')!r} of the marker")
+        descriptions = {c: ("the marker as the page sent it (JSON text; n/a on BAD_gap "
+                            "rows, which mark a gap in the time stamps)" if c == "marker"
+                            else f"field {origin[c]!r} of the marker")
                         for c in columns}
-    mne_bids.write_raw_bids(raw, path, extra_columns_descriptions=descriptions,
+        event_id = _event_id(types)
+    mne_bids.write_raw_bids(raw, path, event_id=event_id,
+                            extra_columns_descriptions=descriptions,
                             format="BrainVision", allow_preload=True, overwrite=overwrite,
                             verbose=False)
     software = doc.get("software") or {}
@@ -226,13 +310,17 @@ def write_bids(recording, root, *, subject, session=None, task=None, run=None,
         "EEGReference": "n/a",
     }, verbose=False)
     if sourcedata:
-        target = Path(root) / "sourcedata" / f"sub-{sub}"
-        if ses is not None:
-            target = target / f"ses-{ses}"
-        target = target / "eeg" / path.basename
-        if target.exists():
-            if not overwrite:  # left from an earlier export whose EEG was removed
-                raise ValidationError("overwrite", f"True to replace {target}", overwrite)
-            shutil.rmtree(target)
-        shutil.copytree(folder, target)
+        _remove(target)
+        partial = target.with_name(target.name + ".partial")
+        _remove(partial)
+        shutil.copytree(folder, partial, symlinks=True)
+        os.replace(partial, target)  # the copy appears whole or not at all
     return path.copy().update(suffix="eeg", extension=".vhdr").fpath
+
+
+def _remove(path: Path) -> None:
+    """Remove a file, a link (not what it points to) or a folder, if there."""
+    if path.is_symlink() or path.is_file():
+        path.unlink()
+    elif path.is_dir():
+        shutil.rmtree(path)
