@@ -114,6 +114,39 @@ def test_an_injected_decision_changes_the_menu_on_the_page(browser, tmp_path):
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 5000
 
 
+def test_the_page_draws_the_nao_arm_while_it_gestures(browser, tmp_path):
+    _navigation()
+    pytest.importorskip("pinocchio", reason="the NAO arm needs the robot extra (pin)")
+    from bcicore.interface.menu import Command
+    from bcicore.live.session import load_world
+
+    world = load_world("bcicore_robot.live_grid:LiveGrid", store=str(tmp_path / "g.db"))
+    try:
+        # before the server: its thread alone then steps the world and reads the arm
+        world.execute(Command("robot", {"label": "*WAVE"}))
+        with AppServer(SsvepScreens(feedback=0.0), plant=world.plant, markers=False) \
+                as server:
+            page = _open(browser, server)
+            text = page.wait_for("(document.getElementById('arm-state').textContent"
+                                 ".match(/gesture \\*WAVE \\d+ %/) || [''])[0]")
+            assert text.startswith("gesture *WAVE")
+            assert page.evaluate("getComputedStyle(document.getElementById('armview'))"
+                                 ".display") != "none"
+            assert page.evaluate("bcicoreApp.plant.arm.front.length") == 7  # torso..hand
+            # the drawn arm is the one the server sent: its pixels are not the background
+            lit = page.evaluate("(() => { const c = document.getElementById('armview'); "
+                                "const d = c.getContext('2d').getImageData(0, 0, c.width, "
+                                "c.height).data; let n = 0; for (let i = 0; i < d.length; "
+                                "i += 4) if (d[i] > 200 && d[i + 1] > 100 && d[i + 2] < 80) "
+                                "n++; return n; })()")
+            assert lit > 50  # orange: the arm while it gestures
+            page.wait_for("document.getElementById('arm-state').textContent === "
+                          "'arm: still, after *WAVE'", timeout=60)
+            page.close()
+    finally:
+        world.close()
+
+
 def test_the_page_works_with_the_keyboard_only(browser):
     screens = SsvepScreens(feedback=0.0)
     with AppServer(screens, markers=False) as server:

@@ -145,6 +145,67 @@ def test_the_grid_world_carries_one_command_at_a_time_in_wall_clock_time(tmp_pat
         world.close()
 
 
+def test_the_page_draws_the_nao_arm_playing_its_gesture(tmp_path):
+    from bcicore.app.plant import plant_state
+    from bcicore_robot.gestures import REST_POSTURE
+
+    world = _world(tmp_path)
+    try:
+        arm = world.robot.gestures.arm
+
+        def views(q):
+            p = arm.joint_positions(q)
+            return [[round(float(a[1]), 4), round(float(a[2]), 4)] for a in p], \
+                [[round(float(a[0]), 4), round(float(a[2]), 4)] for a in p]
+
+        state = world.plant.arm_drawing
+        assert state["gesture"] is None and state["last"] is None
+        assert (state["front"], state["side"]) == views(REST_POSTURE)  # at rest
+        world.execute(_cmd("*WAVE"))
+        play = world.robot.gesture_plays[-1]
+        duration = float(play.times[-1] - play.times[0])
+        world.advance(duration / 2)
+        state = world.plant.arm_drawing
+        assert state["gesture"] == "*WAVE" and state["progress"] == pytest.approx(0.5,
+                                                                                 abs=0.01)
+        q = np.array([np.interp(duration / 2, play.times - play.times[0], play.joints[:, j])
+                      for j in range(play.joints.shape[1])])
+        assert (state["front"], state["side"]) == views(q)  # forward kinematics at t
+        assert state["front"] != views(REST_POSTURE)[0]  # the arm moved
+        hand = arm.joint_positions(play.joints[-1])[-1]
+        assert 2 <= len(state["path_front"]) <= 40
+        assert state["path_front"][-1] == [round(float(hand[1]), 4), round(float(hand[2]), 4)]
+        sent = plant_state(world.plant)["arm"]  # what the page gets: checked, JSON-ready
+        assert sent["front"] == state["front"] and sent["gesture"] == "*WAVE"
+        json.dumps(sent, allow_nan=False)
+        world.advance(duration)  # the gesture over: the arm keeps its last posture
+        state = world.plant.arm_drawing
+        assert state["gesture"] is None and state["last"] == "*WAVE"
+        assert state["front"] == views(play.joints[-1])[0]
+        world.execute(_cmd("CPOSE"))  # back to the rest posture in the command's second
+        world.advance(0.5)
+        mid = world.plant.arm_drawing["front"]
+        assert mid not in (views(play.joints[-1])[0], views(REST_POSTURE)[0])
+        world.advance(0.6)
+        assert world.plant.arm_drawing["front"] == views(REST_POSTURE)[0]
+    finally:
+        world.close()
+
+
+def test_a_plants_arm_drawing_reaches_the_page_only_as_finite_points():
+    from bcicore.app.plant import MAX_ARM_POINTS, plant_state
+
+    good = [[0.0, 0.1], [0.1, -0.2]]
+    for bad in ([[0.0, float("nan")]], [[0.0]], [[0.0, 1.0, 2.0]], "points", [["a", 1]],
+                [[0.0, 0.0]] * (MAX_ARM_POINTS + 1), [[float("inf"), 0.0]]):
+        plant = SimpleNamespace(arm_drawing={"front": bad, "side": good,
+                                             "gesture": "x" * 100, "progress": 7.0})
+        arm = plant_state(plant)["arm"]
+        assert arm["front"] == [] and arm["side"] == good
+        assert arm["gesture"] == "x" * 40 and arm["progress"] == 1.0
+    assert "arm" not in plant_state(SimpleNamespace(arm_drawing="not a dict"))
+
+
 def test_the_fig4_user_follows_the_page_and_corrects_the_robot(tmp_path):
     pytest.importorskip("pymunk", reason="the grid robot needs the robot extra")
     from bcicore_robot.live_grid import GridTaskAttention

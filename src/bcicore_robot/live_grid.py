@@ -13,9 +13,11 @@ virtual-subject --paradigm p300 --task session --attention``):
   busy with the previous one is dropped and counted, never queued. The robot's moves
   are simulated to their end when a command arrives (as the simulated session does);
   the page draws the pose they reach at the world's time, so the robot walks and turns
-  on the page as long as its command takes. The task (the seed's Fig. 4 task by
-  default) is followed with :class:`~bcicore_robot.grid_user.GridUser`'s correction
-  policy: each command is judged against what the task wants next.
+  on the page as long as its command takes, and the NAO arm plays its gesture there
+  (:class:`~bcicore_robot.arm_drawing.ArmDrawing`: the joints by forward kinematics).
+  The task (the seed's Fig. 4 task by default) is followed with
+  :class:`~bcicore_robot.grid_user.GridUser`'s correction policy: each command is judged
+  against what the task wants next.
 * :class:`GridTaskAttention`: the Fig. 4 user (:class:`GridUser`) following the page as
   a read-only tab sees it: the robot's carried-out commands the grid message lists;
   it attends the cell the task wants next.
@@ -33,6 +35,7 @@ from bcicore.errors import ValidationError
 from bcicore.events import EventBus
 from bcicore.interface.menu import Command
 
+from .arm_drawing import ArmDrawing
 from .grid_session import GridRobot
 from .grid_setup import learn_gestures, task_robot
 from .grid_user import FIG4_TASK, SESSION_GRID, GridTask, GridUser
@@ -88,6 +91,12 @@ class _DrawnRobot:
     def heading(self) -> float:
         return self._pose()[2]
 
+    @property
+    def arm_drawing(self) -> dict[str, Any] | None:
+        """The NAO arm at the world's time (the page's ``arm`` field), if it has one."""
+        arm = self._world.arm
+        return None if arm is None else arm.state(self._world.time)
+
     def apply(self, command: str) -> None:  # the session carries commands out
         self._world.execute(Command("robot", {"label": command}))
 
@@ -140,6 +149,9 @@ class LiveGrid:
             self.robot.gestures = self._gestures
         self.bus = EventBus()
         self.plant = _DrawnRobot(self)
+        library_arm = getattr(self.robot.gestures, "arm", None)
+        #: What the page draws of the NAO arm (None without a gesture library's arm).
+        self.arm = ArmDrawing(library_arm) if library_arm is not None else None
         self.max_trial_time = float(max_trial_time)
         self.time = 0.0
         self.busy_until = 0.0
@@ -187,7 +199,13 @@ class LiveGrid:
             row.update(accepted=False, reason=f"robot busy with {self.current}")
             self.bus.publish("grid.command", row)
             return
+        n_plays = len(self.robot.gesture_plays)
         entry = self.robot.execute(label, self.time)
+        if self.arm is not None:  # the page draws the gesture (or the way back to rest)
+            if len(self.robot.gesture_plays) > n_plays:
+                self.arm.play(self.robot.gesture_plays[-1], self.time)
+            elif label == "CPOSE" and entry.carried_out:
+                self.arm.to_rest(self.time, float(entry.duration))
         self.n_correct += int(label == intended)
         self.busy_until = self.time + float(entry.duration)
         self.current = label

@@ -77,7 +77,41 @@ def plant_state(plant: Any) -> dict[str, Any]:
     radius = _finite(getattr(plant, "robot_radius", None))
     if radius is not None:
         state["radius"] = radius
+    arm = getattr(plant, "arm_drawing", None)
+    if isinstance(arm, dict):
+        state["arm"] = _arm(arm)
     return state
+
+
+#: Points of one view of the arm the page takes (a stick figure has a handful).
+MAX_ARM_POINTS = 200
+
+
+def _points(value: Any) -> list[list[float]]:
+    """``[[u, v], ...]`` of finite numbers, at most :data:`MAX_ARM_POINTS` (else [])."""
+    if not isinstance(value, list | tuple) or len(value) > MAX_ARM_POINTS:
+        return []
+    out = []
+    for p in value:
+        if not isinstance(p, list | tuple) or len(p) != 2:
+            return []
+        u, v = _finite(p[0]), _finite(p[1])
+        if u is None or v is None:
+            return []
+        out.append([u, v])
+    return out
+
+
+def _arm(arm: dict) -> dict[str, Any]:
+    """A plant's ``arm_drawing`` (a robot arm's stick figure, e.g. the NAO arm's gesture)
+    as the page draws it: views of points, the gesture's name and progress, checked."""
+    gesture, last = arm.get("gesture"), arm.get("last")
+    progress = _finite(arm.get("progress"))
+    return {"gesture": gesture[:40] if isinstance(gesture, str) else None,
+            "last": last[:40] if isinstance(last, str) else None,
+            "progress": None if progress is None else min(1.0, max(0.0, progress)),
+            **{k: _points(arm.get(k)) for k in ("front", "side", "path_front",
+                                                "path_side")}}
 
 
 def room_geometry(plant: Any) -> dict[str, Any] | None:

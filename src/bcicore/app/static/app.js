@@ -300,6 +300,37 @@
     }
   }
 
+  // ---------------------------------------------------------------- robot arm
+  // Two views of the arm's stick figure in the torso frame (front: y, z; side: x, z),
+  // the hand's path over the gesture faded behind it, the gesture's name and progress.
+  function drawArmView() {
+    const cv = $("armview"), arm = app.plant && app.plant.arm;
+    if (!arm || !arm.front || arm.front.length < 2) { cv.classList.add("hidden"); $("arm-state").textContent = ""; return; }
+    cv.classList.remove("hidden");
+    const ctx = cv.getContext("2d"), half = cv.width / 2, span = 0.5;  // metres per panel height
+    ctx.fillStyle = "#111"; ctx.fillRect(0, 0, cv.width, cv.height);
+    const panel = (pts, path, x0, at, title) => {  // at: where the torso is, of the width
+      const s = cv.height / span, ox = x0 + half * at, oy = cv.height * 0.7;  // z: -0.15..0.35 m
+      const X = (u) => ox + u * s, Y = (v) => oy - v * s;
+      ctx.fillStyle = "#777"; ctx.font = "12px sans-serif"; ctx.fillText(title, x0 + 6, 14);
+      if (path && path.length > 1) {
+        ctx.strokeStyle = "#555"; ctx.lineWidth = 1; ctx.setLineDash([4, 3]); ctx.beginPath();
+        path.forEach((q, i) => i ? ctx.lineTo(X(q[0]), Y(q[1])) : ctx.moveTo(X(q[0]), Y(q[1]))); ctx.stroke(); ctx.setLineDash([]);
+      }
+      ctx.strokeStyle = arm.gesture ? "#ff9800" : "#2196f3"; ctx.lineWidth = 4; ctx.beginPath();
+      pts.forEach((q, i) => i ? ctx.lineTo(X(q[0]), Y(q[1])) : ctx.moveTo(X(q[0]), Y(q[1]))); ctx.stroke();
+      ctx.fillStyle = "#fff";
+      pts.forEach((q) => { ctx.beginPath(); ctx.arc(X(q[0]), Y(q[1]), 3, 0, 2 * Math.PI); ctx.fill(); });
+    };
+    // seen from the front the robot's left (+y) is on the viewer's right: drawn as it is
+    panel(arm.front, arm.path_front, 0, 0.75, "arm, front");  // the right arm: to the left
+    panel(arm.side, arm.path_side, half, 0.3, "arm, side (forward \u2192)");
+    ctx.strokeStyle = "#333"; ctx.beginPath(); ctx.moveTo(half, 0); ctx.lineTo(half, cv.height); ctx.stroke();
+    $("arm-state").textContent = arm.gesture
+      ? "arm: gesture " + arm.gesture + " " + Math.round(100 * (arm.progress || 0)) + " %"
+      : "arm: " + (arm.last ? "still, after " + arm.last : "at rest");
+  }
+
   // ---------------------------------------------------------------- frame loop
   let last = null, measured = [], drawEvery = 0;
   function frame(t) {
@@ -330,7 +361,7 @@
     }
     if (app.paradigm === "ssvep") ssvepFrame(t);
     else if (app.paradigm === "p300") p300Frame(t);
-    if (++drawEvery % 2 === 0) drawTopView();  // the robot moves slowly: 30 Hz is enough
+    if (++drawEvery % 2 === 0) { drawTopView(); drawArmView(); }  // 30 Hz is enough
   }
   requestAnimationFrame(frame);
 
