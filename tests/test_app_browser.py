@@ -122,11 +122,12 @@ def test_the_page_draws_the_nao_arm_while_it_gestures(browser, tmp_path):
 
     world = load_world("bcicore_robot.live_grid:LiveGrid", store=str(tmp_path / "g.db"))
     try:
-        # before the server: its thread alone then steps the world and reads the arm
-        world.execute(Command("robot", {"label": "*WAVE"}))
         with AppServer(SsvepScreens(feedback=0.0), plant=world.plant, markers=False) \
                 as server:
             page = _open(browser, server)
+            page.wait_for("document.getElementById('arm-state').textContent === "
+                          "'arm: at rest'")
+            world.execute(Command("robot", {"label": "*WAVE"}))  # once the page is there
             text = page.wait_for("(document.getElementById('arm-state').textContent"
                                  ".match(/gesture \\*WAVE \\d+ %/) || [''])[0]")
             assert text.startswith("gesture *WAVE")

@@ -19,6 +19,7 @@ so that the page shows where the hand goes as well as where it is.
 from __future__ import annotations
 
 import math
+import threading
 from typing import Any
 
 import numpy as np
@@ -44,8 +45,9 @@ class ArmDrawing:
     Parameters
     ----------
     arm : ArmModel
-        The arm the gestures were solved for (a copy is kept: the page server's thread
-        computes its kinematics, no other thread shares its data).
+        The arm the gestures were solved for (a copy is kept, so no other user of the
+        model shares its kinematics data; one lock orders a motion's start, which may
+        come from another thread, with the page server's reads).
     max_path : int
         Points of the hand's path sent to the page (the gesture's samples thinned).
     """
@@ -63,9 +65,14 @@ class ArmDrawing:
         self._start = 0.0
         self._gesture: str | None = None
         self._path: tuple[list[list[float]], list[list[float]]] = ([], [])
+        self._lock = threading.RLock()
 
     def play(self, reproduction: Any, start: float) -> None:
         """A gesture starts at world time ``start``: its reproduction's joint trajectory."""
+        with self._lock:
+            self._play(reproduction, start)
+
+    def _play(self, reproduction: Any, start: float) -> None:
         times = np.asarray(getattr(reproduction, "times", None), dtype=float)
         q = np.asarray(getattr(reproduction, "joints", None), dtype=float)
         if times.ndim != 1 or q.ndim != 2 or q.shape != (times.size, self.arm.nq) \
@@ -82,6 +89,10 @@ class ArmDrawing:
     def to_rest(self, start: float, duration: float, now: float | None = None) -> None:
         """``CPOSE``: from the posture at ``now`` (default ``start``) to the rest posture
         in ``duration`` s."""
+        with self._lock:
+            self._to_rest(start, duration, now)
+
+    def _to_rest(self, start: float, duration: float, now: float | None) -> None:
         q_now = self.configuration(start if now is None else now)
         d = max(float(duration), 1e-3)
         self._times = np.array([0.0, d])
@@ -90,25 +101,32 @@ class ArmDrawing:
 
     def configuration(self, t: float) -> np.ndarray:
         """The arm's joints at world time ``t`` (the motion's last posture after its end)."""
-        if self._times is None or self._q is None:
+        with self._lock:
+            times, q, start = self._times, self._q, self._start
+        if times is None or q is None:
             return self._q0.copy()
-        s = float(t) - self._start
+        s = float(t) - start
         if s <= 0:
-            return self._q[0].copy()
-        if s >= self._times[-1]:
-            return self._q[-1].copy()
-        return np.array([np.interp(s, self._times, self._q[:, j])
-                         for j in range(self._q.shape[1])])
+            return q[0].copy()
+        if s >= times[-1]:
+            return q[-1].copy()
+        return np.array([np.interp(s, times, q[:, j]) for j in range(q.shape[1])])
 
     def progress(self, t: float) -> float | None:
         """Fraction of the gesture played at ``t``; None when no gesture is under way."""
-        if self._gesture is None or self._times is None:
+        with self._lock:
+            gesture, times, start = self._gesture, self._times, self._start
+        if gesture is None or times is None:
             return None
-        s = (float(t) - self._start) / max(float(self._times[-1]), 1e-9)
+        s = (float(t) - start) / max(float(times[-1]), 1e-9)
         return None if s >= 1.0 or not math.isfinite(s) else max(0.0, s)
 
     def state(self, t: float) -> dict[str, Any]:
         """The page's ``arm`` field at world time ``t``."""
+        with self._lock:
+            return self._state(t)
+
+    def _state(self, t: float) -> dict[str, Any]:
         front, side = _views(self.arm.joint_positions(self.configuration(t)))
         playing = self.progress(t)
         return {"gesture": self._gesture if playing is not None else None,
