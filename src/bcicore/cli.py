@@ -50,6 +50,7 @@ from ._cli_common import HelpFormatter as _Formatter
 from .errors import BcicoreError, StreamTimeoutError, ValidationError
 from .io.datasets import EXO_EVENT_FREQS, load_bci2000
 from .live.commands import add_live_parsers  # argparse only: no extra needed
+from .stream.bids import write_bids  # mne-bids is imported when it writes
 
 __all__ = ["main", "build_parser", "build_detector", "calibration_epochs", "parse_param",
            "MissingExtraError", "require_extra"]
@@ -158,8 +159,6 @@ def _add_bids_parser(sub: Any) -> None:
 
 def _bids(args: argparse.Namespace) -> int:
     require_extra("bids", "bids", "mne_bids", "pybv")
-    from .stream.bids import write_bids
-
     out = write_bids(args.recording, args.root, subject=args.subject, session=args.session,
                      task=args.task, run=args.run, line_freq=args.line_freq,
                      sourcedata=not args.no_sourcedata, overwrite=args.overwrite)

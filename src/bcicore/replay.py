@@ -35,6 +35,7 @@ from .errors import DataFormatError, DataNotFoundError, ValidationError
 from .io.datasets import EXO_EVENT_FREQS, dataset_path, load_bci2000
 from .simulate.p300 import p300_session
 from .simulate.ssvep import ssvep_session
+from .stream.recording import GAP, read_recording
 
 __all__ = ["Recording", "load_recording", "Replay", "SYNTHETIC"]
 
@@ -98,8 +99,6 @@ def _raw_array(data: np.ndarray, info):
 
 def _recorded_folder(path: Path) -> Recording:
     """A folder bcicore recorded: the page's markers (JSON text) are its events."""
-    from .stream.recording import GAP, read_recording
-
     raw = read_recording(path)  # refuses a folder that is not a recording
     ann = raw.annotations
     keep = [i for i, d in enumerate(ann.description) if d != GAP]
