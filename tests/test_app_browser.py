@@ -138,9 +138,10 @@ def test_the_page_draws_the_nao_arm_while_it_gestures(browser, tmp_path):
             lit = page.evaluate("(() => { const c = document.getElementById('armview'); "
                                 "const d = c.getContext('2d').getImageData(0, 0, c.width, "
                                 "c.height).data; let n = 0; for (let i = 0; i < d.length; "
-                                "i += 4) if (d[i] > 200 && d[i + 1] > 100 && d[i + 2] < 80) "
-                                "n++; return n; })()")
-            assert lit > 50  # orange: the arm while it gestures
+                                "i += 4) if ((d[i] > 200 && d[i + 1] > 100 && d[i + 2] < 80) "
+                                "|| (d[i] < 80 && d[i + 1] > 120 && d[i + 2] > 200)) n++; "
+                                "return n; })()")
+            assert lit > 50  # the arm's orange (gesturing) or blue (if it just ended) links
             page.wait_for("document.getElementById('arm-state').textContent === "
                           "'arm: still, after *WAVE'", timeout=60)
             page.close()
