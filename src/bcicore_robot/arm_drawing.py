@@ -86,14 +86,13 @@ class ArmDrawing:
             np.unique(np.linspace(0, q.shape[0] - 1, self.max_path).round().astype(int))]])
         self._path = _views(hand)
 
-    def to_rest(self, start: float, duration: float, now: float | None = None) -> None:
-        """``CPOSE``: from the posture at ``now`` (default ``start``) to the rest posture
-        in ``duration`` s."""
+    def to_rest(self, start: float, duration: float) -> None:
+        """``CPOSE``: from the posture at ``start`` to the rest posture in ``duration`` s."""
         with self._lock:
-            self._to_rest(start, duration, now)
+            self._to_rest(start, duration)
 
-    def _to_rest(self, start: float, duration: float, now: float | None) -> None:
-        q_now = self.configuration(start if now is None else now)
+    def _to_rest(self, start: float, duration: float) -> None:
+        q_now = self.configuration(start)
         d = max(float(duration), 1e-3)
         self._times = np.array([0.0, d])
         self._q = np.array([q_now, np.asarray(REST_POSTURE, dtype=float)])

@@ -91,7 +91,7 @@ def _trial_type(fields: dict[str, Any] | None, text: str) -> str:
         return str(_cell(text))  # a marker that is not a JSON object: its text is its type
     kind = fields.get("kind")
     kind = str(_cell(kind)) if isinstance(kind, str) and kind.strip() else "marker"
-    freq = fields.get("freq", False) if "freq" in fields else False
+    freq = fields.get("freq", False)  # False: no frequency field
     if freq is None or (_is_number(freq) and float(freq) == 0.0):
         return f"{kind}/rest"
     if _is_number(freq) and math.isfinite(float(freq)):
