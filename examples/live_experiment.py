@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
 import os
 import sys
 import time
@@ -119,6 +120,10 @@ def run_subject(browser, seed: int, snr: float, folder: Path, args) -> dict[str,
     if rc != 0:
         return row
     row["calibration"] = json.loads((cal / "calibration.json").read_text())
+    # the user expects its calibration's latency (up to the session's 0.25-s step) until
+    # it has learned its own, as the in-memory user of the comparison does
+    expected = row["calibration"].get("expected_latency_s") or 4.0
+    selection_time = math.ceil(float(expected) / 0.25 - 1e-9) * 0.25
     store = folder / "skills.db"
     for day, n_trials in ((1, 2), (2, 1)):
         out = folder / f"day{day}"
@@ -128,7 +133,8 @@ def run_subject(browser, seed: int, snr: float, folder: Path, args) -> dict[str,
                               "--marker-name", f"{stream}-d{day}", "--replay-check",
                               "--seed", str(seed),
                               "--max-trial-time", str(args.max_trial_time)],
-                    [*vs, "--task", "session"], folder, f"day{day}", args.max_session + 600)
+                    [*vs, "--task", "session", "--selection-time", f"{selection_time:g}"],
+                    folder, f"day{day}", args.max_session + 600)
         day_row: dict[str, Any] = {"rc": rc}
         if rc == 0:
             day_row["session"] = json.loads((out / "session.json").read_text())

@@ -219,7 +219,10 @@ class PlannerAttention:
     task : str or None
         The skill's name (None: the name the menu gives a new task).
     selection_time : float
-        Seconds the user expects a selection to take (its calibration's latency).
+        Seconds the user expects a selection to take (its calibration's latency) until
+        it has learned its own steering latencies: seconds from starting to attend a
+        command while it watched the walking robot to the screen that follows the
+        selection (the pause after it not counted), one memory across its trials.
     """
 
     def __init__(self, goal: str = "auto", task: str | None = None,
@@ -227,9 +230,18 @@ class PlannerAttention:
         self.goal, self.task = goal, task
         self.selection_time = float(selection_time)
         self._user: SimulatedUser | None = None
+        # one memory of its steering latencies across the users it becomes (training,
+        # then the skill), as the in-memory Study I user carries across its trials
+        self._latencies: list[float] = []
         self._room: Room | None = None
         self._room_key: Any = None
         self._screen_key: Any = None
+
+    @property
+    def user(self) -> SimulatedUser | None:
+        """The simulated user behind the attention (None before the first screen): its
+        ``selection_time`` and ``latencies`` are what it learned of its BCI."""
+        return self._user
 
     def _user_for(self, menu: _MenuView) -> SimulatedUser:
         goal = self.goal
@@ -240,26 +252,32 @@ class PlannerAttention:
             task = self.task if self.task is not None else (menu.tasks[0] if menu.tasks
                                                             and goal == "hierarchical"
                                                             else None)
-            self._user = SimulatedUser(goal, task=task,
-                                       selection_time=self.selection_time)
+            self._user = SimulatedUser(goal, task=task, selection_time=self.selection_time,
+                                       latencies=self._latencies)
         return self._user
 
     def __call__(self, view: Any) -> float | None:
         screen, state, room = view.screen, view.plant, view.room
+        if screen is None or state is None or room is None:
+            return None
+        menu = _MenuView(screen)
+        user = self._user_for(menu)
+        skey = (screen.get("screen"), menu.state)
+        if skey != self._screen_key:
+            # a selection landed: the user looks again, and learns how long the command
+            # took from the moment the new screen appears, paused or not (the gaze-shift
+            # pause after a selection is no part of the selection's latency: counted in,
+            # the user would expect its commands ~1.5 s late and stop short of the goal)
+            if self._screen_key is not None:
+                user.selected(float(state.get("time") or 0.0))
+            self._screen_key = skey
         # a safety stop changes nothing here: the user goes on selecting (a selection
-        # resumes), as a person would
-        if screen is None or state is None or room is None or screen.get("paused"):
+        # resumes), as a person would; a paused screen has nothing to attend
+        if screen.get("paused"):
             return None
         key = id(room)
         if self._room_key != key:
             self._room, self._room_key = Room.from_dict(room), key
-        menu = _MenuView(screen)
-        user = self._user_for(menu)
-        skey = (screen.get("screen"), menu.state)
-        if skey != self._screen_key:  # a selection landed: the user looks again
-            if self._screen_key is not None:
-                user.selected(float(state.get("time") or 0.0))
-            self._screen_key = skey
         assert self._room is not None
         plant = _PlantView(state, self._room, float(screen.get("menu", {}).get("speed", 0.25)),
                            float(state.get("radius") or 0.15))
