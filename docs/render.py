@@ -1442,6 +1442,9 @@ def _live_experiment(d: dict):
         ["selections per trial: mean, median (95 % CI of the mean)",
          f"{fmt(sel['mean'], 1)}, {fmt(sel['median'], 1)} ({ci(sel['ci95'])})",
          f"{fmt(sim['selections_mean'], 1)} ({ci(sim['selections_ci95'])})"],
+        *([["selections per trial with those after the task was done (mean)",
+            fmt(sel["with_post_task_mean"], 1), "—"]]
+          if sel.get("with_post_task_mean") is not None else []),
         ["calibration CV accuracy (mean)", pct(d["calibration_accuracy"]), "—"],
         ["online accuracy of selections", pct(d["online_accuracy"]), "—"],
         ["false selections per minute watching", fmt(d["false_per_min_watching"], 2), "—"],

@@ -25,6 +25,7 @@
 from __future__ import annotations
 
 import argparse
+import bisect
 import functools
 import json
 import math
@@ -88,6 +89,47 @@ def _score_selections(folder: Path, attention: Path, lag: float = 1.0) -> dict[s
             "watch_min": watch / 60.0}
 
 
+def task_selections(folder: Path) -> list[int]:
+    """Per trial of a session folder, the selections made until its task was done: the
+    in-memory Study I's ``selections`` (the Save and Yes after the robot stood in the goal,
+    or a misread Continue there, are not the task's). From the recorded events: a task is
+    done by the first ``skill_done``, or the first ``stop`` after which the robot stands
+    in the goal (the next pose); a trial without one (a timeout) counts all its own."""
+    from bcicore.stream.recording import read_events
+
+    rec = folder / "recording"
+    sel = [float(e["wall"]) for e in read_events(rec, "selections")]
+    commands = [(float(e["wall"]), e["payload"]["data"]["name"])
+                for e in read_events(rec, "commands")]
+    poses = [(float(e["wall"]), e["payload"]) for e in read_events(rec, "poses")]
+    pose_walls = [w for w, _ in poses]
+    counts, start = [], -math.inf
+    for trial in read_events(rec, "trials"):
+        end = float(trial["wall"])
+        done = end
+        for wall, name in commands:
+            if not start < wall <= end:
+                continue
+            i = bisect.bisect_right(pose_walls, wall)
+            if name == "skill_done" or (name == "stop" and i < len(poses) and poses[i][1][
+                    "at_goal"] and not poses[i][1]["walking"]):
+                done = wall
+                break
+        counts.append(sum(start < w <= done for w in sel))
+        start = end
+    return counts
+
+
+def _with_task_selections(session: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """The session's trials with ``task_selections`` (:func:`task_selections`)."""
+    counts = task_selections(folder)
+    trials = session.get("trials", [])
+    if len(counts) == len(trials):
+        for trial, n in zip(trials, counts, strict=True):
+            trial["task_selections"] = n
+    return session
+
+
 def _ci(values, n_boot: int = 2000, seed: int = 0) -> list[float] | None:
     """Bootstrap 95 % interval of the mean (None for fewer than two values)."""
     v = np.asarray(values, dtype=float)
@@ -137,7 +179,8 @@ def run_subject(browser, seed: int, snr: float, folder: Path, args) -> dict[str,
                     folder, f"day{day}", args.max_session + 600)
         day_row: dict[str, Any] = {"rc": rc}
         if rc == 0:
-            day_row["session"] = json.loads((out / "session.json").read_text())
+            day_row["session"] = _with_task_selections(
+                json.loads((out / "session.json").read_text()), out)
             day_row["scored"] = _score_selections(out, folder / f"day{day}-attention.jsonl")
         row[f"day{day}"] = day_row
     return row
@@ -258,7 +301,10 @@ def collect_subject(folder: Path, seed: int, snr: float, p300: bool = False
     for day in ("day1", "day2"):
         out = folder / day / "session.json"
         if out.is_file():
-            row[day] = {"rc": 0, "session": json.loads(out.read_text()),
+            session = json.loads(out.read_text())
+            if not p300:
+                session = _with_task_selections(session, folder / day)
+            row[day] = {"rc": 0, "session": session,
                         "scored": score(folder / day, folder / f"{day}-attention.jsonl")}
     return row
 
@@ -284,8 +330,10 @@ def simulate_subject(seed: int, max_trial_time: float, protocol: dict[str, float
 
 
 def _trials_of(row: dict[str, Any]) -> list[dict[str, Any]]:
-    """Every task run of the subject; a P300 run's selections are its commands."""
-    return [{**t, "selections": t.get("selections", t.get("commands"))}
+    """Every task run of the subject, its ``selections`` as the in-memory one counts them:
+    until the task was done (SSVEP, ``task_selections``), a P300 run's commands."""
+    return [{**t, "all_selections": t.get("selections"),
+             "selections": t.get("task_selections", t.get("selections", t.get("commands")))}
             for day in ("day1", "day2")
             for t in row.get(day, {}).get("session", {}).get("trials", [])]
 
@@ -295,6 +343,7 @@ def summarize(rows: list[dict[str, Any]], sims: list[list[dict[str, Any]]],
     trials = [t for r in rows for t in _trials_of(r)]
     success = [bool(t["success"]) for t in trials]
     sel = [t["selections"] for t in trials if t.get("selections") is not None]
+    sel_all = [t["all_selections"] for t in trials if t.get("all_selections") is not None]
     scored = [r[d]["scored"] for r in rows for d in ("day1", "day2")
               if r.get(d, {}).get("scored")]
     n_target = sum(s["n_target"] for s in scored)
@@ -330,7 +379,10 @@ def summarize(rows: list[dict[str, Any]], sims: list[list[dict[str, Any]]],
         "success_rate": float(np.mean(success)) if success else None,
         "success_ci95": live_ci,
         "selections": {"mean": float(np.mean(sel)) if sel else None,
-                       "median": float(np.median(sel)) if sel else None, "ci95": live_sel_ci},
+                       "median": float(np.median(sel)) if sel else None, "ci95": live_sel_ci,
+                       # with those made after the task was done (Save, Yes, a misread
+                       # Continue in the goal): what the session's trial records count
+                       "with_post_task_mean": float(np.mean(sel_all)) if sel_all else None},
         "false_per_min_watching": n_false / watch if watch > 0 else None,
         "calibration_accuracy": float(np.mean(cal)) if cal else None,
         "online_accuracy": (sum(s["n_correct"] for s in scored) / n_target
