@@ -13,7 +13,7 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from bcicore.cli import main
@@ -247,6 +247,7 @@ def test_what_is_not_a_recording_is_refused(tmp_path):
                                               st.lists(st.integers(), max_size=3)),
                                           max_size=5).map(json.dumps)),
                 max_size=12))
+@example(texts=["\r"])  # blank but for a control character: n/a, not an escaped "\\r"
 def test_marker_columns_of_any_markers(texts):
     types, columns = marker_columns(texts)
     assert len(types) == len(texts)

@@ -4,9 +4,11 @@ its stream."""
 
 from __future__ import annotations
 
+import queue
 import subprocess
 import sys
 import textwrap
+import threading
 
 import numpy as np
 import pytest
@@ -115,26 +117,45 @@ def test_run_ends_when_its_stream_ends_for_good(tmp_path):
     from bcicore.replay import Replay
 
     name = f"cli-end-{np.random.default_rng().integers(1 << 30)}"
-    # the run connects first (its --timeout waits for the stream), then 10 s of EEG are
-    # served and the sender goes away: the run must end by itself, 2 s after its stall
+    # the EEG is served until the run decides on it (a run that starts slowly on a busy
+    # machine must find the stream), then the sender goes away: the run must end by
+    # itself, 2 s after its stall
     run = subprocess.Popen([sys.executable, "-m", "bcicore.cli", "run", "--detector",
-                            "ssvep-welch", "--stream", name, "--timeout", "120",
+                            "ssvep-welch", "--stream", name, "--timeout", "600",
                             "--end-timeout", "2", "--json", str(tmp_path / "run.json")],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines: queue.Queue[str] = queue.Queue()
+    err: list[str] = []
+    readers = [threading.Thread(target=lambda: [lines.put(x) for x in run.stdout]),
+               threading.Thread(target=lambda: err.append(run.stderr.read()))]
+    for r in readers:
+        r.start()
+    out: list[str] = []
     try:
-        with Replay(load_recording("synthetic-ssvep").crop(0.0, 10.0), name=name):
-            out, err = run.communicate(timeout=600)  # ends after the replay is gone
+        with Replay(load_recording("synthetic-ssvep"), name=name, n_repeat=1000):
+            while run.poll() is None and not any(x.startswith("t=") for x in out):
+                try:
+                    out.append(lines.get(timeout=1.0))
+                except queue.Empty:
+                    continue
+        run.wait(timeout=600)  # ends after the replay is gone
     finally:
         if run.poll() is None:
             run.kill()
-            run.communicate()
-    assert run.returncode == 0, err
-    assert "stream ended" in out
+        run.wait()
+        for r in readers:
+            r.join()
+    while not lines.empty():
+        out.append(lines.get())
+    text, errors = "".join(out), "".join(err)
+    assert run.returncode == 0, errors
+    assert any(x.startswith("t=") for x in out), text  # it decided while the EEG flowed
+    assert "stream ended" in text
     summary = __import__("json").loads((tmp_path / "run.json").read_text())
     assert summary["n_decisions"] > 0
     # library chatter stays out of the output without -v
     for noise in ("liblsl", "End of file", "Traceback"):
-        assert noise not in out + err
+        assert noise not in text + errors
 
 
 def test_main_returns_2_with_the_message_on_a_bcicore_error(capsys):

@@ -127,7 +127,10 @@ def test_marker_timestamps_carry_lsl_time_correction():
     outlet = _string_outlet(name)
     corrected = LSLMarkerSource(name)
     raw = LSLMarkerSource(name, processing_flags=())
-    offset = raw._inlet.time_correction(timeout=3.0)  # LSL's estimate of the clock offset
+    # LSL's estimates of the clock offset, before and after: each is a round trip, so on
+    # a busy machine they spread by milliseconds, and the source's own estimate lies among
+    # them (the tolerance is 1 ms beyond their spread)
+    offsets = [raw._inlet.time_correction(timeout=3.0)]
     sent = local_clock() - 100.0  # an event that happened 100 s ago on the sender
     outlet.push_sample(["1"], timestamp=sent)
     got_c, got_r = [], []
@@ -135,8 +138,11 @@ def test_marker_timestamps_carry_lsl_time_correction():
     while (not got_c or not got_r) and local_clock() < deadline:
         got_c += corrected.read(timeout=0.1)
         got_r += raw.read(timeout=0.1)
+    offsets += [inlet.time_correction(timeout=3.0) for inlet in (raw._inlet,
+                                                                 corrected._inlet)]
     assert got_r[0].timestamp == pytest.approx(sent, abs=1e-9)
-    assert got_c[0].timestamp == pytest.approx(sent + offset, abs=1e-3)
+    lo, hi = min(offsets) - 1e-3, max(offsets) + 1e-3
+    assert lo <= got_c[0].timestamp - sent <= hi, (got_c[0].timestamp - sent, offsets)
     corrected.close()
     raw.close()
     del outlet

@@ -152,7 +152,8 @@ def _marker_table(texts: list[str], parsed: list[dict[str, Any] | None], names: 
                   ) -> tuple[list[str], dict[str, list[Any]], dict[str, str]]:
     """:func:`marker_columns`, and the field each column came from."""
     columns: dict[str, list[Any]] = {"marker": [
-        "n/a" if t == GAP else _cell(t) for t in texts]}
+        # a blank marker (spaces, tabs or line breaks only) says nothing: n/a
+        "n/a" if t == GAP or not t.strip() else _cell(t) for t in texts]}
     origin: dict[str, str] = {}
     taken = set(_RESERVED)
     for key in names:
