@@ -100,3 +100,34 @@ def test_a_paused_screen_is_not_attended():
         assert att(page) == 13.0  # New
     finally:
         nav.close()
+
+
+def test_the_commands_of_one_selection_belong_to_one_trial():
+    # the robot stands in the goal: Train, New, Stop, Save, Yes; the session's Yes is
+    # save_demonstration and (as after a hand-back offer) resume_skill, one by one
+    from bcicore.interface.menu import Command
+
+    nav = LiveNavigation(store=":memory:", random_state=0)
+    try:
+        gx, gy, _ = nav.plant.room.goal
+        for label in ("Train", "New"):
+            for command in nav.menu.select(nav.menu.options.index(label)):
+                nav.execute(command)
+        nav.plant.reset((gx - 0.6, gy, 0.0))
+        nav.plant.apply("go")
+        while not nav.plant.at_goal or abs(nav.plant.position[0] - gx) > 0.05:
+            nav.advance(0.05)
+        for label in ("Stop", "Save", "Yes"):
+            for command in nav.menu.select(nav.menu.options.index(label)):
+                nav.execute(command)
+        task = nav.store.skills()[0]
+        nav.execute(Command("resume_skill", {"task": task}))
+        assert nav.trials == []  # ended on the next step, with all of its commands
+        nav.advance(0.05)
+        assert len(nav.trials) == 1 and nav.trials[0]["success"]
+        assert not nav.session.executing and nav.menu.state == "top"
+        for _ in range(200):  # 10 s: no skill runs from the top screen
+            nav.advance(0.05)
+        assert nav.menu.state == "top" and not nav.plant.walking
+    finally:
+        nav.close()

@@ -140,16 +140,21 @@ class LiveNavigation:
         if command.name == "run_skill":
             self._ran_skill = True
         self.session.publish([command])
-        self._check_trial()
+        # the trial is checked on the next step (advance), not here: the commands of one
+        # selection arrive one by one (Save + resume the skill), and a trial ended between
+        # them would carry the rest into the next trial (a skill running from the top
+        # screen, whose first uncertainty the menu refuses)
 
     def advance(self, dt: float) -> bool:
         """Move the world ``dt`` s; True when the session changed the screen itself (the
         skill asks for help, is done, or offers to take over again)."""
         if dt <= 0:
             return False
+        n_trials = len(self.trials)
+        self._check_trial()  # the commands carried out since the last step ended it
         changed = bool(self.session.advance(float(dt)))
         self._check_trial()
-        return changed
+        return changed or len(self.trials) > n_trials
 
     def halt(self) -> None:
         """The safety stop: the robot stands (the world is not advanced meanwhile)."""
