@@ -29,10 +29,11 @@ class _PageState:
 
 
 def _run(latency: float, pause: float, seconds: float, dt: float = 0.05,
-         goal: str = "auto"):
+         goal: str = "auto", until=None):
     """Drive the session as the live loop does: an option attended ``latency`` s is
     selected, the next screen stays paused ``pause`` s (the gaze-shift pause), then
-    flickers. Returns the attention (its user) and the commands carried out."""
+    flickers, for ``seconds`` or until ``until(attention, commands)``. Returns the
+    attention (its user) and the commands carried out."""
     nav = LiveNavigation(store=":memory:", random_state=0)
     screens = SessionScreens(menu=nav.menu, freqs=FREQS, feedback=0.5)
     screens.configure(60.0)
@@ -41,7 +42,7 @@ def _run(latency: float, pause: float, seconds: float, dt: float = 0.05,
     attended, since, paused_until, commands = None, 0.0, None, []
     t = 0.0
     try:
-        while t < seconds:
+        while t < seconds and not (until is not None and until(att, commands)):
             page.refresh()
             hz = att(page)
             if paused_until is not None and t >= paused_until:
@@ -66,7 +67,9 @@ def _run(latency: float, pause: float, seconds: float, dt: float = 0.05,
 def test_the_user_learns_the_selection_latency_without_the_pause_after_it():
     # the pause after a selection is no part of a command's latency: a user that counts
     # it in expects its commands 1.5 s late and starts every Stop and turn too early
-    att, commands = _run(latency=3.0, pause=1.5, seconds=100.0, goal="low_level")
+    # (the route is a chaotic loop: run until the user has steered enough, not a time)
+    att, commands = _run(latency=3.0, pause=1.5, seconds=900.0, goal="low_level",
+                         until=lambda a, _: a.user is not None and len(a.user.latencies) >= 3)
     assert "walk" in commands and {"turn_left", "turn_right"} & set(commands)
     user = att.user
     assert user is not None
@@ -77,7 +80,8 @@ def test_the_user_learns_the_selection_latency_without_the_pause_after_it():
 
 
 def test_the_user_keeps_what_it_learned_when_it_runs_the_skill_it_trained():
-    att, commands = _run(latency=3.0, pause=1.5, seconds=60.0)
+    att, commands = _run(latency=3.0, pause=1.5, seconds=900.0, until=lambda a, c: (
+        "save_demonstration" in c and a.user is not None and a.user.goal == "hierarchical"))
     assert "save_demonstration" in commands  # the route is trained: the skill user now
     user = att.user
     assert user is not None and user.goal == "hierarchical"
@@ -115,8 +119,11 @@ def test_the_commands_of_one_selection_belong_to_one_trial():
                 nav.execute(command)
         nav.plant.reset((gx - 0.6, gy, 0.0))
         nav.plant.apply("go")
-        while not nav.plant.at_goal or abs(nav.plant.position[0] - gx) > 0.05:
+        for _ in range(400):  # 20 s at most for its 0.6 m
+            if nav.plant.at_goal and abs(nav.plant.position[0] - gx) <= 0.05:
+                break
             nav.advance(0.05)
+        assert nav.plant.at_goal
         for label in ("Stop", "Save", "Yes"):
             for command in nav.menu.select(nav.menu.options.index(label)):
                 nav.execute(command)
