@@ -290,6 +290,53 @@ def test_the_robot_stops_on_a_stall_and_the_emergency_key_and_resumes_on_a_selec
         live.server.stop()
 
 
+def test_a_failing_world_stops_the_robot_says_why_and_resumes_on_a_selection():
+    pytest.importorskip("aiohttp", reason="the page server needs the app extra")
+    import time
+
+    from bcicore.live.session import LiveSession
+    from bcicore.stream.policies import DwellPolicy
+
+    class _FailingWorld(_World):
+        fail = False
+
+        def advance(self, dt):
+            super().advance(dt)
+            if self.fail:
+                raise RuntimeError("the skill broke")
+            return False
+
+    world = _FailingWorld()
+    detector = type("D", (), {"freqs": (13.0, 17.0, 21.0)})()
+    live = LiveSession(None, detector, DwellPolicy(k=2), world, stall=0.5, quality=0.2)
+    live.server.markers.close()
+    live.server.start()
+
+    def wait(condition, timeout=30.0):
+        end = time.monotonic() + timeout  # a limit for a busy machine, not a claim
+        while not condition():
+            assert time.monotonic() < end, "timed out"
+            time.sleep(0.01)
+
+    try:
+        wait(lambda: world.advanced > 0)  # no decision yet: no stall to stop for
+        assert world.plant.walking  # this world's robot walks from the start
+        world.fail = True
+        wait(lambda: live.halted is not None)
+        assert live.halted == "the robot's world failed (RuntimeError: the skill broke)"
+        assert world.plant.applied[-1] == "stop"
+        frozen = world.advanced
+        time.sleep(0.2)
+        assert world.advanced == frozen  # stopped: the world is not stepped
+        assert live.screens.screen_message()["halted"] == live.halted  # the page says it
+        world.fail = False
+        live.screens.select(0)  # a selection resumes: the robot walks again
+        assert live.halted is None and world.plant.applied[-1] == "go"
+        wait(lambda: world.advanced > frozen)  # and the page server steps it again
+    finally:
+        live.server.stop()
+
+
 def _session_args(*extra):
     return build_parser().parse_args(["session", "--decoder", "d", "--out", "o",
                                       "--store", "s", *extra])

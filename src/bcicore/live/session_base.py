@@ -78,7 +78,10 @@ class SessionPlant:
         self._session = session
 
     def step(self, dt: float) -> None:
-        self._session._tick(dt)
+        try:
+            self._session._tick(dt)
+        except Exception as exc:  # the world's own bug: the robot stops, the page says why
+            self._session._world_failed(exc)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._session.world.plant, name)
@@ -159,6 +162,13 @@ class SessionBase:
                              "pose": self.world.pose()})
         logger.warning("robot stopped: %s", reason)
         self.server.push(self.screens.halt(reason))
+
+    def _world_failed(self, exc: BaseException) -> None:
+        """A step of the world raised: a safety stop that says so (the page server would
+        otherwise stop stepping, and the robot would stand without a word); a selection
+        resumes it as any stop."""
+        logger.error("the robot's world failed", exc_info=exc)
+        self._halt(f"the robot's world failed ({type(exc).__name__}: {exc})"[:300])
 
     def _safety(self) -> str | None:
         now = time.monotonic()
