@@ -26,6 +26,7 @@ from bcicore.p300.online import P300StreamDetector
 from bcicore.p300.speller import FlashSchedule
 from bcicore.persistence import load_decoder, save_decoder
 from bcicore.protocols import Decision
+from bcicore.simulate.p300 import p300_topography
 from bcicore.simulate.p300_stream import SyntheticP300Stream
 from bcicore.stream.recorder import Recorder
 
@@ -322,8 +323,12 @@ def test_the_p300_subject_answers_the_pages_flashes_of_the_cued_cell(tmp_path):
     X = epochs_from_events(data, 256.0, samples, 0.0, 0.6)
     target = np.isin(sched.codes, screens.grid.codes_of("@FWRD"))
     p3 = slice(int(0.25 * 256), int(0.42 * 256))
-    gap = X[target][:, -1, p3].mean() - X[~target][:, -1, p3].mean()
-    assert gap > 10e-6  # the subject's P3 (SNR 3 x 10 µV background) on the back channel
+    # on the channel where the subject's P3 is largest (its topography's peak: SNR 3 x
+    # 10 µV background, ~20 µV expected over the window); the back channel the test read
+    # before carries half of it (gain 0.52), which put 10 µV at the expected value there
+    ch = int(np.argmax(p300_topography(X.shape[1])[0]))
+    gap = X[target][:, ch, p3].mean() - X[~target][:, ch, p3].mean()
+    assert gap > 10e-6
     log = [json.loads(line) for line in (tmp_path / "attention.jsonl").read_text()
            .splitlines()]
     assert {"t", "cell"} <= set(log[-1]) and log[-1]["cell"] == "@FWRD"
