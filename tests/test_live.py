@@ -237,24 +237,37 @@ class _World:
         return {"walking": self.plant.walking}
 
 
-def test_the_robot_stops_on_a_stall_and_the_emergency_key_and_resumes_on_a_selection():
-    pytest.importorskip("aiohttp", reason="the page server needs the app extra")
-    import time
-
+def _served_session(world):
+    """A live session of ``world`` without EEG (no runner), its page server started: the
+    server steps the world and checks the safety rules 30 times a second."""
     from bcicore.live.session import LiveSession
     from bcicore.stream.policies import DwellPolicy
-    from bcicore.stream.runner import LiveDecision
 
-    world = _World()
     detector = type("D", (), {"freqs": (13.0, 17.0, 21.0)})()
     live = LiveSession(None, detector, DwellPolicy(k=2), world, stall=0.5, quality=0.2)
     live.server.markers.close()
     live.server.start()
-    def wait(condition, timeout=30.0):
-        end = time.monotonic() + timeout  # a limit for a busy machine, not a claim
-        while not condition():
-            assert time.monotonic() < end, "timed out"
-            time.sleep(0.01)
+    return live
+
+
+def _wait(condition, timeout=30.0):
+    import time
+
+    end = time.monotonic() + timeout  # a limit for a busy machine, not a claim
+    while not condition():
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.01)
+
+
+def test_the_robot_stops_on_a_stall_and_the_emergency_key_and_resumes_on_a_selection():
+    pytest.importorskip("aiohttp", reason="the page server needs the app extra")
+    import time
+
+    from bcicore.stream.runner import LiveDecision
+
+    world = _World()
+    live = _served_session(world)
+    wait = _wait
 
     def decide(label, scores=(0.1, 0.9)):
         live._on_decision(LiveDecision(label, np.array(scores), 1.0, True,
@@ -294,9 +307,6 @@ def test_a_failing_world_stops_the_robot_says_why_and_resumes_on_a_selection():
     pytest.importorskip("aiohttp", reason="the page server needs the app extra")
     import time
 
-    from bcicore.live.session import LiveSession
-    from bcicore.stream.policies import DwellPolicy
-
     class _FailingWorld(_World):
         fail = False
 
@@ -307,17 +317,8 @@ def test_a_failing_world_stops_the_robot_says_why_and_resumes_on_a_selection():
             return False
 
     world = _FailingWorld()
-    detector = type("D", (), {"freqs": (13.0, 17.0, 21.0)})()
-    live = LiveSession(None, detector, DwellPolicy(k=2), world, stall=0.5, quality=0.2)
-    live.server.markers.close()
-    live.server.start()
-
-    def wait(condition, timeout=30.0):
-        end = time.monotonic() + timeout  # a limit for a busy machine, not a claim
-        while not condition():
-            assert time.monotonic() < end, "timed out"
-            time.sleep(0.01)
-
+    live = _served_session(world)
+    wait = _wait
     try:
         wait(lambda: world.advanced > 0)  # no decision yet: no stall to stop for
         assert world.plant.walking  # this world's robot walks from the start
