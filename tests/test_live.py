@@ -236,6 +236,10 @@ class _World:
     def pose(self):
         return {"walking": self.plant.walking}
 
+    def cut_trial(self, reason):
+        self.trials.append({"success": False, "failure": reason})
+        return True
+
 
 def _served_session(world):
     """A live session of ``world`` without EEG (no runner), its page server started: the
@@ -336,6 +340,22 @@ def test_a_failing_world_stops_the_robot_says_why_and_resumes_on_a_selection():
         wait(lambda: world.advanced > frozen)  # and the page server steps it again
     finally:
         live.server.stop()
+
+
+def test_a_session_ended_by_its_duration_counts_the_trial_it_cut_and_one_done_does_not():
+    pytest.importorskip("aiohttp", reason="the page server needs the app extra")
+    world = _World()
+    live = _served_session(world)
+    live.run(0.2)  # the duration ends, the trial runs: it is cut short
+    summary = live.close()
+    cut = {"success": False, "failure": "session ended", "selections": 0}
+    assert world.trials == summary["trials"] == [cut]  # noted with its selections
+
+    world = _World()
+    live = _served_session(world)
+    live.run(5.0, until=lambda s: True)  # what was asked is done: nothing is cut
+    summary = live.close()
+    assert world.trials == [] and summary["trials"] == []
 
 
 def _session_args(*extra):

@@ -179,6 +179,15 @@ class LiveGrid:
                             "steps": len(self.task.commands)})
         self._new_trial()  # the next run goes on from where the robot stands
 
+    def cut_trial(self, reason: str) -> bool:
+        """The session ends inside a run: record it as unfinished (not a success, its
+        ``failure`` the ``reason``) if it has begun (a command, or a second of world
+        time); True when recorded."""
+        if self.n_commands == self._c0[0] and self.time - self._t0 < 1.0:
+            return False
+        self._end_trial(reason)
+        return True
+
     # ------------------------------------------------------------------ driving
     @property
     def busy(self) -> bool:

@@ -7,9 +7,11 @@ is the wall. The *world* — the robot, its room, demonstrations and skills — 
 built by name (``bcicore_robot.live:LiveNavigation`` by default; bcicore never imports
 the robot package) with ``menu``, ``plant``, ``bus``, ``execute(command)``,
 ``advance(dt) -> bool``, ``halt()``, ``resume(walking)``, ``walking``, ``pose()``,
-``trials`` and ``close()``. ``bcicore session`` builds the robot first, through the
-plugin registry (``--plant NAME --plant-param KEY=VALUE``, as ``bcicore app``), and gives
-it to the world as ``plant=``: the room is the plant's parameter, not the core's.
+``trials``, ``cut_trial(reason) -> bool`` (record the running trial as unfinished when
+the session ends before what it was asked for is done) and ``close()``. ``bcicore
+session`` builds the robot first, through the plugin registry (``--plant NAME
+--plant-param KEY=VALUE``, as ``bcicore app``), and gives it to the world as ``plant=``:
+the room is the plant's parameter, not the core's.
 
 Threads: the runner's thread delivers decisions (policy, selection posted to the page
 server); the page server's thread carries out selections and commands and steps the

@@ -116,6 +116,7 @@ class SessionBase:
         self._n_trials = 0
         self._trial_selections = 0
         self._stop = threading.Event()
+        self._complete = False  # run() ended because what it was asked for was done
         self._runner: Any = None
 
     # ------------------------------------------------------------------ runner thread
@@ -247,6 +248,7 @@ class SessionBase:
         end = math.inf if duration is None else time.monotonic() + float(duration)
         while not self._stop.is_set() and time.monotonic() < end:
             if until is not None and until(self):
+                self._complete = True  # what was asked is done: no trial is cut short
                 break
             if self._runner is not None and not self._runner.running:
                 logger.warning("the runner ended (the stream is gone for good)")
@@ -266,7 +268,9 @@ class SessionBase:
                 logger.exception("the runner ended with an error")
         paint = [r["painted_ms"] for r in list(self.server.latencies)
                  if r.get("source") == "selection" and "painted_ms" in r]
-        self.server.stop()
+        self.server.stop()  # the world stands from here: no tick moves it
+        if not self._complete and self.world.cut_trial("session ended"):
+            self._note_trials()  # the trial the session's end cut short is counted too
         s2c = 1e3 * np.asarray([v for v in self.sample_to_command if math.isfinite(v)])
         return {"decisions": self.n_decisions, "selections": self.n_selections,
                 "halts": self.n_halts, "trials": list(self.world.trials),
