@@ -665,9 +665,13 @@ class AppServer:
             await self._broadcast(msg)
             deadline = clock() + n_frames / grid.refresh_rate + 2.0
             while msg["id"] not in self._flashes_done and clock() < deadline \
+                    and not self._decided.is_set() \
                     and not self._stopping.is_set():  # type: ignore[union-attr]
                 await asyncio.sleep(0.01)
-            self._flashes_done.pop(msg["id"], None)
+            if self._flashes_done.pop(msg["id"], None) is None and self._decided.is_set():
+                # decided early (dynamic stopping): the rest of the schedule would only
+                # keep the user waiting, its flashes dropped from the evidence
+                await self._broadcast({"type": "flashes_stop", "id": msg["id"]})
             try:
                 await asyncio.wait_for(self._decided.wait(), grid.decision_timeout)
             except TimeoutError:

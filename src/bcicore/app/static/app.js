@@ -78,6 +78,7 @@
       case "screen": screen(m); cueView(m); break;
       case "grid": grid(m); break;
       case "flashes": flashes(m); break;
+      case "flashes_stop": flashesStop(m); break;
       case "decision": decision(m); break;
       case "cursor": cursor(m.cursor); break;
       case "pause": app.grid && (app.grid.paused = m.paused); break;
@@ -226,6 +227,11 @@
   function flashes(m) {
     if (app.role !== "controller") return;
     p300.plan = m; p300.fk = 0; p300.lit = null;
+  }
+  function flashesStop(m) {  // decided before the schedule's end: the rest is not played
+    if (!p300.plan || p300.plan.id !== m.id) return;
+    if (p300.lit) { lightCode(p300.lit, false); p300.lit = null; }
+    p300.plan = null;
   }
   function lightCode(code, on) {
     const cells = code ? app.grid.cells[String(code)] : [];
