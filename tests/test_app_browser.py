@@ -274,29 +274,37 @@ def test_an_early_p300_decision_stops_its_schedules_flashes_on_the_page(browser)
     nav = _navigation()
     plant = nav.HomePlant(nav.Room.study2())
     # 3 repetitions of 8 codes, 0.2 s each: 4.8 s of flashes; decided after about one
-    grid = P300Grid(random_state=3, n_repetitions=3, decision_timeout=30.0, feedback=1.0,
+    grid = P300Grid(random_state=3, n_repetitions=3, decision_timeout=30.0, feedback=2.0,
                     actions=grid_actions(plant))
+    state = ("[bcicoreApp.flashLog.filter(r => r[0] === 1).length, "
+             "document.querySelectorAll('.cell.flash').length, "
+             "bcicoreApp.flashLog.some(r => r[0] === 2)]")
     with AppServer(grid, plant=plant, marker_name="bcicore-test-p300-stop") as server:
         page = _open(browser, server, ready="window.bcicoreApp && bcicoreApp.role && "
                                             "bcicoreApp.flashLog.length > 0")
         n_full = len(grid.schedule.codes)
         page.wait_for("bcicoreApp.flashLog.filter(r => r[0] === 1 && r[3]).length >= 6 * 6")
         server.on_decision(Decision("@TRHT", np.ones(16), 0.0, True))
-        time.sleep(0.5)  # inside the decoded cell's feedback (1 s): schedule 1 stopped
-        lit, next_started = page.evaluate(
-            "[document.querySelectorAll('.cell.flash').length, "
-            "bcicoreApp.flashLog.some(r => r[0] === 2)]")
+        # schedule 1 has stopped once its frames stop coming (0.3 s without one, inside
+        # the decoded cell's 2-s feedback); what the page shows then
+        seen = [page.evaluate(state)]
+        end = time.monotonic() + 20.0  # a limit for a busy machine, not a claim
+        while len(seen) < 7 or seen[-1][0] != seen[-7][0]:
+            assert time.monotonic() < end, "schedule 1 never stopped"
+            time.sleep(0.05)
+            seen.append(page.evaluate(state))
+        _, lit, next_started = seen[-1]
         page.wait_for("bcicoreApp.flashLog.some(r => r[0] === 2)")  # the next schedule
         log = page.evaluate("bcicoreApp.flashLog")
         page.close()
     first = [r for r in log if r[0] == 1]
     onsets = [e for _, e in server.markers.pushed if e["kind"] == "flash" and e["id"] == 1]
     assert n_full == 24 and 6 <= len(onsets) < n_full - 4  # stopped, not played to its end
-    assert not next_started and lit == 0  # none of its cells left lit through the feedback
+    assert not next_started and lit == 0  # none of its cells left lit in the feedback
     # the next selection's flashes begin after the feedback, not after the rest of the
     # schedule
     gap_s = (next(r[2] for r in log if r[0] == 2) - first[-1][2]) / 1000.0
-    assert 0.9 <= gap_s < 1.0 + 0.2 * (n_full - len(onsets))
+    assert 1.9 <= gap_s < 2.0 + 0.2 * (n_full - len(onsets))
 
 
 class _ArraySource:
