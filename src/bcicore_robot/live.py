@@ -121,7 +121,7 @@ class LiveNavigation:
         if failure is None and (r["demo_pending"] or self.menu.state in ("save",
                                                                           "confirm")):
             return  # the user still saves (or discards) its demonstration
-        self._record(failure, task_end if task_end is not None else float(self.plant.time))
+        self._record(failure, task_end if task_end is not None else float(self.plant.time), r)
 
     def cut_trial(self, reason: str) -> bool:
         """The session ends inside a trial: record it as unfinished (not a success, its
@@ -129,11 +129,10 @@ class LiveNavigation:
         time), so every trial the user took part in is counted; True when recorded."""
         if self.n_commands == self._c0 and self.plant.time - self._t0 < 1.0:
             return False
-        self._record(reason, float(self.plant.time))
+        self._record(reason, float(self.plant.time), self.session.trial_record())
         return True
 
-    def _record(self, failure: str | None, end: float) -> None:
-        r = self.session.trial_record()
+    def _record(self, failure: str | None, end: float, r: dict[str, Any]) -> None:
         self.trials.append({
             "trial": len(self.trials) + 1,
             "mode": "hierarchical" if self._ran_skill else "low_level",
