@@ -358,6 +358,20 @@ def test_a_session_ended_by_its_duration_counts_the_trial_it_cut_and_one_done_do
     assert world.trials == [] and summary["trials"] == []
 
 
+def test_a_world_that_fails_to_record_the_cut_trial_still_closes_with_its_figures():
+    pytest.importorskip("aiohttp", reason="the page server needs the app extra")
+
+    class _BrokenWorld(_World):
+        def cut_trial(self, reason):
+            raise RuntimeError("the skill store is gone")
+
+    world = _BrokenWorld()
+    live = _served_session(world)
+    live.run(0.2)
+    summary = live.close()  # logged, not raised: the recording and the figures are kept
+    assert summary["trials"] == [] and summary["decisions"] == 0
+
+
 def _session_args(*extra):
     return build_parser().parse_args(["session", "--decoder", "d", "--out", "o",
                                       "--store", "s", *extra])

@@ -269,8 +269,12 @@ class SessionBase:
         paint = [r["painted_ms"] for r in list(self.server.latencies)
                  if r.get("source") == "selection" and "painted_ms" in r]
         self.server.stop()  # the world stands from here: no tick moves it
-        if not self._complete and self.world.cut_trial("session ended"):
-            self._note_trials()  # the trial the session's end cut short is counted too
+        if not self._complete:
+            try:
+                if self.world.cut_trial("session ended"):
+                    self._note_trials()  # the trial the session's end cut short counts too
+            except Exception:  # a broken world must not cost the session's figures
+                logger.exception("the trial the session's end cut short is not recorded")
         s2c = 1e3 * np.asarray([v for v in self.sample_to_command if math.isfinite(v)])
         return {"decisions": self.n_decisions, "selections": self.n_selections,
                 "halts": self.n_halts, "trials": list(self.world.trials),
