@@ -219,7 +219,10 @@ def test_a_p300_calibration_then_a_p300_session_with_the_virtual_subject(tmp_pat
         "latency_ms": out["latency_ms"], "replay": out["replay"],
         "commands": [(c["label"], c["intended"], c["accepted"]) for c in commands]}))
     assert out["selections"] >= 3 and out["selections"] == len(commands)
-    assert out["executed"] + out["dropped"] == len(commands) and out["executed"] >= 2
+    # every command is accepted or dropped (busy); an accepted one may not be carried out
+    # (a PAUSE while the robot stands): executed counts the carried-out ones
+    assert len(carried) + out["dropped"] == len(commands)
+    assert out["executed"] == sum(bool(c["carried_out"]) for c in carried) >= 2
     assert correct >= 0.5  # chance 1/16; an SNR-2 subject, 2 repetitions
     stops = [e["payload"] for e in read_events(ses / "recording", "safety")]
     assert any(s.get("reason") == "emergency key" for s in stops if s["event"] == "stopped")
