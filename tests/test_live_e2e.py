@@ -220,9 +220,13 @@ def test_a_p300_calibration_then_a_p300_session_with_the_virtual_subject(tmp_pat
         "commands": [(c["label"], c["intended"], c["accepted"]) for c in commands]}))
     assert out["selections"] >= 3 and out["selections"] == len(commands)
     # every command is accepted or dropped (busy); an accepted one may not be carried out
-    # (a PAUSE while the robot stands): executed counts the carried-out ones
+    # (a PAUSE while the robot stands), or be cancelled by the Escape's safety stop:
+    # executed counts the carried-out ones the stop did not cut
+    cancels = [e["payload"]["data"] for e in read_events(ses / "recording", "cancels")]
     assert len(carried) + out["dropped"] == len(commands)
-    assert out["executed"] == sum(bool(c["carried_out"]) for c in carried) >= 2
+    assert out["cancelled"] == len(cancels) <= out["halts"]  # a stop cuts at most one
+    assert out["executed"] == sum(bool(c["carried_out"]) for c in carried) - len(cancels)
+    assert out["executed"] >= 2
     assert correct >= 0.5  # chance 1/16; an SNR-2 subject, 2 repetitions
     stops = [e["payload"] for e in read_events(ses / "recording", "safety")]
     assert any(s.get("reason") == "emergency key" for s in stops if s["event"] == "stopped")

@@ -296,3 +296,39 @@ def test_the_p300_session_and_subject_options(capsys):
     assert (args.paradigm, args.task, args.attention) == ("p300", "session", None)
     for action in sub.choices["session"]._actions:
         assert action.help, action.dest  # every option says what it does
+
+
+def test_a_safety_stop_of_the_p300_session_cancels_the_command_and_records_it(p300,
+                                                                            tmp_path):
+    """Through the session: a selection's walk, the emergency stop cuts it (the world's
+    robot stands, the ``cancels`` stream and the figures say so), and the selection that
+    resumes is carried out instead of being dropped as if the robot were still busy."""
+    from bcicore.stream.recorder import Recorder
+    from bcicore.stream.recording import read_events
+
+    clf, test = p300
+    world = _world(tmp_path)
+    folder = tmp_path / "rec"
+    rec = Recorder(folder, sfreq=test.sfreq, ch_names=test.ch_names, fsync=False)
+    session = LiveP300Session(None, P300StreamDetector(clf, test.grid, test.sfreq), world,
+                              recorder=rec)
+    try:
+        session.server.start()
+        session._on_command(_cmd("@FWRD"))
+        world.advance(1.0)
+        assert world.busy
+        session._halt("emergency key")
+        assert not world.busy and world.status()["cancelled"] == 1
+        session._on_command(_cmd("@FWRD"))  # the selection that resumes
+        assert session.halted is None and world.busy and world.n_dropped == 0
+    finally:
+        session.server.stop()
+        rec.close()
+        world.close()
+    cancels = [e["payload"]["data"] for e in read_events(folder, "cancels")]
+    assert [c["label"] for c in cancels] == ["@FWRD"]
+    assert cancels[0]["ran"] == pytest.approx(1.0)
+    commands = [e["payload"]["data"] for e in read_events(folder, "commands")]
+    assert [c["accepted"] for c in commands] == [True, True]  # no cancel among them
+    stops = [e["payload"] for e in read_events(folder, "safety")]
+    assert [s["event"] for s in stops] == ["stopped", "resumed"]

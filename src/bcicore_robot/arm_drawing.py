@@ -98,6 +98,13 @@ class ArmDrawing:
         self._q = np.array([q_now, np.asarray(REST_POSTURE, dtype=float)])
         self._start, self._gesture, self._path = float(start), None, ([], [])
 
+    def stop(self, t: float) -> None:
+        """A safety stop at world time ``t``: the arm holds the posture it has then."""
+        with self._lock:
+            q_now = self.configuration(t)
+            self._times, self._q = np.array([0.0, 1e-3]), np.array([q_now, q_now])
+            self._start, self._gesture, self._path = float(t), None, ([], [])
+
     def configuration(self, t: float) -> np.ndarray:
         """The arm's joints at world time ``t`` (the motion's last posture after its end)."""
         with self._lock:

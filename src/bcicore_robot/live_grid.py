@@ -15,6 +15,9 @@ virtual-subject --paradigm p300 --task session --attention``):
   the page draws the pose they reach at the world's time, so the robot walks and turns
   on the page as long as its command takes, and the NAO arm plays its gesture there
   (:class:`~bcicore_robot.arm_drawing.ArmDrawing`: the joints by forward kinematics).
+  A safety stop cancels the command under way, as a real robot's controller would: the
+  robot stands where the page drew it, the arm holds its posture, and the command is
+  not carried out (the task wants it again).
   The task (the seed's Fig. 4 task by default) is followed with
   :class:`~bcicore_robot.grid_user.GridUser`'s correction policy: each command is judged
   against what the task wants next.
@@ -25,7 +28,6 @@ virtual-subject --paradigm p300 --task session --attention``):
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from typing import Any
 
@@ -36,9 +38,10 @@ from bcicore.events import EventBus
 from bcicore.interface.menu import Command
 
 from .arm_drawing import ArmDrawing
-from .grid_session import GridRobot
+from .grid_robot import GridRobot
 from .grid_setup import learn_gestures, task_robot
 from .grid_user import FIG4_TASK, SESSION_GRID, GridTask, GridUser
+from .vocabulary import GRID_COMMANDS
 
 __all__ = ["LiveGrid", "GridTaskAttention", "TASKS"]
 
@@ -158,23 +161,29 @@ class LiveGrid:
         self.current: str | None = None
         self.trials: list[dict[str, Any]] = []
         self.n_commands = self.n_executed = self.n_dropped = self.n_correct = 0
+        self.n_cancelled = 0
+        self.done: list[str] = []  # the run's carried-out commands, in order
         self.recent: deque[str] = deque(maxlen=RECENT)
         self._start = (self.robot.plant.position.copy(), float(self.robot.plant.heading))
         self._new_trial()
 
     # ------------------------------------------------------------------ the task
+    def _counts(self) -> tuple[int, ...]:
+        return (self.n_commands, self.n_executed, self.n_dropped, self.n_correct,
+                self.n_cancelled)
+
     def _new_trial(self) -> None:
         self.user = GridUser(self.task.commands)
+        self.done = []
         self._t0 = self.time
-        self._c0 = (self.n_commands, self.n_executed, self.n_dropped, self.n_correct)
+        self._c0 = self._counts()
 
     def _end_trial(self, failure: str | None) -> None:
-        c, e, d, k = (a - b for a, b in zip((self.n_commands, self.n_executed,
-                                              self.n_dropped, self.n_correct), self._c0))
+        c, e, d, k, x = (a - b for a, b in zip(self._counts(), self._c0))
         self.trials.append({"trial": len(self.trials) + 1, "task": self.task.name,
                             "success": failure is None, "failure": failure,
                             "task_time": self.time - self._t0, "commands": c,
-                            "executed": e, "dropped": d, "correct": k,
+                            "executed": e, "dropped": d, "correct": k, "cancelled": x,
                             "steps_done": self.user.progress,
                             "steps": len(self.task.commands)})
         self._new_trial()  # the next run goes on from where the robot stands
@@ -221,6 +230,7 @@ class LiveGrid:
         if entry.carried_out:
             self.n_executed += 1
             self.recent.append(label)
+            self.done.append(label)
             self.user.observe(label)
         row.update(accepted=True, carried_out=entry.carried_out, duration=entry.duration,
                    note=entry.note, next=self.user.intended)
@@ -241,11 +251,34 @@ class LiveGrid:
         return was_busy and not self.busy
 
     def halt(self) -> None:
-        """The safety stop: the world is not advanced meanwhile, the robot stands where
-        it is (its command goes on after the resume)."""
+        """The safety stop: the command under way is cancelled (the robot stands where it
+        is drawn now, the arm holds its posture) and is no longer carried out: the task
+        wants it again, and the page's robot status (``done``, ``executed``, ``recent``)
+        no longer lists it. A ``grid.cancel`` event says which and after how long. The
+        world is not advanced while stopped. Called again while stopped, nothing more
+        happens."""
+        cut = self.robot.cancel(self.time) if self.busy else None
+        self.busy_until = min(self.busy_until, self.time)
+        if cut is None:
+            return
+        if self.arm is not None:
+            self.arm.stop(self.time)
+        self.n_cancelled += 1
+        self.n_executed -= 1
+        if self.recent and self.recent[-1] == cut.command:
+            self.recent.pop()
+        if self.done and self.done[-1] == cut.command:
+            self.done.pop()
+        self.user = GridUser(self.task.commands)  # what the task wants without it
+        for label in self.done:
+            self.user.observe(label)
+        self.bus.publish("grid.cancel", {"label": cut.command, "time": self.time,
+                                         "ran": cut.duration, "reason": "safety stop",
+                                         "next": self.user.intended})
 
     def resume(self, walking: bool) -> None:
-        """A selection after a safety stop (the command in progress goes on)."""
+        """A selection after a safety stop (the stop cancelled the command under way: the
+        selection that resumes is carried out as any other)."""
 
     @property
     def walking(self) -> bool:
@@ -253,19 +286,7 @@ class LiveGrid:
 
     def drawn_pose(self) -> tuple[float, float, float]:
         """The robot's pose at the world's time along the path its commands took."""
-        path, t = self.robot.path, self.time
-        if not path or t >= path[-1][0]:
-            _, x, y, h = path[-1]
-            return float(x), float(y), float(h)
-        times = [p[0] for p in path]
-        j = int(np.searchsorted(times, t, side="right"))
-        if j == 0:
-            _, x, y, h = path[0]
-            return float(x), float(y), float(h)
-        (t0, x0, y0, h0), (t1, x1, y1, h1) = path[j - 1], path[j]
-        a = 0.0 if t1 <= t0 else min(1.0, (t - t0) / (t1 - t0))
-        dh = math.remainder(h1 - h0, math.tau)
-        return x0 + a * (x1 - x0), y0 + a * (y1 - y0), h0 + a * dh
+        return self.robot.pose_at(self.time)
 
     def pose(self) -> dict[str, Any]:
         x, y, h = self.drawn_pose()
@@ -276,6 +297,7 @@ class LiveGrid:
         """What the page shows of the robot and the task (a follower reads it)."""
         return {"busy": self.busy, "command": self.current if self.busy else None,
                 "executed": self.n_executed, "recent": list(self.recent),
+                "done": list(self.done), "cancelled": self.n_cancelled,
                 "dropped": self.n_dropped, "trial": len(self.trials) + 1,
                 "task": self.task.name, "progress": self.user.progress,
                 "steps": len(self.task.commands), "next": self.user.intended}
@@ -291,9 +313,10 @@ class LiveGrid:
 class GridTaskAttention:
     """The Fig. 4 user following the page: attends the cell its task wants next.
 
-    It keeps a :class:`GridUser` on the commands the robot carried out (the grid
-    message's ``robot`` status: how many, the latest ones), so a wrong command is
-    corrected as the simulated session's user corrects it.
+    It keeps a :class:`GridUser` on the commands the robot carried out in the current
+    run (the grid message's ``robot`` status: its ``done`` list, which a safety stop's
+    cancelled command leaves), so a wrong command is corrected as the simulated
+    session's user corrects it, and a cancelled one is asked for again.
 
     Parameters
     ----------
@@ -306,7 +329,7 @@ class GridTaskAttention:
         if not isinstance(self.task, GridTask):
             raise ValidationError("task", f"one of {sorted(TASKS)} or a GridTask", task)
         self._user = GridUser(self.task.commands)
-        self._seen = 0
+        self._done: list[str] = []
         self._trial: Any = None
 
     def __call__(self, view: Any) -> str | None:
@@ -314,14 +337,13 @@ class GridTaskAttention:
         robot = None if grid is None else grid.get("robot")
         if not isinstance(robot, dict):
             return None
-        if robot.get("trial") != self._trial:  # a new run of the task
-            self._trial, self._user = robot.get("trial"), GridUser(self.task.commands)
-            self._seen = int(robot.get("executed") or 0)
-        n = int(robot.get("executed") or 0)
-        recent = list(robot.get("recent") or [])
-        new = n - self._seen
-        if new > 0:
-            for label in recent[-min(new, len(recent)):]:
-                self._user.observe(label)
-            self._seen = n
+        done = robot.get("done")
+        if not (isinstance(done, list)
+                and all(isinstance(d, str) and d in GRID_COMMANDS for d in done)):
+            return self._user.intended  # not a robot status this user can read
+        if robot.get("trial") != self._trial or done != self._done:
+            user = GridUser(self.task.commands)  # the run so far, replayed
+            for label in done:
+                user.observe(label)
+            self._trial, self._done, self._user = robot.get("trial"), list(done), user
         return self._user.intended

@@ -16,7 +16,8 @@ of the schedule's flashes are dropped, never counted for the next selection.
 The *world* is built by name (``bcicore_robot.live_grid:LiveGrid`` by default; bcicore
 never imports the robot package) with ``layout`` (rows of cell labels, the grid's shape
 the detector's), ``plant`` (drawn; its vocabulary gives the cells' actions), ``bus``
-(its ``grid.*`` events are recorded as ``commands``), ``execute(command)``,
+(its ``grid.command`` events are recorded as ``commands``, ``grid.cancel`` as
+``cancels``: a safety stop's cancelled command), ``execute(command)``,
 ``advance(dt) -> bool``, ``halt()``, ``resume(walking)``, ``walking``, ``pose()``,
 ``status()`` (shown on the page), ``trials`` and ``close()``. The robot side keeps the
 seed's no-stacking rule: a cell decided while the robot is busy is dropped and counted.
@@ -203,7 +204,8 @@ class LiveP300Session(SessionBase):
                                 on_command=self._on_command, marker_name=marker_name,
                                 plant_rate=plant_rate)
         if recorder is not None:
-            recorder.attach(world.bus, {"grid.*": "commands"})
+            recorder.attach(world.bus, {"grid.command": "commands",
+                                         "grid.cancel": "cancels"})
         self.n_unconfident = 0
         self.epoch_to_command: list[float] = []  # s: epoch's last sample -> command
 
@@ -275,6 +277,7 @@ class LiveP300Session(SessionBase):
                    commands=int(getattr(self.world, "n_commands", self.n_selections)),
                    executed=int(status.get("executed", 0)),
                    dropped=int(status.get("dropped", 0)),
+                   cancelled=int(status.get("cancelled", 0)),
                    dropped_flashes=int(self.detector.n_dropped_flashes),
                    epoch_to_command_ms=[1e3 * v for v in self.epoch_to_command
                                         if math.isfinite(v)])

@@ -299,6 +299,20 @@ class HomePlant:
         self._light_log: list[tuple[float, str, bool]] = []
         self._log_gps()
 
+    def place(self, x: float, y: float, heading: float) -> None:
+        """Stand the robot at a pose it reached (a cancelled move cut where it was):
+        unlike :meth:`reset`, time, GPS log, lights and counters go on."""
+        pose = (x, y, heading)
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                   for v in pose) \
+                or not self.room.contains_free(x, y, self.robot_radius):
+            raise _err("pose", f"finite (x, y, heading) where the robot is free in room "
+                       f"{self.room.name!r}", pose)
+        self._x, self._y, self._heading = float(x), float(y), _wrap(float(heading))
+        self._target, self._synced, self._walking = self._heading, False, False
+        self._steering = self._avoiding = self._holding = False
+        self._vh, self._near, self._quiet, self._far = math.nan, True, 0, 0
+
     # ------------------------------------------------------------------ commands
     def apply(self, command: str) -> None:
         """Carry out one BCI command.
