@@ -1,7 +1,7 @@
 """Assembling a grid session: the task's room and robot, gestures, and the BCI side.
 
 * :func:`task_plant` and :func:`task_robot`: the navigation plant in the task's room
-  and the :class:`~bcicore_robot.grid_session.GridRobot` on it;
+  and the :class:`~bcicore_robot.grid_robot.GridRobot` on it;
 * :func:`learn_gestures`: a :class:`~bcicore_robot.gestures.GestureLibrary` with the
   grid's gestures taught from generated demonstrations;
 * :func:`synthetic_bci`: a synthetic user (a :class:`SyntheticP300Stream` at a given SNR,

@@ -6,7 +6,7 @@ virtual-subject --paradigm p300 --task session --attention``):
 
 * :class:`LiveGrid`: the world of the live grid session
   (:class:`bcicore.live.session_p300.LiveP300Session`): the
-  :class:`~bcicore_robot.grid_session.GridRobot` (plugin ``plant:grid``: walks, turns,
+  :class:`~bcicore_robot.grid_robot.GridRobot` (plugin ``plant:grid``: walks, turns,
   speaks, plays learned gestures) carries out one decided cell at a time;
   ``execute(command)`` takes a cell, ``advance(dt)`` moves the world ``dt`` s of
   wall-clock time. The seed's no-stacking rule: a cell decided while the robot is still

@@ -7,7 +7,7 @@ Everything that says what a command *means* to the robot lives here, with one wo
   menu -> the command of a navigation plant (``"walk"`` -> ``"go"``, ...); the
   navigation session (:class:`bcicore_robot.session.Session`) and the live page use it;
 * :data:`GRID_COMMANDS`: every command of the P300 grid (seed 001), what it does and how
-  a wrong one is undone; the grid robot (:class:`bcicore_robot.grid_session.GridRobot`)
+  a wrong one is undone; the grid robot (:class:`bcicore_robot.grid_robot.GridRobot`)
   carries them out, the simulated user (:mod:`bcicore_robot.grid_user`) corrects with
   them;
 * :data:`ROOMS` / :func:`room_named`: the built-in rooms a plant plugin can be asked for
