@@ -332,3 +332,87 @@ def test_a_safety_stop_of_the_p300_session_cancels_the_command_and_records_it(p3
     assert [c["accepted"] for c in commands] == [True, True]  # no cancel among them
     stops = [e["payload"] for e in read_events(folder, "safety")]
     assert [s["event"] for s in stops] == ["stopped", "resumed"]
+
+
+class _Arriving:
+    """Markers on the EEG clock that reach the runner ``delay[i]`` s after their sample
+    (a loaded machine's late flash): ``now`` is the newest sample's time stamp fed."""
+
+    def __init__(self, markers, delay):
+        self.queue = sorted(zip([m.timestamp + d for m, d in zip(markers, delay,
+                                                                  strict=True)], markers))
+        self.now = -np.inf
+
+    def read(self, timeout=0.0):
+        out = [m for t, m in self.queue if t <= self.now]
+        self.queue = [(t, m) for t, m in self.queue if t > self.now]
+        return out
+
+    def close(self):
+        pass
+
+
+def test_a_marker_the_live_runner_dropped_is_dropped_by_the_replay_too(p300, tmp_path):
+    """A flash marker that reaches the runner 1 s after its sample is dropped live (the
+    detector never scores it); the recording keeps it among the markers and in
+    ``dropped_markers``, so the replay, which feeds every recorded marker in time, leaves
+    it out and gives the live decisions. Without that record it does not."""
+    from bcicore.live.session_base import DROPPED_MARKERS, RecordedMarkers, replay_decisions
+    from bcicore.stream.recorder import Recorder
+    from bcicore.stream.recording import read_events, read_markers
+    from bcicore.stream.runner import OnlineRunner
+    from bcicore.stream.sources import Marker
+
+    clf, test = p300
+    names = list(test.ch_names)
+    save_decoder(P300StreamDetector(clf, test.grid, test.sfreq), tmp_path / "decoder",
+                 ch_names=names)
+    stamps = 1000.0 + np.arange(test.data.shape[1]) / test.sfreq
+    flashes = [Marker(float(stamps[o]), int(c)) for o, c in
+               zip(test.onsets.tolist(), test.codes.tolist(), strict=True)]
+    late = 2  # the first selection's third flash
+    arriving = _Arriving(flashes, [1.0 if i == late else 0.0 for i in range(len(flashes))])
+    folder = tmp_path / "rec"
+    rec = Recorder(folder, sfreq=test.sfreq, ch_names=names, fsync=False)
+
+    class _Fed:  # the runner is fed by process(): nothing is read
+        sfreq, ch_names = test.sfreq, names
+
+        def read(self, timeout=None):
+            raise NotImplementedError
+
+        def close(self):
+            pass
+
+    def note(live):
+        rec.log("decisions", {"time": live.time, "label": live.label, "segment":
+                              live.segment, "confident": bool(live.confident)}, live.timestamp)
+        got.append(live)
+
+    got: list = []
+    runner = OnlineRunner(_Fed(), P300StreamDetector(clf, test.grid, test.sfreq), note,
+                          markers=rec.tee_markers(arriving))
+    rec.attach(runner.bus, {"bci.marker_dropped": DROPPED_MARKERS})
+    for a in range(0, stamps.size, 16):
+        x, ts = test.data[:, a:a + 16], stamps[a:a + 16]
+        rec.write(x, ts)
+        arriving.now = float(ts[-1])
+        runner.process(x, ts)
+    runner.bus.join(timeout=5.0)
+    rec.close()
+    runner.close()
+    assert runner.stats.n_late_markers == 1 and len(got) >= 3
+    dropped = [e["payload"]["data"] for e in read_events(folder, DROPPED_MARKERS)]
+    assert dropped == [{"timestamp": flashes[late].timestamp, "code": flashes[late].code,
+                        "why": "late"}]
+    recorded = read_markers(folder)
+    assert len(recorded) == len(flashes)  # the late one is a recorded marker all the same
+
+    def replay():
+        markers = RecordedMarkers(Marker(m["timestamp"], m["code"]) for m in recorded)
+        return replay_decisions(folder, tmp_path / "decoder", markers=markers)
+
+    out = replay()
+    assert out["matches"] and out["n_replay"] == out["n_live"] == len(got), out
+    (folder / "events" / f"{DROPPED_MARKERS}.jsonl").unlink()  # as before the record
+    assert replay()["first_mismatch"] == 0  # the replay scored the flash live never did

@@ -20,6 +20,7 @@ those the session logged.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import threading
@@ -34,8 +35,8 @@ from ..stream.recording import read_events, read_recording, read_timestamps
 from ..stream.runner import OnlineRunner
 from ..stream.sources import Marker
 
-__all__ = ["SessionBase", "SessionPlant", "replay_decisions", "RecordedMarkers", "percentiles",
-           "Heartbeat"]
+__all__ = ["SessionBase", "SessionPlant", "replay_decisions", "RecordedMarkers",
+           "DROPPED_MARKERS", "percentiles", "Heartbeat"]
 
 logger = logging.getLogger("bcicore.live")
 
@@ -231,6 +232,8 @@ class SessionBase:
             markers = self.recorder.tee_markers(markers)
         self._runner = OnlineRunner(self._runner_source(source), self.detector,
                                     self._on_decision, markers=self._runner_markers(markers))
+        if self.recorder is not None:  # the markers the detector never got: the replay's
+            self.recorder.attach(self._runner.bus, {"bci.marker_dropped": DROPPED_MARKERS})
         self._runner.start()
         return url
 
@@ -296,6 +299,31 @@ class RecordedMarkers:
         self._markers = []
 
 
+#: The event stream of a session's recording with the markers its runner dropped (late,
+#: or on no sample it fed the detector): ``{"topic", "data": {"timestamp", "code", "why"}}``.
+DROPPED_MARKERS = "dropped_markers"
+
+
+def _marker_key(timestamp: Any, code: Any) -> tuple[float, str]:
+    # a recorded code is JSON: a (schedule, code) pair comes back as a list
+    return float(timestamp), json.dumps(code, default=str)
+
+
+class _WithoutDropped:
+    """A marker source without the markers the live runner dropped: the replay feeds
+    every marker in time, so it would place those the live detector never saw."""
+
+    def __init__(self, markers: Any, dropped: set[tuple[float, str]]):
+        self.markers, self.dropped = markers, dropped
+
+    def read(self, timeout: float | None = 0.0) -> list[Marker]:
+        return [m for m in self.markers.read(timeout=timeout)
+                if _marker_key(m.timestamp, m.code) not in self.dropped]
+
+    def close(self) -> None:
+        self.markers.close()
+
+
 def replay_decisions(folder, decoder, chunk: int = 8, markers: Any = None,
                      detector: Callable[[Any], Any] | None = None) -> dict[str, Any]:
     """Run a session's recording through ``decoder`` and compare with its live decisions.
@@ -303,7 +331,9 @@ def replay_decisions(folder, decoder, chunk: int = 8, markers: Any = None,
     The recorded samples go through an :class:`~bcicore.stream.runner.OnlineRunner`
     (its quality hold and gap handling included) with their recorded time stamps, and
     ``markers`` (a marker source, e.g. :class:`RecordedMarkers`) when the detector needs
-    them. ``detector(saved_detector)`` may wrap the saved detector as the session did.
+    them, less those the live runner dropped (the :data:`DROPPED_MARKERS` events: they
+    came too late live, and would come in time here). ``detector(saved_detector)`` may
+    wrap the saved detector as the session did.
 
     Returns
     -------
@@ -328,6 +358,10 @@ def replay_decisions(folder, decoder, chunk: int = 8, markers: Any = None,
             pass
 
     got: list[Any] = []
+    dropped = {_marker_key(e["payload"]["data"]["timestamp"], e["payload"]["data"]["code"])
+               for e in read_events(folder, DROPPED_MARKERS)}
+    if markers is not None and dropped:
+        markers = _WithoutDropped(markers, dropped)
     runner = OnlineRunner(_Recorded(), det, got.append, markers=markers)
     n = min(data.shape[1], stamps.size)
     for a in range(0, n, chunk):

@@ -42,7 +42,9 @@ Fault policy (see ``docs/online.md``)
   :class:`~bcicore.protocols.StreamEvent` (``"bci.marker"``, sample counted from the
   last reset). Markers that arrive later than
   ``max_marker_delay`` after their sample, or that belong before the last reset, are
-  logged and dropped; the detector logs and ignores codes it does not know.
+  logged, dropped and published as ``"bci.marker_dropped"`` (timestamp, code, why) so
+  that a recording keeps them and its replay drops them too; the detector logs and
+  ignores codes it does not know.
 
 Latency
 -------
@@ -574,29 +576,37 @@ class OnlineRunner:
         for m in due:
             j = int(np.searchsorted(stamps, m.timestamp))
             if j == 0 and m.timestamp < stamps[0] - half - self.max_jitter:
-                self.stats.n_late_markers += 1
-                logger.warning("OnlineRunner: marker %r at %.3f s is before the current "
-                               "stretch of stream; dropped", m.code, m.timestamp)
+                self._drop_marker(m, "before the stream", "is before the current stretch of "
+                                  f"stream (at {m.timestamp:.3f} s)")
                 continue
             j = min(j, stamps.size - 1)
             if j > 0 and abs(stamps[j - 1] - m.timestamp) <= abs(stamps[j] - m.timestamp):
                 j -= 1
             if abs(stamps[j] - m.timestamp) > half + self.max_jitter:
-                self.stats.n_late_markers += 1  # its sample was in a gap or withheld
-                logger.warning("OnlineRunner: marker %r at %.3f s falls on no sample fed "
-                               "to the detector; dropped", m.code, m.timestamp)
+                # its sample was in a gap or withheld
+                self._drop_marker(m, "no sample", f"at {m.timestamp:.3f} s falls on no "
+                                  "sample fed to the detector")
                 continue
             sample = first + j
             if sample < late_limit:
-                self.stats.n_late_markers += 1
-                logger.warning("OnlineRunner: marker %r arrived %.3f s after its sample; "
-                               "dropped", m.code, (start - sample) / self.sfreq)
+                self._drop_marker(m, "late", f"arrived {(start - sample) / self.sfreq:.3f} "
+                                  "s after its sample")
                 continue
             event = StreamEvent(sample, m.code)
             events.append(event)
             self.stats.n_markers += 1
             self.bus.publish("bci.marker", event, time=m.timestamp)
         return events
+
+    def _drop_marker(self, m: Marker, why: str, what: str) -> None:
+        """A marker the detector never gets: counted, logged, and published as
+        ``"bci.marker_dropped"`` (a recorder keeps it, so a replay drops it too: the
+        replayed markers all come in time, the live one came too late)."""
+        self.stats.n_late_markers += 1
+        logger.warning("OnlineRunner: marker %r %s; dropped", m.code, what)
+        self.bus.publish("bci.marker_dropped", {"timestamp": float(m.timestamp),
+                                                "code": m.code, "why": why},
+                         time=float(m.timestamp))
 
     # ------------------------------------------------------------------ decisions
     def _publish(self, d: Decision, origin: float) -> None:
