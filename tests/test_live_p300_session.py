@@ -352,25 +352,25 @@ class _Arriving:
         pass
 
 
-def test_a_marker_the_live_runner_dropped_is_dropped_by_the_replay_too(p300, tmp_path):
-    """A flash marker that reaches the runner 1 s after its sample is dropped live (the
-    detector never scores it); the recording keeps it among the markers and in
-    ``dropped_markers``, so the replay, which feeds every recorded marker in time, leaves
-    it out and gives the live decisions. Without that record it does not."""
-    from bcicore.live.session_base import DROPPED_MARKERS, RecordedMarkers, replay_decisions
+def _record_live(p300, tmp_path, chunk_ends, late=None):
+    """A live run recorded as the session records it: the EEG read in the chunks that
+    end at ``chunk_ends`` (through the recorder's tee), the flash markers through its
+    marker tee (flash ``late`` 1 s after its sample), the runner's dropped markers and
+    decisions as event streams. Returns the folder, the decoder, the live decisions, the
+    flashes and the runner."""
+    from bcicore.live.session_base import DROPPED_MARKERS
     from bcicore.stream.recorder import Recorder
-    from bcicore.stream.recording import read_events, read_markers
     from bcicore.stream.runner import OnlineRunner
     from bcicore.stream.sources import Marker
 
     clf, test = p300
     names = list(test.ch_names)
+    tmp_path.mkdir(parents=True, exist_ok=True)
     save_decoder(P300StreamDetector(clf, test.grid, test.sfreq), tmp_path / "decoder",
                  ch_names=names)
     stamps = 1000.0 + np.arange(test.data.shape[1]) / test.sfreq
     flashes = [Marker(float(stamps[o]), int(c)) for o, c in
                zip(test.onsets.tolist(), test.codes.tolist(), strict=True)]
-    late = 2  # the first selection's third flash
     arriving = _Arriving(flashes, [1.0 if i == late else 0.0 for i in range(len(flashes))])
     folder = tmp_path / "rec"
     rec = Recorder(folder, sfreq=test.sfreq, ch_names=names, fsync=False)
@@ -393,26 +393,74 @@ def test_a_marker_the_live_runner_dropped_is_dropped_by_the_replay_too(p300, tmp
     runner = OnlineRunner(_Fed(), P300StreamDetector(clf, test.grid, test.sfreq), note,
                           markers=rec.tee_markers(arriving))
     rec.attach(runner.bus, {"bci.marker_dropped": DROPPED_MARKERS})
-    for a in range(0, stamps.size, 16):
-        x, ts = test.data[:, a:a + 16], stamps[a:a + 16]
-        rec.write(x, ts)
+    a = 0
+    for b in [*chunk_ends, stamps.size]:
+        x, ts = test.data[:, a:b], stamps[a:b]
+        rec.write(x, ts)  # as the tee: recorded, then the runner gets it
         arriving.now = float(ts[-1])
         runner.process(x, ts)
+        a = b
     runner.bus.join(timeout=5.0)
     rec.close()
     runner.close()
+    return folder, tmp_path / "decoder", got, flashes, runner
+
+
+def _replay(folder, decoder, chunk=None):
+    from bcicore.live.session_base import RecordedMarkers, replay_decisions
+    from bcicore.stream.recording import read_markers
+    from bcicore.stream.sources import Marker
+
+    markers = RecordedMarkers(Marker(m["timestamp"], m["code"]) for m in read_markers(folder))
+    return replay_decisions(folder, decoder, chunk, markers=markers)
+
+
+def test_a_marker_the_live_runner_dropped_is_dropped_by_the_replay_too(p300, tmp_path):
+    """A flash marker that reaches the runner 1 s after its sample is dropped live (the
+    detector never scores it); the recording keeps it among the markers, with the
+    samples recorded when it came (``fed``), and in ``dropped_markers``, so the replay
+    leaves it out and gives the live decisions, from either record. A replay that feeds
+    every marker at once (8-sample chunks, ``chunk=8``) scores it: without the
+    ``dropped_markers`` record it gives other decisions."""
+    from bcicore.live.session_base import DROPPED_MARKERS
+    from bcicore.stream.recording import read_chunks, read_events, read_markers
+
+    late = 2  # the first selection's third flash
+    ends = list(range(16, p300[1].data.shape[1], 16))
+    folder, decoder, got, flashes, runner = _record_live(p300, tmp_path, ends, late)
     assert runner.stats.n_late_markers == 1 and len(got) >= 3
     dropped = [e["payload"]["data"] for e in read_events(folder, DROPPED_MARKERS)]
     assert dropped == [{"timestamp": flashes[late].timestamp, "code": flashes[late].code,
                         "why": "late"}]
     recorded = read_markers(folder)
     assert len(recorded) == len(flashes)  # the late one is a recorded marker all the same
-
-    def replay():
-        markers = RecordedMarkers(Marker(m["timestamp"], m["code"]) for m in recorded)
-        return replay_decisions(folder, tmp_path / "decoder", markers=markers)
-
-    out = replay()
-    assert out["matches"] and out["n_replay"] == out["n_live"] == len(got), out
+    assert read_chunks(folder).tolist() == [*ends, p300[1].data.shape[1]]
+    late_fed = next(m["fed"] for m in recorded if m["timestamp"] == flashes[late].timestamp)
+    onset = int(p300[1].onsets[late])
+    assert late_fed >= onset + p300[1].sfreq  # it came 1 s after its sample
+    for chunk in (None, 8):
+        out = _replay(folder, decoder, chunk)
+        assert out["matches"] and out["n_replay"] == out["n_live"] == len(got), (chunk, out)
     (folder / "events" / f"{DROPPED_MARKERS}.jsonl").unlink()  # as before the record
-    assert replay()["first_mismatch"] == 0  # the replay scored the flash live never did
+    assert _replay(folder, decoder)["matches"]  # the marker came as late as it came live
+    assert _replay(folder, decoder, 8)["first_mismatch"] == 0  # all at once: scored
+
+
+def test_the_replay_reads_the_samples_in_the_chunks_the_live_runner_got(p300, tmp_path):
+    """A stalled process reads a backlog in one chunk: the P300 detector drops the
+    flashes shown before the chunk that gave a decision (they belong to it), so a
+    3-s chunk over the first decision drops the next selection's first flashes, and
+    that selection is decided later. The replay feeds the recorded chunks and gives the
+    live decisions; in 8-sample chunks it does not."""
+    clf, test = p300
+    n, sf = test.data.shape[1], test.sfreq
+    ref_folder, decoder, ref, _, _ = _record_live(p300, tmp_path / "ref",
+                                                  list(range(16, n, 16)))
+    end = int(round(ref[0].time * sf)) + 1  # the first decision's last sample
+    ends = [*range(16, end - 8, 16), end + int(3 * sf), *range(end + int(3 * sf) + 16, n, 16)]
+    folder, decoder, got, _, _ = _record_live(p300, tmp_path / "stall", ends)
+    assert [d.time for d in got][:1] == [ref[0].time]
+    assert [(d.time, d.label) for d in got] != [(d.time, d.label) for d in ref]
+    out = _replay(folder, decoder)
+    assert out["matches"] and out["n_replay"] == len(got), out
+    assert not _replay(folder, decoder, 8)["matches"]

@@ -196,7 +196,7 @@ class LiveSession(SessionBase):
         return self._close_runner()
 
 
-def replay_session(folder, decoder, chunk: int = 8) -> dict[str, Any]:
+def replay_session(folder, decoder, chunk: int | None = None) -> dict[str, Any]:
     """Run a session's recording through ``decoder`` and compare with its live decisions.
 
     The recorded samples go through an :class:`~bcicore.stream.runner.OnlineRunner`

@@ -30,8 +30,15 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import check_int
 from ..persistence import load_decoder
-from ..stream.recording import read_events, read_recording, read_timestamps
+from ..stream.recording import (
+    read_chunks,
+    read_events,
+    read_markers,
+    read_recording,
+    read_timestamps,
+)
 from ..stream.runner import OnlineRunner
 from ..stream.sources import Marker
 
@@ -309,31 +316,44 @@ def _marker_key(timestamp: Any, code: Any) -> tuple[float, str]:
     return float(timestamp), json.dumps(code, default=str)
 
 
-class _WithoutDropped:
-    """A marker source without the markers the live runner dropped: the replay feeds
-    every marker in time, so it would place those the live detector never saw."""
+class _AsLive:
+    """The recorded markers as the live runner got them: those it dropped left out (they
+    came too late live, and would come in time here), each of the others with the chunk
+    it came with (``fed``: the samples recorded when it came; at once when unknown)."""
 
-    def __init__(self, markers: Any, dropped: set[tuple[float, str]]):
-        self.markers, self.dropped = markers, dropped
+    def __init__(self, markers: Any, dropped: set[tuple[float, str]],
+                 fed: dict[float, int]):
+        self.markers, self.dropped, self.fed = markers, dropped, fed
+        self.now = 0  # samples fed to the replay's runner, this chunk included
+        self._held: list[Marker] = []
 
     def read(self, timeout: float | None = 0.0) -> list[Marker]:
-        return [m for m in self.markers.read(timeout=timeout)
-                if _marker_key(m.timestamp, m.code) not in self.dropped]
+        self._held += [m for m in self.markers.read(timeout=timeout)
+                       if _marker_key(m.timestamp, m.code) not in self.dropped]
+        due = [m for m in self._held if self.fed.get(float(m.timestamp), 0) <= self.now]
+        self._held = [m for m in self._held if self.fed.get(float(m.timestamp), 0) > self.now]
+        return due
 
     def close(self) -> None:
         self.markers.close()
 
 
-def replay_decisions(folder, decoder, chunk: int = 8, markers: Any = None,
+def replay_decisions(folder, decoder, chunk: int | None = None, markers: Any = None,
                      detector: Callable[[Any], Any] | None = None) -> dict[str, Any]:
     """Run a session's recording through ``decoder`` and compare with its live decisions.
 
     The recorded samples go through an :class:`~bcicore.stream.runner.OnlineRunner`
-    (its quality hold and gap handling included) with their recorded time stamps, and
-    ``markers`` (a marker source, e.g. :class:`RecordedMarkers`) when the detector needs
-    them, less those the live runner dropped (the :data:`DROPPED_MARKERS` events: they
-    came too late live, and would come in time here). ``detector(saved_detector)`` may
-    wrap the saved detector as the session did.
+    (its quality hold and gap handling included) with their recorded time stamps, in
+    the chunks the live reader got (``eeg_chunks.i8``; ``chunk`` samples at a time when
+    ``chunk`` is given or the recording has no chunk record), and ``markers`` (a marker
+    source, e.g. :class:`RecordedMarkers`) when the detector needs them: each with the
+    chunk it came with live (its ``fed`` in ``markers.jsonl``), less those the live
+    runner dropped (the :data:`DROPPED_MARKERS` events). A detector whose output depends
+    on how the samples and markers came (the P300 detector drops the flashes shown
+    before the chunk that gave a decision; a marker that came late is placed late) is
+    then given what it was given live: after a stalled process read a backlog in one
+    chunk, 8-sample chunks gave other decisions. ``detector(saved_detector)`` may wrap
+    the saved detector as the session did.
 
     Returns
     -------
@@ -358,14 +378,27 @@ def replay_decisions(folder, decoder, chunk: int = 8, markers: Any = None,
             pass
 
     got: list[Any] = []
+    n = min(data.shape[1], stamps.size)
+    ends = None if chunk is not None else read_chunks(folder)
+    if ends is None or ends.size == 0:
+        step = 8 if chunk is None else check_int(chunk, "chunk", 1)
+        ends = np.arange(step, n + step, step).clip(max=n)
+    ends = np.unique(np.append(ends[(ends > 0) & (ends < n)], n))
+    fed: dict[float, int] = {}
+    for m in read_markers(folder):
+        if isinstance(m.get("fed"), int) and chunk is None:
+            ts = float(m["timestamp"])
+            fed[ts] = min(fed.get(ts, m["fed"]), m["fed"])
     dropped = {_marker_key(e["payload"]["data"]["timestamp"], e["payload"]["data"]["code"])
                for e in read_events(folder, DROPPED_MARKERS)}
-    if markers is not None and dropped:
-        markers = _WithoutDropped(markers, dropped)
-    runner = OnlineRunner(_Recorded(), det, got.append, markers=markers)
-    n = min(data.shape[1], stamps.size)
-    for a in range(0, n, chunk):
-        runner.process(data[:, a:a + chunk], stamps[a:a + chunk])
+    as_live = None if markers is None else _AsLive(markers, dropped, fed)
+    runner = OnlineRunner(_Recorded(), det, got.append, markers=as_live)
+    a = 0
+    for b in ends.tolist():
+        if as_live is not None:
+            as_live.now = b
+        runner.process(data[:, a:b], stamps[a:b])
+        a = b
     runner.close()
     live = [e["payload"] for e in read_events(folder, "decisions")]
 

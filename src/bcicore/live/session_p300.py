@@ -284,7 +284,7 @@ class LiveP300Session(SessionBase):
         return out
 
 
-def replay_p300_session(folder, decoder, chunk: int = 8) -> dict[str, Any]:
+def replay_p300_session(folder, decoder, chunk: int | None = None) -> dict[str, Any]:
     """Run a P300 session's recording through ``decoder`` and compare with its live run.
 
     The recorded EEG and the page's recorded flashes (with their schedules) go through

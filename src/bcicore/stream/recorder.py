@@ -7,7 +7,10 @@
     eeg_000_raw.fif ...     the EEG in rolling segments of ``segment_length`` seconds,
                             each a complete FIF file (volts, annotations = markers, gaps)
     eeg_times.f8            every sample's source time stamp (float64, little-endian)
-    markers.jsonl           every marker as it arrived: time stamp, code, arrival time
+    eeg_chunks.i8           samples recorded at the end of every chunk (int64): how the
+                            live reader got them, so that a replay feeds the same chunks
+    markers.jsonl           every marker as it arrived: time stamp, code, arrival time,
+                            ``fed``: the samples recorded when it came
     events/NAME.jsonl       optional event streams (decisions, selections, commands,
                             poses), one JSON object a line
 
@@ -49,6 +52,7 @@ from .. import __version__
 from .._validation import as_array, check_positive
 from ..errors import ValidationError
 from .recording import (
+    CHUNKS,
     FORMAT,
     GAP,
     MARKERS,
@@ -215,6 +219,7 @@ class Recorder:
         self._previous: _Segment | None = None
         self._pending: list[Marker] = []
         self._new_times: list[np.ndarray] = []
+        self._new_chunks: list[int] = []  # samples recorded at each chunk's end
         self._streams: dict[str, Any] = {}
         self._subscriptions: list[Any] = []
         self.n_samples = 0
@@ -227,6 +232,7 @@ class Recorder:
         self.write_error: OSError | None = None
         self.closed = False
         self._times_fh = open(self.folder / TIMES, "ab")
+        self._chunks_fh = open(self.folder / CHUNKS, "ab")
         self._markers_fh = open(self.folder / MARKERS, "a", encoding="utf-8")
         self._write_sidecar("recording")
         self._stop = threading.Event()
@@ -305,6 +311,7 @@ class Recorder:
                 self.first_timestamp = float(ts[0])
             self.last_timestamp = float(ts[-1])
             self.n_samples += ts.size
+            self._new_chunks.append(self.n_samples)
             for gap in gaps:  # annotated once their sample is held
                 self.gaps.append(gap)
                 self._annotate(gap["sample"], GAP, 0.0)
@@ -354,10 +361,11 @@ class Recorder:
         if not items:
             return
         wall = time.time()
-        lines = "".join(json.dumps({"timestamp": m.timestamp, "code": _jsonable(m.code),
-                                    "arrival": wall}) + "\n" for m in items)
         with self._lock:
             self._check_open()
+            lines = "".join(json.dumps({"timestamp": m.timestamp, "code": _jsonable(m.code),
+                                        "arrival": wall, "fed": self.n_samples}) + "\n"
+                            for m in items)
             self._markers_fh.write(lines)
             self._markers_fh.flush()
             self.n_markers += len(items)
@@ -477,6 +485,7 @@ class Recorder:
                          list(seg.annotations))
                         for seg in [*self._unsaved, self._current] if seg.dirty and seg.n]
                 times, self._new_times = self._new_times, []
+                chunks, self._new_chunks = self._new_chunks, []
             try:
                 for seg, n, n_ann, data, ann in todo:
                     self._save_segment(seg.index, seg.first, data, ann)
@@ -486,11 +495,17 @@ class Recorder:
                     self._times_fh.flush()
                     if self.fsync:
                         os.fsync(self._times_fh.fileno())
+                    times = []
+                if chunks:  # after the time stamps: no chunk ends past the samples
+                    self._chunks_fh.write(np.asarray(chunks, dtype="<i8").tobytes())
+                    self._chunks_fh.flush()
+                    chunks = []
                 self.write_error = None
             except OSError as exc:
                 self.write_error = exc
                 with self._lock:  # nothing is dropped: the time stamps go next time
                     self._new_times = times + self._new_times
+                    self._new_chunks = chunks + self._new_chunks
                 raise
             with self._lock:
                 self._unsaved = [s for s in self._unsaved if s.dirty]
@@ -574,7 +589,8 @@ class Recorder:
             self.flush()
             self._write_sidecar("closed")
         finally:
-            for fh in (self._times_fh, self._markers_fh, *self._streams.values()):
+            for fh in (self._times_fh, self._chunks_fh, self._markers_fh,
+                       *self._streams.values()):
                 try:
                     fh.close()
                 except OSError as exc:

@@ -16,8 +16,8 @@ import numpy as np
 
 from ..errors import DataFormatError, DataNotFoundError, ValidationError
 
-__all__ = ["read_recording", "read_timestamps", "read_markers", "read_events", "FORMAT",
-           "SIDECAR"]
+__all__ = ["read_recording", "read_timestamps", "read_chunks", "read_markers", "read_events",
+           "FORMAT", "SIDECAR"]
 
 logger = logging.getLogger(__name__)
 
@@ -25,6 +25,7 @@ logger = logging.getLogger(__name__)
 FORMAT = "bcicore.recording/1"
 SIDECAR = "recording.json"
 TIMES = "eeg_times.f8"
+CHUNKS = "eeg_chunks.i8"
 MARKERS = "markers.jsonl"
 GAP = "BAD_gap"  # annotation at the first sample after a gap in the time stamps
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
@@ -95,6 +96,19 @@ def read_timestamps(folder) -> np.ndarray:
     path, _ = _sidecar_of(folder)
     raw = (path / TIMES).read_bytes()
     return np.frombuffer(raw[: len(raw) // 8 * 8], dtype="<f8").astype(np.float64)
+
+
+def read_chunks(folder) -> np.ndarray | None:
+    """How the samples came: the number of samples recorded at the end of every chunk
+    the live reader got (``eeg_chunks.i8``, increasing), cut to the samples in
+    ``eeg_times.f8``; None for a recording made before it was kept."""
+    path, _ = _sidecar_of(folder)
+    if not (path / CHUNKS).is_file():
+        return None
+    raw = (path / CHUNKS).read_bytes()
+    ends = np.frombuffer(raw[: len(raw) // 8 * 8], dtype="<i8").astype(np.int64)
+    n = (path / TIMES).stat().st_size // 8 if (path / TIMES).is_file() else 0
+    return ends[ends <= n]
 
 
 def _read_jsonl(file: Path) -> list[dict]:
