@@ -464,3 +464,6 @@ def test_the_replay_reads_the_samples_in_the_chunks_the_live_runner_got(p300, tm
     out = _replay(folder, decoder)
     assert out["matches"] and out["n_replay"] == len(got), out
     assert not _replay(folder, decoder, 8)["matches"]
+    for bad in (0, -8, 2.5, True):  # a chunk is a positive number of samples
+        with pytest.raises(ValidationError, match="chunk"):
+            _replay(folder, decoder, bad)
