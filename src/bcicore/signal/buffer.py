@@ -63,10 +63,13 @@ class RingBuffer:
             chunk = chunk[:, skip:]
             bad = None if bad is None else bad[skip:]
             n = self.capacity
-        start = self.head
+        start = self.n_written % self.capacity
         first = min(n, self.capacity - start)
-        self.data[:, start : start + first] = chunk[:, :first]
-        self.data[:, : n - first] = chunk[:, first:]
+        if first == n:  # no wrap: one copy (a hop's write is on the hot path)
+            self.data[:, start : start + n] = chunk
+        else:
+            self.data[:, start : start + first] = chunk[:, :first]
+            self.data[:, : n - first] = chunk[:, first:]
         if bad is None or not bad.any():
             if self._last_bad >= self.n_written - self.capacity:  # old flags still held
                 self.bad[start : start + first] = False
@@ -105,6 +108,17 @@ class RingBuffer:
         before the next :meth:`write`.
         """
         return self._take(self.data, n, end)
+
+    def newest_start(self, n: int) -> int:
+        """Ring position of the first of the newest ``n`` samples, which must have been
+        written (``0 < n <= min(capacity, n_written)``; unchecked: the per-hop path of a
+        detector that has checked it once)."""
+        return (self.n_written - n) % self.capacity
+
+    def newest_bad(self, n: int) -> bool:
+        """Whether any of the newest ``n`` samples was marked bad (``n`` as in
+        :meth:`newest_start`)."""
+        return self._last_bad >= self.n_written - n
 
     def latest_bad(self, n: int, end: int | None = None) -> bool:
         """Whether any of those ``n`` samples was marked bad."""

@@ -68,26 +68,29 @@ def ring_segment_power(data, start, n, cos_t, sin_t, tsum, scale, ring, slot, me
     first = min(n, cap - start)
     rest = n - first
     for c in range(n_ch):
-        row = data[c]
+        # slices indexed from 0: an offset index (``row[start + r]``) keeps LLVM from
+        # vectorising the dot products (4x slower, measured)
+        head = data[c, start : start + first]
+        wrap = data[c, :rest]
         total = 0.0
         for r in range(first):
-            total += row[start + r]
+            total += head[r]
         for r in range(rest):
-            total += row[r]
+            total += wrap[r]
         mean = total / n
         for b in range(n_bins):
-            cb = cos_t[b]
-            sb = sin_t[b]
+            cb, sb = cos_t[b, :first], sin_t[b, :first]
             re = 0.0
             im = 0.0
             for r in range(first):
-                v = row[start + r]
+                v = head[r]
                 re += v * cb[r]
                 im += v * sb[r]
+            cw, sw = cos_t[b, first:], sin_t[b, first:]
             for r in range(rest):
-                v = row[r]
-                re += v * cb[first + r]
-                im += v * sb[first + r]
+                v = wrap[r]
+                re += v * cw[r]
+                im += v * sw[r]
             re -= mean * tsum[0, b]
             im -= mean * tsum[1, b]
             ring[slot, c, b] = (re * re + im * im) * scale[b]

@@ -117,10 +117,10 @@ class WelchSSVEP(StreamingDetector):
         # one numba call per hop: the newest segment's power into the ring, and the mean of
         # the ring (which is the window's score once n_average segments exist)
         buf = self._buffer
-        start, _ = buf._span(self._window_n, None)
+        n = self._window_n  # written: the base calls _item from _first_item_at() on
         self._mean = np.empty(len(self._bins))
-        ring_segment_power(buf.data, start, self._window_n, self._cos, self._sin,
-                            self._tsum, self._scale, self._ring, self._slot, self._mean)
+        ring_segment_power(buf.data, buf.newest_start(n), n, self._cos, self._sin,
+                           self._tsum, self._scale, self._ring, self._slot, self._mean)
         self._slot = (self._slot + 1) % len(self._ring)
         return self._slot
 

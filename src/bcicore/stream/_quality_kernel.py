@@ -27,19 +27,20 @@ def _summarise_blocks(e, base, b0, b1, h, whole, w, flat, flat_steps, clip_total
     inf = np.inf
     for b in range(b0, b1 + 1):
         k0, q = b * h - base, b - b0
-        vmax = vmin = e[k0]
+        seg = e[k0 : k0 + h]
+        vmax = vmin = seg[0]
         step = inf
-        for k in range(k0 + 1, k0 + h):
-            u = e[k]
+        for k in range(1, h):
+            u = seg[k]
             vmax = max(vmax, u)
             vmin = min(vmin, u)
-            d = abs(u - e[k - 1])
+            d = abs(u - seg[k - 1])
             step = min(step, d if d > 0 else inf)
         at_max = at_min = 0.0
-        for k in range(k0, k0 + h):
-            at_max += e[k] == vmax
-            at_min += e[k] == vmin
-        d = abs(e[k0] - e[k0 - 1]) if k0 > 0 else inf
+        for k in range(h):
+            at_max += seg[k] == vmax
+            at_min += seg[k] == vmin
+        d = abs(seg[0] - e[k0 - 1]) if k0 > 0 else inf
         bs[0, q], bs[1, q], bs[2, q], bs[3, q] = vmax, at_max, vmin, at_min
         bs[4, q], bs[5, q] = step, d if d > 0 else inf
     rest = w - whole * h  # the window's samples outside its last whole blocks
@@ -47,6 +48,19 @@ def _summarise_blocks(e, base, b0, b1, h, whole, w, flat, flat_steps, clip_total
         f0 = q - whole + 1
         if f0 < 0 or whole < 1:
             bs[6, q] = 0.0
+            continue
+        # the cheap bound first: one block of F neither flat nor near-flat clears
+        # "flat" for the window (its peak-to-peak is at least the block's, its smallest
+        # step at most the block's), and F's samples on their own blocks' extremes
+        # bound those on the window's extremes
+        moving = False
+        on_extremes = 0.0
+        for p in range(f0, q + 1):
+            ptp = bs[0, p] - bs[2, p]
+            moving = moving or (ptp >= flat and ptp > flat_steps * bs[4, p])
+            on_extremes += bs[1, p] + bs[3, p]
+        if moving and on_extremes + rest < clip_total:
+            bs[6, q] = 1.0
             continue
         fmax, fmin, fstep = bs[0, f0], bs[2, f0], bs[4, f0]
         for p in range(f0 + 1, q + 1):

@@ -276,6 +276,7 @@ class StreamingDetector(BaseEstimator):
             self._notch_sos = scipy.signal.tf2sos(b, a)
         self._bank = self._filter_bank()
         self._n_bands = max(1, len(self._bank))
+        self._no_filter = self._spatial is None and self._notch_sos is None and not self._bank
         self._monitor = self._new_monitor()
         # per-hop constants, looked up once instead of through method calls every hop
         self._first_at = self._first_item_at()
@@ -313,7 +314,7 @@ class StreamingDetector(BaseEstimator):
         """Hook for subclasses that keep per-item state (e.g. running sums)."""
 
     def _filter(self, x: np.ndarray) -> np.ndarray:
-        if self._spatial is None and self._notch_sos is None and not self._bank:
+        if self._no_filter:
             return x
         if self._spatial is not None:
             x = project_channels(self._spatial, np.ascontiguousarray(x, np.float64))
@@ -395,23 +396,24 @@ class StreamingDetector(BaseEstimator):
         hop, buffer = self._hop_n, self._buffer
         first_at, item_span, n_items = self._first_at, self._item_n, self._n_items_n
         items, items_bad = self._items, self._items_bad
+        no_filter = self._no_filter
         while pos < n:
             take = min(n - pos, hop - self._n_seen % hop)
             piece = chunk[:, pos : pos + take] if take < n else chunk
-            buffer.write(self._filter(piece), None if bad is None else bad[pos : pos + take])
+            buffer.write(piece if no_filter else self._filter(piece),
+                         None if bad is None else bad[pos : pos + take])
             self._n_seen += take
             pos += take
             if self._n_seen % hop or self._n_seen < first_at:
                 continue
             try:
                 items.append(self._item())
-                items_bad.append(buffer.latest_bad(min(item_span, buffer.n_written)))
+                items_bad.append(buffer.newest_bad(min(item_span, buffer.n_written)))
             except np.linalg.LinAlgError:  # a degenerate (e.g. flat) block: no item
                 items.append(None)
                 items_bad.append(True)
             if len(items) > n_items:
                 del items[0], items_bad[0]
-            self._on_item()
             if len(items) == n_items:
                 t = (self._n_seen - 1) / self._sfreq
                 window_bad = True in items_bad
@@ -592,9 +594,6 @@ class StreamingDetector(BaseEstimator):
 
     def _item(self):
         raise NotImplementedError
-
-    def _on_item(self) -> None:
-        """Called after each new item (e.g. to update running sums)."""
 
     def _features(self) -> np.ndarray:
         raise NotImplementedError
