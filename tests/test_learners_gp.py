@@ -12,7 +12,7 @@ from sklearn.gaussian_process.kernels import RBF, ConstantKernel
 from bcicore import plugins
 from bcicore.errors import NotFittedError, ValidationError
 from bcicore.learners import GaussianProcess
-from bcicore.learners.gp import _single_query
+from bcicore.learners._gp_kernels import single_query
 
 
 def _sk(l_, s, noise):
@@ -87,8 +87,8 @@ def test_single_query_kernel_matches_numpy_reference():
     gp = GaussianProcess(kernel_tol=0.0).fit(X[:100], Y[:100]).partial_fit(X[100:], Y[100:])
     for q in rng.uniform(-1, 7, (10, 2)):
         out = np.empty(3)
-        assert _single_query(q, gp._X0, gp._Xa, gp._P0, gp._W, gp._C, gp.alpha_,
-                             gp.y_mean_, gp._hyper, out)
+        assert single_query(q, gp._X0, gp._Xa, gp._P0, gp._W, gp._C, gp.alpha_,
+                            gp.y_mean_, gp._hyper, out)
         m, s = _single_numpy(gp, q)
         np.testing.assert_allclose(out[:2], m, atol=1e-10)
         assert abs(out[2] - s) < 1e-10

@@ -23,7 +23,8 @@ the Schur complement ``S = K_aa - K_a0 P0 K_0a``. Then (block inversion)::
     k*^T K_y^{-1} k* = k0^T P0 k0 + |C^{-1} (W^T k0 - ka)|^2,
 
 so a single query only touches the base points whose kernel value exceeds a tolerance plus
-the appended points. That is what keeps the robot's once-per-control-step query cheap.
+the appended points (found through grid strips of the spatial order, ``_gp_kernels``).
+That is what keeps the robot's once-per-control-step query cheap.
 When the appended part outgrows half the base, the factorisation is folded into a new base.
 """
 
@@ -53,11 +54,13 @@ from .._validation import (
     check_xy,
 )
 from ..errors import ValidationError
+from ._gp_kernels import pack_query_state, packed_query, strip_cells
 
 __all__ = ["GaussianProcess", "se_kernel"]
 
 _FORMAT = "bcicore.learners.GaussianProcess"
 _PRECISION_LOCK = threading.Lock()  # module level: a lock attribute would not pickle
+_F64 = np.dtype(np.float64)
 
 
 def se_kernel(A: np.ndarray, B: np.ndarray, length_scale: float, signal_std: float):
@@ -87,6 +90,11 @@ def se_kernel(A: np.ndarray, B: np.ndarray, length_scale: float, signal_std: flo
 #: numbers, and subnormal arithmetic made LAPACK's factorisation 5x slower (n = 1000 on
 #: a 20 m floor, l = 0.5 m: 53 ms -> 11 ms, measured). Far pairs also skip ``exp``.
 UNDERFLOW_ARG = 345.0
+
+#: Width, in length scales, of the grid strips of the spatial order. Measured 2 to 12
+#: alike for the single query (fewer, longer index runs against more inactive points
+#: inside them); 2 keeps the order the Cholesky timings above were measured with.
+STRIP_WIDTH = 2.0
 
 
 @njit(cache=True, inline="always")
@@ -180,44 +188,16 @@ def _invert_from_cholesky(L: np.ndarray) -> np.ndarray:
 
 
 def spatial_order(X: np.ndarray, cell: float) -> np.ndarray:
-    """Permutation sorting points by grid cell of the first coordinate, then the rest.
+    """Permutation sorting points by grid strip of the first coordinate, then by the
+    second (the first if d = 1), then the rest.
 
-    Points near a query then sit in a few contiguous index runs, so the single-query
-    kernel reads the precision matrix in cache-friendly blocks.
+    Points near a query then sit in a few contiguous index runs (the single query reads
+    the precision in row segments), found by binary search in the strips
+    (``_gp_kernels.packed_query``).
     """
-    keys = [X[:, j] for j in range(X.shape[1] - 1, 0, -1)]
-    keys.append(np.floor(X[:, 0] / cell))
+    keys = [X[:, j] for j in range(X.shape[1] - 1, 0, -1)] if X.shape[1] > 1 else [X[:, 0]]
+    keys.append(strip_cells(X, cell))
     return np.lexsort(keys)
-
-
-@njit(cache=True, fastmath=True)
-def _quad_form(P0, idx, kv, m):
-    """``k^T P0 k`` for ``k`` supported on ``idx[:m]`` (sorted), lower triangle only.
-
-    fastmath only lets the compiler reorder the sums; the inputs here are finite.
-    (Measured: gathering the active entries beats reading contiguous runs of the rows
-    for the active-set sizes that occur, and the full-row pass wins above ~n0/3.)
-    """
-    n0 = P0.shape[0]
-    q = 0.0
-    if 3 * m > n0:
-        kf = np.zeros(n0)
-        for a in range(m):
-            kf[idx[a]] = kv[a]
-        for a in range(m):
-            i = idx[a]
-            row = 0.0
-            for j in range(i):
-                row += P0[i, j] * kf[j]
-            q += kf[i] * (P0[i, i] * kf[i] + 2.0 * row)
-    else:
-        for a in range(m):
-            i = idx[a]
-            row = 0.0
-            for b in range(a):
-                row += P0[i, idx[b]] * kv[b]
-            q += kv[a] * (P0[i, i] * kv[a] + 2.0 * row)
-    return q
 
 
 @njit(cache=True)
@@ -237,70 +217,6 @@ def _sparse_rows_product(P0, K, WT):
                 Wc = WT[c]
                 for j in range(n0):
                     Wc[j] += v * Pi[j]
-
-
-@njit(cache=True)
-def _single_query(x, X0, Xa, P0, W, C, alpha, y_mean, hyper, out):
-    """Mean and latent std of one query ``x``, written to ``out[:d_out]``, ``out[d_out]``.
-
-    ``hyper`` = (s^2, 1/(2 l^2), cutoff_r2, thr). Base points with squared distance above
-    ``cutoff_r2`` or kernel value below ``thr`` are skipped; appended points are always
-    used (there are few of them). Returns False if ``x`` holds NaN/inf.
-    """
-    s2, inv2l2, cutoff_r2, thr = hyper[0], hyper[1], hyper[2], hyper[3]
-    n0, d = X0.shape
-    for j in range(d):
-        if not np.isfinite(x[j]):
-            return False
-    na = Xa.shape[0]
-    d_out = alpha.shape[1]
-    idx = np.empty(n0, dtype=np.int64)
-    kv = np.empty(n0)
-    m = 0
-    for i in range(n0):
-        r2 = 0.0
-        for j in range(d):
-            t = x[j] - X0[i, j]
-            r2 += t * t
-        if r2 <= cutoff_r2:
-            k = s2 * np.exp(-r2 * inv2l2)
-            if k >= thr:
-                idx[m] = i
-                kv[m] = k
-                m += 1
-    mean_out = out
-    for o in range(d_out):
-        mean_out[o] = y_mean[o]
-    for a in range(m):
-        i = idx[a]
-        for o in range(d_out):
-            mean_out[o] += kv[a] * alpha[i, o]
-    # k0^T P0 k0 over the active set, reading only the lower triangle (idx is sorted)
-    q = _quad_form(P0, idx, kv, m)
-    if na > 0:
-        r = np.empty(na)
-        for c in range(na):
-            r2 = 0.0
-            for j in range(d):
-                t = x[j] - Xa[c, j]
-                r2 += t * t
-            ka = s2 * np.exp(-r2 * inv2l2)
-            for o in range(d_out):
-                mean_out[o] += ka * alpha[n0 + c, o]
-            acc = -ka
-            for a in range(m):
-                acc += W[idx[a], c] * kv[a]
-            r[c] = acc
-        # forward substitution C y = r, accumulate |y|^2
-        for c in range(na):
-            acc = r[c]
-            for e in range(c):
-                acc -= C[c, e] * r[e]
-            r[c] = acc / C[c, c]
-            q += r[c] * r[c]
-    var = s2 - q
-    out[d_out] = np.sqrt(var) if var > 0.0 else 0.0
-    return True
 
 
 class GaussianProcess(RegressorMixin, BaseEstimator):
@@ -382,14 +298,14 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
         l_, s, sn = self._check_params()
         X, Y, self._y_1d = check_xy(X, y, min_rows=2)
         self.n_features_in_ = X.shape[1]
-        order = spatial_order(X, 2.0 * l_)
-        X, Y = X[order], Y[order]
         self.y_mean_ = Y.mean(axis=0) if self.normalize_mean else np.zeros(Y.shape[1])
         Yc = Y - self.y_mean_
         if self.optimize:
+            order = spatial_order(X, STRIP_WIDTH * l_)  # fast Cholesky: see UNDERFLOW_ARG
+            X, Yc = X[order], Yc[order]
             l_, s, sn = self._optimize(X, Yc, l_, s, sn)
         self.length_scale_, self.signal_std_, self.noise_std_ = l_, s, sn
-        self._set_base(X, Yc)
+        self._set_base(X, Yc)  # ordered for the final length scale
         return self
 
     @staticmethod
@@ -434,7 +350,10 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
         return se_kernel(A, B, self.length_scale_, self.signal_std_)
 
     def _set_base(self, X: np.ndarray, Yc: np.ndarray) -> None:
-        """Factorise ``K_y`` of the base points: one kernel triangle, one Cholesky."""
+        """Factorise ``K_y`` of the base points (in spatial order): one kernel triangle,
+        one Cholesky."""
+        order = spatial_order(X, STRIP_WIDTH * self.length_scale_)  # the query's strips
+        X, Yc = X[order], Yc[order]
         n = X.shape[0]
         Ky = np.empty((n, n))
         _se_gram_upper(X, self.signal_std_**2, 0.5 / self.length_scale_**2,
@@ -501,7 +420,14 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
         self._hyper = np.array([s2, 0.5 / self.length_scale_**2, cutoff_r2, tol * s2])
         self._X0 = np.ascontiguousarray(self.X_train_[: self._n0])
         self._Xa = np.ascontiguousarray(self.X_train_[self._n0:])
-        self._d_out = self.alpha_.shape[1]
+        d_out = self._d_out = self.alpha_.shape[1]
+        # one array for the compiled query (each array argument costs its dispatch)
+        self._pack = pack_query_state(self._X0, self._Xa, self.alpha_, self.y_mean_,
+                                      self._hyper, STRIP_WIDTH * self.length_scale_)
+        # the query writes mean and std into one (1, d_out + 1) row: index it once
+        self._out_shape = (1, d_out + 1)
+        self._mean_at = (0, slice(0, 1)) if self._y_1d else (slice(None), slice(0, d_out))
+        self._std_at = (0, slice(d_out, None))
 
     def partial_fit(self, X, y):
         """Add observations by extending the factorisation (no O(n^3) refit).
@@ -574,7 +500,12 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
         top = self._precision() + G @ G.T
         off = -G @ Cinv
         P = np.block([[top, off], [off.T, Cinv.T @ Cinv]])
-        self._P0 = np.ascontiguousarray(0.5 * (P + P.T))
+        P = 0.5 * (P + P.T)
+        # the new base in spatial order too, or the single query's strips would miss it
+        order = spatial_order(self.X_train_, STRIP_WIDTH * self.length_scale_)
+        self._P0 = np.ascontiguousarray(P[order][:, order])
+        self.X_train_, self._Yc = self.X_train_[order], self._Yc[order]
+        self.alpha_ = np.ascontiguousarray(self.alpha_[order])
         self._a0 = self.alpha_
         self._n0 = self.X_train_.shape[0]
         self._W = np.zeros((self._n0, 0))
@@ -587,26 +518,25 @@ class GaussianProcess(RegressorMixin, BaseEstimator):
         A single query (1-D array of length d_in, or one row) takes a compiled path that
         skips kernel terms below ``kernel_tol``.
         """
-        if type(X) is np.ndarray and X.dtype == np.float64 and X.ndim <= 2 \
+        if type(X) is np.ndarray and X.dtype is _F64 \
                 and X.size == getattr(self, "n_features_in_", -1) \
-                and (X.ndim == 1 or X.shape[0] == 1):
+                and (X.ndim == 1 or X.ndim == 2 and X.shape[0] == 1):
             # control-loop fast path: no copies, validation inside the compiled kernel
-            d_out = self._d_out
-            out = np.empty(d_out + 1)
-            P0 = self._P0 if self._P0 is not None else self._precision()
-            if not _single_query(X.reshape(-1), self._X0, self._Xa, P0, self._W,
-                                 self._C, self.alpha_, self.y_mean_, self._hyper, out):
+            P0 = self._P0
+            if P0 is None:
+                P0 = self._precision()
+            out = np.empty(self._out_shape)
+            if not packed_query(X if X.ndim == 1 else X[0], P0, self._W, self._C,
+                                self._pack, out):
                 raise ValidationError("X", "finite values (no NaN/inf)", X.tolist())
-            mean = out[:d_out].reshape(1, d_out)
-            std = out[d_out:]
-        else:
-            check_fitted(self, "alpha_")
-            if not hasattr(X, "toarray") and as_array(X, "X").ndim == 1 \
-                    and self.n_features_in_ > 1:
-                X = np.reshape(X, (1, -1))  # one query given as a vector
-            Xq = as_2d(X, "X", n_cols=self.n_features_in_,
-                   owner="GaussianProcess")
-            mean, std = self._predict_batch(Xq, return_std)
+            return (out[self._mean_at], out[self._std_at]) if return_std \
+                else out[self._mean_at]
+        check_fitted(self, "alpha_")
+        if not hasattr(X, "toarray") and as_array(X, "X").ndim == 1 \
+                and self.n_features_in_ > 1:
+            X = np.reshape(X, (1, -1))  # one query given as a vector
+        Xq = as_2d(X, "X", n_cols=self.n_features_in_, owner="GaussianProcess")
+        mean, std = self._predict_batch(Xq, return_std)
         if self._y_1d:
             mean = mean[:, 0]
         return (mean, std) if return_std else mean
