@@ -12,8 +12,8 @@ Cholesky, no copy, no inverse. The precision ``K_y^{-1}``, which the single quer
 ``partial_fit`` read, is formed from that factor on first need (``potri`` in place,
 2n^3/3 flops, a third of ``cho_solve(L, I)``) or by ``precompute_precision()``: it
 costs about twice the Cholesky and pays back only over many single queries (n = 1000:
-7-9x faster than from a triangular inverse or a triangular solve when about 170 points
-are in reach, 2x when all are; ``test_gp_precision_pays_for_single_query``).
+11-14x faster than from a triangular inverse or a triangular solve when about 170 points
+are in reach, 4-5x when all are; ``test_gp_precision_pays_for_single_query``).
 
 The posterior is stored as a block factorisation that ``partial_fit`` can extend without an
 O(n^3) refit: a base precision ``P0 = K_00^{-1}`` (from the Cholesky factor of the first
