@@ -117,7 +117,7 @@ class WelchSSVEP(StreamingDetector):
         # one numba call per hop: the newest segment's power into the ring, and the mean of
         # the ring (which is the window's score once n_average segments exist)
         buf = self._buffer
-        n = self._window_n  # written: the base calls _item from _first_item_at() on
+        n = self._window_n  # held: _item runs once _first_item_at() samples are written
         self._mean = np.empty(len(self._bins))
         ring_segment_power(buf.data, buf.newest_start(n), n, self._cos, self._sin,
                            self._tsum, self._scale, self._ring, self._slot, self._mean)
