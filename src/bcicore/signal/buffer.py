@@ -63,7 +63,7 @@ class RingBuffer:
             chunk = chunk[:, skip:]
             bad = None if bad is None else bad[skip:]
             n = self.capacity
-        start = self.n_written % self.capacity
+        start = self.head
         first = min(n, self.capacity - start)
         if first == n:  # no wrap: one copy (a hop's write is on the hot path)
             self.data[:, start : start + n] = chunk
@@ -124,5 +124,5 @@ class RingBuffer:
         """Whether any of those ``n`` samples was marked bad."""
         if end is None or end == self.n_written:
             self._span(n, end)  # validates the window
-            return self._last_bad >= self.n_written - n
+            return self.newest_bad(n)
         return bool(self._take(self.bad, n, end).any())

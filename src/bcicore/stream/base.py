@@ -314,8 +314,7 @@ class StreamingDetector(BaseEstimator):
         """Hook for subclasses that keep per-item state (e.g. running sums)."""
 
     def _filter(self, x: np.ndarray) -> np.ndarray:
-        if self._no_filter:
-            return x
+        """The front-end on one piece (``_stream`` skips the call when ``_no_filter``)."""
         if self._spatial is not None:
             x = project_channels(self._spatial, np.ascontiguousarray(x, np.float64))
         x = np.ascontiguousarray(x, dtype=np.float64)
