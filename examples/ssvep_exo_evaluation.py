@@ -56,6 +56,8 @@ DETECTORS = {
     "CCA + LR (calibrated)": ("ssvep-cca-lr", {}, False),
     "CCA + LR, evidence since onset": ("ssvep-cca-lr", {"accumulate": True}, False),
 }
+#: The default windows with 0.5 and 0.75 s ones added.
+SHORT_FROM_05 = [0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0]
 #: Calibrated design variants (4 classes), every one through the same protocol.
 VARIANTS_4 = {
     "previous ssvep-cca-lr: channels' TD-CCA, one 4 s window, C by CV in 0.01..10":
@@ -86,6 +88,18 @@ VARIANTS_4 = {
         {"accumulate": True, "change_threshold": 4.0},
     "accumulated since onset (1 nat), feature re-centring on the stream":
         {"accumulate": True, "adapt": True},
+    # shorter windows (0.5, 0.75 s) in the short pool: the response of the first second
+    # after the cue, before a 1 s window holds only the new state
+    "dynamic, short pool 0.5-1.25 s": {"window": SHORT_FROM_05, "short": [0.5, 0.75, 1.0, 1.25]},
+    "dynamic, short pool 0.5-1 s": {"window": SHORT_FROM_05, "short": [0.5, 0.75, 1.0]},
+    "accumulated since onset (1 nat), short pool 0.5-1.25 s":
+        {"window": SHORT_FROM_05, "short": [0.5, 0.75, 1.0, 1.25], "accumulate": True},
+    "accumulated since onset (2 nats), short pool 0.5-1.25 s":
+        {"window": SHORT_FROM_05, "short": [0.5, 0.75, 1.0, 1.25], "accumulate": True,
+         "change_threshold": 2.0},
+    "accumulated since onset (0.5 nats), short pool 0.5-1 s":
+        {"window": SHORT_FROM_05, "short": [0.5, 0.75, 1.0], "accumulate": True,
+         "change_threshold": 0.5},
 }
 #: Cross-session adaptation, measured as pairs (without, with) on every subject.
 ADAPTATION_PAIRS = {
