@@ -199,3 +199,25 @@ def test_calibrated_accumulation_bad_parameters_raise_naming_the_argument(kwargs
     with pytest.raises(ValidationError, match=f"^{argument}") as err:
         make(**kwargs).fit(*epochs)
     assert repr(kwargs[argument]) in str(err.value) or str(kwargs[argument]) in str(err.value)
+
+
+# the design the leave-one-subject-out choice picks (docs/ssvep.md): 0.5 and 0.75 s windows
+# in the short pool, 0.5-nat CUSUM
+SHORT_DESIGN = {"window": [0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0], "short": [0.5, 0.75, 1.0],
+                "accumulate": True, "change_threshold": 0.5}
+
+
+def test_short_window_design_is_chunk_independent_and_follows_a_gaze_shift(epochs):
+    det = make(**SHORT_DESIGN).fit(*epochs)
+    assert len(det.temperatures_) == 7
+    x = np.concatenate([ssvep_eeg(13.0, 8.0, SF, 8, snr=0.5, random_state=42),
+                        ssvep_eeg(21.0, 8.0, SF, 8, snr=0.5, random_state=43)], axis=1)
+    ref = stream(det, x, 32)
+    for chunk in (1, 500):
+        out = stream(det, x, chunk)
+        assert [d.label for d in out] == [d.label for d in ref]
+        np.testing.assert_allclose([d.scores for d in out], [d.scores for d in ref],
+                                   rtol=0, atol=1e-12)
+    assert np.mean([d.label == 13.0 for d in ref if 3.0 < d.time < 8.0]) > 0.9
+    assert next(d.time for d in ref if d.time > 8.0 and d.label == 21.0) < 8.0 + 1.5
+    assert all(d.label == 21.0 for d in ref if d.time > 8.0 + 3.0)
