@@ -957,6 +957,14 @@ def _ssvep_loso(d: dict):
     if "worse_at_4s" in l4:
         worse = ", ".join(f"S{s:02d}" for s in l4["worse_at_4s"]) or "none"
         rows.append(["subjects decided worse at 4 s than at 2 s", worse])
+    if "variants4" in d:
+        # the same objective as the per-subject choice, over all the subjects: the design
+        # a new user would be given
+        v4 = d["variants4"]
+        best = max(v4, key=lambda v: sum(v4[v]["acc_at"]["2.0"]) + sum(v4[v]["acc_at"]["4.0"]))
+        rows.append(["for a new user: the design chosen on all the subjects",
+                     f"{best} ({pct(v4[best]['mean_at']['2.0'])} @ 2 s, "
+                     f"{pct(v4[best]['mean_at']['4.0'])} @ 4 s here)"])
     for i, (s, c4, c3) in enumerate(zip(d["subjects"], l4["chosen"], l3["chosen"])):
         rows.append([f"S{s:02d}: chosen designs", f"{c4}; {c3}"])
         if "acc_at" in l4:
