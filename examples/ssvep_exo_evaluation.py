@@ -100,6 +100,11 @@ VARIANTS_4 = {
     "accumulated since onset (0.5 nats), short pool 0.5-1 s":
         {"window": SHORT_FROM_05, "short": [0.5, 0.75, 1.0], "accumulate": True,
          "change_threshold": 0.5},
+    # a fast run (0.5-nat CUSUM on the 0.5-1 s windows, a window growing with it) decides
+    # until the 1-nat accumulation's run has lasted the hand-over time
+    **{f"fast onset, handing over to the 1-nat accumulation after {h:g} s":
+       {"window": SHORT_FROM_05, "short": [0.5, 0.75, 1.0, 1.25], "accumulate": True,
+        "handover": h} for h in (1.5, 2.0, 2.5)},
 }
 #: Cross-session adaptation, measured as pairs (without, with) on every subject.
 ADAPTATION_PAIRS = {

@@ -26,7 +26,7 @@ import numpy as np
 
 from .._validation import check_int, check_number
 
-__all__ = ["OnsetAccumulator"]
+__all__ = ["OnsetAccumulator", "HandoverAccumulator"]
 
 
 class OnsetAccumulator:
@@ -85,3 +85,64 @@ class OnsetAccumulator:
             self._count[:] = 0.0
         self._g = g
         return self.total / self.n_hops
+
+
+class HandoverAccumulator:
+    """A fast accumulation that decides until the slow one's run has lasted long enough.
+
+    The slow run (:class:`OnsetAccumulator` with ``threshold``, over the dynamic window's
+    posteriors) is the surer on a long look but sees a gaze shift late; the fast run (a
+    CUSUM with the lower ``fast_threshold`` over the posteriors of the short windows only)
+    sees the onset sooner. While the slow run is younger than ``handover`` hops, the
+    decision is the fast run's: the mean, over its hops, of the log posteriors of the
+    windows no longer than the fast run plus ``slack`` hops, a window that grows with the
+    time the user has been looking. Then the slow run decides.
+
+    Parameters
+    ----------
+    n_classes : int
+        Classes per posterior.
+    threshold, fast_threshold : float
+        CUSUM thresholds (nats) of the slow and the fast run.
+    handover : float
+        Hops the slow run must last before it decides.
+    slack : float
+        Hops by which a pooled window may be longer than the fast run.
+    """
+
+    def __init__(self, n_classes: int, threshold: float, fast_threshold: float,
+                 handover: float, slack: float):
+        self.slow = OnsetAccumulator(n_classes, threshold)
+        self.fast = OnsetAccumulator(n_classes, check_number(
+            fast_threshold, "fast_threshold", 0.0, low_open=True))
+        self.handover = check_number(handover, "handover", 0.0)
+        self.slack = check_number(slack, "slack", 0.0)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the stream: the next hop starts both runs."""
+        self.slow.reset()
+        self.fast.reset()
+        self._sum = np.zeros(self.slow.n_classes)
+        self._n = 0
+
+    def onset(self, log_fast) -> float:
+        """Add one hop's log posteriors of the short windows to the fast run; returns
+        the longest window (in hops) the fast decision pools at this hop."""
+        before = self.fast.current
+        self.fast.update(log_fast)
+        if self.fast.current != before:  # a new fast run: its own average starts over
+            self._sum[:] = 0.0
+            self._n = 0
+        return self.fast.n_hops + self.slack
+
+    def update(self, log_dynamic, log_grown) -> np.ndarray:
+        """Add the hop's log posteriors of the dynamic window (slow run) and of the
+        windows :meth:`onset` allowed (fast run); returns the deciding run's mean log
+        posterior."""
+        slow = self.slow.update(log_dynamic)
+        self._sum = self._sum + np.asarray(log_grown, dtype=np.float64)
+        self._n += 1
+        if self.slow.n_hops >= self.handover:
+            return slow
+        return self._sum / self._n

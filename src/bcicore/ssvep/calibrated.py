@@ -23,7 +23,10 @@ Pipeline of :class:`CalibratedCCASSVEP` (plugin ``"ssvep-cca-lr"``):
    more confident. While the user keeps looking at one target the long windows are the
    surer; in the seconds after a gaze shift they straddle two states and hesitate while
    the short windows, which already hold only the new one, are sure: the decision comes as
-   soon as the short windows' evidence suffices, and settles on the long windows later.
+   soon as the short windows' evidence suffices, and settles on the long windows later;
+6. optionally (``accumulate``) the evidence since the onset of the current attention
+   (:mod:`bcicore.ssvep.accumulate`), and (``handover``) a fast onset run that decides
+   until the accumulated run has lasted long enough to be the surer.
 
 Calibration streams the training epochs, concatenated in a seeded random order, through
 the very front-end used online and keeps, for each window length, the windows that lie
@@ -56,7 +59,7 @@ from ..protocols import Decision
 from ..signal.filters import bandpass_sos, bands_to_sos
 from ..signal.moments import canonical_correlations
 from ..signal.spatial import ssvep_filters, ssvep_scatter, ssvep_subspace
-from .accumulate import OnsetAccumulator
+from .accumulate import HandoverAccumulator, OnsetAccumulator
 from .adapt import FeatureRecentring
 from .tdcca import TDCCASSVEP
 
@@ -131,6 +134,18 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         posteriors. Depends, by design, on the stream since ``reset()``.
     change_threshold : float
         CUSUM threshold in nats of the change detection (with ``accumulate``).
+    handover : float, optional
+        With ``accumulate``: seconds the accumulated run must last before it decides;
+        until then a fast run decides
+        (:class:`~bcicore.ssvep.accumulate.HandoverAccumulator`): a CUSUM of
+        ``fast_threshold`` nats over the posteriors of the ``fast_short`` windows finds the
+        onset sooner, and its decision averages over its hops the posteriors of the windows
+        no longer than its run plus 0.5 s. None: the accumulated run always decides.
+    fast_threshold : float
+        CUSUM threshold in nats of the fast run (with ``handover``).
+    fast_short : sequence of float, optional
+        The windows of the fast run's onset test (a subset of ``window``). None: the
+        ``short`` windows of at most 1 s.
     random_state : int
         Seed of the order in which calibration epochs are concatenated.
     """
@@ -147,7 +162,8 @@ class CalibratedCCASSVEP(TDCCASSVEP):
                  bipolar=None, notch=None, on_bad="raise", buffer_length=None, ridge=1e-6,
                  neighbours=(), Cs=(0.01,), calibrate=True, min_proba=0.6,
                  adapt=False, adapt_prior=10.0, adapt_memory=None, accumulate=False,
-                 change_threshold=1.0, random_state=0, quality=None):
+                 change_threshold=1.0, handover=None, fast_threshold=0.5, fast_short=None,
+                 random_state=0, quality=None):
         self.sfreq = sfreq
         self.freqs = freqs
         self.window = window
@@ -179,6 +195,9 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         self.adapt_memory = adapt_memory
         self.accumulate = accumulate
         self.change_threshold = change_threshold
+        self.handover = handover
+        self.fast_threshold = fast_threshold
+        self.fast_short = fast_short
         self.random_state = random_state
         self.quality = quality
 
@@ -226,7 +245,28 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         check_number(self.adapt_memory, "adapt_memory", 0.0, low_open=True, allow_none=True)
         check_bool(self.accumulate, "accumulate")
         check_number(self.change_threshold, "change_threshold", 0.0, low_open=True)
+        self._check_handover()
         check_random_state(self.random_state, "random_state")
+
+    def _check_handover(self) -> None:
+        check_number(self.handover, "handover", 0.0, allow_none=True)
+        check_number(self.fast_threshold, "fast_threshold", 0.0, low_open=True)
+        if self.handover is not None and not self.accumulate:
+            raise ValidationError("handover", "None unless accumulate=True", self.handover)
+        windows = np.asarray(self._windows_n) / self._sfreq
+        short = windows[self._short]
+        fast = (short[short <= 1.0 + 1e-9].tolist() if self.fast_short is None else sorted(
+            check_numbers(self.fast_short, "fast_short", 0.0, low_open=True)))
+        if self.handover is not None and not fast:
+            raise ValidationError("fast_short", "at least one window (None: none of the "
+                                  f"short windows {short.tolist()} is at most 1 s)",
+                                  self.fast_short)
+        if any(not np.isclose(windows, w).any() for w in fast):
+            raise ValidationError("fast_short", f"lengths among window={windows.tolist()}",
+                                  self.fast_short)
+        self._fast = [int(np.argmin(np.abs(windows - w))) for w in fast]
+        # window lengths in hops: the fast run pools those no longer than itself + 0.5 s
+        self._window_hops = np.asarray(self._windows_n) / self._hop_n
 
     def _filter_bank(self):
         bands = self._default_bands if self.bands is None else self.bands
@@ -279,6 +319,12 @@ class CalibratedCCASSVEP(TDCCASSVEP):
                 for mean, scale in zip(self.means_, self.scales_)]
         self._accumulator = (OnsetAccumulator(len(self.classes_), self.change_threshold)
                              if self.accumulate and self._fitted() else None)
+        self._handover = None
+        if self._accumulator is not None and self.handover is not None:
+            hop = self._hop_n / self._sfreq
+            self._handover = HandoverAccumulator(
+                len(self.classes_), self.change_threshold, self.fast_threshold,
+                float(self.handover) / hop, 0.5 / hop)
 
     def _group_features(self, group: int) -> tuple[np.ndarray, np.ndarray, tuple]:
         cov = self._covariances(group)
@@ -345,7 +391,17 @@ class CalibratedCCASSVEP(TDCCASSVEP):
                 pool = self._short
         # the scores: calibrated posteriors (each window's temperature) of the chosen pool
         proba = self._pool(logits[pool] / self.temperatures_[pool, None])
-        if self._accumulator is not None:
+        if self._handover is not None:
+            # a fast onset test decides until the accumulated run has lasted `handover`
+            calibrated = logits / self.temperatures_[:, None]
+            fits = self._handover.onset(np.log(np.maximum(
+                self._pool(calibrated[self._fast]), 1e-300)))
+            grown = [i for i, n in enumerate(self._window_hops) if n <= fits + 1e-9]
+            mean = self._handover.update(np.log(np.maximum(proba, 1e-300)), np.log(np.maximum(
+                self._pool(calibrated[grown or self._fast]), 1e-300)))
+            proba = np.exp(mean - mean.max())
+            proba /= proba.sum()
+        elif self._accumulator is not None:
             # the evidence of every hop since the onset of the current attention
             mean = self._accumulator.update(np.log(np.maximum(proba, 1e-300)))
             proba = np.exp(mean - mean.max())
