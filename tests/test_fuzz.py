@@ -90,6 +90,10 @@ SKIP = {
                            .fit(*_EPOCHS)),
     "ssvep-rest": _quiet(lambda: _detector(
         "ssvep-rest", detector_params={"on_bad": "skip"}).fit(*_EPOCHS)),
+    # the hand-over design (docs/ssvep.md): two CUSUM runs and windows from 0.5 s
+    "ssvep-cca-lr handover": _quiet(lambda: _detector(
+        "ssvep-cca-lr", Cs=(1.0,), on_bad="skip", window=(0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0),
+        accumulate=True, handover=1.5).fit(*_EPOCHS)),
 }
 _XY = np.random.default_rng(0).uniform(0, 5, (30, 2))
 _H = np.sin(_XY[:, 0])
@@ -202,7 +206,7 @@ def test_every_entry_accepts_or_names_the_problem_with_typical_junk(name):
 # samples a decision reads: the longest window plus the largest delay (3 s + 3 for the CCA
 # detectors' defaults)
 _SPAN = {"ssvep-welch": 256 + 7 * 128, "ssvep-tdcca": 768 + 3, "ssvep-cca-lr": 768 + 3,
-         "ssvep-rest": 768 + 3}
+         "ssvep-rest": 768 + 3, "ssvep-cca-lr handover": 768 + 3}
 
 
 def _good_stream(seconds=14.0, seed=0):
