@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -9,6 +11,7 @@ from hypothesis import strategies as st
 
 import bcicore.plugins as plugins
 from bcicore.errors import ValidationError
+from bcicore.persistence import load_decoder, save_decoder
 from bcicore.simulate import ssvep_eeg, ssvep_session
 from bcicore.ssvep.accumulate import HandoverAccumulator
 
@@ -147,3 +150,17 @@ def test_handover_follows_a_gaze_shift_no_later_than_the_accumulation(epochs):
 def test_handover_bad_parameters_raise_naming_the_argument(kwargs, argument, epochs):
     with pytest.raises(ValidationError, match=f"^{argument}"):
         make(**kwargs).fit(*epochs)
+
+
+def test_a_saved_handover_decoder_loads_to_the_same_decisions(epochs, tmp_path):
+    det = make(handover=1.5, fast_short=[0.5, 0.75]).fit(*epochs)
+    names = [f"O{i}" for i in range(epochs[0].shape[1])]
+    save_decoder(det, tmp_path / "decoder", ch_names=names)
+    stored = json.loads((tmp_path / "decoder.json").read_text())
+    params = json.dumps(stored)
+    assert '"handover": 1.5' in params and '"fast_short": [0.5, 0.75]' in params
+    loaded = load_decoder(tmp_path / "decoder").detector
+    x = gaze_shift(0.3)
+    a, b = stream(det, x), stream(loaded, x)
+    assert [d.label for d in a] == [d.label for d in b]
+    np.testing.assert_array_equal([d.scores for d in a], [d.scores for d in b])
