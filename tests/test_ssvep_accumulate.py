@@ -125,6 +125,21 @@ def stream(det, data, chunk=32):
     return out
 
 
+def assert_chunk_independent(det, x, chunks=(1, 7, 500)):
+    """The decisions of ``det`` on ``x`` are those of chunks of 32 samples, whatever the
+    chunks; their scores are posteriors and ``confident`` follows ``min_proba``."""
+    ref = stream(det, x, 32)
+    for chunk in chunks:
+        out = stream(det, x, chunk)
+        assert [d.time for d in out] == [d.time for d in ref]
+        assert [d.label for d in out] == [d.label for d in ref]
+        np.testing.assert_allclose([d.scores for d in out], [d.scores for d in ref],
+                                   rtol=0, atol=1e-12)
+    for d in ref:
+        assert np.isclose(d.scores.sum(), 1.0) and d.confident == (d.scores.max() >= 0.6)
+    return ref
+
+
 @pytest.fixture(scope="module")
 def fitted(epochs):
     return make(accumulate=True).fit(*epochs)
@@ -133,15 +148,7 @@ def fitted(epochs):
 def test_accumulated_decisions_do_not_depend_on_chunking(fitted):
     x = np.concatenate([ssvep_eeg(13.0, 6.0, SF, 8, snr=0.5, random_state=40),
                         ssvep_eeg(21.0, 6.0, SF, 8, snr=0.5, random_state=41)], axis=1)
-    ref = stream(fitted, x, 32)
-    for chunk in (1, 7, 500):
-        out = stream(fitted, x, chunk)
-        assert [d.time for d in out] == [d.time for d in ref]
-        assert [d.label for d in out] == [d.label for d in ref]
-        np.testing.assert_allclose([d.scores for d in out], [d.scores for d in ref],
-                                   rtol=0, atol=1e-12)
-    for d in ref:
-        assert np.isclose(d.scores.sum(), 1.0) and d.confident == (d.scores.max() >= 0.6)
+    assert_chunk_independent(fitted, x)
 
 
 @pytest.mark.parametrize("threshold", [0.5, 4.0])
@@ -216,14 +223,7 @@ SHORT_DESIGN = {"window": [0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0], "short": [0.5, 
 def test_short_window_design_is_chunk_independent_and_follows_a_gaze_shift(epochs):
     det = make(**SHORT_DESIGN).fit(*epochs)
     assert len(det.temperatures_) == 7
-    x = np.concatenate([ssvep_eeg(13.0, 8.0, SF, 8, snr=0.5, random_state=42),
-                        ssvep_eeg(21.0, 8.0, SF, 8, snr=0.5, random_state=43)], axis=1)
-    ref = stream(det, x, 32)
-    for chunk in (1, 500):
-        out = stream(det, x, chunk)
-        assert [d.label for d in out] == [d.label for d in ref]
-        np.testing.assert_allclose([d.scores for d in out], [d.scores for d in ref],
-                                   rtol=0, atol=1e-12)
+    ref = assert_chunk_independent(det, gaze_shift(0.5), chunks=(1, 500))
     assert np.mean([d.label == 13.0 for d in ref if 3.0 < d.time < 8.0]) > 0.9
     assert next(d.time for d in ref if d.time > 8.0 and d.label == 21.0) < 8.0 + 1.5
     assert all(d.label == 21.0 for d in ref if d.time > 8.0 + 3.0)
@@ -290,15 +290,7 @@ def test_handover_zero_is_the_accumulated_detector_and_a_late_one_is_not(epochs)
 def test_handover_decisions_do_not_depend_on_chunking(epochs):
     det = make_handover(handover=1.5).fit(*epochs)
     x = gaze_shift(0.5, seed=40)
-    ref = stream(det, x, 32)
-    for chunk in (1, 7, 500):
-        out = stream(det, x, chunk)
-        assert [d.time for d in out] == [d.time for d in ref]
-        assert [d.label for d in out] == [d.label for d in ref]
-        np.testing.assert_allclose([d.scores for d in out], [d.scores for d in ref],
-                                   rtol=0, atol=1e-12)
-    for d in ref:
-        assert np.isclose(d.scores.sum(), 1.0) and d.confident == (d.scores.max() >= 0.6)
+    assert_chunk_independent(det, x)
 
 
 def test_handover_follows_a_gaze_shift_no_later_than_the_accumulation(epochs):

@@ -317,14 +317,15 @@ class CalibratedCCASSVEP(TDCCASSVEP):
             self._feature_recentring = [
                 FeatureRecentring(mean, scale, self.adapt_prior / self.hop, memory)
                 for mean, scale in zip(self.means_, self.scales_)]
+        accumulate = self.accumulate and self._fitted()
+        hop = self._hop_n / self._sfreq
+        # the hand-over holds its own slow run, so one of the two accumulates
+        self._handover = (HandoverAccumulator(
+            len(self.classes_), self.change_threshold, self.fast_threshold,
+            float(self.handover) / hop, 0.5 / hop)
+            if accumulate and self.handover is not None else None)
         self._accumulator = (OnsetAccumulator(len(self.classes_), self.change_threshold)
-                             if self.accumulate and self._fitted() else None)
-        self._handover = None
-        if self._accumulator is not None and self.handover is not None:
-            hop = self._hop_n / self._sfreq
-            self._handover = HandoverAccumulator(
-                len(self.classes_), self.change_threshold, self.fast_threshold,
-                float(self.handover) / hop, 0.5 / hop)
+                             if accumulate and self._handover is None else None)
 
     def _group_features(self, group: int) -> tuple[np.ndarray, np.ndarray, tuple]:
         cov = self._covariances(group)
