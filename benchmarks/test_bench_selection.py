@@ -36,7 +36,7 @@ def selector():
 
     def make():
         return plugins.create("detector", "ssvep-cca-lr", sfreq=256.0, freqs=FREQS,
-                              window=2.0)
+                              window=2.0, accumulate=False)
 
     policy = plugins.create("selection", "evidence").fit(
         *zip(*nested_calibration(make, [session], n_folds=2)))

@@ -610,8 +610,10 @@ def main(argv=None) -> dict:
                              "real; default: BCICORE_DATA or ../shared/data)")
     parser.add_argument("--detector", default="ssvep-cca-lr",
                         help="streaming detector plugin name (--eeg synthetic|real)")
-    parser.add_argument("--detector-param", action="append", default=["window=2.0"],
-                        help="detector parameter NAME=JSON (repeatable; default window=2.0)")
+    parser.add_argument("--detector-param", action="append",
+                        default=["window=2.0", "accumulate=false"],
+                        help="detector parameter NAME=JSON (repeatable; default window=2.0 "
+                             "accumulate=false: the policy accumulates)")
     parser.add_argument("--policy", default="evidence",
                         help="selection policy plugin name (--eeg synthetic|real)")
     parser.add_argument("--accuracy", type=float, default=0.775,

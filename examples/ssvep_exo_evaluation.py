@@ -53,11 +53,19 @@ DETECTORS = {
     "seed FFT (Oz)": ("ssvep-welch", {"channels": [0]}, True),
     "seed FFT (8 ch)": ("ssvep-welch", {}, True),
     "TD-CCA": ("ssvep-tdcca", {}, True),
+    # the registered default since Dec 25: the hand-over (the design chosen leave one
+    # subject out below); the two others are the earlier defaults, written out
     "CCA + LR (calibrated)": ("ssvep-cca-lr", {}, False),
-    "CCA + LR, evidence since onset": ("ssvep-cca-lr", {"accumulate": True}, False),
+    "CCA + LR, dynamic window (default until Dec 25)":
+        ("ssvep-cca-lr", {"window": [1.0, 1.25, 1.5, 2.0, 3.0], "accumulate": False}, False),
+    "CCA + LR, evidence since onset":
+        ("ssvep-cca-lr", {"window": [1.0, 1.25, 1.5, 2.0, 3.0], "handover": None}, False),
 }
 #: The default windows with 0.5 and 0.75 s ones added.
 SHORT_FROM_05 = [0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0]
+#: The dynamic window alone (the default until Dec 25), which every variant below starts
+#: from: what a variant does not set is this, whatever the registered default becomes.
+DYNAMIC = {"window": [1.0, 1.25, 1.5, 2.0, 3.0], "accumulate": False, "handover": None}
 #: Calibrated design variants (4 classes), every one through the same protocol.
 VARIANTS_4 = {
     "previous ssvep-cca-lr: channels' TD-CCA, one 4 s window, C by CV in 0.01..10":
@@ -69,7 +77,7 @@ VARIANTS_4 = {
     "long windows pooled (1.5, 2, 3 s)": {"window": [1.5, 2.0, 3.0], "short": []},
     "all five windows pooled": {"short": []},
     "dynamic window, switch margin 0": {"switch_margin": 0.0},
-    "dynamic window (default: margin 0.025)": {},
+    "dynamic window (margin 0.025; the default until Dec 25)": {},
     "dynamic window, switch margin 0.05": {"switch_margin": 0.05},
     "dynamic, short pool = 1 s only": {"short": [1.0]},
     "dynamic, subspace lags 0..3": {"subspace_lags": [0, 1, 2, 3]},
@@ -106,10 +114,12 @@ VARIANTS_4 = {
        {"window": SHORT_FROM_05, "short": [0.5, 0.75, 1.0, 1.25], "accumulate": True,
         "handover": h} for h in (1.5, 2.0, 2.5)},
 }
+VARIANTS_4 = {label: {**DYNAMIC, **params} for label, params in VARIANTS_4.items()}
 #: Cross-session adaptation, measured as pairs (without, with) on every subject.
 ADAPTATION_PAIRS = {
     "feature re-centring, dynamic window":
-        ("dynamic window (default: margin 0.025)", "dynamic, feature re-centring on the stream"),
+        ("dynamic window (margin 0.025; the default until Dec 25)",
+         "dynamic, feature re-centring on the stream"),
     "feature re-centring, accumulated since onset":
         ("accumulated since onset, change threshold 1 nat",
          "accumulated since onset (1 nat), feature re-centring on the stream"),

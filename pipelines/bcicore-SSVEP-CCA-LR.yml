@@ -21,3 +21,4 @@ pipeline:
       sfreq: 256.0
       params:
         window: [1.0, 1.25, 1.5]
+        accumulate: false  # each epoch decided by its last windows, as measured

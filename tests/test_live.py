@@ -180,6 +180,16 @@ def test_fewer_trials_than_the_fit_needs_are_refused_with_the_counts(tmp_path):
     assert err.value.argument == "trials" and "7 complete of 7 cued" in str(err.value)
 
 
+def test_an_accumulating_detector_under_the_evidence_policy_is_refused(tmp_path):
+    # the policy accumulates the posteriors: a detector that also does would count the
+    # evidence twice; refused before the fit, naming the detector and the fix
+    protocol = CalibrationProtocol(n_per_class=2, duration=3.0, pause=0.5, cue=0.5)
+    folder = _record_calibration(tmp_path / "recording", protocol)
+    with pytest.raises(ValidationError) as err:
+        fit_calibration(folder, protocol, n_folds=2, detector_params={"accumulate": True})
+    assert err.value.argument == "detector" and "accumulate=False" in str(err.value)
+
+
 def test_a_foreign_or_corrupt_policy_file_is_refused(tmp_path):
     with pytest.raises(DataNotFoundError):
         load_policy(tmp_path / "nothing")
@@ -529,4 +539,5 @@ def test_calibrate_fits_the_self_paced_configuration_by_default(capsys):
     with pytest.raises(SystemExit):
         build_parser().parse_args(["calibrate", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert all(f"{k}={v}" in text for k, v in DEFAULT_DETECTOR_PARAMS.items())
+    # as the option takes them: NAME=JSON
+    assert all(f"{k}={json.dumps(v)}" in text for k, v in DEFAULT_DETECTOR_PARAMS.items())

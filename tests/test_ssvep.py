@@ -399,7 +399,7 @@ def test_calibrated_adaptation_keeps_posteriors(epochs):
 
 
 @pytest.mark.parametrize("kwargs, argument", [
-    ({"short": (0.5,)}, "short"),
+    ({"short": (0.6,)}, "short"),
     ({"switch_margin": 1.5}, "switch_margin"),
     ({"features": ("filters", "tensor")}, "features"),
     ({"n_filters": 0}, "n_filters"),

@@ -113,8 +113,13 @@ def epochs():
     return ssvep_session(FREQS, n_per_class=6, snr=0.6, random_state=1).epochs(0.0, 5.0)
 
 
+#: The dynamic window alone (the default until Dec 25), which the accumulation wraps.
+DYNAMIC = {"window": [1.0, 1.25, 1.5, 2.0, 3.0], "accumulate": False, "handover": None}
+
+
 def make(**kw):
-    return plugins.create("detector", "ssvep-cca-lr", sfreq=SF, freqs=FREQS, **kw)
+    return plugins.create("detector", "ssvep-cca-lr", sfreq=SF, freqs=FREQS,
+                          **{**DYNAMIC, **kw})
 
 
 def stream(det, data, chunk=32):
@@ -306,11 +311,9 @@ def test_handover_follows_a_gaze_shift_no_later_than_the_accumulation(epochs):
 
 @pytest.mark.parametrize("kwargs, argument", [
     ({"handover": -1.0}, "handover"), ({"handover": "1"}, "handover"),
-    ({"handover": 1.0, "accumulate": False}, "handover"),
     ({"handover": 1.0, "fast_threshold": -1.0}, "fast_threshold"),
     ({"handover": 1.0, "fast_short": [0.6]}, "fast_short"),
     ({"handover": 1.0, "fast_short": []}, "fast_short"),
-    ({"handover": 1.0, "window": [1.25, 2.0], "short": [1.25]}, "fast_short"),
 ])
 def test_handover_bad_parameters_raise_naming_the_argument(kwargs, argument, epochs):
     with pytest.raises(ValidationError, match=f"^{argument}"):
@@ -329,3 +332,35 @@ def test_a_saved_handover_decoder_loads_to_the_same_decisions(epochs, tmp_path):
     a, b = stream(det, x), stream(loaded, x)
     assert [d.label for d in a] == [d.label for d in b]
     np.testing.assert_array_equal([d.scores for d in a], [d.scores for d in b])
+
+
+def test_the_default_is_the_handover_after_one_and_a_half_seconds(epochs):
+    # the registered default is the design chosen leave one subject out (docs/ssvep.md)
+    default = plugins.create("detector", "ssvep-cca-lr", sfreq=SF, freqs=FREQS)
+    params = default.get_params()
+    assert list(params["window"]) == HANDOVER_WINDOWS and params["short"] is None
+    assert params["accumulate"] is True and params["handover"] == 1.5
+    assert default.accumulates_evidence
+    x = gaze_shift(0.3)
+    a = stream(default.fit(*epochs), x)
+    b = stream(make_handover(handover=1.5).fit(*epochs), x)
+    np.testing.assert_array_equal([d.scores for d in a], [d.scores for d in b])
+
+
+def test_without_accumulation_the_handover_is_ignored(epochs):
+    x = gaze_shift(0.3)
+    a = stream(make(handover=1.0).fit(*epochs), x)
+    b = stream(make().fit(*epochs), x)
+    np.testing.assert_array_equal([d.scores for d in a], [d.scores for d in b])
+    assert not make(handover=1.0).accumulates_evidence
+
+
+def test_without_a_window_of_one_second_the_fast_run_uses_the_shortest(epochs):
+    x = gaze_shift(0.15)
+    kw = {"window": [1.25, 2.0], "short": [1.25], "accumulate": True, "handover": 1.0}
+    a = stream(make(**kw).fit(*epochs), x)
+    b = stream(make(**kw, fast_short=[1.25]).fit(*epochs), x)
+    np.testing.assert_array_equal([d.scores for d in a], [d.scores for d in b])
+    # the fast run decides after each onset: not the accumulated run's posteriors
+    accumulated = stream(make(**{**kw, "handover": None}).fit(*epochs), x)
+    assert not np.allclose([d.scores for d in a], [d.scores for d in accumulated], atol=1e-3)

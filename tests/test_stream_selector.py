@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -23,7 +25,7 @@ def calibrated():
 
     def make():
         return plugins.create("detector", "ssvep-cca-lr", sfreq=256.0, freqs=FREQS,
-                              window=2.0)
+                              window=2.0, accumulate=False)  # the policy accumulates
 
     policy = plugins.create("selection", "evidence").fit(
         *zip(*nested_calibration(make, [session], n_folds=2)))
@@ -135,9 +137,14 @@ def test_bad_input_is_named(calibrated):
         StreamSelector(SyntheticSSVEPStream(FREQS, sfreq=512.0), detector, policy, FREQS)
     with pytest.raises(ValidationError, match="detector"):
         StreamSelector(source, object(), policy, FREQS)
-    unfitted = plugins.create("detector", "ssvep-cca-lr", sfreq=256.0, freqs=FREQS)
+    unfitted = plugins.create("detector", "ssvep-cca-lr", sfreq=256.0, freqs=FREQS,
+                              accumulate=False)
     with pytest.raises(ValidationError, match="fitted detector"):
         StreamSelector(source, unfitted, policy, FREQS)
+    # the evidence policy over a detector that accumulates too: evidence counted twice
+    accumulating = copy.deepcopy(detector).set_params(accumulate=True)
+    with pytest.raises(ValidationError, match="detector.*accumulate=False"):
+        StreamSelector(source, accumulating, policy, FREQS)
     other = plugins.create("detector", "ssvep-tdcca", sfreq=256.0, freqs=FREQS)
     with pytest.raises(ValidationError, match="policy"):
         StreamSelector(source, other, policy, FREQS)

@@ -275,7 +275,9 @@ def moabb_pipelines(freqs=None, sfreq=None, windows=None) -> dict:
     from sklearn.pipeline import make_pipeline
 
     params = {
-        "bcicore ssvep-cca-lr": ("ssvep-cca-lr", {"window": [1.0, 1.25, 1.5]}),
+        # each 2 s epoch decided by its last windows, as docs/results/moabb.json measured
+        "bcicore ssvep-cca-lr": ("ssvep-cca-lr", {"window": [1.0, 1.25, 1.5],
+                                                  "accumulate": False}),
         "bcicore ssvep-tdcca": ("ssvep-tdcca", {"window": [1.5, 2.0]}),
         "bcicore ssvep-welch": ("ssvep-welch", {"window": 1.0, "hop": 0.5, "n_average": 3}),
     }

@@ -123,8 +123,8 @@ def add_live_parsers(sub: Any) -> None:
                          "ssvep-cca-lr; p300 fits p300-stream)")
     cp.add_argument("--param", type=parse_param, action="append", default=[],
                     metavar="KEY=VALUE", help="ssvep: detector parameter (JSON value), "
-                    "repeatable; ssvep-cca-lr defaults to window=2.0 (the self-paced "
-                    "configuration docs/self_paced.md evaluates)")
+                    "repeatable; ssvep-cca-lr defaults to window=2.0 accumulate=false "
+                    "(the self-paced configuration docs/self_paced.md evaluates)")
     cp.add_argument("--policy", default="evidence",
                     help="ssvep: selection policy plugin")
     cp.add_argument("--folds", type=int, default=4, help="folds of the cross-validation "

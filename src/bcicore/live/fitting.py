@@ -27,6 +27,7 @@ from ..errors import ValidationError
 from ..evaluation.selfpaced import nested_calibration
 from ..simulate.stream_users import DEFAULT_DETECTOR as SELF_PACED_DETECTOR
 from ..stream.recording import read_recording
+from ..stream.selector import check_evidence_counted_once
 from .calibrate import CalibrationProtocol, Trials, calibration_trials
 
 __all__ = ["CalibrationFit", "fit_calibration", "wilson_interval", "write_report",
@@ -129,6 +130,8 @@ def fit_calibration(folder, protocol: CalibrationProtocol, detector: str = DEFAU
     def make():
         return plugins.create("detector", detector, sfreq=sf, **params)
 
+    pol = plugins.create("selection", policy, **dict(policy_params or {}))
+    check_evidence_counted_once(make(), pol)  # before minutes of fitting, not after
     session = _Session(raw, trials.onsets, trials.freqs)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # convergence chatter of small calibrations
@@ -136,7 +139,6 @@ def fit_calibration(folder, protocol: CalibrationProtocol, detector: str = DEFAU
                                     tmax=protocol.duration)
         final = make().fit(*session.epochs(0.0, protocol.duration))
     rec, layout = nested[0]
-    pol = plugins.create("selection", policy, **dict(policy_params or {}))
     pol.fit([rec], [layout])
     # out-of-fold decisions at cue + w: accuracy vs window, and at the trial's end
     windows = np.arange(1.0, protocol.duration + 1e-9, 0.5)

@@ -33,7 +33,8 @@ from ..evaluation.trials import evaluate_trials
 from ..io.datasets import SSVEPSession
 from ..signal.filters import sosfilt_stateful
 
-__all__ = ["SyntheticSSVEPStream", "SplicedEEG", "ACCURACY_CURVE", "accuracy_at_snr",
+__all__ = ["SyntheticSSVEPStream", "SplicedEEG", "ACCURACY_CURVE", "SELF_PACED_PARAMS",
+           "accuracy_at_snr",
            "fit_accuracy_curve", "snr_for_accuracy", "measure_accuracy", "draw_users",
            "attention_session"]
 
@@ -389,6 +390,11 @@ def attention_session(stream, n_per_class: int = 8, duration: float = 5.0,
 # ---------------------------------------------------------------------------------------
 # per-user SNR
 
+#: The detector parameters of the self-paced configuration: one 2 s window, and no
+#: accumulation inside the detector, since the ``evidence`` policy on top accumulates the
+#: posteriors itself (the registered default accumulates them for the 4-class decision).
+SELF_PACED_PARAMS: dict = {"window": 2.0, "accumulate": False}
+
 #: Target-trial accuracy of the default detector (``ssvep-cca-lr``, 2 s window, fitted on
 #: one synthetic calibration session, scored pseudo-online at cue + 4 s on another) as a
 #: function of the SSVEP SNR of :class:`SyntheticSSVEPStream`: a logistic function of
@@ -400,7 +406,7 @@ def attention_session(stream, n_per_class: int = 8, duration: float = 5.0,
 #: accuracy.
 ACCURACY_CURVE: dict = {
     "detector": "ssvep-cca-lr",
-    "detector_params": {"window": 2.0},
+    "detector_params": dict(SELF_PACED_PARAMS),
     "lo": 0.329986,
     "mu": -2.726665,
     "scale": 0.223636,
@@ -462,7 +468,7 @@ def measure_accuracy(snr: float, n_users: int = 8, detector: str = "ssvep-cca-lr
     other's trials streamed in a shuffled order, each scored by the decision at cue + 4 s)
     and the accuracy over the target trials of both folds is returned per user.
     """
-    params = {"window": 2.0} if detector_params is None else dict(detector_params)
+    params = dict(SELF_PACED_PARAMS if detector_params is None else detector_params)
     seeds = np.random.SeedSequence(random_state).spawn(n_users)
     out = []
     for seed in seeds:

@@ -41,6 +41,7 @@ from ..stream.records import TrialLayout, check_rest_trials
 from ..stream.selector import StreamSelector
 from .attention import (
     ACCURACY_CURVE,
+    SELF_PACED_PARAMS,
     SplicedEEG,
     SyntheticSSVEPStream,
     attention_session,
@@ -52,7 +53,7 @@ __all__ = ["DEFAULT_DETECTOR", "DEFAULT_POLICY", "STREAM_USERS_CURVE", "calibrat
            "stimulus_confusion", "screen_stimuli_from_confusion", "StreamUsers"]
 
 #: The configuration evaluated in docs/self_paced.md.
-DEFAULT_DETECTOR: tuple[str, dict] = ("ssvep-cca-lr", {"window": 2.0})
+DEFAULT_DETECTOR: tuple[str, dict] = ("ssvep-cca-lr", dict(SELF_PACED_PARAMS))
 DEFAULT_POLICY: tuple[str, dict] = ("evidence", {})
 
 #: The accuracy curve the closed-loop studies draw their users' SNRs from: the one curve of

@@ -24,9 +24,11 @@ Pipeline of :class:`CalibratedCCASSVEP` (plugin ``"ssvep-cca-lr"``):
    surer; in the seconds after a gaze shift they straddle two states and hesitate while
    the short windows, which already hold only the new one, are sure: the decision comes as
    soon as the short windows' evidence suffices, and settles on the long windows later;
-6. optionally (``accumulate``) the evidence since the onset of the current attention
-   (:mod:`bcicore.ssvep.accumulate`), and (``handover``) a fast onset run that decides
-   until the accumulated run has lasted long enough to be the surer.
+6. by default (``accumulate``, ``handover``) the evidence since the onset of the current
+   attention (:mod:`bcicore.ssvep.accumulate`), with a fast onset run that decides until
+   the accumulated run has lasted long enough to be the surer: more seconds of looking
+   give a surer answer. Under a selection policy that accumulates the posteriors itself,
+   build the detector with ``accumulate=False`` (the dynamic window alone).
 
 Calibration streams the training epochs, concatenated in a seeded random order, through
 the very front-end used online and keeps, for each window length, the windows that lie
@@ -83,7 +85,9 @@ class CalibratedCCASSVEP(TDCCASSVEP):
     ridge, neighbours, quality
         As in :class:`TDCCASSVEP`.
     window : sequence of float
-        Window lengths in seconds (multiples of ``hop``), one classifier each.
+        Window lengths in seconds (multiples of ``hop``), one classifier each. The
+        default, with the short windows of 0.5 and 0.75 s, is the design chosen leave one
+        subject out on ssvep-exo (docs/ssvep.md).
     short : sequence of float, optional
         The short windows (a subset of ``window``), pooled apart from the long ones.
         None: those of at most 1.25 s. Empty (or every window short): pool every window.
@@ -131,7 +135,10 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         (:class:`~bcicore.ssvep.accumulate.OnsetAccumulator`): the mean, over the hops since
         a CUSUM test last detected a change of class, of the dynamic window's log
         posteriors; ``Decision.scores`` are then the normalised geometric mean of those
-        posteriors. Depends, by design, on the stream since ``reset()``.
+        posteriors. Depends, by design, on the stream since ``reset()``. On by default
+        (the 4-class decision); turn it off (``accumulate=False``) under a selection
+        policy that accumulates the posteriors itself (``evidence``), which would
+        otherwise count the same evidence twice.
     change_threshold : float
         CUSUM threshold in nats of the change detection (with ``accumulate``).
     handover : float, optional
@@ -141,11 +148,12 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         ``fast_threshold`` nats over the posteriors of the ``fast_short`` windows finds the
         onset sooner, and its decision averages over its hops the posteriors of the windows
         no longer than its run plus 0.5 s. None: the accumulated run always decides.
+        Ignored without ``accumulate``.
     fast_threshold : float
         CUSUM threshold in nats of the fast run (with ``handover``).
     fast_short : sequence of float, optional
         The windows of the fast run's onset test (a subset of ``window``). None: the
-        ``short`` windows of at most 1 s.
+        ``short`` windows of at most 1 s (the shortest window if none is).
     random_state : int
         Seed of the order in which calibration epochs are concatenated.
     """
@@ -154,15 +162,21 @@ class CalibratedCCASSVEP(TDCCASSVEP):
     scores_kind = "probability"
     _default_bands = ((5.0, 45.0), (6.0, 50.0), (14.0, 50.0), (22.0, 50.0), (8.0, 12.0))
 
+    @property
+    def accumulates_evidence(self) -> bool:
+        """Whether ``Decision.scores`` already hold the evidence of earlier hops (a
+        selection policy that sums them, such as ``evidence``, must not be put on top)."""
+        return bool(self.accumulate)
+
     def __init__(self, sfreq=256.0, freqs=(12.0, 15.0, 20.0),
-                 window=(1.0, 1.25, 1.5, 2.0, 3.0), hop=0.25, short=None,
+                 window=(0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0), hop=0.25, short=None,
                  switch_margin=0.025, n_harmonics=2, lags=(0, 1, 2, 3), subspace_lags=(0, 1),
                  bands=None, n_filters=1, n_components=8, features=FEATURE_GROUPS,
                  filter_band=(5.0, 45.0), filter_start=0.5, shrinkage=0.05, channels=None,
                  bipolar=None, notch=None, on_bad="raise", buffer_length=None, ridge=1e-6,
                  neighbours=(), Cs=(0.01,), calibrate=True, min_proba=0.6,
-                 adapt=False, adapt_prior=10.0, adapt_memory=None, accumulate=False,
-                 change_threshold=1.0, handover=None, fast_threshold=0.5, fast_short=None,
+                 adapt=False, adapt_prior=10.0, adapt_memory=None, accumulate=True,
+                 change_threshold=1.0, handover=1.5, fast_threshold=0.5, fast_short=None,
                  random_state=0, quality=None):
         self.sfreq = sfreq
         self.freqs = freqs
@@ -251,16 +265,12 @@ class CalibratedCCASSVEP(TDCCASSVEP):
     def _check_handover(self) -> None:
         check_number(self.handover, "handover", 0.0, allow_none=True)
         check_number(self.fast_threshold, "fast_threshold", 0.0, low_open=True)
-        if self.handover is not None and not self.accumulate:
-            raise ValidationError("handover", "None unless accumulate=True", self.handover)
         windows = np.asarray(self._windows_n) / self._sfreq
         short = windows[self._short]
-        fast = (short[short <= 1.0 + 1e-9].tolist() if self.fast_short is None else sorted(
-            check_numbers(self.fast_short, "fast_short", 0.0, low_open=True)))
-        if self.handover is not None and not fast:
-            raise ValidationError("fast_short", "at least one window (None: none of the "
-                                  f"short windows {short.tolist()} is at most 1 s)",
-                                  self.fast_short)
+        # None: the short windows of at most 1 s, or the shortest window if none is
+        fast = ((short[short <= 1.0 + 1e-9].tolist() or [float(windows.min())])
+                if self.fast_short is None else sorted(
+                    check_numbers(self.fast_short, "fast_short", 0.0, low_open=True)))
         if any(not np.isclose(windows, w).any() for w in fast):
             raise ValidationError("fast_short", f"lengths among window={windows.tolist()}",
                                   self.fast_short)

@@ -313,6 +313,9 @@ class EvidencePolicy(BaseSelectionPolicy):
 
     requires_fit = True
     curve_parameter = "threshold"
+    #: it sums the posteriors of successive decisions: a detector that already does
+    #: (``accumulates_evidence``) would have its evidence counted twice
+    accumulates_evidence = True
 
     def __init__(self, alphas=(0.35, 0.5, 0.7, 1.0), hazards=(0.01, 0.03, 0.1),
                  thresholds=THRESHOLDS, releases=(0.5,), refractory=1.0, rest_label=0.0,

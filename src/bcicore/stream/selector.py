@@ -22,7 +22,22 @@ from .._validation import check_int, check_positive
 from ..errors import ValidationError
 from ..protocols import Selection
 
-__all__ = ["AttentionSource", "StreamSelector"]
+__all__ = ["AttentionSource", "StreamSelector", "check_evidence_counted_once"]
+
+
+def check_evidence_counted_once(detector, policy) -> None:
+    """Refuse a policy that accumulates posteriors over a detector that already does.
+
+    Both mark it with ``accumulates_evidence`` (``ssvep-cca-lr`` with ``accumulate``, the
+    ``evidence`` policy): together they would count every hop's evidence twice, and the
+    policy's operating point, calibrated on one accumulation, would not hold.
+    """
+    if getattr(policy, "accumulates_evidence", False) \
+            and getattr(detector, "accumulates_evidence", False):
+        raise ValidationError(
+            "detector", f"a detector that does not accumulate evidence itself under the "
+            f"{type(policy).__name__}, which does (ssvep-cca-lr: accumulate=False)",
+            f"{type(detector).__name__} with accumulates_evidence=True")
 
 
 @runtime_checkable
@@ -148,6 +163,7 @@ class StreamSelector:
         except AttributeError:
             raise ValidationError("detector", "a fitted detector (classes_ set)",
                                   type(detector).__name__) from None
+        check_evidence_counted_once(detector, policy)
         known = classes[(classes != rest_label) & np.isfinite(classes)]
         unknown = [float(f) for f in freqs if not np.isclose(known, f, atol=1e-6).any()]
         if unknown:
