@@ -93,13 +93,20 @@ def parse_params(pairs: list[str]) -> dict:
     return dict(parse_param(pair) for pair in pairs)
 
 
+def detector_params(args) -> dict:
+    """The self-paced configuration of ``--detector``, overridden by ``--detector-param``."""
+    from bcicore.simulate.attention import self_paced_params
+
+    return {**self_paced_params(args.detector), **parse_params(args.detector_param)}
+
+
 def selector_factory(args, subject: int | None = None):
     """``make_selector(seed, day=1)`` for ``--eeg`` (None: the accuracy model)."""
     if args.eeg == "none":
         return None
     from bcicore.simulate.stream_users import StreamUsers
 
-    detector = (args.detector, parse_params(args.detector_param))
+    detector = (args.detector, detector_params(args))
     return StreamUsers(args.eeg, subject=subject, detector=detector,
                        policy=(args.policy, {}), data_path=exo_folder(args.data))
 
@@ -611,9 +618,10 @@ def main(argv=None) -> dict:
     parser.add_argument("--detector", default="ssvep-cca-lr",
                         help="streaming detector plugin name (--eeg synthetic|real)")
     parser.add_argument("--detector-param", action="append",
-                        default=["window=2.0", "accumulate=false"],
-                        help="detector parameter NAME=JSON (repeatable; default window=2.0 "
-                             "accumulate=false: the policy accumulates)")
+                        default=[],
+                        help="detector parameter NAME=JSON (repeatable), over the "
+                             "self-paced configuration (window=2.0, and accumulate=false "
+                             "where the detector has it: the policy accumulates)")
     parser.add_argument("--policy", default="evidence",
                         help="selection policy plugin name (--eeg synthetic|real)")
     parser.add_argument("--accuracy", type=float, default=0.775,
@@ -674,7 +682,7 @@ def main(argv=None) -> dict:
                         selection_time=args.selection_time)
     make = selector_factory(args) if args.eeg != "real" else None  # real: one per subject
     verification = (verify_users(make, list(seeds)[:args.verify_users], args.detector,
-                                 parse_params(args.detector_param))
+                                 detector_params(args))
                     if args.verify_users and args.eeg == "synthetic" else None)
     result = {
         **{k: v for k, v in main_study.items() if k != "results"},
@@ -683,7 +691,7 @@ def main(argv=None) -> dict:
                      if args.eeg == "none" else repr(make) if make is not None
                      else f"StreamUsers(real EEG, subjects {args.subjects})"),
         "eeg": args.eeg, "accuracy": args.accuracy, "selection_time": args.selection_time,
-        "detector": args.detector, "detector_params": parse_params(args.detector_param),
+        "detector": args.detector, "detector_params": detector_params(args),
         "policy": args.policy, "trials": args.trials, "seed": args.seed,
         "stream_selector": ({"hold": 1.0, "max_wait": 10.0, "blank": "rest", "max_blank": 3.0}
                             if args.eeg != "none" else None),

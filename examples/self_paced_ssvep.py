@@ -52,12 +52,12 @@ from bcicore.evaluation.selfpaced import (  # noqa: E402
 from bcicore.evaluation.split import leave_one_session_out  # noqa: E402
 from bcicore.io.datasets import EXO_FREQS, exo_subjects, load_ssvep_exo  # noqa: E402
 from bcicore.simulate.attention import (  # noqa: E402
-    SELF_PACED_PARAMS,
     SyntheticSSVEPStream,
     attention_session,
     draw_users,
     fit_accuracy_curve,
     measure_accuracy,
+    self_paced_params,
 )
 
 CURVES = {"evidence": (0.5, 0.7, 0.8, 0.9, 0.95, 0.98, 0.99, 0.995, 0.999),
@@ -76,7 +76,8 @@ parser.add_argument("--detector", default="ssvep-cca-lr",
                     help="detector plugin name (kind 'detector')")
 parser.add_argument("--detector-param", type=parse_param, action="append", default=None,
                     metavar="KEY=VALUE", help="detector parameter (JSON value), repeatable; "
-                    "default window=2.0 accumulate=false (the evidence policy accumulates)")
+                    "over the self-paced configuration: window=2.0, and accumulate=false "
+                    "where the detector has it (the evidence policy accumulates)")
 parser.add_argument("--policy", default="evidence", help="selection policy plugin evaluated")
 parser.add_argument("--baseline", default="dwell",
                     help="baseline selection policy plugin ('' for none)")
@@ -116,7 +117,8 @@ parser.add_argument("--verify-users", type=int, default=0,
 args, _ = parser.parse_known_args()
 args.out.mkdir(parents=True, exist_ok=True)
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-detector_params = dict(args.detector_param or SELF_PACED_PARAMS.items())
+# the self-paced configuration of the detector, with what --detector-param overrides
+detector_params = {**self_paced_params(args.detector), **dict(args.detector_param or [])}
 
 # %% [markdown]
 # ## (Optional) the synthetic users' accuracy curve

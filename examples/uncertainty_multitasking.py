@@ -116,6 +116,13 @@ def parse_params(pairs: list[str]) -> dict:
     return dict(parse_param(pair) for pair in pairs)
 
 
+def detector_params(args) -> dict:
+    """The self-paced configuration of ``--detector``, overridden by ``--detector-param``."""
+    from bcicore.simulate.attention import self_paced_params
+
+    return {**self_paced_params(args.detector), **parse_params(args.detector_param)}
+
+
 def closed_loop(results: list[dict]) -> dict:
     """What the stream selectors measured over both days of every user (training too)."""
     trials = [t for r in results for d in DAYS for t in r[d]]
@@ -276,9 +283,10 @@ def main(argv=None) -> dict:
     parser.add_argument("--detector", default="ssvep-cca-lr",
                         help="streaming detector plugin name (--eeg synthetic|real)")
     parser.add_argument("--detector-param", action="append",
-                        default=["window=2.0", "accumulate=false"],
-                        help="detector parameter NAME=JSON (repeatable; default window=2.0 "
-                             "accumulate=false: the policy accumulates)")
+                        default=[],
+                        help="detector parameter NAME=JSON (repeatable), over the "
+                             "self-paced configuration (window=2.0, and accumulate=false "
+                             "where the detector has it: the policy accumulates)")
     parser.add_argument("--policy", default="evidence",
                         help="selection policy plugin name (--eeg synthetic|real)")
     parser.add_argument("--accuracy", type=float, default=0.775,
@@ -295,7 +303,7 @@ def main(argv=None) -> dict:
         from bcicore.simulate.stream_users import StreamUsers
 
         make = StreamUsers(args.eeg, subject=args.subject if args.eeg == "real" else None,
-                           detector=(args.detector, parse_params(args.detector_param)),
+                           detector=(args.detector, detector_params(args)),
                            policy=(args.policy, {}), data_path=exo_folder(args.data))
     res = {learner: run_batch(study2_user, seeds, n_jobs=args.n_jobs, desc=learner,
                               learner=learner, accuracy=args.accuracy, make_selector=make)

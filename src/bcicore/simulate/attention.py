@@ -20,6 +20,7 @@ matches a target distribution (see ``ACCURACY_CURVE``).
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Sequence
 
@@ -34,7 +35,7 @@ from ..io.datasets import SSVEPSession
 from ..signal.filters import sosfilt_stateful
 
 __all__ = ["SyntheticSSVEPStream", "SplicedEEG", "ACCURACY_CURVE", "SELF_PACED_PARAMS",
-           "accuracy_at_snr",
+           "accuracy_at_snr", "self_paced_params",
            "fit_accuracy_curve", "snr_for_accuracy", "measure_accuracy", "draw_users",
            "attention_session"]
 
@@ -394,6 +395,14 @@ def attention_session(stream, n_per_class: int = 8, duration: float = 5.0,
 #: accumulation inside the detector, since the ``evidence`` policy on top accumulates the
 #: posteriors itself (the registered default accumulates them for the 4-class decision).
 SELF_PACED_PARAMS: dict = {"window": 2.0, "accumulate": False}
+
+
+def self_paced_params(detector: str = "ssvep-cca-lr") -> dict:
+    """The self-paced configuration for a detector plugin: :data:`SELF_PACED_PARAMS` for
+    one that can accumulate evidence itself (an ``accumulate`` parameter), else the 2 s
+    window alone (``ssvep-tdcca``, ``ssvep-welch`` take no ``accumulate``)."""
+    accepts = inspect.signature(plugins.get_factory("detector", detector)).parameters
+    return dict(SELF_PACED_PARAMS) if "accumulate" in accepts else {"window": 2.0}
 
 #: Target-trial accuracy of the default detector (``ssvep-cca-lr``, 2 s window, fitted on
 #: one synthetic calibration session, scored pseudo-online at cue + 4 s on another) as a
