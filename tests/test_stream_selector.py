@@ -12,7 +12,7 @@ from bcicore.errors import ValidationError
 from bcicore.evaluation.selfpaced import nested_calibration
 from bcicore.protocols import Selection, Selector
 from bcicore.simulate.attention import SplicedEEG, SyntheticSSVEPStream, attention_session
-from bcicore.stream.selector import AttentionSource, StreamSelector
+from bcicore.stream.selector import AttentionSource, StreamSelector, check_evidence_counted_once
 
 FREQS = (13.0, 17.0, 21.0)
 
@@ -175,3 +175,16 @@ def test_ready_made_synthetic_user_is_calibrated_then_streams_new_noise():
     assert not np.allclose(xa, xc)  # same user, other noise
     got, _ = _attempt(a, 2)
     assert got is not None and got.index == 2
+
+
+@pytest.mark.parametrize("name", ["ssvep-cca-lr", "ssvep-tdcca", "ssvep-welch"])
+def test_the_self_paced_configuration_counts_the_evidence_once(name, calibrated):
+    # what the examples and the simulated users build under the evidence policy
+    from bcicore.simulate.attention import SELF_PACED_PARAMS, self_paced_params
+
+    params = self_paced_params(name)
+    assert params["window"] == 2.0
+    assert params == (SELF_PACED_PARAMS if name == "ssvep-cca-lr" else {"window": 2.0})
+    detector = plugins.create("detector", name, sfreq=256.0, freqs=FREQS, **params)
+    assert not getattr(detector, "accumulates_evidence", False)
+    check_evidence_counted_once(detector, calibrated[1])  # does not raise
