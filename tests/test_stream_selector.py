@@ -188,3 +188,12 @@ def test_the_self_paced_configuration_counts_the_evidence_once(name, calibrated)
     detector = plugins.create("detector", name, sfreq=256.0, freqs=FREQS, **params)
     assert not getattr(detector, "accumulates_evidence", False)
     check_evidence_counted_once(detector, calibrated[1])  # does not raise
+
+
+def test_measure_accuracy_builds_the_self_paced_configuration_of_its_detector():
+    # without detector_params, a detector without `accumulate` gets the 2 s window alone
+    from bcicore.simulate.attention import measure_accuracy
+
+    acc = measure_accuracy(0.8, n_users=1, detector="ssvep-tdcca", n_per_class=2,
+                           random_state=0)
+    assert acc.shape == (1,) and 0.0 <= acc[0] <= 1.0

@@ -404,7 +404,9 @@ def self_paced_params(detector: str = "ssvep-cca-lr") -> dict:
     accepts = inspect.signature(plugins.get_factory("detector", detector)).parameters
     return dict(SELF_PACED_PARAMS) if "accumulate" in accepts else {"window": 2.0}
 
-#: Target-trial accuracy of the default detector (``ssvep-cca-lr``, 2 s window, fitted on
+
+#: Target-trial accuracy of the self-paced configuration (``ssvep-cca-lr``,
+#: :data:`SELF_PACED_PARAMS`: one 2 s window, no accumulation in the detector; fitted on
 #: one synthetic calibration session, scored pseudo-online at cue + 4 s on another) as a
 #: function of the SSVEP SNR of :class:`SyntheticSSVEPStream`: a logistic function of
 #: log SNR, ``lo + (1 - lo) / (1 + exp(-(log(snr) - mu) / scale))``, fitted by least
@@ -477,7 +479,8 @@ def measure_accuracy(snr: float, n_users: int = 8, detector: str = "ssvep-cca-lr
     other's trials streamed in a shuffled order, each scored by the decision at cue + 4 s)
     and the accuracy over the target trials of both folds is returned per user.
     """
-    params = dict(SELF_PACED_PARAMS if detector_params is None else detector_params)
+    params = (self_paced_params(detector) if detector_params is None
+              else dict(detector_params))
     seeds = np.random.SeedSequence(random_state).spawn(n_users)
     out = []
     for seed in seeds:
