@@ -48,6 +48,8 @@ from bcicore.io.datasets import EXO_FREQS, load_ssvep_exo  # noqa: E402
 from bcicore.simulate import ssvep_session  # noqa: E402
 
 SCORE_AT = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
+#: The windows of the dynamic window alone (the default until Dec 25).
+PREVIOUS_WINDOWS = [1.0, 1.25, 1.5, 2.0, 3.0]
 DETECTORS = {
     # name: (plugin, parameters, training-free?)
     "seed FFT (Oz)": ("ssvep-welch", {"channels": [0]}, True),
@@ -57,15 +59,15 @@ DETECTORS = {
     # subject out below); the two others are the earlier defaults, written out
     "CCA + LR (calibrated)": ("ssvep-cca-lr", {}, False),
     "CCA + LR, dynamic window (default until Dec 25)":
-        ("ssvep-cca-lr", {"window": [1.0, 1.25, 1.5, 2.0, 3.0], "accumulate": False}, False),
+        ("ssvep-cca-lr", {"window": PREVIOUS_WINDOWS, "accumulate": False}, False),
     "CCA + LR, evidence since onset":
-        ("ssvep-cca-lr", {"window": [1.0, 1.25, 1.5, 2.0, 3.0], "handover": None}, False),
+        ("ssvep-cca-lr", {"window": PREVIOUS_WINDOWS, "handover": None}, False),
 }
 #: The default windows with 0.5 and 0.75 s ones added.
 SHORT_FROM_05 = [0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0]
 #: The dynamic window alone (the default until Dec 25), which every variant below starts
 #: from: what a variant does not set is this, whatever the registered default becomes.
-DYNAMIC = {"window": [1.0, 1.25, 1.5, 2.0, 3.0], "accumulate": False, "handover": None}
+DYNAMIC = {"window": PREVIOUS_WINDOWS, "accumulate": False, "handover": None}
 #: Calibrated design variants (4 classes), every one through the same protocol.
 VARIANTS_4 = {
     "previous ssvep-cca-lr: channels' TD-CCA, one 4 s window, C by CV in 0.01..10":
