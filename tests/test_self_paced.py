@@ -8,7 +8,12 @@ import pytest
 
 import bcicore.plugins as plugins
 from bcicore.errors import ValidationError
-from bcicore.evaluation.selfpaced import evaluate_session, nested_calibration
+from bcicore.evaluation.selfpaced import (
+    evaluate_session,
+    nested_calibration,
+    score_streams,
+    session_streams,
+)
 from bcicore.protocols import Decision
 from bcicore.simulate.attention import SyntheticSSVEPStream, attention_session
 from bcicore.stream.records import DecisionRecord, SelfPacedScore, TrialLayout, score_selections
@@ -92,7 +97,9 @@ def _sessions(snr=0.6, n_per_class=4, seed=0):
 
 
 def _detector():
-    return plugins.create("detector", "ssvep-cca-lr", sfreq=256.0, freqs=FREQS, window=2.0)
+    # the self-paced configuration: the evidence policy accumulates, not the detector
+    return plugins.create("detector", "ssvep-cca-lr", sfreq=256.0, freqs=FREQS, window=2.0,
+                          accumulate=False)
 
 
 def test_nested_calibration_covers_every_trial_with_out_of_fold_decisions():
@@ -123,6 +130,27 @@ def test_evaluate_session_on_clear_synthetic_ssvep_reaches_high_success():
     assert res.score.false_per_min <= 3.0
     assert set(res.operating_point) == {"alpha", "hazard", "threshold", "release"}
     assert [v for v, _ in res.curve] == [0.7, 0.99]
+
+
+def test_an_accumulating_detector_under_the_evidence_policy_is_refused():
+    # the policy sums the posteriors: refused before any stream is computed
+    train, test = _sessions()
+
+    def accumulating():
+        return plugins.create("detector", "ssvep-cca-lr", sfreq=256.0, freqs=FREQS,
+                              window=2.0)
+
+    with pytest.raises(ValidationError, match="detector.*accumulate=False"):
+        evaluate_session(accumulating, lambda: plugins.create("selection", "evidence"),
+                         [train], test)
+    # streams computed apart and scored later: refused when scored
+    streams = session_streams(accumulating, [train], test, n_folds=2)
+    assert streams.accumulates_evidence
+    with pytest.raises(ValidationError, match="detector.*accumulate=False"):
+        score_streams(streams, lambda: plugins.create("selection", "evidence"))
+    # the dwell policy counts confident decisions, it does not sum them: allowed
+    evaluate_session(accumulating, lambda: plugins.create("selection", "dwell"),
+                     [train], test, n_folds=2)
 
 
 def test_a_recording_without_rest_trials_is_named():

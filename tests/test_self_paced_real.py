@@ -51,8 +51,9 @@ def test_real_eeg_user_selects_from_spliced_held_out_sessions(ssvep_exo_path):
 
 
 def _detector():
+    # the self-paced configuration: the evidence policy accumulates, not the detector
     return plugins.create("detector", "ssvep-cca-lr", sfreq=256.0, freqs=EXO_FREQS,
-                          window=2.0)
+                          window=2.0, accumulate=False)
 
 
 def _evidence(**params):

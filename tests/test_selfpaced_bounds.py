@@ -299,7 +299,7 @@ def test_adapted_rest_trials_leave_the_score():
 
     def detector():
         return plugins.create("detector", "ssvep-cca-lr", sfreq=256.0,
-                              freqs=(13.0, 17.0, 21.0), window=2.0)
+                              freqs=(13.0, 17.0, 21.0), window=2.0, accumulate=False)
 
     streams = session_streams(detector, [train], test, n_folds=2)
     plain = score_streams(streams, lambda: plugins.create("selection", "evidence"))

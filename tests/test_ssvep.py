@@ -382,7 +382,8 @@ def test_dynamic_window_decides_sooner_after_a_gaze_shift(epochs):
     X, y = epochs
     x = np.concatenate([ssvep_eeg(13.0, 8.0, SF, 8, snr=0.6, random_state=27),
                         ssvep_eeg(21.0, 8.0, SF, 8, snr=0.6, random_state=28)], axis=1)
-    dynamic = stream(make("ssvep-cca-lr").fit(X, y), x)
+    dynamic = stream(make("ssvep-cca-lr", window=(1.0, 1.25, 1.5, 2.0, 3.0),
+                          accumulate=False).fit(X, y), x)
     long_only = stream(make("ssvep-cca-lr", window=(3.0,), short=()).fit(X, y), x)
     assert _first_at(dynamic, 21.0, 8.0) <= _first_at(long_only, 21.0, 8.0) - 0.5
     for out in (dynamic, long_only):  # both settle on the right target

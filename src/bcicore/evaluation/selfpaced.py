@@ -40,6 +40,7 @@ from ..stream.records import (
     check_rest_trials,
     score_selections,
 )
+from ..stream.selector import check_evidence_counted_once
 from .split import leave_one_session_out
 
 __all__ = ["record_decisions", "nested_calibration", "SessionResult", "SessionStreams",
@@ -190,6 +191,9 @@ class SessionStreams:
         The whole held-out session through the detector fitted on every training epoch.
     layout : TrialLayout
         The held-out session's trials (used for scoring only).
+    accumulates_evidence : bool
+        The detector's scores already hold the evidence of earlier hops: a policy that
+        sums them (``evidence``) is refused by :func:`score_streams`.
     """
 
     subject: int
@@ -197,6 +201,7 @@ class SessionStreams:
     calibration: list
     record: DecisionRecord
     layout: TrialLayout
+    accumulates_evidence: bool = False
 
 
 def session_streams(make_detector: Callable[[], Any], train: Sequence, test,
@@ -214,7 +219,8 @@ def session_streams(make_detector: Callable[[], Any], train: Sequence, test,
     detector = make_detector().fit(np.concatenate(X), np.concatenate(y))
     record = record_decisions(detector, test.data, test.sfreq, chunk)
     return SessionStreams(int(test.subject if subject is None else subject),
-                          int(test.session), calibration, record, layout)
+                          int(test.session), calibration, record, layout,
+                          bool(getattr(detector, "accumulates_evidence", False)))
 
 
 def _known_rest(streams: SessionStreams, n_trials: int):
@@ -251,6 +257,7 @@ def score_streams(streams: SessionStreams, make_policy: Callable[[], Any], curve
     """
     check_int(adapt_rest_trials, "adapt_rest_trials", 0)
     policy = make_policy()
+    check_evidence_counted_once(streams, policy)
     policy.fit(*zip(*streams.calibration))
     layout = streams.layout
     if adapt_rest_trials:
@@ -302,6 +309,8 @@ def evaluate_session(make_detector: Callable[[], Any], make_policy, train: Seque
     single = not isinstance(make_policy, Mapping)
     makers = {"policy": make_policy} if single else dict(make_policy)
     curves = {"policy": curve} if single else dict(curve or {})
+    for make in makers.values():  # before the streams are computed, not after
+        check_evidence_counted_once(make_detector(), make())
     streams = session_streams(make_detector, train, test, n_folds, chunk, subject)
     out = {name: score_streams(streams, make, curves.get(name))
            for name, make in makers.items()}

@@ -38,7 +38,7 @@ from ..errors import ValidationError
 from ..evaluation.selfpaced import nested_calibration
 from ..io.datasets import load_ssvep_exo
 from ..stream.records import TrialLayout, check_rest_trials
-from ..stream.selector import StreamSelector
+from ..stream.selector import StreamSelector, check_evidence_counted_once
 from .attention import (
     ACCURACY_CURVE,
     SELF_PACED_PARAMS,
@@ -93,6 +93,7 @@ def calibrate(sessions: Sequence, freqs, sfreq: float = 256.0,
     """
     make = _detector_factory(detector, freqs, sfreq)
     pol = plugins.create("selection", policy[0], **policy[1])
+    check_evidence_counted_once(make(), pol)
     records, layouts = zip(*nested_calibration(make, list(sessions), n_folds=n_folds,
                                                tmax=duration))
     pol.fit(records, layouts)
