@@ -260,6 +260,50 @@ def _p300_calibration(d: dict):
                     for r in d["calibration_s"]]
 
 
+# -- p300_calibration_size.json (examples/p300_calibration_size.py) --------------------
+
+
+@view("p300_calibration_size.json", "curve")
+def _p300_calibration_size(d: dict):
+    curves = d["curves"]
+    sizes = sorted({n for per in curves.values() for r in per.values() for n in r["sizes"]})
+    header = ["classifier", "subject", *[f"{n} char." for n in sizes],
+              "gain of the last doubling", f"AUC {d['target']:g} needs at least"]
+    rows = []
+    for name, per in curves.items():
+        for subject, r in per.items():
+            auc = dict(zip(r["sizes"], r["auc"], strict=True))
+            need = r["characters_for_target"]
+            needs = ("reached" if need <= r["sizes"][-1] else "never (no gain)"
+                     if math.isinf(need) else
+                     f"{math.ceil(need)} characters "
+                     f"({math.ceil(need) * r['flashes_per_character']:.0f} flashes)")
+            rows.append([f"`{name}`", subject,
+                         *[fmt(auc[n], 4) if n in auc else "" for n in sizes],
+                         f"{r['gain_per_doubling']:+.4f}", needs])
+        n = _common_calibration(per.values(), d["target"])
+        rows.append([f"`{name}`", f"**mean of {len(per)}**",
+                     *[fmt(math.fsum(r["auc"][r["sizes"].index(s)] for r in per.values())
+                           / len(per), 4) if all(s in r["sizes"] for r in per.values())
+                       else "" for s in sizes], "",
+                     f"**{n} characters each**" if n is not None else "never"])
+    return header, rows
+
+
+def _common_calibration(rows, target: float, limit: int = 100_000) -> int | None:
+    """The fewest characters ``n``, the same for every subject, at which the mean over
+    the subjects of the optimistic extrapolation (each subject's last gain per doubling
+    kept for every further doubling, capped at 1) reaches ``target``."""
+    rows = list(rows)
+    start = max(r["sizes"][-1] for r in rows)
+    for n in range(start, limit):
+        mean = math.fsum(min(1.0, r["auc"][-1] + max(r["gain_per_doubling"], 0.0)
+                             * math.log2(n / r["sizes"][-1])) for r in rows) / len(rows)
+        if mean >= target:
+            return n
+    return None
+
+
 # -- learners_*.json (benchmarks/test_bench_learners.py, examples/pbd_gmr_lasa.py) ------
 
 

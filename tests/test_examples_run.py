@@ -15,6 +15,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 @pytest.mark.parametrize("script, extra", [
     ("menu_simulated_users.py", ["--runs", "20"]),
     ("p300_evaluation.py", []),
+    ("p300_calibration_size.py", []),
 ])
 def test_example_runs_without_data_and_writes_pngs(script, extra, tmp_path):
     empty = tmp_path / "no-data"

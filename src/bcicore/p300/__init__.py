@@ -9,6 +9,7 @@ Plugins (listed in :data:`bcicore.plugins.BUILTINS`): ``classifier:p300-seed``,
 from ..io.epochs import character_groups, epochs_from_events, flash_onsets
 from .adapters import EpochsFromFlat
 from .calibration import CalibratedP300, ScoreLikelihoods
+from .calibration_size import CalibrationSizeCurve, auc_by_calibration_size
 from .classifier import (
     P300Classifier,
     SpatioTemporalLDAClassifier,
@@ -36,6 +37,7 @@ from .xdawn import TangentSpace, Xdawn, XdawnCovariances
 __all__ = [
     "ArtifactEditor",
     "CalibratedP300",
+    "CalibrationSizeCurve",
     "ChannelMeanRemoval",
     "EpochsFromFlat",
     "FourierBandpass",
@@ -56,6 +58,7 @@ __all__ = [
     "XdawnCovariances",
     "XdawnLDAClassifier",
     "XdawnTangentSpaceClassifier",
+    "auc_by_calibration_size",
     "causal_bandpass",
     "character_groups",
     "epochs_from_events",
