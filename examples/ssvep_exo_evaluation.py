@@ -55,19 +55,24 @@ DETECTORS = {
     "seed FFT (Oz)": ("ssvep-welch", {"channels": [0]}, True),
     "seed FFT (8 ch)": ("ssvep-welch", {}, True),
     "TD-CCA": ("ssvep-tdcca", {}, True),
-    # the registered default since Dec 25: the hand-over (the design chosen leave one
-    # subject out below); the two others are the earlier defaults, written out
+    # the registered default: the hand-over with a change to rest that needs twice the
+    # evidence (the design chosen leave one subject out below); the others are the
+    # earlier defaults and the plain accumulation, written out
     "CCA + LR (calibrated)": ("ssvep-cca-lr", {}, False),
+    "CCA + LR, hand-over without the rest factor (default on Dec 25)":
+        ("ssvep-cca-lr", {"rest_factor": 1.0}, False),
     "CCA + LR, dynamic window (default until Dec 25)":
         ("ssvep-cca-lr", {"window": PREVIOUS_WINDOWS, "accumulate": False}, False),
     "CCA + LR, evidence since onset":
-        ("ssvep-cca-lr", {"window": PREVIOUS_WINDOWS, "handover": None}, False),
+        ("ssvep-cca-lr", {"window": PREVIOUS_WINDOWS, "handover": None, "rest_factor": 1.0},
+         False),
 }
 #: The default windows with 0.5 and 0.75 s ones added.
 SHORT_FROM_05 = [0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0]
 #: The dynamic window alone (the default until Dec 25), which every variant below starts
 #: from: what a variant does not set is this, whatever the registered default becomes.
-DYNAMIC = {"window": PREVIOUS_WINDOWS, "accumulate": False, "handover": None}
+DYNAMIC = {"window": PREVIOUS_WINDOWS, "accumulate": False, "handover": None,
+           "rest_factor": 1.0}
 #: Calibrated design variants (4 classes), every one through the same protocol.
 VARIANTS_4 = {
     "previous ssvep-cca-lr: channels' TD-CCA, one 4 s window, C by CV in 0.01..10":
@@ -115,6 +120,11 @@ VARIANTS_4 = {
     **{f"fast onset, handing over to the 1-nat accumulation after {h:g} s":
        {"window": SHORT_FROM_05, "short": [0.5, 0.75, 1.0, 1.25], "accumulate": True,
         "handover": h} for h in (1.5, 2.0, 2.5)},
+    # a change from a target to rest needs this many times the evidence, in both runs
+    # (rest is the absence of an SSVEP: a response that weakens on a long look favours it)
+    **{f"fast onset, hand-over after 1.5 s, a change to rest needs {f:g} times the evidence":
+       {"window": SHORT_FROM_05, "short": [0.5, 0.75, 1.0, 1.25], "accumulate": True,
+        "handover": 1.5, "rest_factor": f} for f in (1.5, 2.0, 3.0)},
 }
 VARIANTS_4 = {label: {**DYNAMIC, **params} for label, params in VARIANTS_4.items()}
 #: Cross-session adaptation, measured as pairs (without, with) on every subject.

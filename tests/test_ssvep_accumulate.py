@@ -20,10 +20,10 @@ FREQS = (13.0, 17.0, 21.0)
 SF = 256.0
 
 
-def _reference(lp: np.ndarray, threshold: float):
+def _reference(lp: np.ndarray, threshold: float, rest=None, rest_factor=1.0):
     """Plain re-statement: CUSUM with start indices; the run's log posteriors summed by
-    slicing. Returns the mean log posterior of the run, its onset and its class at every
-    hop."""
+    slicing; a change from a target to ``rest`` needs ``rest_factor * threshold``. Returns
+    the mean log posterior of the run, its onset and its class at every hop."""
     n, k = lp.shape
     c = int(np.argmax(lp[0]))
     g, start, onset = np.zeros(k), np.zeros(k, dtype=int), 0
@@ -33,8 +33,11 @@ def _reference(lp: np.ndarray, threshold: float):
         zero = g <= 0
         zero[c] = True
         g[zero], start[zero] = 0.0, i + 1
-        best = int(np.argmax(g))
-        if g[best] > threshold:
+        needs = np.full(k, threshold)
+        if rest is not None and c != rest:
+            needs[rest] = threshold * rest_factor
+        best = int(np.argmax(g - needs))
+        if g[best] > needs[best]:
             c, onset = best, int(start[best])
             g[:], start[:] = 0.0, i + 1
         means[i] = lp[onset : i + 1].sum(axis=0) / (i + 1 - onset)
@@ -48,13 +51,14 @@ def _log_posteriors(n: int, k: int, seed: int) -> np.ndarray:
     return z - np.log(np.exp(z).sum(axis=1, keepdims=True))
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(n=st.integers(1, 120), k=st.integers(2, 5), seed=st.integers(0, 10_000),
-       threshold=st.sampled_from([0.1, 0.5, 1.0, 3.0, 10.0]))
-def test_accumulator_matches_the_plain_reference(n, k, seed, threshold):
+       threshold=st.sampled_from([0.1, 0.5, 1.0, 3.0, 10.0]),
+       rest=st.sampled_from([None, 0, 1]), rest_factor=st.sampled_from([0.5, 1.0, 2.0, 4.0]))
+def test_accumulator_matches_the_plain_reference(n, k, seed, threshold, rest, rest_factor):
     lp = _log_posteriors(n, k, seed)
-    acc = OnsetAccumulator(k, threshold)
-    means, onsets, _ = _reference(lp, threshold)
+    acc = OnsetAccumulator(k, threshold, rest, rest_factor)
+    means, onsets, _ = _reference(lp, threshold, rest, rest_factor)
     for i in range(n):
         np.testing.assert_allclose(acc.update(lp[i]), means[i], rtol=0, atol=1e-10)
         assert acc.n_hops == i + 1 - onsets[i]
@@ -94,11 +98,41 @@ def test_a_higher_threshold_switches_later_and_a_hesitant_hop_does_not_switch():
     assert switch_hop(0.75) < switch_hop(3.0) < switch_hop(8.0)
 
 
+def test_a_change_to_rest_needs_rest_factor_times_the_evidence():
+    # a run on target 1, then 0.45 nats per hop for rest (0) or for target 2
+    run = np.log(np.array([0.25, 0.5, 0.25]))
+
+    def towards(k):
+        lp = np.log(np.full(3, 0.25))
+        lp[k] += 0.45
+        return lp - np.log(np.exp(lp).sum())
+
+    def change_hop(k, factor, start=run):
+        acc = OnsetAccumulator(3, threshold=1.0, rest=0, rest_factor=factor)
+        for _ in range(20):
+            acc.update(start)
+        first = acc.current
+        hop = next(i for i in range(1, 50) if (acc.update(towards(k)), acc.current)[1] != first)
+        assert acc.current == k
+        return hop
+
+    assert change_hop(0, 1.0) == 3  # 1.35 nats > 1
+    assert change_hop(0, 2.0) == 5  # 2.25 > 2
+    assert change_hop(0, 4.0) == 9  # 4.05 > 4
+    # between targets, and from rest to a target, the threshold is unchanged
+    assert change_hop(2, 1.0) == change_hop(2, 4.0) == 3
+    rest_run = np.log(np.array([0.5, 0.25, 0.25]))
+    assert change_hop(1, 4.0, start=rest_run) == 3
+
+
 @pytest.mark.parametrize("kwargs, argument", [
     ({"threshold": 0.0}, "change_threshold"), ({"threshold": -1.0}, "change_threshold"),
     ({"threshold": float("nan")}, "change_threshold"), ({"threshold": "1"}, "change_threshold"),
     ({"threshold": True}, "change_threshold"), ({"n_classes": 1}, "n_classes"),
-    ({"n_classes": 2.5}, "n_classes"),
+    ({"n_classes": 2.5}, "n_classes"), ({"rest": 3}, "rest"), ({"rest": -1}, "rest"),
+    ({"rest": "0"}, "rest"), ({"rest": 0.0}, "rest"), ({"rest_factor": 0.0}, "rest_factor"),
+    ({"rest_factor": -2.0}, "rest_factor"), ({"rest_factor": float("nan")}, "rest_factor"),
+    ({"rest_factor": "2"}, "rest_factor"), ({"rest_factor": True}, "rest_factor"),
 ])
 def test_accumulator_bad_parameters_raise_naming_the_argument(kwargs, argument):
     args = {"n_classes": 3, "threshold": 1.0, **kwargs}
@@ -113,8 +147,10 @@ def epochs():
     return ssvep_session(FREQS, n_per_class=6, snr=0.6, random_state=1).epochs(0.0, 5.0)
 
 
-#: The dynamic window alone (the default until Dec 25), which the accumulation wraps.
-DYNAMIC = {"window": [1.0, 1.25, 1.5, 2.0, 3.0], "accumulate": False, "handover": None}
+#: The dynamic window alone (the default until Dec 25), which the accumulation wraps
+#: (with a change to rest as easy as any other, unless a test sets ``rest_factor``).
+DYNAMIC = {"window": [1.0, 1.25, 1.5, 2.0, 3.0], "accumulate": False, "handover": None,
+           "rest_factor": 1.0}
 
 
 def make(**kw):
@@ -156,14 +192,18 @@ def test_accumulated_decisions_do_not_depend_on_chunking(fitted):
     assert_chunk_independent(fitted, x)
 
 
-@pytest.mark.parametrize("threshold", [0.5, 4.0])
-def test_accumulated_decisions_are_the_accumulator_of_the_dynamic_window(epochs, threshold):
-    # the detector feeds the dynamic window's posteriors of every hop to the accumulator
+@pytest.mark.parametrize("threshold, rest_factor", [(0.5, 1.0), (4.0, 1.0), (1.0, 2.0)])
+def test_accumulated_decisions_are_the_accumulator_of_the_dynamic_window(epochs, threshold,
+                                                                         rest_factor):
+    # the detector feeds the dynamic window's posteriors of every hop to the accumulator;
+    # rest is the first class (classes_[0] is None)
     x = np.concatenate([ssvep_eeg(13.0, 8.0, SF, 8, snr=0.15, random_state=42),
                         ssvep_eeg(21.0, 8.0, SF, 8, snr=0.15, random_state=43)], axis=1)
     plain = stream(make().fit(*epochs), x)
-    acc = stream(make(accumulate=True, change_threshold=threshold).fit(*epochs), x)
-    reference = OnsetAccumulator(4, threshold)
+    det = make(accumulate=True, change_threshold=threshold, rest_factor=rest_factor)
+    acc = stream(det.fit(*epochs), x)
+    assert det.classes_[0] is None
+    reference = OnsetAccumulator(4, threshold, rest=0, rest_factor=rest_factor)
     changed = 0
     for p, a in zip(plain, acc):
         mean = reference.update(np.log(p.scores))
@@ -211,6 +251,8 @@ def test_without_accumulation_the_decisions_are_those_of_the_dynamic_window(epoc
     ({"change_threshold": -2.0}, "change_threshold"),
     ({"change_threshold": float("inf")}, "change_threshold"),
     ({"change_threshold": "1"}, "change_threshold"),
+    ({"rest_factor": 0.0}, "rest_factor"), ({"rest_factor": "2"}, "rest_factor"),
+    ({"rest_factor": float("nan")}, "rest_factor"),
 ])
 def test_calibrated_accumulation_bad_parameters_raise_naming_the_argument(kwargs, argument,
                                                                           epochs):
@@ -340,11 +382,55 @@ def test_the_default_is_the_handover_after_one_and_a_half_seconds(epochs):
     params = default.get_params()
     assert list(params["window"]) == HANDOVER_WINDOWS and params["short"] is None
     assert params["accumulate"] is True and params["handover"] == 1.5
+    assert params["rest_factor"] == 2.0
     assert default.accumulates_evidence
-    x = gaze_shift(0.3)
+    x = np.concatenate([gaze_shift(0.3), ssvep_eeg(None, 8.0, SF, 8, random_state=7)], axis=1)
     a = stream(default.fit(*epochs), x)
-    b = stream(make_handover(handover=1.5).fit(*epochs), x)
+    b = stream(make_handover(handover=1.5, rest_factor=2.0).fit(*epochs), x)
     np.testing.assert_array_equal([d.scores for d in a], [d.scores for d in b])
+    # both runs of the hand-over ask rest (classes_[0]) for twice the evidence
+    assert default.classes_[0] is None
+    for run in (default._handover.slow, default._handover.fast):
+        assert run.rest == 0 and run.rest_factor == 2.0
+
+
+def test_without_a_rest_class_no_change_is_made_harder(epochs):
+    X, y = epochs
+    targets = y != 0.0
+    det = make_handover(handover=1.5, rest_factor=4.0).fit(X[targets], y[targets])
+    assert None not in list(det.classes_)
+    assert det._handover.slow.rest is None and det._handover.fast.rest is None
+    x = gaze_shift(0.3)
+    a = stream(det, x)
+    b = stream(make_handover(handover=1.5).fit(X[targets], y[targets]), x)
+    np.testing.assert_array_equal([d.scores for d in a], [d.scores for d in b])
+
+
+def test_a_decoder_stored_before_rest_factor_loads_with_its_old_behaviour(epochs, tmp_path):
+    det = make_handover(handover=1.5, rest_factor=1.0).fit(*epochs)
+    names = [f"O{i}" for i in range(epochs[0].shape[1])]
+    save_decoder(det, tmp_path / "decoder", ch_names=names)
+    path = tmp_path / "decoder.json"
+    stored = json.loads(path.read_text())
+
+    def drop(node):  # the JSON as a version without the parameter wrote it
+        if isinstance(node, dict):
+            node.pop("rest_factor", None)
+            for v in node.values():
+                drop(v)
+        elif isinstance(node, list):
+            for v in node:
+                drop(v)
+
+    assert '"rest_factor": 1.0' in json.dumps(stored)
+    drop(stored)
+    assert "rest_factor" not in json.dumps(stored)
+    path.write_text(json.dumps(stored))
+    loaded = load_decoder(tmp_path / "decoder").detector
+    assert loaded.rest_factor == 1.0  # not the new default
+    x = np.concatenate([gaze_shift(0.3), ssvep_eeg(None, 8.0, SF, 8, random_state=7)], axis=1)
+    np.testing.assert_array_equal([d.scores for d in stream(loaded, x)],
+                                  [d.scores for d in stream(det, x)])
 
 
 def test_without_accumulation_the_handover_is_ignored(epochs):

@@ -67,6 +67,12 @@ POLICY_FORMAT = "bcicore.policy/1"
 
 _ATTR = re.compile(r"^[A-Za-z][A-Za-z0-9_]*_$")  # a learned attribute, never a dunder
 _P300 = "p300-stream"
+#: Parameters added to a detector after decoders were stored without them, with the value
+#: that reproduces those decoders' behaviour (the default may have changed since): a
+#: stored decoder makes the decisions it made when it was saved.
+ADDED_PARAMS: dict[str, dict[str, Any]] = {
+    "ssvep-cca-lr": {"rest_factor": 1.0},  # Dec 25; the default became 2.0
+}
 
 
 @dataclass(frozen=True)
@@ -362,7 +368,7 @@ def _build(state: dict, arrays: dict, where: str):
         p = dict(params)
         grid = CommandGrid(p.pop("grid"))
         return factory(classifier=clf, grid=grid, **p)
-    det = factory(**_tuples(params))
+    det = factory(**{**ADDED_PARAMS.get(name, {}), **_tuples(params)})
     _restore_learned(det, _get(state, "learned", dict, where), arrays, where)
     if hasattr(det, "reset"):
         det.reset()

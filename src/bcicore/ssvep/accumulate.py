@@ -10,12 +10,20 @@ against the current one:
 
 .. math:: g_k(t) = \\max\\bigl(0,\\ g_k(t-1) + \\log p_k(t) - \\log p_c(t)\\bigr),
 
-a change to :math:`k` when :math:`g_k` exceeds ``threshold`` (nats). The new run then
+a change to :math:`k` when :math:`g_k` exceeds ``threshold`` (nats); a change from a
+target to rest may be made to need ``rest_factor`` times that (below). The new run then
 starts at the hop after :math:`g_k` last was zero (the first hop of the evidence for
 :math:`k`, not the hop the test fired), so the evidence that triggered the change is not
 lost. The accumulated evidence of the run is reported as the mean log posterior over its
 hops (a normalised geometric mean: bounded however long the user looks); its argmax is
 that of the sum.
+
+Why rest may need more: an SSVEP is evidence *for* its target, rest is only the absence
+of any. A response that weakens on a long look (adaptation, a blink, an eye that drifts
+off the LED) is evidence against the target that favours rest, not another target, so a
+run on a target is ended by rest more easily than by a competitor. ``rest_factor > 1``
+asks rest for more evidence; a change from rest to a target, or between targets, keeps
+``threshold``.
 
 Page, "Continuous inspection schemes", Biometrika 41(1/2), 1954.
 """
@@ -40,11 +48,18 @@ class OnsetAccumulator:
         CUSUM threshold in nats: how much summed log-likelihood ratio against the current
         class another class needs before a new run starts (lower: follows a gaze shift
         sooner, but a hesitant hop may cut a run short).
+    rest : int, optional
+        Index of the rest class (None: no class is rest).
+    rest_factor : float
+        A change from another class to ``rest`` needs ``rest_factor * threshold`` nats.
     """
 
-    def __init__(self, n_classes: int, threshold: float = 1.0):
+    def __init__(self, n_classes: int, threshold: float = 1.0, rest: int | None = None,
+                 rest_factor: float = 1.0):
         self.n_classes = check_int(n_classes, "n_classes", 2, 10_000)
         self.threshold = check_number(threshold, "change_threshold", 0.0, low_open=True)
+        self.rest = None if rest is None else check_int(rest, "rest", 0, self.n_classes - 1)
+        self.rest_factor = check_number(rest_factor, "rest_factor", 0.0, low_open=True)
         self.reset()
 
     def reset(self) -> None:
@@ -74,8 +89,11 @@ class OnsetAccumulator:
         self._count[zero] = 0.0
         self.total = self.total + lp
         self.n_hops += 1
-        k = int(np.argmax(g))
-        if g[k] > self.threshold:
+        excess = g - self.threshold
+        if self.rest is not None and c != self.rest:
+            excess[self.rest] = g[self.rest] - self.threshold * self.rest_factor
+        k = int(np.argmax(excess))
+        if excess[k] > 0.0:
             # a new run: it starts with the hops that carried the evidence for k
             self.current = k
             self.total = self._since[k].copy()
@@ -108,13 +126,16 @@ class HandoverAccumulator:
         Hops the slow run must last before it decides.
     slack : float
         Hops by which a pooled window may be longer than the fast run.
+    rest, rest_factor
+        As in :class:`OnsetAccumulator`, for both runs.
     """
 
     def __init__(self, n_classes: int, threshold: float, fast_threshold: float,
-                 handover: float, slack: float):
-        self.slow = OnsetAccumulator(n_classes, threshold)
+                 handover: float, slack: float, rest: int | None = None,
+                 rest_factor: float = 1.0):
+        self.slow = OnsetAccumulator(n_classes, threshold, rest, rest_factor)
         self.fast = OnsetAccumulator(n_classes, check_number(
-            fast_threshold, "fast_threshold", 0.0, low_open=True))
+            fast_threshold, "fast_threshold", 0.0, low_open=True), rest, rest_factor)
         self.handover = check_number(handover, "handover", 0.0)
         self.slack = check_number(slack, "slack", 0.0)
         self.reset()

@@ -141,6 +141,11 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         otherwise count the same evidence twice.
     change_threshold : float
         CUSUM threshold in nats of the change detection (with ``accumulate``).
+    rest_factor : float
+        With ``accumulate``: a change from a target to rest needs ``rest_factor`` times
+        the threshold, in the accumulated and in the fast run (rest is the absence of an
+        SSVEP, so a response that weakens on a long look favours it;
+        :mod:`bcicore.ssvep.accumulate`).
     handover : float, optional
         With ``accumulate``: seconds the accumulated run must last before it decides;
         until then a fast run decides
@@ -176,8 +181,8 @@ class CalibratedCCASSVEP(TDCCASSVEP):
                  bipolar=None, notch=None, on_bad="raise", buffer_length=None, ridge=1e-6,
                  neighbours=(), Cs=(0.01,), calibrate=True, min_proba=0.6,
                  adapt=False, adapt_prior=10.0, adapt_memory=None, accumulate=True,
-                 change_threshold=1.0, handover=1.5, fast_threshold=0.5, fast_short=None,
-                 random_state=0, quality=None):
+                 change_threshold=1.0, rest_factor=2.0, handover=1.5, fast_threshold=0.5,
+                 fast_short=None, random_state=0, quality=None):
         self.sfreq = sfreq
         self.freqs = freqs
         self.window = window
@@ -209,6 +214,7 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         self.adapt_memory = adapt_memory
         self.accumulate = accumulate
         self.change_threshold = change_threshold
+        self.rest_factor = rest_factor
         self.handover = handover
         self.fast_threshold = fast_threshold
         self.fast_short = fast_short
@@ -259,6 +265,7 @@ class CalibratedCCASSVEP(TDCCASSVEP):
         check_number(self.adapt_memory, "adapt_memory", 0.0, low_open=True, allow_none=True)
         check_bool(self.accumulate, "accumulate")
         check_number(self.change_threshold, "change_threshold", 0.0, low_open=True)
+        check_number(self.rest_factor, "rest_factor", 0.0, low_open=True)
         self._check_handover()
         check_random_state(self.random_state, "random_state")
 
@@ -329,12 +336,15 @@ class CalibratedCCASSVEP(TDCCASSVEP):
                 for mean, scale in zip(self.means_, self.scales_)]
         accumulate = self.accumulate and self._fitted()
         hop = self._hop_n / self._sfreq
+        rest = ([i for i, c in enumerate(self.classes_) if c is None] or [None])[0] \
+            if accumulate else None
         # the hand-over holds its own slow run, so one of the two accumulates
         self._handover = (HandoverAccumulator(
             len(self.classes_), self.change_threshold, self.fast_threshold,
-            float(self.handover) / hop, 0.5 / hop)
+            float(self.handover) / hop, 0.5 / hop, rest, float(self.rest_factor))
             if accumulate and self.handover is not None else None)
-        self._accumulator = (OnsetAccumulator(len(self.classes_), self.change_threshold)
+        self._accumulator = (OnsetAccumulator(len(self.classes_), self.change_threshold,
+                                              rest, float(self.rest_factor))
                              if accumulate and self._handover is None else None)
 
     def _group_features(self, group: int) -> tuple[np.ndarray, np.ndarray, tuple]:
