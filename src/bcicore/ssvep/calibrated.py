@@ -336,7 +336,8 @@ class CalibratedCCASSVEP(TDCCASSVEP):
                 for mean, scale in zip(self.means_, self.scales_)]
         accumulate = self.accumulate and self._fitted()
         hop = self._hop_n / self._sfreq
-        rest = ([i for i, c in enumerate(self.classes_) if c is None] or [None])[0] \
+        # the rest class (None in classes_), whose onset needs rest_factor times the evidence
+        rest = next((i for i, c in enumerate(self.classes_) if c is None), None) \
             if accumulate else None
         # the hand-over holds its own slow run, so one of the two accumulates
         self._handover = (HandoverAccumulator(
