@@ -28,7 +28,9 @@ protocol, :class:`bcicore.protocols.Persistent` (``to_dict()`` -> plain JSON, cl
 ``from_dict(data)``); the built-in SSVEP detectors are stored from their scikit-learn
 parameters and learned (trailing-underscore) attributes, the P300 stream detector from
 its parameters and its classifier's description
-(:meth:`bcicore.p300.storage.StoredModel.to_state`, arrays in the npz).
+(:meth:`bcicore.p300.storage.StoredModel.to_state`, arrays in the npz). A parameter
+added to a detector after decoders were stored without it takes, for those decoders,
+the value that reproduces their decisions (:data:`ADDED_PARAMS`), not a later default.
 """
 
 from __future__ import annotations
@@ -57,8 +59,8 @@ from .protocols import expected_channels
 from .ssvep.rest import RestThreshold
 from .stream.base import StreamingDetector
 
-__all__ = ["FORMAT", "POLICY_FORMAT", "SavedDecoder", "save_decoder", "load_decoder",
-           "check_stream", "save_policy", "load_policy"]
+__all__ = ["ADDED_PARAMS", "FORMAT", "POLICY_FORMAT", "SavedDecoder", "save_decoder",
+           "load_decoder", "check_stream", "save_policy", "load_policy"]
 
 #: ``format`` field of a saved decoder's JSON.
 FORMAT = "bcicore.decoder/1"
