@@ -42,6 +42,7 @@ from bcicore import plugins  # noqa: E402
 from bcicore.errors import DataNotFoundError  # noqa: E402
 from bcicore.io.datasets import load_bci2000, load_p300_unicorn  # noqa: E402
 from bcicore.p300 import auc_by_calibration_size  # noqa: E402
+from bcicore.p300.evaluation import runs_as_subject  # noqa: E402
 from bcicore.simulate.p300 import p300_session  # noqa: E402
 
 CLASSIFIERS = ("p300-ensemble", "st-lda")
@@ -67,13 +68,7 @@ def load_subjects() -> tuple[dict, bool]:
             subjects[f"sim{k + 1}"] = (X, y, np.asarray(s.groups), s.sfreq)
         return subjects, False
     # one subject of 8 characters, as in the leave-one-subject-out choice
-    epochs = [r.epochs() for r in runs]
-    offset = int(np.max(runs[0].groups)) + 1
-    subjects["eeg3"] = (np.concatenate([e[0] for e in epochs]),
-                        np.concatenate([e[1] for e in epochs]),
-                        np.concatenate([np.asarray(runs[0].groups),
-                                        np.asarray(runs[1].groups) + offset]),
-                        runs[0].sfreq)
+    subjects["eeg3"] = (*runs_as_subject(runs), runs[0].sfreq)
     return subjects, True
 
 

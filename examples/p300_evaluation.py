@@ -74,6 +74,7 @@ from bcicore.p300.evaluation import (  # noqa: E402
     fold_bootstrap_ci,
     grouped_cv_auc,
     leave_one_subject_out_choice,
+    runs_as_subject,
     spelling_accuracy,
     virtual_codes,
 )
@@ -247,11 +248,7 @@ def evaluate_loso(unicorn_folds: dict, runs, real_bci: bool) -> dict:
     subjects = [f"S{k}" for k in range(1, n_sub + 1)]
     fold_auc = {n: dict(zip(subjects, v, strict=True)) for n, v in unicorn_folds.items()}
     if real_bci:
-        X = np.concatenate([r.epochs()[0] for r in runs])
-        y = np.concatenate([r.epochs()[1] for r in runs])
-        offsets = np.cumsum([0] + [int(np.max(r.groups)) + 1 for r in runs[:-1]])
-        groups = np.concatenate([np.asarray(r.groups) + o for r, o in zip(runs, offsets,
-                                                                           strict=True)])
+        X, y, groups = runs_as_subject(runs)
         names = [n for n in plugins.available("classifier")]
         extra = candidate_fold_aucs(runs[0].sfreq, X, y, groups, names)
         extra[LRCV] = grouped_cv_auc(lrcv_equivalent(runs[0].sfreq, int(len(y) * 0.8)),

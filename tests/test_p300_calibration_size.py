@@ -1,4 +1,5 @@
-"""AUC against the number of calibration characters (bcicore.p300.calibration_size)."""
+"""AUC against the number of calibration characters (bcicore.p300.calibration_size), and
+several runs of one subject evaluated as one subject."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import pytest
 import bcicore.plugins as plugins
 from bcicore.errors import ValidationError
 from bcicore.p300 import CalibrationSizeCurve, auc_by_calibration_size
-from bcicore.p300.evaluation import grouped_cv_auc
+from bcicore.p300.evaluation import grouped_cv_auc, runs_as_subject
 from bcicore.simulate import p300_session
 
 
@@ -127,3 +128,18 @@ def test_a_character_without_targets_is_refused(session):
     with pytest.raises(ValidationError) as info:
         auc_by_calibration_size(_lda(), X, y, g, sizes=(1,), max_subsets=8)
     assert info.value.argument == "y"
+
+
+def test_runs_of_one_subject_become_one_subject_with_characters_numbered_on():
+    runs = [p300_session(k, n_repetitions=2, amplitude=0.8, random_state=k) for k in (3, 2)]
+    X, y, g = runs_as_subject(runs)
+    parts = [r.epochs() for r in runs]
+    np.testing.assert_array_equal(X, np.concatenate([p[0] for p in parts]))
+    np.testing.assert_array_equal(y, np.concatenate([p[1] for p in parts]))
+    n1 = len(parts[0][1])
+    np.testing.assert_array_equal(g[:n1], runs[0].groups)
+    np.testing.assert_array_equal(g[n1:], np.asarray(runs[1].groups) + 3)
+    assert np.unique(g).size == 5
+    with pytest.raises(ValidationError) as info:
+        runs_as_subject([])
+    assert info.value.argument == "runs"

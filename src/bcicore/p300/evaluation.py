@@ -14,6 +14,8 @@
   as soon as it reaches a threshold (ITR: :mod:`bcicore.p300.stopping`).
 * :func:`virtual_codes`: stimulus codes for a recording that stored only target /
   non-target per flash (p300-unicorn), so its real EEG can drive a grid speller.
+* :func:`runs_as_subject`: several runs of one subject as one subject (epochs, labels and
+  character groups numbered across the runs), as the BCI2000 sample subject is evaluated.
 * :func:`leave_one_subject_out_choice`: every design choice made on the *other*
   development subjects, so the figure of the left-out subject is what a new user can
   expect; :func:`fold_bootstrap_ci` gives its confidence interval.
@@ -31,8 +33,8 @@ from .sgd import roc_auc
 from .speller import CommandGrid, SpellerDecoder
 
 __all__ = ["grouped_cv_auc", "anchor_pipeline", "anchor_epochs", "spelling_accuracy",
-           "dynamic_stopping", "virtual_codes", "leave_one_subject_out_choice",
-           "fold_bootstrap_ci"]
+           "dynamic_stopping", "virtual_codes", "runs_as_subject",
+           "leave_one_subject_out_choice", "fold_bootstrap_ci"]
 
 
 def grouped_cv_auc(estimator, X, y, groups, n_splits: int = 5) -> np.ndarray:
@@ -186,6 +188,20 @@ def virtual_codes(is_target, groups, grid: CommandGrid, targets, random_state=No
             codes[rep[hit]] = rng.permutation([row, col])
             codes[rep[~is_target[rep]]] = rng.permutation(others)
     return codes
+
+
+def runs_as_subject(runs, tmin: float = 0.0, tmax: float = 0.6):
+    """Epochs ``X``, labels ``y`` and character ``groups`` of several runs of one subject,
+    the characters numbered on across the runs (so grouped folds never split one)."""
+    runs = list(runs)
+    if not runs:
+        raise ValidationError("runs", "at least one P300 session", runs)
+    epochs = [r.epochs(tmin, tmax) for r in runs]
+    offsets = np.cumsum([0] + [int(np.max(r.groups)) + 1 for r in runs[:-1]])
+    groups = np.concatenate([np.asarray(r.groups) + o for r, o in zip(runs, offsets,
+                                                                       strict=True)])
+    return (np.concatenate([e[0] for e in epochs]), np.concatenate([e[1] for e in epochs]),
+            groups)
 
 
 def leave_one_subject_out_choice(fold_auc: dict) -> dict:
