@@ -106,8 +106,8 @@ def auc_by_calibration_size(estimator, X, y, groups, sizes=None, n_splits: int =
     groups : array-like of int
         Character of every epoch; folds and calibration subsets are whole characters.
     sizes : sequence of int, optional
-        Calibration characters per fit; default ``1 .. `` the fewest training characters
-        of any fold. A size may not exceed that number.
+        Calibration characters per fit; default every number from 1 to the fewest
+        training characters of any fold. A size may not exceed that number.
     n_splits : int
         Folds of ``GroupKFold``, as in :func:`~bcicore.p300.evaluation.grouped_cv_auc`.
     max_subsets : int
