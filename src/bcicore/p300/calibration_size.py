@@ -22,6 +22,7 @@ needs at least that much.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterable
 from dataclasses import dataclass
 from math import comb
 
@@ -133,6 +134,8 @@ def auc_by_calibration_size(estimator, X, y, groups, sizes=None, n_splits: int =
     fewest = min(np.unique(groups[train]).size for train, _ in folds)
     if sizes is None:
         sizes = range(1, fewest + 1)
+    elif isinstance(sizes, str) or not isinstance(sizes, Iterable):
+        raise ValidationError("sizes", f"a sequence of integers in [1, {fewest}]", sizes)
     sizes = tuple(sorted(check_int(n, "sizes", 1, fewest) for n in sizes))
     if not sizes or len(set(sizes)) != len(sizes):
         raise ValidationError("sizes", f"distinct integers in [1, {fewest}]", sizes)
@@ -147,7 +150,8 @@ def auc_by_calibration_size(estimator, X, y, groups, sizes=None, n_splits: int =
                 fit = train[np.isin(groups[train], subset)]
                 if np.unique(y[fit]).size < 2:
                     raise ValidationError("y", "targets and non-targets in every "
-                                          "calibration character", subset)
+                                          "calibration subset of characters",
+                                          subset.tolist())
                 est = clone(estimator).fit(X[fit], y[fit])
                 aucs.append(roc_auc(y[test], est.decision_function(X[test])))
                 n_epochs[i] += fit.size
