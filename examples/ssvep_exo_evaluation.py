@@ -20,7 +20,8 @@
 # Without the recordings it runs on synthetic SSVEP from `bcicore.simulate`.
 #
 # Run: `python examples/ssvep_exo_evaluation.py [--subjects 1 2 ...] [--variants] [--cost]
-# [--json docs/results/ssvep.json]`
+# [--json docs/results/ssvep.json]`. The figures of docs/ssvep.md: the same run (without
+# `--variants`, 3 min) with `--out docs/images/ssvep_exo_evaluation`.
 
 # %%
 from __future__ import annotations
@@ -50,6 +51,8 @@ from bcicore.simulate import ssvep_session  # noqa: E402
 SCORE_AT = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
 #: The windows of the dynamic window alone (the default until Dec 25).
 PREVIOUS_WINDOWS = [1.0, 1.25, 1.5, 2.0, 3.0]
+#: The row of the registered default (docs/render.py reads it by this name).
+DEFAULT_LABEL = "CCA + LR (calibrated)"
 DETECTORS = {
     # name: (plugin, parameters, training-free?)
     "seed FFT (Oz)": ("ssvep-welch", {"channels": [0]}, True),
@@ -58,7 +61,7 @@ DETECTORS = {
     # the registered default: the hand-over with a change to rest that needs twice the
     # evidence (the design chosen leave one subject out below); the others are the
     # earlier defaults and the plain accumulation, written out
-    "CCA + LR (calibrated)": ("ssvep-cca-lr", {}, False),
+    DEFAULT_LABEL: ("ssvep-cca-lr", {}, False),
     "CCA + LR, hand-over without the rest factor (default on Dec 25)":
         ("ssvep-cca-lr", {"rest_factor": 1.0}, False),
     "CCA + LR, dynamic window (default until Dec 25)":
@@ -380,7 +383,7 @@ if args.json:
 
 # %% [markdown]
 # ## Figures: spectrum with the target peaks (cf. the seed's Fig. 1D), confusion
-# matrices at cue + 4 s, accuracy per subject, accuracy against time after the cue
+# matrices at cue + 2 s and 4 s, accuracy per subject, accuracy against time after the cue
 
 # %%
 import scipy.signal  # noqa: E402
@@ -405,16 +408,21 @@ ax.legend()
 fig.tight_layout()
 fig.savefig(args.out / "spectrum.png", dpi=120)
 
-fig, axes = plt.subplots(1, len(trials_by_detector), figsize=(4 * len(trials_by_detector), 4))
-for ax, (label, trials) in zip(np.atleast_1d(axes), trials_by_detector.items()):
-    cm = confusion_matrix(trials, CLASSES)
-    ax.imshow(cm / cm.sum(axis=1, keepdims=True), vmin=0, vmax=1, cmap="Blues")
-    for i in range(len(CLASSES)):
-        for j in range(len(CLASSES)):
-            ax.text(j, i, cm[i, j], ha="center", va="center", fontsize=8)
-    names = ["rest", *(f"{f:g}" for f in EXO_FREQS)]
-    ax.set(xticks=range(4), yticks=range(4), xticklabels=names, yticklabels=names,
-           xlabel="decided", ylabel="true", title=label)
+# the detectors (the comparison rows of earlier defaults left out), at cue + 2 s and 4 s
+shown_detectors = [label for label in trials_by_detector if "," not in label]
+fig, axes = plt.subplots(2, len(shown_detectors), figsize=(3.2 * len(shown_detectors), 6.4),
+                         squeeze=False)
+for row, at in zip(axes, (2.0, 4.0)):
+    for ax, label in zip(row, shown_detectors):
+        cm = confusion_matrix(trials_by_detector[label], CLASSES, at=at)
+        ax.imshow(cm / cm.sum(axis=1, keepdims=True), vmin=0, vmax=1, cmap="Blues")
+        for i in range(len(CLASSES)):
+            for j in range(len(CLASSES)):
+                ax.text(j, i, cm[i, j], ha="center", va="center", fontsize=8)
+        names = ["rest", *(f"{f:g}" for f in EXO_FREQS)]
+        ax.set(xticks=range(4), yticks=range(4), xticklabels=names, yticklabels=names,
+               xlabel="decided", ylabel="true", title=f"{label}, cue + {at:g} s")
+        ax.title.set_fontsize(9)
 fig.tight_layout()
 fig.savefig(args.out / "confusion.png", dpi=120)
 
@@ -427,17 +435,27 @@ ax.axhline(0.25, color="k", lw=0.5, ls=":")
 ax.set(xticks=np.arange(len(data)) + 0.4 - width / 2,
        xticklabels=[f"S{s:02d}" for s in data], ylim=(0, 1),
        ylabel="4-class accuracy at cue + 4 s", title="pseudo-online, leave one session out")
-ax.legend(fontsize=8)
+ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
 fig.tight_layout()
 fig.savefig(args.out / "accuracy_per_subject.png", dpi=120)
 
-fig, ax = plt.subplots(figsize=(7, 4))
+fig, (ax, ax_subjects) = plt.subplots(1, 2, figsize=(13, 4.2))
 for label, r in results["detectors"].items():
     ax.plot(SCORE_AT, [r["acc4_mean_at"][str(t)] for t in SCORE_AT], "o-", label=label)
-ax.axhline(0.25, color="k", lw=0.5, ls=":")
-ax.set(xlabel="scored at cue + t (s)", ylabel="4-class accuracy", ylim=(0, 1),
-       title="how soon the decision is right")
-ax.legend(fontsize=8)
+# each subject with the default detector: does more looking ever give a worse answer?
+default = results["detectors"][DEFAULT_LABEL]
+for k, s in enumerate(data):
+    ax_subjects.plot(SCORE_AT, [default["acc4_at"][str(t)][k] for t in SCORE_AT], "o-",
+                     ms=3, lw=1, label=f"S{s:02d}")
+for a in (ax, ax_subjects):
+    a.axhline(0.25, color="k", lw=0.5, ls=":")
+    # the figures the default must reach (issue 22): 80 % at cue + 2 s, 88 % at cue + 4 s
+    a.plot([2.0, 4.0], [0.80, 0.88], "k_", ms=18, mew=2, label="target")
+    a.set(xlabel="scored at cue + t (s)", ylabel="4-class accuracy", ylim=(0, 1))
+ax.set_title("how soon the decision is right (mean over subjects)")
+ax_subjects.set_title(f"{DEFAULT_LABEL}, each subject")
+ax.legend(fontsize=7, loc="lower right")
+ax_subjects.legend(fontsize=7, loc="lower right", ncol=3)
 fig.tight_layout()
 fig.savefig(args.out / "accuracy_over_time.png", dpi=120)
 print(f"figures written to {args.out}")

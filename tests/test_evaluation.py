@@ -8,6 +8,7 @@ import pytest
 import bcicore.plugins as plugins
 from bcicore.errors import DataNotFoundError, ValidationError
 from bcicore.evaluation.trials import (
+    TrialResult,
     concatenate_trials,
     confusion_matrix,
     evaluate_trials,
@@ -55,6 +56,8 @@ def test_leave_one_session_out_on_synthetic_sessions():
     assert result.accuracy() >= 0.85
     cm = confusion_matrix(result.trials, (0.0, *FREQS))
     assert cm.sum() == 32 and np.trace(cm) == round(result.accuracy() * 32)
+    with pytest.raises(ValidationError, match="classes"):
+        confusion_matrix(result.trials, FREQS)  # rest missing
     with pytest.raises(ValidationError, match="sessions"):
         evaluate_trials(lambda: None, sessions[:1])
 
@@ -128,3 +131,18 @@ def test_seconds_per_decision_times_one_decision_per_call():
         seconds_per_decision(det, data[:, :100])
     with pytest.raises(ValidationError, match="^data"):  # too short to fill the windows
         seconds_per_decision(det, data[:, :400])
+
+
+def test_the_confusion_matrix_counts_the_label_of_the_scoring_time_asked():
+    """Trials scored at several times: each matrix counts the label at its own time."""
+    trials = [TrialResult(1, 1, 13.0, 0.0, None, None, (1.0, 4.0), (0.0, 13.0)),
+              TrialResult(1, 1, 17.0, 13.0, None, None, (1.0, 4.0), (13.0, 17.0)),
+              TrialResult(1, 1, 0.0, 0.0, None, None, (1.0, 4.0), (0.0, 21.0))]
+    classes = (0.0, 13.0, 17.0, 21.0)
+    first = confusion_matrix(trials, classes)
+    assert np.array_equal(first, confusion_matrix(trials, classes, at=1.0))
+    assert first[1, 0] == 1 and first[2, 1] == 1 and first[0, 0] == 1
+    late = confusion_matrix(trials, classes, at=4.0)
+    assert late[1, 1] == 1 and late[2, 2] == 1 and late[0, 3] == 1 and late.sum() == 3
+    with pytest.raises(ValidationError, match="at"):
+        confusion_matrix(trials, classes, at=2.0)  # not one of the scoring times

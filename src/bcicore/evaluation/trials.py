@@ -197,12 +197,20 @@ def evaluate_trials(make_detector: Callable[[], Any], sessions: Sequence,
     return result
 
 
-def confusion_matrix(trials: Sequence[TrialResult], classes: Sequence[float]) -> np.ndarray:
-    """Counts ``[true, predicted]`` over ``classes`` (rest = 0.0)."""
+def confusion_matrix(trials: Sequence[TrialResult], classes: Sequence[float],
+                     at: float | None = None) -> np.ndarray:
+    """Counts ``[true, predicted]`` over ``classes`` (rest = 0.0), the label scored at
+    ``at`` seconds after the cue (one of each trial's scoring times; default the first,
+    ``TrialResult.predicted``)."""
     index = {float(c): i for i, c in enumerate(classes)}
     out = np.zeros((len(classes), len(classes)), dtype=np.int64)
     for t in trials:
-        out[index[t.true], index[t.predicted]] += 1
+        predicted = t.predicted if at is None else t.predicted_at(at)
+        for label, name in ((t.true, "trials (true)"), (predicted, "trials (predicted)")):
+            if float(label) not in index:
+                raise ValidationError("classes", f"every label of the {name}",
+                                      f"{label} not in {list(classes)}")
+        out[index[float(t.true)], index[float(predicted)]] += 1
     return out
 
 
