@@ -6,6 +6,10 @@ tracked by git: a PNG that only exists because a command wrote it here (``*.png`
 ignored outside ``docs/images/``) would be missing from a fresh clone. URLs
 (``https:``, ``mailto:``, ...) and pure ``#anchors`` are not checked here; anchors inside
 the site are checked by sphinx (``myst_heading_anchors``), whose warnings fail the build.
+
+It also checks that every example that draws figures (``savefig``) shows them: its first
+Markdown cell names ``--out docs/images/<folder>`` (what ``gallery_stage`` puts on its
+gallery page), that folder holds committed PNGs, and a page of docs/ embeds one of them.
 """
 
 from __future__ import annotations
@@ -15,6 +19,9 @@ import subprocess
 import sys
 from collections.abc import Iterable
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import gallery_stage  # noqa: E402  (docs/ is not a package)
 
 ROOT = Path(__file__).resolve().parent.parent
 #: generated or build output: not pages of the repository
@@ -99,8 +106,40 @@ def broken(root: Path = ROOT, files: Iterable[Path] | None = None,
     return out
 
 
+def unshown_figures(root: Path = ROOT, tracked: set[str] | None = None) -> list[str]:
+    """``"examples/NAME.py: why"`` for every example that draws figures the docs do not
+    show (see the module docstring); ``tracked`` as in :func:`broken`."""
+    root = root.resolve()
+    embedded = set()
+    for doc in documents(root):
+        for _, target in targets(doc.read_text(encoding="utf-8")):
+            if target.endswith(".png") and not _SCHEME.match(target):
+                path = (root / target.lstrip("/")) if target.startswith("/") \
+                    else (doc.parent / target)
+                embedded.add(path.resolve())
+    out = []
+    for example in sorted((root / "examples").glob("*.py")):
+        if "savefig(" not in example.read_text(encoding="utf-8"):
+            continue
+        name = example.relative_to(root).as_posix()
+        folders = gallery_stage.figure_folders(example)
+        if not folders:
+            out.append(f"{name}: draws figures, but its first cell names no "
+                       "--out docs/images/<folder>")
+        for folder in folders:
+            images = (root / "docs" / "images" / folder).resolve()
+            pngs = [p for p in sorted(images.glob("*.png")) if tracked is None
+                    or p.relative_to(root).as_posix() in tracked]
+            if not pngs:
+                out.append(f"{name}: no committed PNG in docs/images/{folder}")
+            elif not any(p.parent == images for p in embedded):
+                out.append(f"{name}: no page of docs/ shows docs/images/{folder}")
+    return out
+
+
 def main() -> int:
-    problems = broken(ROOT, tracked=tracked_files(ROOT))
+    tracked = tracked_files(ROOT)
+    problems = broken(ROOT, tracked=tracked) + unshown_figures(ROOT, tracked)
     for line in problems:
         print(line)
     n = len(documents(ROOT))

@@ -137,6 +137,15 @@ def _cells(source: list[str]) -> list[tuple[bool, list[str]]]:
     return cells
 
 
+def figure_folders(path: Path) -> list[str]:
+    """The ``docs/images/<folder>`` names that the example's first Markdown cell gives
+    its ``--out`` (the folders whose committed PNGs its page shows)."""
+    cells = _cells(path.read_text(encoding="utf-8").splitlines())
+    if not cells or not cells[0][0]:
+        return []
+    return sorted({m.group(1) for m in _IMAGES_OUT.finditer("\n".join(cells[0][1]))})
+
+
 def stage_example(path: Path, images: Path, srcdir: Path) -> str:
     """The staged text of one example (see the module docstring)."""
     source = path.read_text(encoding="utf-8").splitlines()
@@ -144,7 +153,7 @@ def stage_example(path: Path, images: Path, srcdir: Path) -> str:
     if not cells or not cells[0][0]:
         return path.read_text(encoding="utf-8")  # already a docstring-first script
     header = markdown_to_rst(cells[0][1])
-    found = sorted({m.group(1) for m in _IMAGES_OUT.finditer("\n".join(cells[0][1]))})
+    found = figure_folders(path)
     pngs = [p for name in found for p in sorted((images / name).glob("*.png"))]
     if pngs:
         header += ["", "Figures", "-------", "",

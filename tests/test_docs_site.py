@@ -1,7 +1,9 @@
-"""Every image and relative link of README.md and docs/**/*.md points at a tracked file.
+"""Every image and relative link of README.md and docs/**/*.md points at a tracked file,
+and every example that draws figures has them committed and shown on a page.
 
 The checker is ``docs/check_links.py`` (``docs/build.sh`` runs it after sphinx). These tests
-run it on the repository and on small trees with a broken link, so it can fail.
+run it on the repository and on small trees with a broken link or an unshown figure, so it
+can fail.
 """
 
 from __future__ import annotations
@@ -75,9 +77,54 @@ def test_an_untracked_file_is_reported(check, tmp_path):
 
 def test_the_command_exits_non_zero_on_a_broken_link(tmp_path):
     root = _tree(tmp_path, "# page\n\n![gone](images/gone.png)\n")
-    (root / "docs" / "check_links.py").write_text(
-        (ROOT / "docs" / "check_links.py").read_text())
+    for name in ("check_links.py", "gallery_stage.py"):
+        (root / "docs" / name).write_text((ROOT / "docs" / name).read_text())
     run = subprocess.run(["python", str(root / "docs" / "check_links.py")],
                          capture_output=True, text=True)
     assert run.returncode == 1
     assert "docs/page.md:3: images/gone.png (no such file)" in run.stdout
+
+
+def test_every_example_that_draws_figures_shows_them_in_the_docs(check):
+    """The examples write PNGs; each names its docs/images folder, whose committed
+    pictures a page of docs/ shows (and the gallery page of the example)."""
+    drawing = [p for p in sorted((ROOT / "examples").glob("*.py"))
+               if "savefig(" in p.read_text()]
+    assert len(drawing) >= 12
+    assert check.unshown_figures(ROOT, tracked=check.tracked_files(ROOT)) == []
+
+
+EXAMPLE = """# %% [markdown]
+# # An example
+#
+# Run: `python examples/draw.py --out {out}`
+
+# %%
+import matplotlib.pyplot as plt
+plt.figure().savefig("x.png")
+"""
+
+
+def test_an_example_whose_figures_are_not_shown_is_reported(check, tmp_path):
+    root = _tree(tmp_path, "# page\n")
+    (root / "examples").mkdir()
+    example = root / "examples" / "draw.py"
+    example.write_text(EXAMPLE.format(out="figures/draw"))
+    (root / "examples" / "quiet.py").write_text("# %% [markdown]\n# # Draws nothing\n")
+    assert check.unshown_figures(root) == [
+        "examples/draw.py: draws figures, but its first cell names no "
+        "--out docs/images/<folder>"]
+    example.write_text(EXAMPLE.format(out="docs/images/draw"))
+    assert check.unshown_figures(root) == [
+        "examples/draw.py: no committed PNG in docs/images/draw"]
+    (root / "docs" / "images" / "draw").mkdir()
+    (root / "docs" / "images" / "draw" / "a.png").write_bytes(b"\x89PNG\r\n\x1a\n")
+    assert check.unshown_figures(root) == [
+        "examples/draw.py: no page of docs/ shows docs/images/draw"]
+    (root / "docs" / "page.md").write_text("# page\n\n![a](images/draw/a.png)\n")
+    assert check.unshown_figures(root) == []
+    if shutil.which("git") is not None:  # a picture only on this disk is not committed
+        subprocess.run(["git", "init", "-q", str(root)], check=True)
+        subprocess.run(["git", "-C", str(root), "add", "docs/page.md"], check=True)
+        assert check.unshown_figures(root, tracked=check.tracked_files(root)) == [
+            "examples/draw.py: no committed PNG in docs/images/draw"]
