@@ -17,6 +17,7 @@
 # fed the recorded samples in one call; alignment 0 hops).
 #
 # Run: `python examples/live_lsl_replay.py --duration 120 --json docs/results/live_lsl_replay.json`
+# (the docs' figures: the same run with `--out docs/images/live_lsl_replay`)
 
 # %%
 from __future__ import annotations
@@ -226,13 +227,14 @@ fig.savefig(args.out / "latency.png", dpi=120)
 fig, ax = plt.subplots(figsize=(8, 3))
 t0 = live[0].timestamp - live[0].decision.time if live else 0.0  # first sample's stamp
 tt = np.array([d.timestamp - t0 for d in live])
-labels = np.array([np.nan if d.decision.label is None else d.decision.label for d in live])
+labels = np.array([0.0 if d.decision.label is None else d.decision.label for d in live])
 conf = np.array([d.decision.confident for d in live])
 ax.scatter(tt[conf], labels[conf], s=6, label="confident")
 ax.scatter(tt[~conf], labels[~conf], s=6, color="0.7", label="not confident")
 for cue_time in cues:
     ax.axvline(cue_time - t0, color="C2", lw=0.6, alpha=0.6)
-ax.set(xlabel="stream time (s)", ylabel="decision (Hz)", yticks=EXO_FREQS,
+ax.set(xlabel="stream time (s)", ylabel="decision", yticks=(0.0, *EXO_FREQS),
+       yticklabels=["rest", *(f"{f:g} Hz" for f in EXO_FREQS)],
        title="live decisions (green: cues)")
 ax.legend(loc="upper right", fontsize=7)
 fig.tight_layout()
@@ -240,9 +242,10 @@ fig.savefig(args.out / "decisions.png", dpi=120)
 
 if plant is not None:
     path = np.asarray(plant.gps_log)
-    fig, ax = plt.subplots(figsize=(4, 4))
+    fig, ax = plt.subplots(figsize=(5, 4))
+    plant.room.draw(ax)
     if path.size:
-        ax.plot(path[:, 1], path[:, 2], ".-")
+        ax.plot(path[:, 1], path[:, 2], ".-", color="C3")
     ax.set(aspect="equal", title="robot path (GPS log)", xlabel="x (m)", ylabel="y (m)")
     fig.tight_layout()
     fig.savefig(args.out / "robot_path.png", dpi=120)

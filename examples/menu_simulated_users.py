@@ -15,7 +15,7 @@
 # `sylvchev/dataset-ssvep-exoskeleton`) streamed through a streaming SSVEP detector; without
 # the data folder a synthetic session (`bcicore.simulate.ssvep_session`) is used.
 #
-# Run: `python examples/menu_simulated_users.py --out figures/menu_simulated_users`
+# Run: `python examples/menu_simulated_users.py --out docs/images/menu_simulated_users`
 
 # %%
 from __future__ import annotations

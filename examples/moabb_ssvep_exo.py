@@ -20,7 +20,9 @@
 #   beside them.
 #
 # Run: `python examples/moabb_ssvep_exo.py [--subjects 1 2 ...] [--json PATH]`
-# (needs the `moabb` extra: `pip install -e ".[moabb]"`).
+# (needs the `moabb` extra: `pip install -e ".[moabb]"`). The docs' figure, from the
+# committed results: `python examples/moabb_ssvep_exo.py --replot docs/results/moabb.json
+# --out docs/images/moabb_ssvep_exo`.
 
 # %%
 from __future__ import annotations

@@ -15,8 +15,8 @@
 # figure; the joint trajectory against the joint limits. `--json PATH` writes the
 # figures' numbers (IK success per gesture, errors, timings).
 #
-# Run: `python examples/nao_gestures.py --out figures/nao_gestures \
-#      --json figures/nao_gestures/results.json`
+# Run: `python examples/nao_gestures.py --out docs/images/nao_gestures \
+#      --json figures/nao_gestures/results.json` (the docs' figures: `--seeds 0`)
 
 # %%
 from __future__ import annotations

@@ -10,7 +10,7 @@
 #    behaviour on and off (the guard alone keeps it out of the furniture, but it then
 #    slides along walls).
 #
-# No data needed. Run: `python examples/navigation_plant.py --out figures/navigation_plant`.
+# No data needed. Run: `python examples/navigation_plant.py --out docs/images/navigation_plant`.
 
 # %%
 from __future__ import annotations

@@ -33,7 +33,8 @@
 # two short 6x6 runs: a smoke run of seconds, its numbers mean nothing).
 #
 # Run: ``python examples/p300_evaluation.py --json docs/results/p300.json``, then
-# ``python docs/render.py`` regenerates the tables of docs/p300.md from that JSON.
+# ``python docs/render.py`` regenerates the tables of docs/p300.md from that JSON. The
+# figures of docs/p300.md: the same run with ``--out docs/images/p300_evaluation`` (2 min).
 
 # %%
 from __future__ import annotations
@@ -396,7 +397,7 @@ def plot_erps(subjects, out: Path):
 
 
 def plot_auc(table, out: Path):
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = plt.subplots(figsize=(11, 4))
     names = list(table)
     width = 0.8 / len(names)
     for i, n in enumerate(names):
@@ -407,9 +408,33 @@ def plot_auc(table, out: Path):
     ax.set_xticklabels([f"S{k + 1}" for k in range(len(table[names[0]]))])
     ax.set_ylim(0.75, 1.0)
     ax.set_ylabel("ROC AUC (5-fold, grouped by character)")
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(out / "auc_per_subject.png", dpi=120)
+    plt.close(fig)
+
+
+def plot_loso(loso, out: Path, target: float = 0.97):
+    """Per subject: the design chosen on the other subjects (its fold-bootstrap 95 % CI)
+    against the anchor, and the AUC the design must reach."""
+    subjects = list(loso["subjects"])
+    fig, ax = plt.subplots(figsize=(8, 4))
+    x = np.arange(len(subjects))
+    for dx, key, color, label in ((-0.2, "loso", "C0", "design chosen on the others"),
+                                  (0.2, "anchor", "C8", "anchor (pyriemann)")):
+        auc = np.array([loso[key][s]["auc"] for s in subjects])
+        ci = np.array([loso[key][s]["ci95"] for s in subjects])
+        ax.bar(x + dx, auc, 0.4, color=color,
+               label=f"{label} (mean {loso['mean'][key]['auc']:.3f})")
+        ax.errorbar(x + dx, auc, yerr=[auc - ci[:, 0], ci[:, 1] - auc], fmt="none",
+                    color="k", capsize=3)
+    ax.axhline(target, color="grey", ls=":", lw=1, label=f"target {target:g}")
+    ax.set_xticks(x, [f"{s}\n{loso['loso'][s]['design']}" for s in subjects], fontsize=7)
+    ax.set(ylim=(0.8, 1.0), ylabel="ROC AUC (5-fold, grouped by character)",
+           title="Leave one subject out: the design each subject would get")
+    ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(out / "auc_loso.png", dpi=120)
     plt.close(fig)
 
 
@@ -418,7 +443,7 @@ def plot_spelling(curves, stop, out: Path):
     ax = axes[0]
     for n, acc in curves.items():
         ax.plot(np.arange(1, len(acc) + 1), np.asarray(acc) * 100, marker="o", label=n)
-    ax.axvline(3, color="0.6", ls=":")
+    ax.axvline(3, color="0.6", ls=":", label="the seed's 3 repetitions")
     ax.set_xlabel("repetitions (fixed)")
     ax.set_ylabel("characters right (%)")
     ax.set_title("BCI2000 6x6: train eeg3_1, spell eeg3_2")
@@ -470,6 +495,7 @@ def main(argv=None):
     cal = calibration_times(subjects)
     plot_erps(subjects, args.out)
     plot_auc(auc, args.out)
+    plot_loso(loso, args.out)
     plot_spelling(curves, stop, args.out)
     results = {
         "command": "python examples/p300_evaluation.py --json docs/results/p300.json",

@@ -17,7 +17,8 @@
 # recording `S{N}.mat` from `--data DIR` (or BCICORE_DATA), its flashes re-labelled as
 # rows/columns that hold or do not hold the attended cell.
 #
-# Run: `python examples/p300_nao_session.py --seed 0 --accuracy 0.78 --json out.json`;
+# Run: `python examples/p300_nao_session.py --seed 0 --accuracy 0.78 --json out.json`
+# (the docs' figures: `--out docs/images/p300_nao_session`);
 # the measured figures of docs/grid_session.md: `--study --json docs/results/grid_session.json`.
 
 # %%

@@ -22,7 +22,8 @@
 # Without the recordings it runs on synthetic sessions from `bcicore.simulate.attention`.
 #
 # Run: `python examples/self_paced_ssvep.py --json docs/results/self_paced.json`, then
-# `python docs/render.py` (about 20 min of one core for 8 subjects).
+# `python docs/render.py` (about 20 min of one core for 8 subjects). The docs' figures:
+# `--from-json docs/results/self_paced.json --out docs/images/self_paced_ssvep`.
 
 # %%
 from __future__ import annotations
@@ -431,8 +432,14 @@ for entry, color in ((results, "C0"), (results.get("baseline"), "C1")):
                         fontsize=7, color=color)
     ax.plot(entry["false_per_min"], entry["target_success"], "*", color=color, ms=14,
             markeredgecolor="k", label=f"{entry['policy']}: fit's operating point")
-ax.axhline(0.70, color="grey", ls=":", lw=1)
-ax.axvline(2.0, color="grey", ls=":", lw=1)
+if results.get("loso"):
+    lo = results["loso"]
+    ax.plot(lo["false_per_min"], lo["target_success"], "D", color="C0", ms=8,
+            markeredgecolor="k", label=f"{results['policy']}: chosen leave one subject out")
+# the figures the design must reach (issue 22): success and mean false rate
+targets = results.get("targets", {"target_success": 0.8, "false_per_min": 1.0})
+ax.axhline(targets["target_success"], color="grey", ls=":", lw=1)
+ax.axvline(targets["false_per_min"], color="grey", ls=":", lw=1)
 ax.set(xlabel="false selections per minute of rest (mean over subjects)",
        ylabel="target trials with a right first selection",
        title=f"Self-paced SSVEP, {results['source']}, subjects {results['subjects']}")
@@ -442,18 +449,28 @@ ax.legend(fontsize=8, loc="lower right")
 fig.tight_layout()
 fig.savefig(args.out / "trade_off.png", dpi=130)
 
-fig, ax = plt.subplots(figsize=(7, 3.5))
+fig, (ax, ax_false) = plt.subplots(1, 2, figsize=(11, 3.6))
 subjects = list(results["per_subject"])
-width = 0.38
-for k, (entry, color) in enumerate(((results, "C0"), (results.get("baseline"), "C1"))):
-    if entry:
-        ax.bar(np.arange(len(subjects)) + (k - 0.5) * width,
-               [entry["per_subject"][s]["target_success"] for s in subjects], width,
-               color=color, label=entry["policy"])
-ax.set_xticks(np.arange(len(subjects)), [f"S{int(s):02d}" for s in subjects])
-ax.axhline(0.70, color="grey", ls=":", lw=1)
-ax.set(ylabel="target success", ylim=(0, 1), title="Per subject, fit's operating point")
-ax.legend(fontsize=8)
+rows = [(results, "C0", results["policy"] + " (nested)")]
+if results.get("loso"):
+    rows.append((results["loso"], "C2", results["policy"] + " (leave one subject out)"))
+if results.get("baseline"):
+    rows.append((results["baseline"], "C1", results["baseline"]["policy"] + " (nested)"))
+width = 0.8 / len(rows)
+for k, (entry, color, label) in enumerate(rows):
+    x = np.arange(len(subjects)) + (k - (len(rows) - 1) / 2) * width
+    ax.bar(x, [entry["per_subject"][s]["target_success"] for s in subjects], width,
+           color=color, label=label)
+    ax_false.bar(x, [entry["per_subject"][s]["false_per_min"] for s in subjects], width,
+                 color=color, label=label)
+for a in (ax, ax_false):
+    a.set_xticks(np.arange(len(subjects)), [f"S{int(s):02d}" for s in subjects])
+ax.axhline(targets["target_success"], color="grey", ls=":", lw=1)
+ax_false.axhline(targets.get("max_subject_false_per_min", 2.0), color="grey", ls=":", lw=1)
+ax.set(ylabel="target success", ylim=(0, 1), title="Per subject: target trials right first")
+ax_false.set(ylabel="false selections per minute of rest",
+             title="Per subject: false selections (dotted: every subject's bound)")
+ax.legend(fontsize=7, loc="lower left")
 fig.tight_layout()
 fig.savefig(args.out / "per_subject.png", dpi=130)
 print(f"figures in {args.out}")
