@@ -891,7 +891,9 @@ def _self_paced_curve(policy: str):
 
 view("self_paced.json", "candidates")(_self_paced_candidates)
 view("self_paced.json", "within-se")(_self_paced_within_se)
-for _file in ("self_paced.json", "self_paced_window4.json"):
+# the seeds of the detector's calibration shuffle (docs/self_paced.md) read like the main run
+for _file in ("self_paced.json", "self_paced_window4.json", "self_paced_rs1.json",
+              "self_paced_rs2.json"):
     view(_file, "summary")(_self_paced_summary)
     view(_file, "per-subject")(_self_paced_subjects)
     for _policy in ("evidence", "dwell"):
@@ -1085,6 +1087,30 @@ def _ssvep_targets22(d: dict):
          "yes" if l4["acc4_mean"] >= l4["acc2_mean"] else "no"],
         ["... and on every subject", "worse at 4 s: " + (", ".join(worse) or "none"),
          "no" if worse else "yes"]]
+
+
+@view("ssvep_seeds.json", "seeds")
+def _ssvep_seeds(d: dict):
+    """The default detector per calibration shuffle, and the spread over them."""
+    times = [f"{t:g}" for t in d["score_at"]]
+    header = ["`random_state` (calibration shuffle)",
+              *[f"cue + {t} s (target {pct(d['targets'][t], 0)})" for t in times],
+              "subjects worse at cue + 4 s than at cue + 2 s"]
+    rows = [[f"{seed}" + (" (the default)" if seed == "0" else ""),
+             *[pct(r[f"mean{t}"]) for t in times],
+             ", ".join(f"S{s:02d}" for s in r["worse_at_4s"]) or "none"]
+            for seed, r in d["per_seed"].items()]
+    s = d["summary"]
+    rows.append([f"**mean (sd) over {len(d['seeds'])} seeds**",
+                 *[f"**{pct(s[f'mean{t}']['mean'])}** ({pct(s[f'mean{t}']['sd'])})"
+                   for t in times],
+                 "with every seed: " + (", ".join(f"S{x:02d}" for x in
+                                                  d["worse_at_4s_every_seed"]) or "none")])
+    rows.append(["range over the seeds", *[
+        f"{pct(s[f'mean{t}']['min'])} - {pct(s[f'mean{t}']['max'])}" for t in times],
+        "one subject's largest range: " + ", ".join(
+            f"{100 * max(d['subject_range'][t]):.1f} points at {t} s" for t in times)])
+    return header, rows
 
 
 @view("ssvep.json", "cost")

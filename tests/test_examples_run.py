@@ -1,4 +1,4 @@
-"""The P300 and menu examples run end to end on their synthetic fallbacks."""
+"""The P300, menu and SSVEP seed examples run end to end on their synthetic fallbacks."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
     ("menu_simulated_users.py", ["--runs", "20"]),
     ("p300_evaluation.py", []),
     ("p300_calibration_size.py", []),
+    ("ssvep_calibration_seeds.py", ["--subjects", "1", "2", "--seeds", "0", "1"]),
 ])
 def test_example_runs_without_data_and_writes_pngs(script, extra, tmp_path):
     empty = tmp_path / "no-data"
