@@ -1253,6 +1253,14 @@ def _cmd(data: dict) -> str:
     return f"`{data['command']}`"
 
 
+def _seed_spread(d: dict) -> str:
+    """The default's spread over calibration shuffles, for the README's SSVEP row."""
+    s = d["summary"]
+    return (f"; over {len(d['seeds'])} calibration shuffles {pct(s['mean4']['mean'])} / "
+            f"{pct(s['mean2']['mean'])} (ranges {pct(s['mean4']['min'])}-"
+            f"{pct(s['mean4']['max'])} / {pct(s['mean2']['min'])}-{pct(s['mean2']['max'])})")
+
+
 def _summary_rows(r: dict) -> list[list[str]]:
     rows = []
     if "ssvep.json" in r:
@@ -1265,7 +1273,8 @@ def _summary_rows(r: dict) -> list[list[str]]:
                   f"{pct(cca['acc4_mean_at']['2.0'])} at cue + 2 s"
                   + (f" (design chosen leave-one-subject-out: {pct(d['loso4']['acc4_mean'])}"
                      f" / {pct(d['loso4']['acc2_mean'])})" if "ci4" in d.get("loso4", {})
-                     else ""),
+                     else "")
+                  + (_seed_spread(r["ssvep_seeds.json"]) if "ssvep_seeds.json" in r else ""),
                   f"seed FFT {pct(seed['acc4_mean'])}", "[ssvep](docs/ssvep.md)", _cmd(d)],
                  [f"SSVEP, 3 classes, training-free (time-delay CCA), {n} subjects",
                   pct(td["acc3_mean"]), f"seed FFT {pct(seed['acc3_mean'])}",
