@@ -261,6 +261,47 @@ def test_void_clears_evidence_but_keeps_a_selected_class_disarmed():
     assert math.isclose(first[0].evidence.sum(), 1.0)
 
 
+def test_rearm_keeps_the_evidence_and_releases_a_selected_class():
+    pol = _fitted_evidence()
+    decisions = _record(np.concatenate([_episode(0, 8, 0.9), _episode(1, 20, 0.9)])).decisions()
+    assert [c.label for c in pol.update(decisions)] == [13.0]
+    later = _record(_episode(1, 8, 0.9), t0=decisions[-1].time).decisions()
+    assert pol.update(later) == []  # still attending: disarmed, no second selection
+    before = pol._stream.evidence().copy()
+    pol.rearm()
+    assert np.array_equal(pol._stream.evidence(), before)  # the evidence is kept
+    assert before[1] > 0.9
+    # the class is armed again and the refractory forgotten: the next decision selects
+    more = _record(_episode(1, 1, 0.9), t0=later[-1].time).decisions()
+    assert [c.label for c in pol.update(more)] == [13.0]
+
+
+def test_rearm_keeps_rest_evidence_where_reset_starts_uniform():
+    # minutes of rest, a rearm, then a short burst of stimulus-like decisions: from the
+    # kept rest evidence the burst does not select; from a uniform start (reset) it does
+    burst = _episode(1, 3, 0.9)
+    for restart, selects in (("rearm", False), ("reset", True)):
+        pol = _fitted_evidence(hazards=(0.01,))
+        rest = _record(_episode(0, 200, 0.9)).decisions()
+        assert pol.update(rest) == []
+        getattr(pol, restart)()
+        if restart == "reset":
+            rest = []
+        out = pol.update(_record(burst, t0=rest[-1].time if rest else 0.0).decisions())
+        assert bool(out) is selects, restart
+
+
+def test_dwell_rearm_forgets_the_refractory_time():
+    rec = _record(np.concatenate([_episode(0, 8, 0.9), _episode(1, 24, 0.9)]))
+    layout = TrialLayout([0.25, 2.25], [0.0, 13.0], duration=5.0)
+    pol = DwellPolicy(ks=(2,), refractory=30.0).fit([rec], [layout])
+    decisions = _record(_episode(1, 6, 0.9)).decisions()
+    assert len(pol.update(decisions[:2])) == 1
+    assert pol.update(decisions[2:4]) == []  # inside the 30 s refractory time
+    pol.rearm()
+    assert len(pol.update(decisions[4:6])) == 1
+
+
 def test_reset_starts_a_new_stream():
     pol = _fitted_evidence()
     decisions = _record(np.concatenate([_episode(0, 8, 0.9), _episode(1, 20, 0.9)])).decisions()

@@ -116,6 +116,20 @@ def test_a_user_who_keeps_attending_gets_the_same_option_again_after_the_timeout
         assert sel.n_timeouts >= 1
 
 
+def test_a_timeout_that_rearms_gives_the_same_option_again_at_once(fast_user):
+    # on_timeout="rearm" forgets the disarmed class but keeps the evidence: the user who
+    # kept looking is selected again right at the timeout, not after a fresh accumulation
+    for seed in range(4):
+        sel = synthetic_stream_selector(1.0, calibrated=fast_user, random_state=seed)
+        sel.max_wait, sel.on_timeout = 4.0, "rearm"
+        first, _ = select_within(sel, 1, 10.0)
+        assert first is not None and first.index == 1
+        again, t = select_within(sel, 1, 12.0)
+        assert again is not None and again.index == 1, t
+        assert 4.0 - 0.5 <= t <= 4.0 + 0.75, t
+        assert sel.n_timeouts >= 1
+
+
 def test_rest_never_recognised_pauses_end_at_max_blank(fast_user):
     # the rest EEG reads as 13 Hz: the pause that waits for a rest decision ends at its cap
     sel = synthetic_stream_selector(1.0, calibrated=fast_user, random_state=3, blank="rest",
@@ -168,6 +182,9 @@ def test_new_selector_parameters_are_checked(fast_user):
     for bad in (-0.5, float("inf"), "1", True, None):
         with pytest.raises(ValidationError, match="hold"):
             StreamSelector(source, det, pol, FREQS, hold=bad)
+    for bad in ("Reset", "", None, 1, ["rearm"]):
+        with pytest.raises(ValidationError, match="on_timeout"):
+            StreamSelector(source, det, pol, FREQS, on_timeout=bad)
 
 
 def test_new_stream_parameters_are_checked():

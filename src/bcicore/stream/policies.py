@@ -94,6 +94,10 @@ class _DwellRunner:
         self.count[:] = 0
         self.prev[:] = np.nan
 
+    def rearm(self):
+        # the run of agreeing decisions is the evidence: kept
+        self.last[:] = -np.inf
+
 
 class DwellPolicy(BaseSelectionPolicy):
     """``k`` confident decisions in a row with the same label make a selection.
@@ -230,6 +234,12 @@ class _EvidenceRunner:
         # evidence back to uniform; a selected class stays disarmed until the evidence
         # after the reset shows it released
         self.log_b[:] = -math.log(self.log_b.shape[1])
+
+    def rearm(self):
+        # the posterior is kept (bounded by the hazard's leak, so it never outlasts the
+        # user's attention by more than the time to overturn it)
+        self.armed[:] = True
+        self.last[:] = -np.inf
 
 
 class EvidencePolicy(BaseSelectionPolicy):

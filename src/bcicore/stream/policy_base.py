@@ -271,6 +271,16 @@ class BaseSelectionPolicy(BaseEstimator):
         if stream is not None:
             stream.void()
 
+    def rearm(self) -> None:
+        """The wait for a selection timed out: the refractory time and the disarmed
+        classes are forgotten, the evidence is kept. A user who keeps attending the class
+        just selected gets it again as soon as its evidence holds the threshold; a user
+        who watches keeps the rest evidence of the watching, which :meth:`reset` would
+        throw away (a uniform start is what lets a burst of stimulus-like EEG select)."""
+        stream = getattr(self, "_stream", None)
+        if stream is not None:
+            stream.rearm()
+
     # ---- hooks --------------------------------------------------------------------
     def _grid_checks(self) -> dict:
         """Parameter name -> ``rule(value, name)`` checked before fit (validation)."""

@@ -104,6 +104,14 @@ class StreamSelector:
         the first command. With it a user who attends gets a selection at most
         ``max_wait`` seconds plus the policy's latency from a fresh start after the
         detector shows the attended stimulus. None: no timeout.
+    on_timeout : {"reset", "rearm"}
+        What the timeout does to the policy. ``"reset"``: everything is forgotten, the
+        evidence restarts uniform. ``"rearm"``: only the refractory time and the disarmed
+        classes are forgotten (the policy's ``rearm()``; a policy without it is reset),
+        the evidence is kept: what stalls a user who attends is the disarmed class, and
+        the evidence policy's hazard already bounds how long old evidence lasts, while a
+        uniform restart every ``max_wait`` seconds of watching is what lets a burst of
+        stimulus-like EEG select.
     hold : float
         Seconds a choice of the policy must be confirmed while the robot drives itself
         (:attr:`autonomous` True, set by the session): the choice becomes a selection
@@ -144,7 +152,7 @@ class StreamSelector:
     def __init__(self, source, detector, policy, option_freqs, block: int | None = None,
                  rest_label: float = 0.0, blank: float | str | None = None,
                  max_blank: float = 3.0, screen_stimuli=None, max_wait: float | None = 10.0,
-                 hold: float = 0.0):
+                 hold: float = 0.0, on_timeout: str = "reset"):
         for name, obj, methods in (("source", source, ("read",)),
                                    ("detector", detector, ("update", "reset")),
                                    ("policy", policy, ("update", "reset", "void"))):
@@ -196,6 +204,9 @@ class StreamSelector:
         self.blank = blank
         self.max_blank = check_positive(max_blank, "max_blank")
         self.max_wait = None if max_wait is None else check_positive(max_wait, "max_wait")
+        if on_timeout not in ("reset", "rearm"):
+            raise ValidationError("on_timeout", '"reset" or "rearm"', on_timeout)
+        self.on_timeout = on_timeout
         if not (isinstance(hold, int | float) and not isinstance(hold, bool)
                 and math.isfinite(hold) and hold >= 0):
             raise ValidationError("hold", "non-negative seconds", hold)
@@ -299,7 +310,9 @@ class StreamSelector:
             return  # the held choice became a selection: the pause began
         if self.max_wait is not None and (
                 self._samples - self._fresh >= self.max_wait * self.sfreq - 1e-6):
-            self.policy.reset()  # the timeout: no policy state outlasts max_wait
+            # the timeout: no refractory or disarmed class outlasts max_wait
+            rearm = getattr(self.policy, "rearm", None) if self.on_timeout == "rearm" else None
+            (rearm if callable(rearm) else self.policy.reset)()
             self._fresh = self._samples
             self._held = None
             self.n_timeouts += 1
