@@ -133,7 +133,8 @@ def unshown_figures(root: Path = ROOT, tracked: set[str] | None = None) -> list[
             if not pngs:
                 out.append(f"{name}: no committed PNG in docs/images/{folder}")
             elif not any(p.parent == images for p in embedded):
-                out.append(f"{name}: no page of docs/ shows docs/images/{folder}")
+                out.append(f"{name}: no page of docs/ (or README.md) shows "
+                           f"docs/images/{folder}")
     return out
 
 

@@ -426,8 +426,9 @@ def plot_loso(loso, out: Path, target: float = 0.97):
         ci = np.array([loso[key][s]["ci95"] for s in subjects])
         ax.bar(x + dx, auc, 0.4, color=color,
                label=f"{label} (mean {loso['mean'][key]['auc']:.3f})")
-        ax.errorbar(x + dx, auc, yerr=[auc - ci[:, 0], ci[:, 1] - auc], fmt="none",
-                    color="k", capsize=3)
+        # a percentile interval need not contain the mean: never a negative error bar
+        ax.errorbar(x + dx, auc, yerr=np.clip([auc - ci[:, 0], ci[:, 1] - auc], 0, None),
+                    fmt="none", color="k", capsize=3)
     ax.axhline(target, color="grey", ls=":", lw=1, label=f"target {target:g}")
     ax.set_xticks(x, [f"{s}\n{loso['loso'][s]['design']}" for s in subjects], fontsize=7)
     ax.set(ylim=(0.8, 1.0), ylabel="ROC AUC (5-fold, grouped by character)",

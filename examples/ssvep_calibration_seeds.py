@@ -16,8 +16,8 @@
 # nothing).
 #
 # Run: ``python examples/ssvep_calibration_seeds.py --out docs/images/ssvep_calibration_seeds
-# --json docs/results/ssvep_seeds.json`` (about 4 min of one core per seed for the 8
-# subjects), then ``python docs/render.py``.
+# --json docs/results/ssvep_seeds.json`` (about half a minute per seed for the 8 subjects
+# on a quiet core, 3-4 min on a loaded one), then ``python docs/render.py``.
 
 # %%
 from __future__ import annotations

@@ -120,7 +120,7 @@ def test_an_example_whose_figures_are_not_shown_is_reported(check, tmp_path):
     (root / "docs" / "images" / "draw").mkdir()
     (root / "docs" / "images" / "draw" / "a.png").write_bytes(b"\x89PNG\r\n\x1a\n")
     assert check.unshown_figures(root) == [
-        "examples/draw.py: no page of docs/ shows docs/images/draw"]
+        "examples/draw.py: no page of docs/ (or README.md) shows docs/images/draw"]
     (root / "docs" / "page.md").write_text("# page\n\n![a](images/draw/a.png)\n")
     assert check.unshown_figures(root) == []
     if shutil.which("git") is not None:  # a picture only on this disk is not committed

@@ -146,3 +146,8 @@ def test_the_confusion_matrix_counts_the_label_of_the_scoring_time_asked():
     assert late[1, 1] == 1 and late[2, 2] == 1 and late[0, 3] == 1 and late.sum() == 3
     with pytest.raises(ValidationError, match="at"):
         confusion_matrix(trials, classes, at=2.0)  # not one of the scoring times
+    # every true label is a class, but a label scored at 4 s is not: named as predicted
+    with pytest.raises(ValidationError, match=r"trials \(predicted\)"):
+        confusion_matrix(trials, (0.0, 13.0, 17.0), at=4.0)
+    with pytest.raises(ValidationError, match=r"trials \(true\)"):
+        confusion_matrix(trials, (0.0, 13.0, 21.0))

@@ -309,3 +309,19 @@ def test_reset_starts_a_new_stream():
     pol.reset()  # a new stream from time 0: the same decisions select the same way
     assert [(c.label, c.time) for c in pol.update(decisions)] == [
         (c.label, c.time) for c in first]
+
+
+def test_rearm_resets_a_policy_whose_runner_cannot_rearm():
+    class _Runner:  # a third-party runner without rearm()
+        def void(self):
+            pass
+
+    pol = _fitted_evidence()
+    pol.update(_record(_episode(0, 4, 0.9)).decisions())
+    pol._stream = _Runner()
+    pol.rearm()  # falls back to reset: a new stream, not an AttributeError
+    assert pol._stream is None
+    # and a fresh policy that has not streamed yet has nothing to rearm
+    fresh = _fitted_evidence()
+    fresh.rearm()
+    assert getattr(fresh, "_stream", None) is None

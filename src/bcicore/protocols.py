@@ -267,6 +267,10 @@ class SelectionPolicy(Protocol):
         """The options on screen changed: evidence gathered so far is void."""
         ...
 
+    # Optional (not part of the runtime check): ``rearm()``, the wait for a selection
+    # timed out: forget the refractory time and disarmed classes, keep the evidence.
+    # ``StreamSelector(on_timeout="rearm")`` calls it and resets a policy without it.
+
 
 @runtime_checkable
 class Selector(Protocol):

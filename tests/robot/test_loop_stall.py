@@ -120,8 +120,9 @@ def test_a_timeout_that_rearms_gives_the_same_option_again_at_once(fast_user):
     # on_timeout="rearm" forgets the disarmed class but keeps the evidence: the user who
     # kept looking is selected again right at the timeout, not after a fresh accumulation
     for seed in range(4):
-        sel = synthetic_stream_selector(1.0, calibrated=fast_user, random_state=seed)
-        sel.max_wait, sel.on_timeout = 4.0, "rearm"
+        base = synthetic_stream_selector(1.0, calibrated=fast_user, random_state=seed)
+        sel = StreamSelector(base.source, base.detector, base.policy, FREQS, max_wait=4.0,
+                             on_timeout="rearm")
         first, _ = select_within(sel, 1, 10.0)
         assert first is not None and first.index == 1
         again, t = select_within(sel, 1, 12.0)

@@ -129,6 +129,17 @@ def test_stream_users_bad_input():
         StreamUsers("fake")
     with pytest.raises(ValidationError, match="subject"):
         StreamUsers("real")
+    for bad in ("Rearm", None, ["reset"]):
+        with pytest.raises(ValidationError, match="on_timeout"):
+            StreamUsers(on_timeout=bad)
+
+
+def test_stream_users_hand_the_timeout_rule_to_their_selectors():
+    users = StreamUsers(on_timeout="rearm", max_wait=7.0)
+    sel = users(3)
+    assert (sel.on_timeout, sel.max_wait) == ("rearm", 7.0)
+    assert "on_timeout='rearm'" in repr(users)
+    assert StreamUsers()(3).on_timeout == "reset"
 
 
 def test_a_false_stop_from_the_rest_eeg_stops_the_skill(clear_user):

@@ -307,6 +307,9 @@ class StreamUsers:
         out on ssvep-exo subjects 1-8: docs/robot.md §5.4).
     max_wait : float or None
         :class:`~bcicore.stream.selector.StreamSelector` ``max_wait`` (default 10 s).
+    on_timeout : {"reset", "rearm"}
+        :class:`~bcicore.stream.selector.StreamSelector` ``on_timeout`` (default
+        ``"reset"``: docs/robot.md §5.2 measures both).
     calibration : dict or None
         The synthetic users' calibration protocol: ``n_per_class`` (default 8),
         ``duration`` (s of a trial, 5.0), ``pause`` (s after it, 1.5), as
@@ -318,7 +321,8 @@ class StreamUsers:
                  mean: float = 0.775, sd: float = 0.10, detector=DEFAULT_DETECTOR,
                  policy=DEFAULT_POLICY, blank="rest", data_path=None, step: float = 0.25,
                  curve: dict | None = None, screens: str = "calibrated", hold: float = 1.0,
-                 max_wait: float | None = 10.0, calibration: dict | None = None):
+                 max_wait: float | None = 10.0, calibration: dict | None = None,
+                 on_timeout: str = "reset"):
         if eeg not in ("synthetic", "real"):
             raise ValidationError("eeg", "'synthetic' or 'real'", eeg)
         if eeg == "real" and (isinstance(subject, bool) or not isinstance(subject, int)
@@ -343,6 +347,9 @@ class StreamUsers:
             raise ValidationError("max_wait", "positive seconds or None", max_wait)
         self.hold = float(hold)
         self.max_wait = None if max_wait is None else float(max_wait)
+        if on_timeout not in ("reset", "rearm"):
+            raise ValidationError("on_timeout", '"reset" or "rearm"', on_timeout)
+        self.on_timeout = on_timeout
         self.eeg = eeg
         self.subject = subject
         self.mean = mean
@@ -365,7 +372,8 @@ class StreamUsers:
                else f"accuracy ~ Beta(mean {self.mean}, sd {self.sd})")
         return (f"StreamUsers({self.eeg} EEG, {who}, {self.detector[0]} "
                 f"{self.detector[1]}, {self.policy[0]}, blank={self.blank!r}, "
-                f"screens={self.screens!r}, hold={self.hold!r}, max_wait={self.max_wait!r})")
+                f"screens={self.screens!r}, hold={self.hold!r}, max_wait={self.max_wait!r}"
+                + (f", on_timeout={self.on_timeout!r})" if self.on_timeout != "reset" else ")"))
 
     def draw(self, seed: int) -> tuple[float, float]:
         """The drawn target-trial accuracy and the SNR of synthetic user ``seed``."""
@@ -423,7 +431,7 @@ class StreamUsers:
     def __call__(self, seed: int, day: int = 1) -> StreamSelector:
         """The selector of user ``seed`` on ``day`` (1, 2, ...)."""
         sel = self._synthetic(seed, day) if self.eeg == "synthetic" else self._real(seed, day)
-        sel.hold, sel.max_wait = self.hold, self.max_wait
+        sel.hold, sel.max_wait, sel.on_timeout = self.hold, self.max_wait, self.on_timeout
         sel.user = {**(sel.user or {}), "screen_stimuli": {
             str(n): list(v) for n, v in sel.screen_stimuli.items()}}
         sel.expected_selection_time = _ready_at(self.step, sel.expected_selection_time)

@@ -276,10 +276,16 @@ class BaseSelectionPolicy(BaseEstimator):
         classes are forgotten, the evidence is kept. A user who keeps attending the class
         just selected gets it again as soon as its evidence holds the threshold; a user
         who watches keeps the rest evidence of the watching, which :meth:`reset` would
-        throw away (a uniform start is what lets a burst of stimulus-like EEG select)."""
+        throw away (a uniform start is what lets a burst of stimulus-like EEG select).
+        A policy whose runner cannot rearm is reset."""
         stream = getattr(self, "_stream", None)
-        if stream is not None:
-            stream.rearm()
+        if stream is None:
+            return
+        rearm = getattr(stream, "rearm", None)
+        if callable(rearm):
+            rearm()
+        else:
+            self.reset()
 
     # ---- hooks --------------------------------------------------------------------
     def _grid_checks(self) -> dict:

@@ -101,9 +101,11 @@ class StreamSelector:
         evidence falls below the release level is never selected by a user who keeps
         looking at it (the same stimulus wanted on the next screen, without a pause),
         and rest evidence accumulated over minutes of watching must be overturned before
-        the first command. With it a user who attends gets a selection at most
-        ``max_wait`` seconds plus the policy's latency from a fresh start after the
-        detector shows the attended stimulus. None: no timeout.
+        the first command. With it (and ``on_timeout="reset"``) a user who attends gets a
+        selection at most ``max_wait`` seconds plus the policy's latency from a fresh
+        start after the detector shows the attended stimulus; with ``"rearm"`` the kept
+        evidence must be overturned first, which the policy's hazard bounds. None: no
+        timeout.
     on_timeout : {"reset", "rearm"}
         What the timeout does to the policy. ``"reset"``: everything is forgotten, the
         evidence restarts uniform. ``"rearm"``: only the refractory time and the disarmed
