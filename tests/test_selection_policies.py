@@ -325,3 +325,25 @@ def test_rearm_resets_a_policy_whose_runner_cannot_rearm():
     fresh = _fitted_evidence()
     fresh.rearm()
     assert getattr(fresh, "_stream", None) is None
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), at=st.integers(1, 150))
+def test_rearm_never_changes_the_evidence_and_never_delays_a_selection(seed, at):
+    rng = np.random.default_rng(seed)
+    states = np.repeat(rng.integers(0, 4, 12), 16)
+    probas = np.array([rng.dirichlet(np.where(np.arange(4) == s, 8.0, 1.0)) for s in states])
+    decisions = _record(probas).decisions()
+    plain = _fitted_evidence(alphas=(0.8,), thresholds=(0.8,), min_threshold=None)
+    rearmed = _fitted_evidence(alphas=(0.8,), thresholds=(0.8,), min_threshold=None)
+    before = plain.update(decisions[:at])
+    assert [c.time for c in rearmed.update(decisions[:at])] == [c.time for c in before]
+    rearmed.rearm()
+    assert np.array_equal(rearmed._stream.evidence(), plain._stream.evidence())
+    a = plain.update(decisions[at:])
+    b = rearmed.update(decisions[at:])
+    # the same posterior path, so the rearmed policy (every class armed, no refractory)
+    # selects first no later than the plain one
+    assert np.array_equal(rearmed._stream.evidence(), plain._stream.evidence())
+    if a:
+        assert b and b[0].time <= a[0].time
