@@ -642,6 +642,18 @@ def main(argv=None) -> dict:
                              "--subjects for these StreamSelector.hold values (s) and write "
                              "the grid to --json (the leave-one-subject-out choice of hold)")
     args = parser.parse_args(argv)
+    skipped: dict = {}
+    if args.eeg == "real" or args.hold_grid:
+        # a real-EEG user calibrates on one session and streams the others: a subject
+        # with one usable session is named and left out, not a crash of the whole run
+        from bcicore.io.datasets import load_ssvep_exo_subjects
+
+        kept, skipped = load_ssvep_exo_subjects(args.subjects, path=exo_folder(args.data))
+        for subject, why in skipped.items():
+            print(f"subject {subject:02d} skipped: {why}")
+        if not kept:
+            raise SystemExit("no subject with two usable sessions: nothing to run")
+        args.subjects = list(kept)
     if args.hold_grid:
         measured = hold_grid(args)
         grid = {"grid": measured, **hold_loso(measured), "date": time.strftime("%Y-%m-%d"),
@@ -698,6 +710,7 @@ def main(argv=None) -> dict:
         "user_model": {"max_selection_time": 4.0, "replan": True},
         "n_jobs": args.n_jobs, "timeout_s": TIMEOUT, "date": time.strftime("%Y-%m-%d"),
         "subjects": args.subjects if args.eeg == "real" else None,
+        **({"skipped": {str(s): why for s, why in skipped.items()}} if skipped else {}),
         "per_subject": per_subject or None,
         "verification": verification,
         "users": per_user(res) if args.eeg != "real" else None,

@@ -51,7 +51,7 @@ from bcicore.evaluation.selfpaced import (  # noqa: E402
     summarize_subject,
 )
 from bcicore.evaluation.split import leave_one_session_out  # noqa: E402
-from bcicore.io.datasets import EXO_FREQS, exo_subjects, load_ssvep_exo  # noqa: E402
+from bcicore.io.datasets import EXO_FREQS, load_ssvep_exo_subjects  # noqa: E402
 from bcicore.simulate.attention import (  # noqa: E402
     SyntheticSSVEPStream,
     attention_session,
@@ -188,8 +188,13 @@ if args.verify_users:
 def load_subjects(subjects):
     path = None if args.data is None else args.data / "ssvep-exo"
     try:
-        subjects = subjects or exo_subjects(path)
-        return {s: load_ssvep_exo(s, path=path) for s in subjects}, "ssvep-exo"
+        kept, skipped = load_ssvep_exo_subjects(subjects or None, path=path)
+        for subject, why in skipped.items():  # leave one session out needs two
+            print(f"subject {subject:02d} skipped: {why}")
+        if not kept:
+            raise SystemExit("no subject with two usable sessions: nothing to evaluate")
+        SKIPPED.update(skipped)
+        return kept, "ssvep-exo"
     except DataNotFoundError as exc:
         print(f"{exc}\n-> running on synthetic sessions from bcicore.simulate instead.")
         out = {}
@@ -200,6 +205,7 @@ def load_subjects(subjects):
         return out, "synthetic"
 
 
+SKIPPED: dict[int, str] = {}
 if args.from_json is None:
     data, source = load_subjects(args.subjects)
     print(f"data: {source}, subjects {list(data)}")
@@ -376,6 +382,7 @@ if args.from_json is None:
         "command": "python examples/self_paced_ssvep.py " + " ".join(sys.argv[1:]),
         "source": source,
         "subjects": list(data),
+        **({"skipped": {str(k): why for k, why in SKIPPED.items()}} if SKIPPED else {}),
         "protocol": "within subject, leave one session out; the held-out session streamed "
                     "from its first to its last sample in chunks of 32 samples; policy "
                     f"parameters chosen on {args.n_folds}-fold out-of-fold decision streams "

@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 import bcicore.plugins as plugins  # noqa: E402
 from bcicore.errors import DataNotFoundError  # noqa: E402
 from bcicore.evaluation.trials import evaluate_trials  # noqa: E402
-from bcicore.io.datasets import EXO_FREQS, load_ssvep_exo  # noqa: E402
+from bcicore.io.datasets import EXO_FREQS, load_ssvep_exo_subjects  # noqa: E402
 from bcicore.simulate import ssvep_session  # noqa: E402
 
 SCORE_AT = (2.0, 4.0)
@@ -57,7 +57,12 @@ args = parser.parse_args()
 
 def load_subjects(subjects):
     try:
-        return {s: load_ssvep_exo(s) for s in subjects}, "ssvep-exo"
+        kept, skipped = load_ssvep_exo_subjects(subjects)
+        for subject, why in skipped.items():  # leave one session out needs two
+            print(f"subject {subject:02d} skipped: {why}")
+        if not kept:
+            raise SystemExit("no subject with two usable sessions: nothing to evaluate")
+        return kept, "ssvep-exo"
     except DataNotFoundError as exc:
         print(f"{exc}\n-> running on synthetic SSVEP sessions from bcicore.simulate instead "
               "(a smoke run: its numbers mean nothing).")

@@ -45,7 +45,7 @@ from bcicore.evaluation.trials import (  # noqa: E402
     evaluate_trials,
     seconds_per_decision,
 )
-from bcicore.io.datasets import EXO_FREQS, load_ssvep_exo  # noqa: E402
+from bcicore.io.datasets import EXO_FREQS, load_ssvep_exo_subjects  # noqa: E402
 from bcicore.simulate import ssvep_session  # noqa: E402
 
 SCORE_AT = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
@@ -180,7 +180,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 # %%
 def load_subjects(subjects):
     try:
-        return {s: load_ssvep_exo(s) for s in subjects}, "ssvep-exo"
+        return usable(*load_ssvep_exo_subjects(subjects)), "ssvep-exo"
     except DataNotFoundError as exc:
         print(f"{exc}\n-> running on synthetic SSVEP sessions from bcicore.simulate instead.")
         synthetic = {s: [ssvep_session(EXO_FREQS, n_per_class=8, snr=0.15 + 0.05 * s,
@@ -189,6 +189,17 @@ def load_subjects(subjects):
         return synthetic, "synthetic"
 
 
+def usable(kept, skipped):
+    """The subjects leave one session out can evaluate; the others named, not fatal."""
+    for subject, why in skipped.items():
+        print(f"subject {subject:02d} skipped: {why}")
+    if not kept:
+        raise SystemExit("no subject with two usable sessions: nothing to evaluate")
+    SKIPPED.update(skipped)
+    return kept
+
+
+SKIPPED: dict[int, str] = {}
 data, source = load_subjects(args.subjects)
 print(f"data: {source}, subjects {list(data)}")
 
@@ -229,6 +240,7 @@ results: dict = {
                         + (["--seed", str(args.seed)] if args.seed else [])
                         + ["--json", "docs/results/ssvep.json"]),
     "source": source, "subjects": list(data), "score_at": list(SCORE_AT),
+    **({"skipped": {str(s): why for s, why in SKIPPED.items()}} if SKIPPED else {}),
     "protocol": "leave one session out within subject (subject 08 session 1 excluded); "
                 "held-out trials cut to [cue - 1.5 s, cue + 5 s], streamed in a seeded "
                 "shuffled order in chunks of 32 samples; each trial scored by the last "

@@ -196,6 +196,26 @@ def test_every_subject_folder_present_loads_and_one_without_rest_is_named(tmp_pa
                          no_rest[:1], no_rest[1])
 
 
+def test_subjects_with_one_session_are_named_and_left_out(tmp_path):
+    from bcicore.io.datasets import load_ssvep_exo_subjects
+
+    root = tmp_path / "ssvep-exo"
+    _write_exo_subject(root, 9, _sessions(n_per_class=2))  # two sessions
+    _write_exo_subject(root, 10, _sessions(n_per_class=2)[:1])  # one session
+    three = _sessions(n_per_class=2) + _sessions(n_per_class=2)[:1]
+    _write_exo_subject(root, 12, three)
+    kept, skipped = load_ssvep_exo_subjects(path=root)
+    assert list(kept) == [9, 12] and [len(v) for v in kept.values()] == [2, 3]
+    assert list(skipped) == [10] and "1 usable session" in skipped[10]
+    kept, skipped = load_ssvep_exo_subjects([12, 10], path=root, min_sessions=3)
+    assert list(kept) == [12] and list(skipped) == [10]
+    for bad in (0, -1, 1.5, "2", True):
+        with pytest.raises(ValidationError, match="min_sessions"):
+            load_ssvep_exo_subjects(path=root, min_sessions=bad)
+    with pytest.raises(ValidationError, match="subjects"):
+        load_ssvep_exo_subjects([], path=root)
+
+
 def test_example_runs_without_data_and_writes_json_and_figures(tmp_path):
     import json
     import os

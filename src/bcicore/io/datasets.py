@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import check_int
 from ..errors import DataFormatError, DataNotFoundError, ValidationError
 from .bci2000 import read_bci2000
 from .epochs import character_groups, epochs_from_events
@@ -27,6 +28,7 @@ __all__ = [
     "exo_subjects",
     "exo_sessions",
     "load_ssvep_exo",
+    "load_ssvep_exo_subjects",
     "P300Session",
     "UNICORN_CHANNELS",
     "load_p300_unicorn",
@@ -229,6 +231,48 @@ def load_ssvep_exo(
         s for s in available if include_excluded or (int(subject), s) not in _EXO_EXCLUDED
     ]
     return [_read_exo_session(folder, int(subject), s) for s in chosen]
+
+
+def load_ssvep_exo_subjects(
+    subjects=None, path: str | os.PathLike | None = None, min_sessions: int = 2
+) -> tuple[dict[int, list[SSVEPSession]], dict[int, str]]:
+    """The sessions of every ssvep-exo subject that has at least ``min_sessions``.
+
+    Leave-one-session-out evaluations need two sessions of a subject; a subject with
+    fewer (a public subject with one recording, or one left with one after the authors'
+    exclusion) is named in ``skipped`` with the reason instead of failing the whole run.
+
+    Parameters
+    ----------
+    subjects : iterable of int, optional
+        Subject numbers (default: every ``subjectNN`` folder, :func:`exo_subjects`).
+    path : path-like, optional
+        The ``ssvep-exo`` folder (default: found as :func:`load_ssvep_exo` finds it).
+    min_sessions : int
+        Fewest usable sessions (excluded ones not counted) a subject needs.
+
+    Returns
+    -------
+    sessions : dict
+        Subject number -> its sessions, in the order of ``subjects``.
+    skipped : dict
+        Subject number -> why it was left out.
+    """
+    need = check_int(min_sessions, "min_sessions", 1)
+    numbers = exo_subjects(path) if subjects is None else list(subjects)
+    if not numbers:
+        raise ValidationError("subjects", "at least one ssvep-exo subject", numbers)
+    kept: dict[int, list[SSVEPSession]] = {}
+    skipped: dict[int, str] = {}
+    for subject in numbers:
+        loaded = load_ssvep_exo(subject, path=path)
+        sessions = loaded if isinstance(loaded, list) else [loaded]
+        if len(sessions) < need:
+            skipped[int(subject)] = (f"{len(sessions)} usable session(s); leave one session "
+                                     f"out needs {need}")
+        else:
+            kept[int(subject)] = sessions
+    return kept, skipped
 
 
 # ---------------------------------------------------------------------------------------
