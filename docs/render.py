@@ -174,8 +174,9 @@ def _auc_ci(c: dict) -> str:
 def _p300_auc(d: dict):
     loso = d["loso"]
     extra = [s for s in loso["subjects"] if not s.startswith("S")]
-    n_unicorn = len(loso["subjects"]) - len(extra)
-    header = ["classifier", *[f"S{k + 1}" for k in range(n_unicorn)], "mean", *extra,
+    unicorn = [s for s in loso["subjects"] if s.startswith("S")]  # "S1", ... as recorded
+    n_unicorn = len(unicorn)
+    header = ["classifier", *unicorn, "mean", *extra,
               f"mean of {len(loso['subjects'])}", "chosen LOSO for"]
     order = sorted(d["auc"], key=lambda n: -d["auc_mean"][n])
     rows = []

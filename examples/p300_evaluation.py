@@ -35,6 +35,8 @@
 # Run: ``python examples/p300_evaluation.py --json docs/results/p300.json``, then
 # ``python docs/render.py`` regenerates the tables of docs/p300.md from that JSON. The
 # figures of docs/p300.md: the same run with ``--out docs/images/p300_evaluation`` (2 min).
+# Other p300-unicorn subjects (the public set has 5): ``--subjects 4 5``, and ``--data DIR``
+# for a folder holding ``p300-unicorn/`` and ``p300-bci2000/`` (as ``BCICORE_DATA``).
 
 # %%
 from __future__ import annotations
@@ -126,9 +128,10 @@ def timing(session, n_codes: int) -> tuple[float, float]:
 
 
 # %%
-def load_subjects():
+def load_subjects(numbers, data: Path | None):
+    path = None if data is None else data / "p300-unicorn"
     try:
-        return [load_p300_unicorn(s) for s in (1, 2, 3)], True
+        return [load_p300_unicorn(s, path=path) for s in numbers], True
     except DataNotFoundError as exc:
         print(f"p300-unicorn not found ({exc}); using simulated sessions")
         # a smoke run, seconds long: two short sessions (3 repetitions, 240 flashes)
@@ -137,9 +140,12 @@ def load_subjects():
                 for s, a in enumerate((0.8, 0.6))], False
 
 
-def load_runs():
+def load_runs(data: Path | None):
+    # run names are found in the p300-bci2000 folder (BCICORE_DATA); --data names its parent
+    runs = [("eeg3_1" if data is None else data / "p300-bci2000" / "eeg3_1.dat"),
+            ("eeg3_2" if data is None else data / "p300-bci2000" / "eeg3_2.dat")]
     try:
-        return load_bci2000("eeg3_1"), load_bci2000("eeg3_2"), True
+        return load_bci2000(runs[0]), load_bci2000(runs[1]), True
     except DataNotFoundError as exc:
         print(f"p300-bci2000 not found ({exc}); using simulated 6x6 runs")
         grid = CommandGrid(BCI2000_LETTERS)
@@ -188,21 +194,21 @@ def ensemble_cv(session, n_mappings: int, seed: int):
                         "max_repetitions": max_rep}
 
 
-def evaluate_unicorn(subjects, n_mappings: int, seed: int):
+def evaluate_unicorn(subjects, numbers, n_mappings: int, seed: int):
     names = [n for n in plugins.available("classifier") if n != ENSEMBLE]
     extras = list(extra_designs(250.0))
     auc: dict[str, list[float]] = {n: [] for n in [ENSEMBLE, *names, *extras, LRCV, ANCHOR]}
     folds: dict[str, list[list[float]]] = {n: [] for n in auc}
     stopping: list[dict] = []
-    for k, s in enumerate(subjects, start=1):
+    for k, (s, number) in enumerate(zip(subjects, numbers, strict=True), start=1):
         X, y = s.epochs(0.0, 0.6)
         t0 = time.perf_counter()
         ens_folds, stop, tm = ensemble_cv(s, n_mappings, seed + k)
         folds[ENSEMBLE].append(ens_folds)
         ens_auc = float(np.mean(ens_folds))
-        stopping.append({"subject": k, **tm, **{f"{key}_{f}": v for key, d in stop.items()
+        stopping.append({"subject": number, **tm, **{f"{key}_{f}": v for key, d in stop.items()
                                                 for f, v in d.items()}})
-        print(f"subject {k}: ensemble AUC {ens_auc:.4f} ({time.perf_counter() - t0:.0f} s);"
+        print(f"subject S{number}: ensemble AUC {ens_auc:.4f} ({time.perf_counter() - t0:.0f} s);"
               f" stopping p>={SAFE_THRESHOLD}: acc {stop['safe']['accuracy']:.3f}, reps "
               f"{stop['safe']['repetitions_mean']:.2f}, ITR "
               f"{stop['safe']['itr_bits_per_min']:.1f}; ITR-optimal thresholds "
@@ -237,7 +243,7 @@ def anchor_fold_aucs(sessions, X, y, groups) -> list[float]:
     return grouped_cv_auc(anchor_pipeline(), Xa, y, groups).tolist()
 
 
-def evaluate_loso(unicorn_folds: dict, runs, real_bci: bool) -> dict:
+def evaluate_loso(unicorn_folds: dict, runs, real_bci: bool, names) -> dict:
     """Leave-one-subject-out design choice over the development subjects.
 
     ``unicorn_folds``: ``{design: [fold AUCs of S1, S2, ...]}`` from
@@ -245,8 +251,7 @@ def evaluate_loso(unicorn_folds: dict, runs, real_bci: bool) -> dict:
     (both runs, 8 characters, the same 5-fold protocol). The anchor is no candidate (it
     reads causally filtered continuous data); it is measured beside.
     """
-    n_sub = len(unicorn_folds[ENSEMBLE])
-    subjects = [f"S{k}" for k in range(1, n_sub + 1)]
+    subjects = list(names)  # "S1", ... of the p300-unicorn subjects, in their order
     fold_auc = {n: dict(zip(subjects, v, strict=True)) for n, v in unicorn_folds.items()}
     if real_bci:
         X, y, groups = runs_as_subject(runs)
@@ -291,9 +296,9 @@ def evaluate_loso(unicorn_folds: dict, runs, real_bci: bool) -> dict:
     return out
 
 
-def calibration_times(subjects):
+def calibration_times(subjects, numbers):
     rows = []
-    for k, s in enumerate(subjects, start=1):
+    for k, s in zip(numbers, subjects, strict=True):
         X, y = s.epochs()
         ours = P300Classifier(s.sfreq, alphas=ALPHAS)
         ours.fit(X, y)  # numba compilation / cache load outside the timing
@@ -368,7 +373,7 @@ def bci2000_stopping(train, test, real):
 
 
 # %%
-def plot_erps(subjects, out: Path):
+def plot_erps(subjects, out: Path, names=("S1", "S2", "S3")):
     fig, axes = plt.subplots(2, 4, figsize=(12, 5), sharex=True, sharey=True)
     ch_names = subjects[0].ch_names
     tgt, non = [], []
@@ -390,14 +395,16 @@ def plot_erps(subjects, out: Path):
         ax.set_xlabel("time after flash (ms)")
     for ax in axes[:, 0]:
         ax.set_ylabel("amplitude (uV, 0.5-12 Hz)")
-    fig.suptitle("Grand-average ERPs, p300-unicorn S1-S3 (shaded: 150-450 ms)")
+    fig.suptitle(f"Grand-average ERPs, p300-unicorn {', '.join(names)} "
+                 "(shaded: 150-450 ms)")
     fig.tight_layout()
     fig.savefig(out / "erp_grand_average.png", dpi=120)
     plt.close(fig)
 
 
-def plot_auc(table, out: Path):
+def plot_auc(table, out: Path, names=None):
     fig, ax = plt.subplots(figsize=(11, 4))
+    labels = None if names is None else list(names)
     names = list(table)
     width = 0.8 / len(names)
     for i, n in enumerate(names):
@@ -405,7 +412,7 @@ def plot_auc(table, out: Path):
         ax.bar(np.arange(v.size) + i * width, v, width,
                label=f"{n} (mean {np.nanmean(v):.3f})")
     ax.set_xticks(np.arange(len(table[names[0]])) + 0.4 - width / 2)
-    ax.set_xticklabels([f"S{k + 1}" for k in range(len(table[names[0]]))])
+    ax.set_xticklabels(labels or [f"S{k + 1}" for k in range(len(table[names[0]]))])
     ax.set_ylim(0.75, 1.0)
     ax.set_ylabel("ROC AUC (5-fold, grouped by character)")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
@@ -480,29 +487,40 @@ def main(argv=None):
                              "character in the stopping evaluation (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0,
                         help="random seed of the simulations (default: %(default)s)")
+    parser.add_argument("--subjects", type=int, nargs="+", default=[1, 2, 3],
+                        help="p300-unicorn subjects, files S<n>.mat (default: %(default)s)")
+    parser.add_argument("--data", type=Path, default=None,
+                        help="folder holding p300-unicorn/ and p300-bci2000/ (as "
+                             "BCICORE_DATA does); default: searched")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     warnings.simplefilter("ignore")  # lbfgs convergence chatter of the references
-    subjects, real_unicorn = load_subjects()
-    train, test, real_bci = load_runs()
+    subjects, real_unicorn = load_subjects(args.subjects, args.data)
+    numbers = args.subjects if real_unicorn else list(range(1, len(subjects) + 1))
+    names = [f"S{n}" for n in numbers]
+    train, test, real_bci = load_runs(args.data)
     n_mappings = args.mappings if real_unicorn else min(args.mappings, 3)  # smoke run
-    auc, unicorn_folds, unicorn_stop = evaluate_unicorn(subjects, n_mappings, args.seed)
+    auc, unicorn_folds, unicorn_stop = evaluate_unicorn(subjects, numbers, n_mappings,
+                                                        args.seed)
     print("\nmean AUC over subjects:")
     for n, v in auc.items():
         print(f"  {n:40s} {np.nanmean(v):.4f}  per subject {np.round(v, 4).tolist()}")
-    loso = evaluate_loso(unicorn_folds, (train, test), real_bci)
+    loso = evaluate_loso(unicorn_folds, (train, test), real_bci, names)
     stop = bci2000_stopping(train, test, real_bci)
     curves = spelling(train, test, real_bci)
-    cal = calibration_times(subjects)
-    plot_erps(subjects, args.out)
-    plot_auc(auc, args.out)
+    cal = calibration_times(subjects, numbers)
+    plot_erps(subjects, args.out, names)
+    plot_auc(auc, args.out, names)
     plot_loso(loso, args.out)
     plot_spelling(curves, stop, args.out)
     results = {
-        "command": "python examples/p300_evaluation.py --json docs/results/p300.json",
+        "command": "python examples/p300_evaluation.py --json docs/results/p300.json"
+                   + ("" if args.subjects == [1, 2, 3] else
+                      " --subjects " + " ".join(map(str, args.subjects))),
         "date": time.strftime("%Y-%m-%d"), "real_unicorn": real_unicorn,
         "real_bci2000": real_bci, "n_mappings": n_mappings, "seed": args.seed,
-        "protocol": "p300-unicorn S1-S3, raw epochs 0-600 ms, GroupKFold(5) over "
+        "subjects": names,
+        "protocol": f"p300-unicorn {', '.join(names)}, raw epochs 0-600 ms, GroupKFold(5) over "
                     "characters, AUC = mean of fold AUCs; anchor on causally "
                     "(sosfilt) 0.5-12 Hz band-passed epochs",
         "auc": auc, "auc_mean": {n: float(np.nanmean(v)) for n, v in auc.items()},

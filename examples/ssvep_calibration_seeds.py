@@ -46,7 +46,9 @@ TARGETS = {2.0: 0.80, 4.0: 0.88}  # issue 22's 4-class targets
 # %%
 parser = argparse.ArgumentParser(description="The default SSVEP detector's pseudo-online "
                                  "accuracy for several calibration shuffles (random_state).")
-parser.add_argument("--subjects", type=int, nargs="+", default=list(range(1, 9)))
+parser.add_argument("--subjects", type=int, nargs="+", default=list(range(1, 9)),
+                    help="ssvep-exo subjects (default: 1-8; a subject with fewer than "
+                    "two usable sessions is named and left out)")
 parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4],
                     help="random_state values of the detector (0 is the default)")
 parser.add_argument("--json", type=Path, default=None, help="write the results here")

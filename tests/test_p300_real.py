@@ -107,3 +107,35 @@ def test_bci2000_spelling_within_three_repetitions(p300_bci2000_path):
         acc, picks = spelling_accuracy(P300Classifier(train.sfreq), train, test, 15)
     assert acc[2] == 1.0, picks[2]  # every character right after 3 repetitions
     assert np.all(acc[2:] == 1.0)
+
+
+def test_the_example_evaluates_other_subjects_under_their_own_names(
+        p300_unicorn_path, p300_bci2000_path, tmp_path):
+    # a folder laid out as the public set's: subject 5 (here a copy of S2's file by a
+    # symbolic link) is evaluated and reported as S5, the BCI2000 runs found beside it
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    data = tmp_path / "data"
+    (data / "p300-unicorn").mkdir(parents=True)
+    (data / "p300-unicorn" / "S5.mat").symlink_to(Path(p300_unicorn_path) / "S2.mat")
+    (data / "p300-bci2000").symlink_to(Path(p300_bci2000_path), target_is_directory=True)
+    example = Path(__file__).resolve().parents[1] / "examples" / "p300_evaluation.py"
+    env = {**os.environ, "BCICORE_DATA": str(tmp_path / "none"), "MPLBACKEND": "Agg",
+           "OMP_NUM_THREADS": "1"}
+    subprocess.run([sys.executable, str(example), "--data", str(data), "--subjects", "5",
+                    "--mappings", "2", "--json", str(tmp_path / "r.json"), "--out",
+                    str(tmp_path / "figs")], env=env, capture_output=True, text=True,
+                   timeout=900, check=True)
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert r["real_unicorn"] and r["real_bci2000"]
+    assert r["subjects"] == ["S5"] and r["loso"]["subjects"] == ["S5", "eeg3"]
+    assert [row["subject"] for row in r["unicorn_stopping"]] == [5]
+    assert "--subjects 5" in r["command"]
+    # the same recording as S2: the same single-flash AUC as the committed S2 figure
+    committed = json.loads((example.parents[1] / "docs" / "results" / "p300.json")
+                           .read_text())
+    assert abs(r["auc"]["p300-ensemble"][0] - committed["auc"]["p300-ensemble"][1]) < 1e-9
