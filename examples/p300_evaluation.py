@@ -57,7 +57,7 @@ from sklearn.model_selection import GroupKFold  # noqa: E402
 
 from bcicore import plugins  # noqa: E402
 from bcicore.errors import DataNotFoundError  # noqa: E402
-from bcicore.io.datasets import load_bci2000, load_p300_unicorn  # noqa: E402
+from bcicore.io.datasets import dataset_path, load_bci2000, load_p300_unicorn  # noqa: E402
 from bcicore.p300 import (  # noqa: E402
     CalibratedP300,
     ChannelMeanRemoval,
@@ -131,13 +131,17 @@ def timing(session, n_codes: int) -> tuple[float, float]:
 def load_subjects(numbers, data: Path | None):
     path = None if data is None else data / "p300-unicorn"
     try:
-        return [load_p300_unicorn(s, path=path) for s in numbers], True
-    except DataNotFoundError as exc:
+        dataset_path("p300-unicorn", path)
+    except DataNotFoundError as exc:  # no recordings at all: the simulated smoke run
         print(f"p300-unicorn not found ({exc}); using simulated sessions")
         # a smoke run, seconds long: two short sessions (3 repetitions, 240 flashes)
         return [p300_session(5, VIRTUAL_GRID, n_repetitions=3, amplitude=a, pause=5.0,
                              random_state=s)
                 for s, a in enumerate((0.8, 0.6))], False
+    try:
+        return [load_p300_unicorn(s, path=path) for s in numbers], True
+    except DataNotFoundError as exc:  # the recordings are here, a subject is not
+        raise SystemExit(str(exc)) from None
 
 
 def load_runs(data: Path | None):
@@ -145,13 +149,17 @@ def load_runs(data: Path | None):
     runs = [("eeg3_1" if data is None else data / "p300-bci2000" / "eeg3_1.dat"),
             ("eeg3_2" if data is None else data / "p300-bci2000" / "eeg3_2.dat")]
     try:
-        return load_bci2000(runs[0]), load_bci2000(runs[1]), True
-    except DataNotFoundError as exc:
+        dataset_path("p300-bci2000", None if data is None else data / "p300-bci2000")
+    except DataNotFoundError as exc:  # no recordings at all: the simulated smoke run
         print(f"p300-bci2000 not found ({exc}); using simulated 6x6 runs")
         grid = CommandGrid(BCI2000_LETTERS)
         return (p300_session(4, grid, 5, sfreq=256.0, amplitude=0.6, random_state=10),
                 p300_session(4, grid, 5, sfreq=256.0, amplitude=0.6, random_state=11),
                 False)
+    try:
+        return load_bci2000(runs[0]), load_bci2000(runs[1]), True
+    except DataNotFoundError as exc:  # the folder is here, a run is not
+        raise SystemExit(str(exc)) from None
 
 
 # %%

@@ -51,7 +51,7 @@ from bcicore.evaluation.selfpaced import (  # noqa: E402
     summarize_subject,
 )
 from bcicore.evaluation.split import leave_one_session_out  # noqa: E402
-from bcicore.io.datasets import EXO_FREQS, load_ssvep_exo_subjects  # noqa: E402
+from bcicore.io.datasets import EXO_FREQS, dataset_path, load_ssvep_exo_subjects  # noqa: E402,E501
 from bcicore.simulate.attention import (  # noqa: E402
     SyntheticSSVEPStream,
     attention_session,
@@ -188,14 +188,8 @@ if args.verify_users:
 def load_subjects(subjects):
     path = None if args.data is None else args.data / "ssvep-exo"
     try:
-        kept, skipped = load_ssvep_exo_subjects(subjects or None, path=path)
-        for subject, why in skipped.items():  # leave one session out needs two
-            print(f"subject {subject:02d} skipped: {why}")
-        if not kept:
-            raise SystemExit("no subject with two usable sessions: nothing to evaluate")
-        SKIPPED.update(skipped)
-        return kept, "ssvep-exo"
-    except DataNotFoundError as exc:
+        dataset_path("ssvep-exo", path)
+    except DataNotFoundError as exc:  # no recordings at all: the synthetic smoke run
         print(f"{exc}\n-> running on synthetic sessions from bcicore.simulate instead.")
         out = {}
         for s in subjects or [1, 2]:
@@ -203,6 +197,16 @@ def load_subjects(subjects):
             out[s] = [attention_session(stream, n_per_class=8, session=k, subject=s,
                                         random_state=100 * s + k) for k in (1, 2)]
         return out, "synthetic"
+    try:
+        kept, skipped = load_ssvep_exo_subjects(subjects or None, path=path)
+    except DataNotFoundError as exc:  # the recordings are here, a subject is not
+        raise SystemExit(str(exc)) from None
+    for subject, why in skipped.items():  # leave one session out needs two
+        print(f"subject {subject:02d} skipped: {why}")
+    if not kept:
+        raise SystemExit("no subject with two usable sessions: nothing to evaluate")
+    SKIPPED.update(skipped)
+    return kept, "ssvep-exo"
 
 
 SKIPPED: dict[int, str] = {}

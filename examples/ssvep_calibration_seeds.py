@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 import bcicore.plugins as plugins  # noqa: E402
 from bcicore.errors import DataNotFoundError  # noqa: E402
 from bcicore.evaluation.trials import evaluate_trials  # noqa: E402
-from bcicore.io.datasets import EXO_FREQS, load_ssvep_exo_subjects  # noqa: E402
+from bcicore.io.datasets import EXO_FREQS, dataset_path, load_ssvep_exo_subjects  # noqa: E402,E501
 from bcicore.simulate import ssvep_session  # noqa: E402
 
 SCORE_AT = (2.0, 4.0)
@@ -59,18 +59,22 @@ args = parser.parse_args()
 
 def load_subjects(subjects):
     try:
-        kept, skipped = load_ssvep_exo_subjects(subjects)
-        for subject, why in skipped.items():  # leave one session out needs two
-            print(f"subject {subject:02d} skipped: {why}")
-        if not kept:
-            raise SystemExit("no subject with two usable sessions: nothing to evaluate")
-        return kept, "ssvep-exo"
-    except DataNotFoundError as exc:
+        dataset_path("ssvep-exo")
+    except DataNotFoundError as exc:  # no recordings at all: the synthetic smoke run
         print(f"{exc}\n-> running on synthetic SSVEP sessions from bcicore.simulate instead "
               "(a smoke run: its numbers mean nothing).")
         return {s: [ssvep_session(EXO_FREQS, n_per_class=4, snr=0.15 + 0.05 * s, session=k,
                                   random_state=100 * s + k) for k in (1, 2)]
                 for s in subjects}, "synthetic"
+    try:
+        kept, skipped = load_ssvep_exo_subjects(subjects)
+    except DataNotFoundError as exc:  # the recordings are here, a subject is not
+        raise SystemExit(str(exc)) from None
+    for subject, why in skipped.items():  # leave one session out needs two
+        print(f"subject {subject:02d} skipped: {why}")
+    if not kept:
+        raise SystemExit("no subject with two usable sessions: nothing to evaluate")
+    return kept, "ssvep-exo"
 
 
 data, source = load_subjects(args.subjects)

@@ -45,7 +45,7 @@ from bcicore.evaluation.trials import (  # noqa: E402
     evaluate_trials,
     seconds_per_decision,
 )
-from bcicore.io.datasets import EXO_FREQS, load_ssvep_exo_subjects  # noqa: E402
+from bcicore.io.datasets import EXO_FREQS, dataset_path, load_ssvep_exo_subjects  # noqa: E402,E501
 from bcicore.simulate import ssvep_session  # noqa: E402
 
 SCORE_AT = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
@@ -180,13 +180,17 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 # %%
 def load_subjects(subjects):
     try:
-        return usable(*load_ssvep_exo_subjects(subjects)), "ssvep-exo"
-    except DataNotFoundError as exc:
+        dataset_path("ssvep-exo")
+    except DataNotFoundError as exc:  # no recordings at all: the synthetic smoke run
         print(f"{exc}\n-> running on synthetic SSVEP sessions from bcicore.simulate instead.")
         synthetic = {s: [ssvep_session(EXO_FREQS, n_per_class=8, snr=0.15 + 0.05 * s,
                                        session=k, random_state=100 * s + k) for k in (1, 2)]
                      for s in subjects}
         return synthetic, "synthetic"
+    try:
+        return usable(*load_ssvep_exo_subjects(subjects)), "ssvep-exo"
+    except DataNotFoundError as exc:  # the recordings are here, a subject is not
+        raise SystemExit(str(exc)) from None
 
 
 def usable(kept, skipped):

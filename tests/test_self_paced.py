@@ -216,6 +216,25 @@ def test_subjects_with_one_session_are_named_and_left_out(tmp_path):
         load_ssvep_exo_subjects([], path=root)
 
 
+def test_a_missing_subject_is_an_error_not_a_synthetic_run(tmp_path):
+    # the recordings are there but the subject is not: the example must not fall back to
+    # synthetic data (that fallback is for a machine without the recordings)
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    _write_exo_subject(tmp_path / "ssvep-exo", 9, _sessions(n_per_class=2))
+    example = Path(__file__).resolve().parents[1] / "examples" / "self_paced_ssvep.py"
+    env = {**os.environ, "MPLBACKEND": "Agg", "OMP_NUM_THREADS": "1"}
+    run = subprocess.run([sys.executable, str(example), "--data", str(tmp_path),
+                          "--subjects", "13", "--out", str(tmp_path / "figs")],
+                         env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode != 0
+    assert "subject13" in run.stderr and "[9]" in run.stderr
+    assert "synthetic" not in run.stdout
+
+
 def test_example_runs_without_data_and_writes_json_and_figures(tmp_path):
     import json
     import os
