@@ -646,18 +646,16 @@ def main(argv=None) -> dict:
     if args.eeg == "real" or args.hold_grid:
         # a real-EEG user calibrates on one session and streams the others: a subject
         # with one usable session is named and left out, not a crash of the whole run
-        from bcicore.errors import DataNotFoundError
+        from bcicore.errors import DataNotFoundError, ValidationError
         from bcicore.io.datasets import load_ssvep_exo_subjects
 
         try:
             kept, skipped = load_ssvep_exo_subjects(args.subjects,
                                                     path=exo_folder(args.data))
-        except DataNotFoundError as exc:  # --eeg real needs the recordings: say which
+        except (DataNotFoundError, ValidationError) as exc:  # needs usable recordings
             raise SystemExit(f"--eeg real: {exc}") from None
         for subject, why in skipped.items():
             print(f"subject {subject:02d} skipped: {why}")
-        if not kept:
-            raise SystemExit("no subject with two usable sessions: nothing to run")
         args.subjects = list(kept)
     if args.hold_grid:
         measured = hold_grid(args)

@@ -43,7 +43,7 @@ import numpy as np  # noqa: E402
 
 import bcicore.plugins as plugins  # noqa: E402
 from bcicore.cli import parse_param  # noqa: E402
-from bcicore.errors import DataNotFoundError  # noqa: E402
+from bcicore.errors import DataNotFoundError, ValidationError  # noqa: E402
 from bcicore.evaluation.selfpaced import (  # noqa: E402
     choose_leave_one_subject_out,
     score_streams,
@@ -199,12 +199,10 @@ def load_subjects(subjects):
         return out, "synthetic"
     try:
         kept, skipped = load_ssvep_exo_subjects(subjects or None, path=path)
-    except DataNotFoundError as exc:  # the recordings are here, a subject is not
+    except (DataNotFoundError, ValidationError) as exc:  # a subject missing or unusable
         raise SystemExit(str(exc)) from None
     for subject, why in skipped.items():  # leave one session out needs two
         print(f"subject {subject:02d} skipped: {why}")
-    if not kept:
-        raise SystemExit("no subject with two usable sessions: nothing to evaluate")
     SKIPPED.update(skipped)
     return kept, "ssvep-exo"
 

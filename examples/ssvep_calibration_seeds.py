@@ -35,7 +35,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import bcicore.plugins as plugins  # noqa: E402
-from bcicore.errors import DataNotFoundError  # noqa: E402
+from bcicore.errors import DataNotFoundError, ValidationError  # noqa: E402
 from bcicore.evaluation.trials import evaluate_trials  # noqa: E402
 from bcicore.io.datasets import EXO_FREQS, dataset_path, load_ssvep_exo_subjects  # noqa: E402,E501
 from bcicore.simulate import ssvep_session  # noqa: E402
@@ -68,12 +68,10 @@ def load_subjects(subjects):
                 for s in subjects}, "synthetic"
     try:
         kept, skipped = load_ssvep_exo_subjects(subjects)
-    except DataNotFoundError as exc:  # the recordings are here, a subject is not
+    except (DataNotFoundError, ValidationError) as exc:  # a subject missing or unusable
         raise SystemExit(str(exc)) from None
     for subject, why in skipped.items():  # leave one session out needs two
         print(f"subject {subject:02d} skipped: {why}")
-    if not kept:
-        raise SystemExit("no subject with two usable sessions: nothing to evaluate")
     return kept, "ssvep-exo"
 
 

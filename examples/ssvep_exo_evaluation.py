@@ -39,7 +39,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import bcicore.plugins as plugins  # noqa: E402
-from bcicore.errors import DataNotFoundError  # noqa: E402
+from bcicore.errors import DataNotFoundError, ValidationError  # noqa: E402
 from bcicore.evaluation.trials import (  # noqa: E402
     confusion_matrix,
     evaluate_trials,
@@ -189,7 +189,7 @@ def load_subjects(subjects):
         return synthetic, "synthetic"
     try:
         return usable(*load_ssvep_exo_subjects(subjects)), "ssvep-exo"
-    except DataNotFoundError as exc:  # the recordings are here, a subject is not
+    except (DataNotFoundError, ValidationError) as exc:  # a subject missing or unusable
         raise SystemExit(str(exc)) from None
 
 
@@ -197,8 +197,6 @@ def usable(kept, skipped):
     """The subjects leave one session out can evaluate; the others named, not fatal."""
     for subject, why in skipped.items():
         print(f"subject {subject:02d} skipped: {why}")
-    if not kept:
-        raise SystemExit("no subject with two usable sessions: nothing to evaluate")
     SKIPPED.update(skipped)
     return kept
 

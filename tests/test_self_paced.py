@@ -214,6 +214,9 @@ def test_subjects_with_one_session_are_named_and_left_out(tmp_path):
             load_ssvep_exo_subjects(path=root, min_sessions=bad)
     with pytest.raises(ValidationError, match="subjects"):
         load_ssvep_exo_subjects([], path=root)
+    with pytest.raises(ValidationError, match="2 usable sessions") as e:
+        load_ssvep_exo_subjects([10], path=root)  # nobody left to evaluate
+    assert "1 usable session" in str(e.value)
 
 
 def test_a_missing_subject_is_an_error_not_a_synthetic_run(tmp_path):

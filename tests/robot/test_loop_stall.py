@@ -183,7 +183,7 @@ def test_new_selector_parameters_are_checked(fast_user):
     for bad in (-0.5, float("inf"), "1", True, None):
         with pytest.raises(ValidationError, match="hold"):
             StreamSelector(source, det, pol, FREQS, hold=bad)
-    for bad in ("Reset", "", None, 1, ["rearm"]):
+    for bad in ("Reset", "", None, 1, ["rearm"], np.array(["rearm", "reset"])):
         with pytest.raises(ValidationError, match="on_timeout"):
             StreamSelector(source, det, pol, FREQS, on_timeout=bad)
 

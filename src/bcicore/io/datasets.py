@@ -257,6 +257,11 @@ def load_ssvep_exo_subjects(
         Subject number -> its sessions, in the order of ``subjects``.
     skipped : dict
         Subject number -> why it was left out.
+
+    Raises
+    ------
+    ValidationError
+        ``subjects``: none of them has ``min_sessions`` usable sessions.
     """
     need = check_int(min_sessions, "min_sessions", 1)
     numbers = exo_subjects(path) if subjects is None else list(subjects)
@@ -272,6 +277,9 @@ def load_ssvep_exo_subjects(
                                      f"out needs {need}")
         else:
             kept[int(subject)] = sessions
+    if not kept:
+        raise ValidationError("subjects", f"at least one subject with {need} usable sessions",
+                              skipped)
     return kept, skipped
 
 

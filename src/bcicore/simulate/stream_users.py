@@ -347,7 +347,7 @@ class StreamUsers:
             raise ValidationError("max_wait", "positive seconds or None", max_wait)
         self.hold = float(hold)
         self.max_wait = None if max_wait is None else float(max_wait)
-        if on_timeout not in ("reset", "rearm"):
+        if not isinstance(on_timeout, str) or on_timeout not in ("reset", "rearm"):
             raise ValidationError("on_timeout", '"reset" or "rearm"', on_timeout)
         self.on_timeout = on_timeout
         self.eeg = eeg

@@ -206,7 +206,7 @@ class StreamSelector:
         self.blank = blank
         self.max_blank = check_positive(max_blank, "max_blank")
         self.max_wait = None if max_wait is None else check_positive(max_wait, "max_wait")
-        if on_timeout not in ("reset", "rearm"):
+        if not isinstance(on_timeout, str) or on_timeout not in ("reset", "rearm"):
             raise ValidationError("on_timeout", '"reset" or "rearm"', on_timeout)
         self.on_timeout = on_timeout
         if not (isinstance(hold, int | float) and not isinstance(hold, bool)
