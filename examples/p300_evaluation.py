@@ -524,7 +524,8 @@ def main(argv=None):
     results = {
         "command": "python examples/p300_evaluation.py --json docs/results/p300.json"
                    + ("" if args.subjects == [1, 2, 3] else
-                      " --subjects " + " ".join(map(str, args.subjects))),
+                      " --subjects " + " ".join(map(str, args.subjects)))
+                   + ("" if args.data is None else f" --data {args.data}"),
         "date": time.strftime("%Y-%m-%d"), "real_unicorn": real_unicorn,
         "real_bci2000": real_bci, "n_mappings": n_mappings, "seed": args.seed,
         "subjects": names,

@@ -51,7 +51,7 @@ from bcicore.evaluation.selfpaced import (  # noqa: E402
     summarize_subject,
 )
 from bcicore.evaluation.split import leave_one_session_out  # noqa: E402
-from bcicore.io.datasets import EXO_FREQS, dataset_path, load_ssvep_exo_subjects  # noqa: E402,E501
+from bcicore.io.datasets import EXO_FREQS, dataset_path, load_ssvep_exo_subjects  # noqa: E402
 from bcicore.simulate.attention import (  # noqa: E402
     SyntheticSSVEPStream,
     attention_session,

@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 import bcicore.plugins as plugins  # noqa: E402
 from bcicore.errors import DataNotFoundError, ValidationError  # noqa: E402
 from bcicore.evaluation.trials import evaluate_trials  # noqa: E402
-from bcicore.io.datasets import EXO_FREQS, dataset_path, load_ssvep_exo_subjects  # noqa: E402,E501
+from bcicore.io.datasets import EXO_FREQS, dataset_path, load_ssvep_exo_subjects  # noqa: E402
 from bcicore.simulate import ssvep_session  # noqa: E402
 
 SCORE_AT = (2.0, 4.0)

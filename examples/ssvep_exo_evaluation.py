@@ -45,7 +45,7 @@ from bcicore.evaluation.trials import (  # noqa: E402
     evaluate_trials,
     seconds_per_decision,
 )
-from bcicore.io.datasets import EXO_FREQS, dataset_path, load_ssvep_exo_subjects  # noqa: E402,E501
+from bcicore.io.datasets import EXO_FREQS, dataset_path, load_ssvep_exo_subjects  # noqa: E402
 from bcicore.simulate import ssvep_session  # noqa: E402
 
 SCORE_AT = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
