@@ -1114,6 +1114,36 @@ def _ssvep_seeds(d: dict):
     return header, rows
 
 
+@view("ssvep_timing.json", "onsets")
+def _ssvep_timing(d: dict):
+    """The response's onset relative to each session's markers; a flagged subject's
+    accuracy with its recorded and its moved markers."""
+    times = " / ".join(f"{t:g}" for t in d["score_at"])
+
+    def accuracies(acc) -> str:
+        return "not evaluated" if acc is None else \
+            " / ".join(f"{100 * a:.1f}" for a in acc.values()) + " %"
+
+    header = ["subject", "onset per session (window centre, s)", "median",
+              f"flagged (more than {d['flag']:g} s from the others' median)",
+              f"accuracy at cue + {times} s, recorded markers",
+              "... markers moved by"]
+    rows = []
+    for s, sessions in d["sessions"].items():
+        onset = d["subject_onset"][s]
+        flag = d["flagged"].get(s)
+        rows.append([
+            f"S{int(s):02d}",
+            ", ".join("none" if x["onset"] is None else f"{x['onset']:+.2f}"
+                      for x in sessions),
+            "none" if onset is None else f"{onset:+.2f}",
+            f"**{flag['lag']:+.2f} s**" if flag else "no",
+            accuracies(flag["recorded"]) if flag else "",
+            "; ".join(f"{k} s: {accuracies(v)}" for k, v in flag["moved"].items())
+            if flag else ""])
+    return header, rows
+
+
 @view("ssvep.json", "cost")
 def _ssvep_cost(d: dict):
     c = d["cost"]

@@ -30,3 +30,28 @@ def test_example_runs_without_data_and_writes_pngs(script, extra, tmp_path):
     assert pngs and all(p.stat().st_size > 5_000 for p in pngs)
     # the example says where its figures went
     assert f"figures written to {out}" in run.stdout
+
+
+def test_marker_timing_example_finds_the_late_markers_of_its_synthetic_subject(tmp_path):
+    """The synthetic fallback makes subject 2's markers 2 s late: the example must flag
+    it (and only it) by about -2 s, and say which figures and records it wrote."""
+    import json
+
+    empty = tmp_path / "no-data"
+    empty.mkdir()
+    env = {**os.environ, "BCICORE_DATA": str(empty), "MPLBACKEND": "Agg",
+           "OMP_NUM_THREADS": "1"}
+    out, record = tmp_path / "figs", tmp_path / "timing.json"
+    run = subprocess.run([sys.executable, str(EXAMPLES / "ssvep_marker_timing.py"),
+                          "--subjects", "1", "2", "3", "--out", str(out), "--json",
+                          str(record)], env=env, capture_output=True, text=True,
+                         timeout=900, check=True)
+    assert f"figures written to {out}" in run.stdout
+    assert all(p.stat().st_size > 5_000 for p in out.glob("*.png")) and list(out.glob("*.png"))
+    d = json.loads(record.read_text())
+    assert d["source"] == "synthetic"
+    assert list(d["flagged"]) == ["2"]
+    assert abs(d["flagged"]["2"]["lag"] + 2.0) <= 0.25
+    # moved back by the estimate, its trials are right as the others' are
+    best = d["flagged"]["2"]["moved"][f"{d['flagged']['2']['shift']:+.2f}"]
+    assert best is not None and best["4"] >= 0.8
