@@ -1116,31 +1116,45 @@ def _ssvep_seeds(d: dict):
 
 @view("ssvep_timing.json", "onsets")
 def _ssvep_timing(d: dict):
-    """The response's onset relative to each session's markers; a flagged subject's
-    accuracy with its recorded and its moved markers."""
+    """The response's onset relative to each session's markers; every subject's accuracy
+    with its recorded markers, a flagged subject's with its moved markers, and the means
+    over the subjects with each flagged subject's markers moved."""
     times = " / ".join(f"{t:g}" for t in d["score_at"])
 
     def accuracies(acc) -> str:
         return "not evaluated" if acc is None else \
             " / ".join(f"{100 * a:.1f}" for a in acc.values()) + " %"
 
+    def onset(x) -> str:
+        if x.get("censored"):
+            return "before the range"
+        return "none" if x["onset"] is None else f"{x['onset']:+.2f}"
+
     header = ["subject", "onset per session (window centre, s)", "median",
               f"flagged (more than {d['flag']:g} s from the others' median)",
               f"accuracy at cue + {times} s, recorded markers",
               "... markers moved by"]
+    per_subject = d.get("per_subject", {})
     rows = []
     for s, sessions in d["sessions"].items():
-        onset = d["subject_onset"][s]
+        median = d["subject_onset"][s]
         flag = d["flagged"].get(s)
+        recorded = per_subject.get(s, flag["recorded"] if flag else None)
         rows.append([
             f"S{int(s):02d}",
-            ", ".join("none" if x["onset"] is None else f"{x['onset']:+.2f}"
-                      for x in sessions),
-            "none" if onset is None else f"{onset:+.2f}",
+            ", ".join(onset(x) for x in sessions),
+            "none" if median is None else f"{median:+.2f}",
             f"**{flag['lag']:+.2f} s**" if flag else "no",
-            accuracies(flag["recorded"]) if flag else "",
+            accuracies(recorded) if s in per_subject or flag else "",
             "; ".join(f"{k} s: {accuracies(v)}" for k, v in flag["moved"].items())
             if flag else ""])
+    means = d.get("means", {})
+    if means.get("recorded") is not None:
+        moved = [(name, acc) for name, acc in means.items() if name != "recorded"]
+        rows.append([f"mean of {len(per_subject)}", "", "", "",
+                     accuracies(means["recorded"]),
+                     "; ".join(f"{name.replace('moved by ', '')}: {accuracies(acc)}"
+                               for name, acc in moved if acc is not None)])
     return header, rows
 
 

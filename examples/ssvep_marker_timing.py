@@ -19,8 +19,8 @@
 # 2 s late on purpose, and says so (a smoke run).
 #
 # Run: ``python examples/ssvep_marker_timing.py --out docs/images/ssvep_marker_timing
-# --json docs/results/ssvep_timing.json`` (a second for the check, about a minute per
-# flagged subject), then ``python docs/render.py``.
+# --json docs/results/ssvep_timing.json`` (a second for the check; the detector's
+# evaluation takes 5-10 s per subject and per tried shift), then ``python docs/render.py``.
 
 # %%
 from __future__ import annotations
@@ -104,7 +104,8 @@ timing = {s: [ssvep_response_timing(x.data, x.sfreq, x.onsets, x.freqs) for x in
           for s, sessions in data.items()}
 for s, courses in timing.items():
     print(f"S{s:02d}: onsets " + ", ".join(
-        "none" if c.onset is None else f"{c.onset:+.2f} s" for c in courses))
+        "before the first window" if c.censored else "none" if c.onset is None
+        else f"{c.onset:+.2f} s" for c in courses))
 
 
 def median_onset(courses) -> float | None:
@@ -151,8 +152,10 @@ def tried_shifts(shift: float) -> list[float]:
     return [v for v in (shift - sign * 1.0, shift - sign * 0.5, shift) if v * sign > 0]
 
 
+# every subject with its recorded markers: the means a flagged subject's markers move
+per_subject = {s: accuracy_by_time(data[s], f"S{s:02d} recorded markers") for s in data}
 for s, entry in flagged.items():
-    entry["recorded"] = accuracy_by_time(data[s], f"S{s:02d} recorded markers")
+    entry["recorded"] = per_subject[s]
     entry["moved"] = {}
     for shift in tried_shifts(entry["shift"]):
         moved = [dataclasses.replace(x, onsets=x.onsets + int(round(shift * x.sfreq)))
@@ -164,6 +167,25 @@ for s, entry in flagged.items():
         if acc is not None:
             print(f"S{s:02d} {name}: " + ", ".join(
                 f"cue + {t} s {100 * a:.1f} %" for t, a in acc.items()))
+
+
+def mean_accuracy(replace: dict) -> dict | None:
+    """Mean over the subjects at each time, some subjects' figures replaced."""
+    rows = [replace.get(s, acc) for s, acc in per_subject.items()]
+    if any(r is None for r in rows):
+        return None
+    return {f"{t:g}": statistics.fmean(r[f"{t:g}"] for r in rows) for t in SCORE_AT}
+
+
+means = {"recorded": mean_accuracy({})}
+for s, entry in flagged.items():
+    for shift, acc in entry["moved"].items():
+        if acc is not None:
+            means[f"S{s:02d} moved by {shift} s"] = mean_accuracy({s: acc})
+for name, acc in means.items():
+    if acc is not None:
+        print(f"mean over {len(per_subject)} subjects, {name}: " + ", ".join(
+            f"cue + {t} s {100 * a:.1f} %" for t, a in acc.items()))
 seconds = time.perf_counter() - start
 
 # %% [markdown]
@@ -217,6 +239,8 @@ if args.json is not None:
                      for s, courses in timing.items()},
         "subject_onset": {str(s): o for s, o in subject_onset.items()},
         "flagged": {str(s): v for s, v in flagged.items()},
+        "per_subject": {str(s): v for s, v in per_subject.items()},
+        "means": means,
         "seconds": seconds,
     }
     args.json.parent.mkdir(parents=True, exist_ok=True)
