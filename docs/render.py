@@ -1322,7 +1322,10 @@ def _summary_rows(r: dict) -> list[list[str]]:
                   + (_seed_spread(r["ssvep_seeds.json"]) if "ssvep_seeds.json" in r else ""),
                   f"seed FFT {pct(seed['acc4_mean'])}", "[ssvep](docs/ssvep.md)", _cmd(d)],
                  [f"SSVEP, 3 classes, training-free (time-delay CCA), {n} subjects",
-                  pct(td["acc3_mean"]), f"seed FFT {pct(seed['acc3_mean'])}",
+                  pct(td["acc3_mean"])
+                  + (f" (design chosen leave-one-subject-out: {pct(d['loso3']['acc_mean'])})"
+                     if "acc_mean" in d.get("loso3", {}) else ""),
+                  f"seed FFT {pct(seed['acc3_mean'])}",
                   "[ssvep](docs/ssvep.md)", _cmd(d)]]
     if "moabb.json" in r:
         d = r["moabb.json"]
@@ -1376,8 +1379,12 @@ def _summary_rows(r: dict) -> list[list[str]]:
     if "p300.json" in r:
         d = r["p300.json"]
         auc = d["auc_mean"]
+        loso = d["loso"]
         rows.append(["P300 ROC AUC, character-grouped 5-fold CV, 3 subjects (p300-unicorn)",
-                     f"{auc['p300-ensemble']:.3f} (`p300-ensemble`)",
+                     f"{auc['p300-ensemble']:.3f} (`p300-ensemble`; design chosen "
+                     f"leave-one-subject-out: {loso['mean_unicorn']['loso']['auc']:.3f}, "
+                     f"{loso['mean']['loso']['auc']:.3f} over {len(loso['subjects'])} "
+                     "subjects with BCI2000 eeg3)",
                      f"pyRiemann anchor {auc['anchor (pyriemann, causal filter)']:.3f}",
                      "[p300](docs/p300.md)", _cmd(d)])
         b = d["bci2000"]
