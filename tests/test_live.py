@@ -19,7 +19,13 @@ from bcicore.cli import build_parser
 from bcicore.errors import DataFormatError, DataNotFoundError, ValidationError
 from bcicore.live.calibrate import CalibrationProtocol, calibration_trials
 from bcicore.live.commands import WORLD, check_out_folder
-from bcicore.live.fitting import fit_calibration, wilson_interval, write_report
+from bcicore.live.fitting import (
+    EXPECTED_ONSET_S,
+    fit_calibration,
+    marker_check,
+    wilson_interval,
+    write_report,
+)
 from bcicore.live.session import load_world
 from bcicore.live.virtual_subject import PageView, calibration_attention
 from bcicore.persistence import load_decoder, load_policy, save_decoder, save_policy
@@ -105,9 +111,10 @@ def test_an_unwritable_output_folder_is_refused_at_start(tmp_path):
     assert err.value.argument == "--out"
 
 
-def _record_calibration(folder, protocol, snr=1.5, seed=0, drop_last=0):
+def _record_calibration(folder, protocol, snr=1.5, seed=0, drop_last=0, marker_lag=0.0):
     """A calibration recording as the command makes it: EEG in amplifier chunks with
-    LSL-like time stamps, the driver's cue and flicker markers, the page's onsets."""
+    LSL-like time stamps, the driver's cue and flicker markers, the page's onsets
+    (``marker_lag`` s after the flicker really starts: a late marker stream)."""
     sf, chunk = 256.0, 8
     eeg = SyntheticSSVEPStream(protocol.freqs, snr=snr, sfreq=sf, random_state=seed)
     t0 = 1000.0
@@ -130,10 +137,12 @@ def _record_calibration(folder, protocol, snr=1.5, seed=0, drop_last=0):
                                         "freq": freq}))])
             run(protocol.cue, None)
             now = t0 + n / sf
-            rec.mark([(now, json.dumps({"kind": "flicker", "trial": k, "freq": freq})),
-                      (now + 0.01, json.dumps({"kind": "ssvep_start", "screen": k}))])
+            late = now + marker_lag
+            rec.mark([(late, json.dumps({"kind": "flicker", "trial": k, "freq": freq})),
+                      (late + 0.01, json.dumps({"kind": "ssvep_start", "screen": k}))])
             run(protocol.duration, None if index is None else freq)
             run(protocol.pause, None)
+        run(max(0.0, marker_lag), None)  # the last late-marked trial ends in the EEG
     return folder
 
 
@@ -170,6 +179,67 @@ def test_a_calibration_recording_is_fitted_saved_and_reported(tmp_path):
     text = report.read_text()
     assert "Confusion matrix" in text and "Accuracy vs window length" in text
     assert "Per-class spectra" in text and "operating point" in text
+    # the markers mark the flicker: the check says so, and shows the course
+    check = s["marker_check"]
+    assert check["status"] == "ok", check
+    assert EXPECTED_ONSET_S[0] <= check["onset_s"] <= 1.5 and check["n_trials"] >= 10
+    assert "SSVEP time course around the markers" in text and "marker check" in text
+    json.dumps(s, allow_nan=False)  # calibration.json stays plain JSON
+
+
+def test_the_calibration_flags_markers_that_lag_the_flicker(tmp_path):
+    # a marker stream 2 s late (ssvep-exo subject 08's case): the response is there
+    # before the trial onsets; the fit still runs, and the check says what to look at
+    protocol = CalibrationProtocol(n_per_class=4, duration=3.0, pause=1.0, cue=0.5)
+    folder = _record_calibration(tmp_path / "recording", protocol, marker_lag=2.0)
+    fit = fit_calibration(folder, protocol, n_folds=4)
+    check = fit.summary["marker_check"]
+    assert check["status"] == "early", check
+    assert check["censored"] or check["onset_s"] <= -1.0
+    assert "marker stream" in check["message"]
+    text = write_report(tmp_path / "report.html", fit, protocol).read_text()
+    assert "early" in text
+
+
+class _Recording:
+    """The few attributes marker_check reads (a calibration's session)."""
+
+    def __init__(self, session, onsets=None, keep=None):
+        keep = slice(None) if keep is None else keep
+        self.data, self.sfreq = session.data, session.sfreq
+        self.freqs = np.asarray(session.freqs)[keep]
+        self.onsets = np.asarray(session.onsets if onsets is None else onsets)[keep]
+
+
+def test_the_marker_check_names_late_markers_no_response_and_what_it_cannot_measure():
+    from bcicore.simulate import ssvep_session
+
+    protocol = CalibrationProtocol(n_per_class=8, duration=5.0, pause=1.5, cue=0.5)
+    clean = ssvep_session(n_per_class=8, snr=1.0, pause=3.0, random_state=3)
+    _, ok = marker_check(_Recording(clean), protocol)
+    assert ok["status"] == "ok", ok
+    # markers 3.5 s early: the response appears late relative to them
+    early = clean.onsets - int(3.5 * clean.sfreq)
+    timing, late = marker_check(_Recording(clean, early, keep=early >= 0), protocol)
+    assert late["status"] == "late" and late["onset_s"] > EXPECTED_ONSET_S[1], late
+    assert timing is not None and timing.onset == late["onset_s"]
+    # no SSVEP at all: no onset, and the check says it could not tell
+    flat = ssvep_session(n_per_class=8, snr=0.0, pause=3.0, random_state=4)
+    _, none = marker_check(_Recording(flat), protocol)
+    assert none["status"] == "none" and none["onset_s"] is None, none
+    # trials too close to the recording's ends for the windows: not measured, no raise
+    timing, miss = marker_check(_Recording(clean, _distinct_near_end(clean)), protocol)
+    assert timing is None and miss["status"] == "not measured", miss
+    assert "onsets" in miss["message"]
+
+
+def _distinct_near_end(session):
+    """Onsets whose target trials all start in the recording's last second."""
+    n = session.data.shape[1]
+    onsets = np.asarray(session.onsets).copy()
+    targets = np.flatnonzero(np.asarray(session.freqs) > 0)
+    onsets[targets] = n - 1 - np.arange(targets.size)
+    return onsets
 
 
 def test_fewer_trials_than_the_fit_needs_are_refused_with_the_counts(tmp_path):

@@ -76,6 +76,10 @@ def test_calibrate_then_a_session_with_the_virtual_subject(tmp_path):
     assert summary["trials_used"] == 12 and summary["trials_page_onset"] >= 10
     assert summary["cv_accuracy"] >= 0.5  # 4 classes: chance 0.25; an SNR-1 subject
     assert (cal / "report.html").stat().st_size > 10_000
+    # the page's onsets mark the flicker the virtual subject saw: the check finds its
+    # response after them, inside the expected range (LSL, page and subject in the loop)
+    check = summary["marker_check"]
+    assert check["status"] == "ok", check
     raw = read_recording(cal / "recording")
     assert raw.info["sfreq"] == 256.0 and len(raw.ch_names) == 8
     # a decoder fitted at another rate or montage is refused before anything moves

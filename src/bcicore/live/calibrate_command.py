@@ -130,6 +130,9 @@ def calibrate(args: argparse.Namespace) -> int:
           f"{fit.summary['expected_false_per_min']:.2f} false selections/min; saved "
           f"{out / 'decoder.json'}, {out / 'policy.json'}, {out / 'report.html'}",
           flush=True)
+    check = fit.summary["marker_check"]
+    print(("marker check: " if check["status"] == "ok" else "WARNING, marker check: ")
+          + check["message"], flush=True)
     return 0
 
 

@@ -7,8 +7,12 @@ exactly what the self-paced evaluation does), scores those out-of-fold decisions
 decision at ``cue + w`` for every ``w`` up to the trial's length: accuracy vs window
 length, the confusion matrix and the accuracy at the trial's end with a Wilson 95 %
 interval), chooses the selection policy's operating point on them (its ``fit``), and
-fits the final detector on every trial. :func:`write_report` makes the one-file HTML
-report (``mne.Report``).
+fits the final detector on every trial. It also checks that the markers mark the
+stimulation (:func:`marker_check`, by :func:`bcicore.evaluation.timing.ssvep_response_timing`,
+no decoder): where the SSVEP appears relative to the trials' onsets, against the range
+seen on ssvep-exo (:data:`EXPECTED_ONSET_S`); a marker stream that lags or leads the
+flicker moves every "cue + t" figure by as much, so the report says so.
+:func:`write_report` makes the one-file HTML report (``mne.Report``).
 """
 
 from __future__ import annotations
@@ -25,13 +29,15 @@ import numpy as np
 from .. import plugins
 from ..errors import ValidationError
 from ..evaluation.selfpaced import nested_calibration
+from ..evaluation.timing import ResponseTiming, ssvep_response_timing
 from ..simulate.stream_users import DEFAULT_DETECTOR as SELF_PACED_DETECTOR
 from ..stream.recording import read_recording
 from ..stream.selector import check_evidence_counted_once
 from .calibrate import CalibrationProtocol, Trials, calibration_trials
 
 __all__ = ["CalibrationFit", "fit_calibration", "wilson_interval", "write_report",
-           "DEFAULT_DETECTOR", "DEFAULT_DETECTOR_PARAMS", "DEFAULT_POLICY", "save_report"]
+           "DEFAULT_DETECTOR", "DEFAULT_DETECTOR_PARAMS", "DEFAULT_POLICY", "save_report",
+           "EXPECTED_ONSET_S", "marker_check"]
 
 #: The strongest registered SSVEP detector (84 % on ssvep-exo, 4 classes; NOTES.md).
 DEFAULT_DETECTOR = "ssvep-cca-lr"
@@ -41,6 +47,11 @@ DEFAULT_DETECTOR_PARAMS: dict = dict(SELF_PACED_DETECTOR[1]) \
     if SELF_PACED_DETECTOR[0] == DEFAULT_DETECTOR else {}
 #: The policy that accumulates the detector's posteriors (issue 22's self-paced one).
 DEFAULT_POLICY = "evidence"
+#: Where the median SNR course reaches its midpoint relative to the markers (window
+#: centre, s) for a marker stream that marks the flicker: ssvep-exo's six subjects with
+#: an onset and in-time markers lie at 0.75-2.75 s; its subject 08, whose markers come
+#: late, at -1.0 / -0.75 s (docs/ssvep.md, "Do the markers mark the stimulation?").
+EXPECTED_ONSET_S = (0.0, 3.0)
 
 
 def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -66,6 +77,7 @@ class CalibrationFit:
     confusion: np.ndarray | None = None
     windows: np.ndarray | None = None
     window_accuracy: np.ndarray | None = None
+    timing: ResponseTiming | None = None
 
 
 class _Session:
@@ -98,6 +110,63 @@ def _decision_at(rec, t: float, since: float) -> float | None:
     if i < 0 or rec.times[i] < since - 1e-9:
         return None
     return float(rec.labels[i])
+
+
+def marker_check(session, protocol: CalibrationProtocol) -> tuple[ResponseTiming | None,
+                                                                   dict[str, Any]]:
+    """Where the SSVEP appears relative to a calibration's trial onsets.
+
+    Parameters
+    ----------
+    session : object with ``data``, ``sfreq``, ``onsets``, ``freqs``
+        The calibration recording and its trials (0 Hz: rest).
+    protocol : CalibrationProtocol
+        Its protocol: windows centred from up to 2 s before the onsets (at most the cue
+        and pause before a trial, at least 0.5 s) to 1 s past the flicker's end.
+
+    Returns
+    -------
+    timing : ResponseTiming or None
+        The time course (None when it could not be measured).
+    check : dict
+        ``onset_s`` (window centre, s, or None), ``censored``, ``n_trials``, ``expected_s``
+        (:data:`EXPECTED_ONSET_S`), ``status`` (``"ok"``; ``"early"``: the response is
+        there before the markers; ``"late"``; ``"none"``: no onset; ``"not measured"``)
+        and ``message``, a sentence for the operator.
+    """
+    lo, hi = EXPECTED_ONSET_S
+    check: dict[str, Any] = {"onset_s": None, "censored": False, "n_trials": 0,
+                             "expected_s": [lo, hi]}
+    before = max(0.5, min(2.0, protocol.cue + protocol.pause))
+    try:
+        timing = ssvep_response_timing(session.data, session.sfreq, session.onsets,
+                                       session.freqs, tmin=-before,
+                                       tmax=protocol.duration + 1.0)
+    except ValidationError as exc:  # e.g. no target trial whose windows fit
+        check.update(status="not measured", message=f"marker check not measured: {exc}")
+        return None, check
+    check.update(onset_s=timing.onset, censored=timing.censored, n_trials=timing.n_trials)
+    where = "docs/ssvep.md, 'Do the markers mark the stimulation?'"
+    if timing.censored or (timing.onset is not None and timing.onset < lo):
+        at = "before the first window" if timing.censored else f"at {timing.onset:+.2f} s"
+        check.update(status="early", message=(
+            f"the SSVEP appears {at} relative to the trial onsets, before the flicker "
+            f"should have started: the markers lag the stimulation; check the marker "
+            f"stream's latency before trusting any 'cue + t' figure ({where})"))
+    elif timing.onset is not None and timing.onset > hi:
+        check.update(status="late", message=(
+            f"the SSVEP appears only at {timing.onset:+.2f} s after the trial onsets "
+            f"(expected {lo:g} to {hi:g} s): the markers may lead the stimulation, or "
+            f"the response is slow; check the marker stream's latency ({where})"))
+    elif timing.onset is None:
+        check.update(status="none", message=(
+            f"no SSVEP onset found in the {timing.n_trials} target trials (too little "
+            f"response, or a course that never holds): the marker timing is not checked"))
+    else:
+        check.update(status="ok", message=(
+            f"the SSVEP appears at {timing.onset:+.2f} s after the trial onsets "
+            f"(expected {lo:g} to {hi:g} s)"))
+    return timing, check
 
 
 def fit_calibration(folder, protocol: CalibrationProtocol, detector: str = DEFAULT_DETECTOR,
@@ -175,7 +244,8 @@ def fit_calibration(folder, protocol: CalibrationProtocol, detector: str = DEFAU
         "classes": ["rest" if c == 0 else c for c in classes],
         "confusion": conf.tolist(),
     }
-    return CalibrationFit(final, pol, trials, raw, summary, conf, windows, acc / n)
+    timing, summary["marker_check"] = marker_check(session, protocol)
+    return CalibrationFit(final, pol, trials, raw, summary, conf, windows, acc / n, timing)
 
 
 def _spectra_figure(fit: CalibrationFit, protocol: CalibrationProtocol):
@@ -235,6 +305,28 @@ def _window_figure(fit: CalibrationFit):
     return fig
 
 
+def _timing_figure(fit: CalibrationFit):
+    import matplotlib.pyplot as plt
+
+    assert fit.timing is not None
+    t = fit.timing
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    ax.plot(t.times, t.snr, "o-", ms=3)
+    ax.axhline((t.baseline + t.plateau) / 2, color="grey", ls="--", lw=0.8,
+               label="midpoint of the course")
+    ax.axvline(0, color="k", lw=0.8)
+    lo, hi = EXPECTED_ONSET_S
+    ax.axvspan(lo, hi, color="C2", alpha=0.12, label=f"expected onset {lo:g} to {hi:g} s")
+    if t.onset is not None:
+        ax.axvline(t.onset, color="C3", lw=1.2, label=f"onset {t.onset:+.2f} s")
+    ax.set(xlabel="window centre relative to the trial onsets (s)",
+           ylabel="median SNR, attended frequency",
+           title=f"do the markers mark the flicker? ({t.n_trials} target trials)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
 def write_report(path, fit: CalibrationFit, protocol: CalibrationProtocol,
                  extra: dict | None = None) -> Path:
     """The calibration report as one HTML file (figures embedded)."""
@@ -249,11 +341,15 @@ def write_report(path, fit: CalibrationFit, protocol: CalibrationProtocol,
             ("expected false selections / min of rest", s["expected_false_per_min"]),
             ("expected target success", s["expected_target_success"]),
             ("expected median latency (s)", s["expected_latency_s"]),
+            *([("marker check", f"{s['marker_check']['status']}: "
+                f"{s['marker_check']['message']}")] if "marker_check" in s else []),
             ("protocol", protocol.to_dict()), *(extra or {}).items()]
-    return save_report(path, rows, [
-        ("Per-class spectra", lambda: _spectra_figure(fit, protocol)),
-        ("Confusion matrix", lambda: _confusion_figure(fit)),
-        ("Accuracy vs window length", lambda: _window_figure(fit))])
+    figures = [("Per-class spectra", lambda: _spectra_figure(fit, protocol)),
+               ("Confusion matrix", lambda: _confusion_figure(fit)),
+               ("Accuracy vs window length", lambda: _window_figure(fit))]
+    if fit.timing is not None:
+        figures.append(("SSVEP time course around the markers", lambda: _timing_figure(fit)))
+    return save_report(path, rows, figures)
 
 
 def save_report(path, rows: list[tuple[str, Any]], figures: list[tuple[str, Any]]) -> Path:
