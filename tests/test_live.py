@@ -611,3 +611,20 @@ def test_calibrate_fits_the_self_paced_configuration_by_default(capsys):
     text = " ".join(capsys.readouterr().out.split())
     # as the option takes them: NAME=JSON
     assert all(f"{k}={json.dumps(v)}" in text for k, v in DEFAULT_DETECTOR_PARAMS.items())
+
+
+@pytest.mark.data
+def test_the_marker_check_flags_subject_08_of_ssvep_exo_and_passes_the_others(
+        ssvep_exo_path):
+    # docs/ssvep.md: subject 08's response comes before its markers; a lab calibrating
+    # with such a marker stream is warned (the exo protocol: 5 s flicker, ~1.5 s apart)
+    from bcicore.io.datasets import load_ssvep_exo
+
+    protocol = CalibrationProtocol(duration=5.0, pause=1.5, cue=0.0)
+    for subject in range(1, 9):
+        for session in load_ssvep_exo(subject, path=ssvep_exo_path):
+            status = marker_check(session, protocol)[1]["status"]
+            if subject == 8:
+                assert status == "early", session.session
+            else:  # S02's course never holds above its midpoint: no onset, no warning
+                assert status == ("none" if subject == 2 else "ok"), (subject, status)

@@ -121,8 +121,10 @@ def marker_check(session, protocol: CalibrationProtocol) -> tuple[ResponseTiming
     session : object with ``data``, ``sfreq``, ``onsets``, ``freqs``
         The calibration recording and its trials (0 Hz: rest).
     protocol : CalibrationProtocol
-        Its protocol: windows centred from up to 2 s before the onsets (at most the cue
-        and pause before a trial, at least 0.5 s) to 1 s past the flicker's end.
+        Its protocol: windows centred from 3 s before the onsets (as in
+        ``examples/ssvep_marker_timing.py``: the course needs a baseline before any
+        response, and a previous trial's flicker is mostly at another frequency) to 1 s
+        past the flicker's end.
 
     Returns
     -------
@@ -137,10 +139,9 @@ def marker_check(session, protocol: CalibrationProtocol) -> tuple[ResponseTiming
     lo, hi = EXPECTED_ONSET_S
     check: dict[str, Any] = {"onset_s": None, "censored": False, "n_trials": 0,
                              "expected_s": [lo, hi]}
-    before = max(0.5, min(2.0, protocol.cue + protocol.pause))
     try:
         timing = ssvep_response_timing(session.data, session.sfreq, session.onsets,
-                                       session.freqs, tmin=-before,
+                                       session.freqs, tmin=-3.0,
                                        tmax=protocol.duration + 1.0)
     except ValidationError as exc:  # e.g. no target trial whose windows fit
         check.update(status="not measured", message=f"marker check not measured: {exc}")
